@@ -14,7 +14,7 @@ def test_position_reference_from_segments():
               "segments": [{"start": 0.0, "end": 30.0, "from": 0.0, "to": 300.0},
                            {"start": 30.0, "end": 60.0, "from": 300.0, "to": 750.0}]}}}
     c = compile_scenario(load_scenario(sc))
-    t, p = c.t, c.profiles
+    t, p = c.t, c.sampled()
     k = np.searchsorted(t, [10.0, 45.0])
     assert p["x_ref_m"][k[0]] == pytest.approx(100.0) and p["x_ref_m"][k[1]] == pytest.approx(525.0)
     assert p["v_ref_mps"][k[0]] == pytest.approx(10.0) and p["v_ref_mps"][k[1]] == pytest.approx(15.0)

@@ -2,12 +2,13 @@
 
 For any admissible state the FCTS command satisfies |Fx_f_cmd| <= mu_usable*Fz_f,
 with the net force F inside and outside the capacity, in both modes; the FC
-baseline has no such bound.
+baseline has no such bound. Inside the capacity the FCTS feedback opposes the
+error (speed: Eq. 29 with the stable sign, position: Eq. 38).
 """
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import event, given, note, settings
 from hypothesis import strategies as st
 
 from onepedal import _core
@@ -40,24 +41,112 @@ def test_fcts_force_within_capacity(inp, mode, mu, r):
         assert out["saturated"] == 1
         assert math.isclose(out["Fxf_cmd_N"], math.copysign(fmax, out["F_N"]), rel_tol=1e-12)
     else:  # inside: gain = capacity left (speed) or /(r+1) (position)
+        assert out["saturated"] == 0
         left = fmax - abs(out["F_N"])
         expect = left if mode == "speed" else left / (r + 1)
         assert math.isclose(out["gain_N"], expect, rel_tol=1e-9, abs_tol=1e-9)
 
 
+def _feedback_term(mode, inp, r=CTRL["r_ratio"]):
+    """The bracket the FCTS gain multiplies: tanh(e) (Eq. 29) or r tanh(e) + tanh(edot) (Eq. 38), scaled errors."""
+    ev = inp["v_mps"] - inp["v_ref_mps"]
+    if mode == "speed":
+        return math.tanh(ev / CTRL["e_scale"])
+    ex = inp["x_m"] - inp["x_ref_m"]
+    return r * math.tanh(ex / CTRL["e_scale"]) + math.tanh(ev / CTRL["edot_scale_mps"])
+
+
+def _check_feedback_sign(mode, inp, out, r=CTRL["r_ratio"]):
+    """Unsaturated FCTS step: the feedback Fxf_cmd - F is -gain * bracket, so it opposes the error.
+
+    Returns True when the point exercised the sign strictly (nonzero feedback of a resolvable size)."""
+    assert out["saturated"] == 0
+    F, fxf, gain = out["F_N"], out["Fxf_cmd_N"], out["gain_N"]
+    fb = fxf - F
+    s = _feedback_term(mode, inp, r)
+    ev = inp["v_mps"] - inp["v_ref_mps"]
+    ex = inp["x_m"] - inp["x_ref_m"]
+    # the law itself: Fxf_cmd = F - gain * bracket (rounding of F - y and of the bracket)
+    assert abs(fb + gain * s) <= 1e-12 * (abs(F) + gain * (r + 1.0)) + 1e-12
+    # the errors of one sign push the command the other way (F - y rounds monotonically: no slack needed)
+    e, edot = (ev, ev) if mode == "speed" else (ex, ev)
+    if e > 1e-6 and edot > 1e-6:
+        assert fxf <= F
+    elif e < -1e-6 and edot < -1e-6:
+        assert fxf >= F
+    # more strongly: Fxf - F has the sign of -(bracket) whenever the bracket is not a rounding-level cancellation
+    if abs(s) > 1e-12 * (r + 1.0):
+        assert fb * s <= 0.0
+        if gain * abs(s) > 1e-9 * max(1.0, abs(F)):
+            assert fb != 0.0 and math.copysign(1.0, fb) == -math.copysign(1.0, s)
+            return True
+    return False
+
+
+@st.composite
+def near_capacity_state(draw):
+    """Small errors and a net force F inside the capacity, so the unsaturated branch is the one drawn."""
+    inp = draw(state)
+    inp["Fz_f_N"] = draw(st.floats(100.0, 2e4))
+    inp["x_ref_m"] = inp["x_m"] - draw(st.floats(-5.0, 5.0))
+    inp["v_ref_mps"] = inp["v_mps"] - draw(st.floats(-5.0, 5.0))
+    m = CTRL["m_kg"]
+    other = -inp["Fx_r_N"] + inp["Fa_N"] + m * CTRL["g_mps2"] * math.sin(inp["grade_rad"])
+    q = draw(st.floats(-0.99, 0.99))  # F / F_max
+    inp["a_ref_mps2"] = (q * CTRL["mu_usable"] * inp["Fz_f_N"] - other) / m
+    return inp
+
+
 @settings(max_examples=1000, deadline=None)
-@given(inp=state, mode=st.sampled_from(["speed", "position"]))
+@given(inp=st.one_of(state, near_capacity_state()), mode=st.sampled_from(["speed", "position"]))
 def test_fcts_feedback_sign_is_stabilising(inp, mode):
-    """NOTES 1: the feedback opposes the error (Eq. 29 as printed has the unstable sign)."""
+    """NOTES 1: the feedback opposes the error (Eq. 29 as printed has the unstable sign), both modes.
+
+    Speed: Fxf_cmd - F = -(F_max - |F|) tanh(e); position (Eq. 38): Fxf_cmd - F =
+    -(F_max - |F|)/(r+1) (r tanh(e) + tanh(edot)); checked against the sign of the bracket."""
     out = _core.ctrl_step(ctrl("fcts", mode), inp)
     if out["saturated"]:
+        event(f"{mode}: saturated")
         return
-    e = out["error"]
-    if mode == "speed":
-        if e > 1e-6:
-            assert out["Fxf_cmd_N"] <= out["F_N"] + 1e-9
-        elif e < -1e-6:
-            assert out["Fxf_cmd_N"] >= out["F_N"] - 1e-9
+    note(f"F={out['F_N']!r} gain={out['gain_N']!r} bracket={_feedback_term(mode, inp)!r} "
+         f"Fxf-F={out['Fxf_cmd_N'] - out['F_N']!r}")
+    strict = _check_feedback_sign(mode, inp, out)
+    event(f"{mode}: unsaturated, sign {'exercised' if strict else 'not resolvable'}")
+
+
+def test_fcts_feedback_sign_grid():
+    """Deterministic companion of the property: every point of an e x edot x F x r grid inside the
+    capacity, in both modes, has feedback of the stabilising sign, and the grid exercises the sign
+    (nonzero feedback, same-sign and opposite-sign errors) at many points."""
+    base = dict(omega_f_radps=30.0, a_mps2=0.0, grade_rad=0.0, Fa_N=0.0, Fx_r_N=0.0, Fz_f_N=4000.0,
+                x_ref_m=0.0, v_ref_mps=0.0)
+    fmax = CTRL["mu_usable"] * 4000.0
+    m = CTRL["m_kg"]
+    errs = (-50.0, -3.0, -1.0, -0.1, -1e-3, 0.0, 1e-3, 0.1, 1.0, 3.0, 50.0)
+    counts = {"speed": 0, "position": 0, "position_same_sign": 0, "position_opposite_sign": 0}
+    for r in (1.01, 2.0, 20.0):
+        for F in np.linspace(-0.99 * fmax, 0.99 * fmax, 23):
+            for e in errs:
+                for edot in errs:
+                    for mode in ("speed", "position"):
+                        if mode == "speed" and e != edot:
+                            continue  # one error in speed mode
+                        inp = dict(base, x_m=e, v_mps=edot, a_ref_mps2=F / m)
+                        out = _core.ctrl_step(ctrl("fcts", mode, r_ratio=r), inp)
+                        assert out["saturated"] == 0
+                        assert math.isclose(out["F_N"], F, rel_tol=1e-12, abs_tol=1e-9)
+                        if _check_feedback_sign(mode, inp, out, r):
+                            counts[mode] += 1
+                            if mode == "position" and e * edot > 0:
+                                counts["position_same_sign"] += 1
+                            elif mode == "position" and e * edot < 0:
+                                counts["position_opposite_sign"] += 1
+    # 3 r x 23 F points, each with: 10 nonzero errors (speed); 120 (e, edot) pairs with a nonzero bracket
+    # (position): 50 same-sign, 50 opposite-sign (no r tanh(e) = -tanh(edot) cancellation on this grid), 20 with
+    # one error zero
+    n = 3 * 23
+    assert counts == {"speed": n * 10, "position": n * 120, "position_same_sign": n * 50,
+                      "position_opposite_sign": n * 50}, counts
 
 
 def test_fc_has_no_friction_bound():

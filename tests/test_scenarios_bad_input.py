@@ -252,7 +252,7 @@ def test_crlf_csv_and_toml_are_accepted(tmp_path):
     (tmp_path / "g.csv").write_bytes(b"t_s,deg\r\n0,0\r\n2,3\r\n5,3\r\n")
     (tmp_path / "s.toml").write_bytes(b"[sim]\r\nt_end = 5.0\r\n[road.grade]\r\ncsv = \"g.csv\"\r\n")
     c = compile_scenario(load_scenario(tmp_path / "s.toml"))
-    assert c.profiles["grade_rad"][-1] == pytest.approx(3.0 * 3.141592653589793 / 180.0)
+    assert c.sampled()["grade_rad"][-1] == pytest.approx(3.0 * 3.141592653589793 / 180.0)
     assert main(["validate", str(tmp_path / "s.toml"), "-q"]) == EXIT_OK
 
 

@@ -65,6 +65,10 @@ def test_every_key_has_metadata(key, model, name, field):
         assert issubclass(model, schema._Profile), key
         units = typing.get_args(model.model_fields["unit"].annotation)
         assert set(units) == set(model.VALUE_RANGES), f"{key}: a range for every unit"
+        if field.default is None:
+            # an unset value means something stated (road.friction.base: the tire's own D)
+            assert "unset" in (field.description or ""), f"{key}: say what an unset value means"
+            return
         for u in units:  # the default is inside the range of every unit
             schema._check_range(field.default, model.value_meta(u))
     elif typing.get_origin(plain) is typing.Literal:

@@ -231,4 +231,4 @@ def test_valid_random_profiles_compile():
         {"start": 0.0, "end": 1.0, "from": 0.0, "to": 10.0}]}}})
     c = compile_scenario(sc)
     # a percent ramp is linear in the angle between its converted ends
-    assert c.profiles["grade_rad"][50] == pytest.approx(0.5 * math.atan(0.1))
+    assert c.sampled()["grade_rad"][50] == pytest.approx(0.5 * math.atan(0.1))

@@ -125,7 +125,8 @@ def test_builtin_runs_and_passes_its_checks(library_runs, name, ctrl):
     assert all(math.isfinite(v) for v in m.values())
     # physics: the front tire never gives more than the road's peak friction
     fr = r.scenario.road.friction
-    scales = [fr.base] + [v for s in fr.segments for v in (s.value, s.from_, s.to) if v is not None]
+    base = fr.base if fr.base is not None else (r.scenario.tire.D if fr.unit == "mu" else 1.0)
+    scales = [base] + [v for s in fr.segments for v in (s.value, s.from_, s.to) if v is not None]
     peak_road = max(scales) * (1.0 if fr.unit == "mu" else r.scenario.tire.D)
     assert m["peak_mu_front"] <= peak_road * (1 + 1e-9)
     CHECKS[name](r.scenario, ctrl, m)
@@ -147,12 +148,13 @@ def test_variants_differ_from_the_paper_only_where_stated():
 
 def test_paper_speed_wind_uses_eq2_with_the_real_wind():
     c = compile_scenario(load_scenario("paper-speed-wind"))
-    t, w = c.t, c.profiles["wind_mps"]
+    t, w = c.t, c.sampled()["wind_mps"]
     inside = (t >= 70.0) & (t < 80.0)
     assert np.allclose(w[inside], 30.0 / 3.6) and np.all(w[~inside] == 0.0)
     assert np.all(env_arrays(c)["aero_factor"] == 1.0)
-    # a constant profile goes to the core as a scalar (no per-tick array)
-    assert c.profiles["aero_factor"] is None and c.profiles["aero_factor_const"] == 1.0
+    # the core gets knots, not samples: a constant is one knot, the gust a jump in and out
+    assert c.profiles["aero_s"].size == 1 and c.profiles["aero_y"][0] == 1.0
+    assert list(c.profiles["wind_s"]) == [70.0, 70.0, 80.0, 80.0]
 
 
 # --------------------------------------------------------------------------- position profiles
@@ -239,7 +241,7 @@ def test_speed_reference_from_csv_in_kmh_matches_segments(tmp_path):
     a = compile_scenario(load_scenario(tmp_path / "s.toml"))
     b = compile_scenario(load_scenario(seg))
     for k in ("v_ref_mps", "x_ref_m", "a_ref_mps2"):
-        assert np.allclose(a.profiles[k], b.profiles[k], rtol=0, atol=1e-9), k
+        assert np.allclose(a.sampled()[k], b.sampled()[k], rtol=0, atol=1e-9), k
     r = onepedal.simulate(tmp_path / "s.toml", trace=False)
     assert r.ok and r.metrics["max_abs_speed_error"] < 0.2
 
@@ -251,7 +253,7 @@ def test_csv_path_is_relative_to_the_scenario_file(tmp_path, monkeypatch):
     (d / "s.toml").write_text('[sim]\nt_end = 10.0\n[wind.speed]\nunit = "km/h"\ncsv = "wind.csv"\n')
     monkeypatch.chdir(tmp_path)  # not the scenario's folder
     c = compile_scenario(load_scenario("cases/s.toml"))
-    assert c.profiles["wind_mps"][500] == pytest.approx(10.0)
+    assert c.sampled()["wind_mps"][500] == pytest.approx(10.0)
     # show resolves the path, so its output runs from anywhere
     text = scenario_to_toml(load_scenario("cases/s.toml"))
     out = tmp_path / "elsewhere" / "resolved.toml"
@@ -259,7 +261,7 @@ def test_csv_path_is_relative_to_the_scenario_file(tmp_path, monkeypatch):
     out.write_text(text)
     monkeypatch.chdir(out.parent)
     c2 = compile_scenario(load_scenario(out))
-    assert np.array_equal(c.profiles["wind_mps"], c2.profiles["wind_mps"])
+    assert np.array_equal(c.sampled()["wind_mps"], c2.sampled()["wind_mps"])
 
 
 # --------------------------------------------------------------------------- show round trip

@@ -47,41 +47,63 @@ int32_t op_sim_trace_rows(const op_sim_config *cfg)
     return cfg->n_steps / cfg->trace_every + 1;
 }
 
-/* Piecewise-linear lookup, held constant beyond the ends; binary search (bounded). */
-static op_real interp_pos(const op_real *xs, const op_real *ys, int32_t n, op_real x)
+/* Cursors of the environment signals (one per channel). */
+typedef struct {
+    op_cursor grade, wind, aero, mu;
+} op_env_cursors;
+
+static op_real env_value(const op_signal *sg, op_cursor *c, op_real t, op_real x_m, int32_t last)
 {
-    int32_t lo = 0, hi = n - 1;
-    if (x <= xs[0]) return ys[0];
-    if (x >= xs[n - 1]) return ys[n - 1];
-    while (hi - lo > 1) {
-        const int32_t mid = lo + (hi - lo) / 2;
-        if (xs[mid] <= x) lo = mid; else hi = mid;
-    }
-    return ys[lo] + (ys[hi] - ys[lo]) * (x - xs[lo]) / (xs[hi] - xs[lo]);
+    /* time signals take their left limit at the last tick (op_profiles) */
+    return sg->by == OP_BY_POSITION ? op_signal_eval(sg, c, x_m, 0) : op_signal_eval(sg, c, t, last);
 }
 
-static void sample_env(const op_profiles *p, int32_t k, op_real x_m, op_env *env)
+static void sample_env(const op_profiles *p, op_env_cursors *cur, int32_t k, op_real t, int32_t last,
+                       op_real x_m, op_env *env)
 {
     const op_real grade_prev = env->grade_rad;
-    env->grade_rad = p->grade_rad ? p->grade_rad[k] : p->grade_const_rad;
-    env->v_wind_mps = p->wind_mps ? p->wind_mps[k] : p->wind_const_mps;
-    env->aero_factor = p->aero_factor ? p->aero_factor[k] : p->aero_factor_const;
-    env->mu_scale = p->mu_scale ? p->mu_scale[k] : p->mu_scale_const;
-    if (p->mu_pos_n > 0) {
-        env->mu_scale *= interp_pos(p->mu_pos_x_m, p->mu_pos_scale, p->mu_pos_n, x_m);
-    }
-    if (p->grade_pos_n > 0) {
-        env->grade_rad += interp_pos(p->grade_pos_x_m, p->grade_pos_rad, p->grade_pos_n, x_m);
-    }
-    if (p->wind_pos_n > 0) {
-        env->v_wind_mps += interp_pos(p->wind_pos_x_m, p->wind_pos_mps, p->wind_pos_n, x_m);
-    }
-    if (p->aero_pos_n > 0) {
-        env->aero_factor *= interp_pos(p->aero_pos_x_m, p->aero_pos_factor, p->aero_pos_n, x_m);
-    }
-    env->grade_rad += p->grade_offset_rad;
+    env->grade_rad = env_value(&p->grade_rad, &cur->grade, t, x_m, last) + p->grade_offset_rad;
+    env->v_wind_mps = env_value(&p->wind_mps, &cur->wind, t, x_m, last);
+    env->aero_factor = env_value(&p->aero_factor, &cur->aero, t, x_m, last);
+    env->mu_scale = env_value(&p->mu_scale, &cur->mu, t, x_m, last);
     /* the grade is piecewise constant in most maneuvers: reuse sin/cos (k = 0 always computes) */
     if (k == 0 || env->grade_rad != grade_prev) op_env_update(env);
+}
+
+static int32_t profiles_ok(const op_profiles *p)
+{
+    return op_reference_ok(&p->ref) && op_signal_ok(&p->grade_rad) && op_signal_ok(&p->wind_mps) &&
+           op_signal_ok(&p->aero_factor) && op_signal_ok(&p->mu_scale) && isfinite(p->grade_offset_rad);
+}
+
+int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op_real *out)
+{
+    op_ref_state rs;
+    op_env_cursors cur;
+    int32_t k;
+    if (!(cfg->dt_s > 0.0) || cfg->n_steps < 1 || !profiles_ok(prof) || !out) return OP_ERR_BAD_INPUT;
+    op_ref_reset(&prof->ref, &rs);
+    op_cursor_reset(&cur.grade);
+    op_cursor_reset(&cur.wind);
+    op_cursor_reset(&cur.aero);
+    op_cursor_reset(&cur.mu);
+    for (k = 0; k <= cfg->n_steps; ++k) {
+        const op_real t = (op_real)k * cfg->dt_s;
+        const int32_t last = k == cfg->n_steps;
+        op_real *row = out + (int64_t)k * OP_N_SAMPLED;
+        const op_signal *ch[4];
+        op_cursor *cc[4];
+        int32_t j;
+        op_ref_eval(&prof->ref, &rs, t, cfg->dt_s, last, k + 1 == cfg->n_steps, &row[0], &row[1], &row[2]);
+        ch[0] = &prof->grade_rad; ch[1] = &prof->wind_mps; ch[2] = &prof->aero_factor; ch[3] = &prof->mu_scale;
+        cc[0] = &cur.grade; cc[1] = &cur.wind; cc[2] = &cur.aero; cc[3] = &cur.mu;
+        for (j = 0; j < 4; ++j) {
+            /* a position signal has no value on the time grid before the run */
+            row[3 + j] = ch[j]->by == OP_BY_TIME ? op_signal_eval(ch[j], cc[j], t, last) : NAN;
+        }
+        row[3] += prof->grade_offset_rad;
+    }
+    return OP_OK;
 }
 
 /* Running accumulators; integrals by the trapezoid rule on the tick grid. */
@@ -141,16 +163,15 @@ static int finite_state(const op_real y[OP_NX])
 }
 
 static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_plant_out *o,
-                      const op_ctrl_output *c, const op_profiles *p, int32_t k,
-                      const op_env *env, op_real T_req, op_real mu_usable)
+                      const op_ctrl_output *c, const op_ctrl_input *in, const op_env *env, op_real T_req,
+                      int32_t limited)
 {
-    (void)mu_usable;
     row[OP_TR_t] = t;
     row[OP_TR_x] = y[OP_X];
     row[OP_TR_v] = y[OP_V];
-    row[OP_TR_x_ref] = p->x_ref_m[k] + p->v_ref_offset_mps * t;
-    row[OP_TR_v_ref] = p->v_ref_mps[k] + p->v_ref_offset_mps;
-    row[OP_TR_a_ref] = p->a_ref_mps2[k];
+    row[OP_TR_x_ref] = in->x_ref_m;
+    row[OP_TR_v_ref] = in->v_ref_mps;
+    row[OP_TR_a_ref] = in->a_ref_mps2;
     row[OP_TR_error] = c->error;
     row[OP_TR_a] = o->a_mps2;
     row[OP_TR_omega_f] = y[OP_WF];
@@ -170,7 +191,7 @@ static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_
     row[OP_TR_Fx_max] = c->Fmax_N;
     row[OP_TR_F_net] = c->F_N;
     row[OP_TR_gain] = c->gain_N;
-    row[OP_TR_saturated] = (op_real)c->saturated;
+    row[OP_TR_saturated] = (op_real)limited;
     row[OP_TR_grade] = env->grade_rad;
     row[OP_TR_wind] = env->v_wind_mps;
     row[OP_TR_aero_factor] = env->aero_factor;
@@ -189,11 +210,16 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     op_ctrl_state cs;
     op_plant_model pm;
     op_env env;
+    op_env_cursors cur;
+    op_ref_state rs;
+    op_tire_params tire_f;
     const op_real dt = cfg->dt_s;
     const op_real w_max = 2.0 * cfg->v_max_mps / vp->r_w_m;
     op_status st = OP_OK;
     int32_t k, i, rows = 0;
-    op_real T_req = 0.0, t = 0.0, sat_time = 0.0, above_time = 0.0, x_last = x0[OP_X];
+    /* tick counts of the time metrics (times are count * dt: no rounding drift) */
+    int64_t n_sat = 0, n_above = 0, n_past_peak = 0;
+    op_real T_req = 0.0, t = 0.0, x_last = x0[OP_X], slip_peak, road_mu_min = INFINITY;
     op_env env_jac;            /* environment the cached Jacobian was evaluated in */
     int32_t jac_age = 0, last_steps = 1;
 
@@ -202,17 +228,16 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     res->t_end_s = 0.0;
     res->n_trace_rows = 0;
     for (i = 0; i < OP_N_METRICS; ++i) M[i] = 0.0;
-    M[OP_M_plant_steps] = 0.0;
 
-    /* Preconditions: the Python edge validates; this guards other callers. */
+    /* Preconditions: the Python edge validates; this guards other callers. An
+     * unknown controller kind, mode or load source is refused, never mapped
+     * onto a known one. */
     if (!(dt > 0.0) || cfg->n_steps < 1 || cfg->substeps < 1 || cfg->trace_every < 0 || cfg->jac_every < 1 ||
-        !prof->x_ref_m || !prof->v_ref_mps || !prof->a_ref_mps2 || !(vp->m_kg > 0.0) ||
-        !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) || !(vp->v_slip_eps_mps > 0.0) ||
-        !(vp->v_roll_eps_mps > 0.0) || !(cfg->v_max_mps > 0.0) ||
-        (prof->mu_pos_n > 0 && (!prof->mu_pos_x_m || !prof->mu_pos_scale)) ||
-        (prof->grade_pos_n > 0 && (!prof->grade_pos_x_m || !prof->grade_pos_rad)) ||
-        (prof->wind_pos_n > 0 && (!prof->wind_pos_x_m || !prof->wind_pos_mps)) ||
-        (prof->aero_pos_n > 0 && (!prof->aero_pos_x_m || !prof->aero_pos_factor))) {
+        !(vp->m_kg > 0.0) || !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) || !(vp->v_slip_eps_mps > 0.0) ||
+        !(vp->v_roll_eps_mps > 0.0) || !(cfg->v_max_mps > 0.0) || !(vp->D_f > 0.0) || !(vp->B_f > 0.0) ||
+        (cp->kind != OP_CTRL_FCTS && cp->kind != OP_CTRL_FC) ||
+        (cp->mode != OP_MODE_SPEED && cp->mode != OP_MODE_POSITION) ||
+        (cp->fz_source != OP_FZ_IDEAL && cp->fz_source != OP_FZ_STATIC) || !profiles_ok(prof)) {
         res->status = OP_ERR_BAD_INPUT;
         return OP_ERR_BAD_INPUT;
     }
@@ -222,11 +247,20 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     }
 
     op_plant_init(&pm, vp, pt, dt / (op_real)cfg->substeps);
+    tire_f.B = vp->B_f;
+    tire_f.C = vp->C_f;
+    tire_f.D = vp->D_f;
+    slip_peak = op_tire_peak_slip(&tire_f);
     for (i = 0; i < OP_NX; ++i) y[i] = x0[i];
     /* wheels start rolling with zero slip */
     y[OP_WF] = y[OP_V] / vp->r_w_m;
     y[OP_WR] = y[OP_V] / vp->r_w_m;
     op_ctrl_reset(cp, &cs);
+    op_ref_reset(&prof->ref, &rs);
+    op_cursor_reset(&cur.grade);
+    op_cursor_reset(&cur.wind);
+    op_cursor_reset(&cur.aero);
+    op_cursor_reset(&cur.mu);
 
     env.grade_rad = 0.0;
     env.sin_grade = 0.0;
@@ -235,8 +269,10 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         op_plant_out o;
         op_ctrl_input in;
         op_ctrl_output c;
+        int32_t limited;
+        const int32_t last = k == cfg->n_steps;
         t = (op_real)k * dt; /* t = k h (ARCHITECTURE principle 4) */
-        sample_env(prof, k, y[OP_X], &env);
+        sample_env(prof, &cur, k, t, last, y[OP_X], &env);
         {
             /* ROS2 is a W-method: reuse the Jacobian of a recent tick unless the
              * environment changed or the last tick needed step control */
@@ -269,9 +305,8 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         in.Fa_N = o.Fa_N;
         in.Fx_r_N = o.Fx_r_N;
         in.Fz_f_N = o.Fz_f_N;
-        in.x_ref_m = prof->x_ref_m[k] + prof->v_ref_offset_mps * t;
-        in.v_ref_mps = prof->v_ref_mps[k] + prof->v_ref_offset_mps;
-        in.a_ref_mps2 = prof->a_ref_mps2[k];
+        op_ref_eval(&prof->ref, &rs, t, dt, last, k + 1 == cfg->n_steps, &in.x_ref_m, &in.v_ref_mps,
+                    &in.a_ref_mps2);
         op_ctrl_step(cp, &cs, &in, &c);
 
         /* actuator limits of the powertrain */
@@ -285,27 +320,39 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         }
         f[OP_DT] = pm.wn2 * (T_req - y[OP_T]) - pm.two_zw * y[OP_DT];
 
+        {
+            /* what limited the command at this tick (trace column `saturated`) */
+            const op_real road_mu = vp->D_f * env.mu_scale;
+            limited = (c.saturated ? 1 : 0) + (T_req != c.T_req_Nm ? 2 : 0) +
+                      (fabs(c.Fxf_cmd_N) > road_mu * (o.Fz_f_N > 0.0 ? o.Fz_f_N : 0.0) ? 4 : 0);
+            if (road_mu < road_mu_min) road_mu_min = road_mu;
+        }
         record_metrics(M, &acc, k, dt, c.error, y[OP_V] - in.v_ref_mps, y, &o, &c, cp->mu_usable);
-        if (k < cfg->n_steps) {
-            if (fabs(o.mu_f) > cp->mu_usable) above_time += dt;
-            if (c.saturated) sat_time += dt;
+        if (!last) {
+            /* time metrics count the ticks over which a state was held */
+            const int32_t past_peak = fabs(o.slip_f) > slip_peak;
+            if (fabs(o.mu_f) > cp->mu_usable || past_peak) ++n_above;
+            if (past_peak) ++n_past_peak;
+            if (limited) ++n_sat;
         }
         if (cfg->trace_every > 0 && k % cfg->trace_every == 0) {
-            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, prof, k, &env, T_req,
-                      cp->mu_usable);
+            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, &in, &env, T_req, limited);
             ++rows;
         }
         res->k_end = k;
         res->t_end_s = t;
-        if (k == cfg->n_steps) break;
+        if (last) break;
         last_steps = op_plant_step_w(&pm, &env, T_req, dt, cfg->substeps, cfg->tol_mps, y, f, jac, jac_age == 0);
         M[OP_M_plant_steps] += (op_real)last_steps;
     }
     /* on a failure the metrics cover the ticks before it; no NaN is written */
     finish_metrics(M, &acc, res->t_end_s, x0[OP_X], x_last);
-    M[OP_M_time_above_mu_usable] = above_time;
-    M[OP_M_time_saturated] = sat_time;
+    M[OP_M_time_above_mu_usable] = (op_real)n_above * dt;
+    M[OP_M_time_saturated] = (op_real)n_sat * dt;
+    M[OP_M_time_past_peak_slip] = (op_real)n_past_peak * dt;
+    M[OP_M_min_road_mu] = isfinite(road_mu_min) ? road_mu_min : vp->D_f;
     res->n_trace_rows = rows;
     res->status = st;
     return st;
 }
+

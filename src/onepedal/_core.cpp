@@ -28,6 +28,15 @@ double get_num(const nb::dict &d, const char *key, const char *what) {
     return nb::cast<double>(d[key]);
 }
 
+// An integer field: the value must be a whole number in the int32 range (no silent truncation).
+int32_t get_int(const nb::dict &d, const char *key, const char *what) {
+    const double v = get_num(d, key, what);
+    if (!std::isfinite(v) || v != std::floor(v) || v < -2147483648.0 || v > 2147483647.0)
+        throw nb::value_error((std::string(what) + ": '" + key + "' must be an integer, got " +
+                               std::to_string(v)).c_str());
+    return (int32_t)v;
+}
+
 void check_keys(const nb::dict &d, const std::vector<std::string> &allowed, const char *what) {
     for (auto item : d) {
         std::string k = nb::cast<std::string>(item.first);
@@ -79,9 +88,9 @@ op_ctrl_params to_controller(const nb::dict &d) {
     check_keys(d, controller_fields(), "controller");
     op_ctrl_params p;
     std::memset(&p, 0, sizeof p);
-    p.kind = (int32_t)get_num(d, "kind", "controller");
-    p.mode = (int32_t)get_num(d, "mode", "controller");
-    p.fz_source = (int32_t)get_num(d, "fz_source", "controller");
+    p.kind = get_int(d, "kind", "controller");
+    p.mode = get_int(d, "mode", "controller");
+    p.fz_source = get_int(d, "fz_source", "controller");
 #define X(name, unit) p.name = get_num(d, #name, "controller");
     OP_CTRL_FIELDS(X)
 #undef X
@@ -115,15 +124,14 @@ nb::ndarray<nb::numpy, double> owned_array(std::vector<size_t> shape) {
     return nb::ndarray<nb::numpy, double>(buf, shape.size(), shape.data(), owner);
 }
 
-const double *opt_profile(const nb::dict &d, const char *key, size_t n) {
-    if (!d.contains(key) || d[key].is_none()) return nullptr;
-    Arr a = nb::cast<Arr>(d[key]);
-    if (a.shape(0) != n) {
-        throw nb::value_error((std::string("profile '") + key + "' has length " +
-                               std::to_string(a.shape(0)) + ", expected n_steps+1 = " +
-                               std::to_string(n)).c_str());
-    }
-    return a.data();
+// Profile keys: the reference signal and four environment signals as knots
+// (op_signal.h), plus constants. One list, checked against the dict.
+const std::vector<std::string> &profile_keys() {
+    static const std::vector<std::string> keys = {
+        "ref_kind", "ref_s", "ref_y", "ref_x0_m", "ref_v0_mps",
+        "grade_s", "grade_y", "grade_by", "wind_s", "wind_y", "wind_by",
+        "aero_s", "aero_y", "aero_by", "mu_s", "mu_y", "mu_by", "grade_offset_rad"};
+    return keys;
 }
 
 struct RunArgs {
@@ -133,8 +141,62 @@ struct RunArgs {
     op_sim_config cfg;
     op_profiles pr;
     double x0[OP_NX];
-    std::vector<nb::object> keep;  // keeps the profile arrays alive
+    std::vector<nb::object> keep;  // keeps the knot arrays alive
 };
+
+op_signal get_signal(const nb::dict &d, const std::string &name, std::vector<nb::object> &keep) {
+    const std::string ks = name + "_s", ky = name + "_y", kb = name + "_by";
+    for (const auto &k : {ks, ky})
+        if (!d.contains(k.c_str()) || d[k.c_str()].is_none())
+            throw nb::key_error(("profiles: missing '" + k + "'").c_str());
+    Arr s = nb::cast<Arr>(d[ks.c_str()]);
+    Arr y = nb::cast<Arr>(d[ky.c_str()]);
+    if (s.shape(0) != y.shape(0) || s.shape(0) < 1)
+        throw nb::value_error(("profiles: " + ks + " and " + ky + " must have the same non-zero length").c_str());
+    if (s.shape(0) > (size_t)INT32_MAX) throw nb::value_error(("profiles: " + ks + " is too long").c_str());
+    keep.push_back(nb::borrow(d[ks.c_str()]));
+    keep.push_back(nb::borrow(d[ky.c_str()]));
+    op_signal sg;
+    sg.s = s.data();
+    sg.y = y.data();
+    sg.n = (int32_t)s.shape(0);
+    sg.by = d.contains(kb.c_str()) ? get_int(d, kb.c_str(), "profiles") : OP_BY_TIME;
+    if (!op_signal_ok(&sg))
+        throw nb::value_error(("profiles: signal '" + name + "' is not well formed (finite knots, non-decreasing, "
+                               "at most two equal knots, by = 0 time or 1 position)").c_str());
+    return sg;
+}
+
+void fill_profiles(op_profiles &pr, const nb::dict &profiles, std::vector<nb::object> &keep) {
+    check_keys(profiles, profile_keys(), "profiles");
+    std::memset(&pr, 0, sizeof pr);
+    pr.ref.kind = get_int(profiles, "ref_kind", "profiles");
+    pr.ref.sig = get_signal(profiles, "ref", keep);
+    pr.ref.x0_m = get_num(profiles, "ref_x0_m", "profiles");
+    pr.ref.v0_mps = get_num(profiles, "ref_v0_mps", "profiles");
+    if (!op_reference_ok(&pr.ref))
+        throw nb::value_error("profiles: the reference is not well formed (ref_kind 0 acceleration, 1 speed, "
+                              "2 position; a time signal; finite ref_x0_m, ref_v0_mps)");
+    pr.grade_rad = get_signal(profiles, "grade", keep);
+    pr.wind_mps = get_signal(profiles, "wind", keep);
+    pr.aero_factor = get_signal(profiles, "aero", keep);
+    pr.mu_scale = get_signal(profiles, "mu", keep);
+    pr.grade_offset_rad = get_num(profiles, "grade_offset_rad", "profiles");
+}
+
+void fill_config(op_sim_config &cfg, const nb::dict &config) {
+    check_keys(config, {"dt_s", "n_steps", "substeps", "tol_mps", "jac_every", "trace_every", "torque_steady_init", "v_max_mps"},
+               "config");
+    cfg.dt_s = get_num(config, "dt_s", "config");
+    cfg.n_steps = get_int(config, "n_steps", "config");
+    cfg.substeps = get_int(config, "substeps", "config");
+    cfg.tol_mps = get_num(config, "tol_mps", "config");
+    cfg.jac_every = get_int(config, "jac_every", "config");
+    cfg.trace_every = get_int(config, "trace_every", "config");
+    cfg.torque_steady_init = get_int(config, "torque_steady_init", "config");
+    cfg.v_max_mps = get_num(config, "v_max_mps", "config");
+    if (cfg.n_steps < 1) throw nb::value_error("config: n_steps must be >= 1");
+}
 
 void fill_run(RunArgs &a, const nb::dict &vehicle, const nb::dict &powertrain,
               const nb::dict &controller, const nb::dict &config, const nb::dict &profiles,
@@ -142,61 +204,22 @@ void fill_run(RunArgs &a, const nb::dict &vehicle, const nb::dict &powertrain,
     a.vp = to_vehicle(vehicle);
     a.pt = to_powertrain(powertrain);
     a.cp = to_controller(controller);
-    check_keys(config, {"dt_s", "n_steps", "substeps", "tol_mps", "jac_every", "trace_every", "torque_steady_init", "v_max_mps"},
-               "config");
-    a.cfg.dt_s = get_num(config, "dt_s", "config");
-    a.cfg.n_steps = (int32_t)get_num(config, "n_steps", "config");
-    a.cfg.substeps = (int32_t)get_num(config, "substeps", "config");
-    a.cfg.tol_mps = get_num(config, "tol_mps", "config");
-    a.cfg.jac_every = (int32_t)get_num(config, "jac_every", "config");
-    a.cfg.trace_every = (int32_t)get_num(config, "trace_every", "config");
-    a.cfg.torque_steady_init = (int32_t)get_num(config, "torque_steady_init", "config");
-    a.cfg.v_max_mps = get_num(config, "v_max_mps", "config");
-    if (a.cfg.n_steps < 1) throw nb::value_error("config: n_steps must be >= 1");
-    check_keys(profiles, {"x_ref_m", "v_ref_mps", "a_ref_mps2", "grade_rad", "wind_mps", "aero_factor",
-                          "mu_scale", "grade_const_rad", "wind_const_mps", "aero_factor_const",
-                          "mu_scale_const", "mu_pos_x_m", "mu_pos_scale", "grade_pos_x_m", "grade_pos_rad",
-                          "grade_offset_rad", "v_ref_offset_mps", "wind_pos_x_m", "wind_pos_mps",
-                          "aero_pos_x_m", "aero_pos_factor"},
-               "profiles");
-    const size_t n = (size_t)a.cfg.n_steps + 1;
-    std::memset(&a.pr, 0, sizeof a.pr);
-    for (const char *k : {"x_ref_m", "v_ref_mps", "a_ref_mps2"}) {
-        if (!profiles.contains(k) || profiles[k].is_none())
-            throw nb::key_error((std::string("profiles: missing '") + k + "'").c_str());
-    }
-    for (auto item : profiles) a.keep.push_back(nb::borrow(item.second));
-    a.pr.x_ref_m = opt_profile(profiles, "x_ref_m", n);
-    a.pr.v_ref_mps = opt_profile(profiles, "v_ref_mps", n);
-    a.pr.a_ref_mps2 = opt_profile(profiles, "a_ref_mps2", n);
-    a.pr.grade_rad = opt_profile(profiles, "grade_rad", n);
-    a.pr.wind_mps = opt_profile(profiles, "wind_mps", n);
-    a.pr.aero_factor = opt_profile(profiles, "aero_factor", n);
-    a.pr.mu_scale = opt_profile(profiles, "mu_scale", n);
-    a.pr.grade_const_rad = profiles.contains("grade_const_rad") ? nb::cast<double>(profiles["grade_const_rad"]) : 0.0;
-    a.pr.wind_const_mps = profiles.contains("wind_const_mps") ? nb::cast<double>(profiles["wind_const_mps"]) : 0.0;
-    a.pr.aero_factor_const = profiles.contains("aero_factor_const") ? nb::cast<double>(profiles["aero_factor_const"]) : 1.0;
-    a.pr.mu_scale_const = profiles.contains("mu_scale_const") ? nb::cast<double>(profiles["mu_scale_const"]) : 1.0;
-    a.pr.grade_offset_rad = profiles.contains("grade_offset_rad") ? nb::cast<double>(profiles["grade_offset_rad"]) : 0.0;
-    a.pr.v_ref_offset_mps = profiles.contains("v_ref_offset_mps") ? nb::cast<double>(profiles["v_ref_offset_mps"]) : 0.0;
-    // position-indexed tables: knots and values of equal, non-zero length
-    auto pos_table = [&](const char *kx, const char *ky, const double **px, const double **py, int32_t *pn) {
-        if (!profiles.contains(kx) || profiles[kx].is_none()) return;
-        Arr xs = nb::cast<Arr>(profiles[kx]);
-        Arr ys = nb::cast<Arr>(profiles[ky]);
-        if (xs.shape(0) != ys.shape(0) || xs.shape(0) < 1)
-            throw nb::value_error((std::string("profiles: ") + kx + " and " + ky +
-                                   " must have the same non-zero length").c_str());
-        *px = xs.data();
-        *py = ys.data();
-        *pn = (int32_t)xs.shape(0);
-    };
-    pos_table("mu_pos_x_m", "mu_pos_scale", &a.pr.mu_pos_x_m, &a.pr.mu_pos_scale, &a.pr.mu_pos_n);
-    pos_table("grade_pos_x_m", "grade_pos_rad", &a.pr.grade_pos_x_m, &a.pr.grade_pos_rad, &a.pr.grade_pos_n);
-    pos_table("wind_pos_x_m", "wind_pos_mps", &a.pr.wind_pos_x_m, &a.pr.wind_pos_mps, &a.pr.wind_pos_n);
-    pos_table("aero_pos_x_m", "aero_pos_factor", &a.pr.aero_pos_x_m, &a.pr.aero_pos_factor, &a.pr.aero_pos_n);
+    fill_config(a.cfg, config);
+    fill_profiles(a.pr, profiles, a.keep);
     if (x0.shape(0) != OP_NX) throw nb::value_error("x0 must have 6 entries [x, v, omega_f, omega_r, T, dT]");
     for (int i = 0; i < OP_NX; ++i) a.x0[i] = x0.data()[i];
+}
+
+// The time signals on the tick grid, as the runner evaluates them (for plots and tests).
+nb::ndarray<nb::numpy, double> sample_profiles(nb::dict config, nb::dict profiles) {
+    op_sim_config cfg;
+    op_profiles pr;
+    std::vector<nb::object> keep;
+    fill_config(cfg, config);
+    fill_profiles(pr, profiles, keep);
+    auto out = owned_array({(size_t)cfg.n_steps + 1, (size_t)OP_N_SAMPLED});
+    if (op_profiles_sample(&cfg, &pr, out.data()) != OP_OK) throw nb::value_error("sample_profiles: bad input");
+    return out;
 }
 
 nb::dict run(nb::dict vehicle, nb::dict powertrain, nb::dict controller, nb::dict config,
@@ -229,12 +252,12 @@ using Mat = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu
 // fz_source, then OP_CTRL_FIELDS). The GIL is released: Python threads run
 // chunks in parallel (the core is reentrant, no globals).
 nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config, nb::dict profiles,
-                   Mat x0, Arr grade_offset, Arr v_ref_offset) {
+                   Mat x0, Arr grade_offset) {
     const size_t n = vehicle.shape(0);
     const size_t nv = vehicle_fields().size(), np_ = powertrain_fields().size(), nc = controller_fields().size();
     if (vehicle.shape(1) != nv || powertrain.shape(0) != n || powertrain.shape(1) != np_ ||
         controller.shape(0) != n || controller.shape(1) != nc || x0.shape(0) != n || x0.shape(1) != OP_NX ||
-        grade_offset.shape(0) != n || v_ref_offset.shape(0) != n)
+        grade_offset.shape(0) != n)
         throw nb::value_error("run_batch: parameter matrices must be (N, fields) with the same N");
     RunArgs a;
     nb::dict v0, p0, c0;
@@ -245,6 +268,12 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
     size_t shape1[1] = {OP_NX};
     fill_run(a, v0, p0, c0, config, profiles, Arr(x00, 1, shape1));
     a.cfg.trace_every = 0;
+    for (size_t i = 0; i < n; ++i)
+        for (size_t c = 0; c < 3; ++c) {
+            const double v = controller.data()[i * nc + c];
+            if (!(v == std::floor(v) && std::fabs(v) < 1e9))
+                throw nb::value_error("run_batch: controller kind, mode and fz_source must be whole numbers");
+        }
     auto metrics = owned_array({n, (size_t)OP_N_METRICS});
     auto status = owned_array({n});
     auto t_end = owned_array({n});
@@ -266,7 +295,7 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
 #define X(name, unit) pt.name = rp[j++];
             OP_POWERTRAIN_FIELDS(X)
 #undef X
-            cp.kind = (int32_t)rc[0];
+            cp.kind = (int32_t)rc[0];  // whole numbers by construction (c_params); the core refuses unknown ones
             cp.mode = (int32_t)rc[1];
             cp.fz_source = (int32_t)rc[2];
             j = 3;
@@ -274,7 +303,6 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
             OP_CTRL_FIELDS(X)
 #undef X
             pr.grade_offset_rad = grade_offset.data()[i];
-            pr.v_ref_offset_mps = v_ref_offset.data()[i];
             op_sim_result res;
             op_sim_run(&vp, &pt, &cp, &a.cfg, &pr, x0.data() + i * OP_NX, nullptr, 0, &res);
             std::memcpy(metrics.data() + i * OP_N_METRICS, res.metrics, sizeof(double) * OP_N_METRICS);
@@ -308,8 +336,15 @@ NB_MODULE(_core, m) {
           nb::arg("config"), nb::arg("profiles"), nb::arg("x0"),
           "Run one closed-loop simulation in C; returns status, metrics and the trace array.");
     m.def("run_batch", &run_batch, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("controller"),
-          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("grade_offset"), nb::arg("v_ref_offset"),
+          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("grade_offset"),
           "Run N simulations that share profiles; returns metrics (N, M), status and t_end.");
+    m.def("sample_profiles", &sample_profiles, nb::arg("config"), nb::arg("profiles"),
+          "The time signals on the tick grid (n_steps+1, 7): x_ref, v_ref, a_ref, grade, wind, aero, mu_scale.");
+    m.def("profile_keys", &profile_keys);
+    m.def("tire_peak_slip", [](double B, double C) {
+        op_tire_params p{B, C, 1.0};
+        return op_tire_peak_slip(&p);
+    });
     m.def("trace_columns", &trace_columns);
     m.def("metric_list", &metric_list);
     m.def("vehicle_fields", &vehicle_fields);

@@ -1,8 +1,10 @@
 """Batch runs: N variants of one scenario in C, metrics only, on all cores.
 
-The base scenario is validated and compiled once (profiles sampled once); the
-varied parameters are validated as arrays against the schema ranges and packed
-into parameter matrices, so a run costs only its C time. Chunks of runs go to
+The base scenario is validated and compiled once, and once more per distinct
+value of the keys its signals depend on (``_profile_keys``); the varied
+parameters are validated as arrays against the schema ranges and the combined
+checks of a single run, and packed into parameter matrices, so a run costs only
+its C time. Chunks of runs go to
 a thread pool; the core releases the GIL, so threads run in parallel.
 """
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -77,6 +79,9 @@ class BatchResult:
         The varied parameters, key -> array of N values.
     traces : list of dict, optional
         Per run, column name -> array (only when run with ``trace=True``).
+    warnings : list of str
+        Counts of runs a user would want to know about (usable friction above the
+        road's, the wheel past its peak slip), and warnings of the base scenario.
     """
 
     metrics: dict[str, np.ndarray]
@@ -84,6 +89,7 @@ class BatchResult:
     t_end: np.ndarray
     params: dict[str, np.ndarray]
     traces: list | None = None
+    warnings: list = field(default_factory=list)
 
     @property
     def ok(self) -> np.ndarray:
@@ -142,19 +148,42 @@ def _validate_params(params: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], 
     return arrays, n
 
 
+def _profile_keys(sc: Scenario) -> list[str]:
+    """Batch keys that the compiled signals or the run configuration of ``sc`` depend on.
+
+    A batch compiles its scenario once per distinct value of these keys (with the
+    full validation of a single run), so that every run of a batch gives what the
+    same run alone gives. Every other batch key enters the core only through the
+    parameter matrices; ``tests/test_front_ends.py`` checks the list.
+    """
+    keys = ["controller.sample_time"]            # tick grid: dt and n_steps
+    if sc.reference.kind != "position":
+        keys.append("initial.x0")                # x_ref(0) of acceleration, speed and cycle references
+    if sc.reference.kind == "acceleration":
+        keys.append("initial.v0")                # v_ref(0) of an acceleration reference
+    if sc.road.friction.unit == "mu":
+        keys.append("tire.D")                    # absolute friction becomes a scale on D
+    return keys
+
+
 def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str | None = None,
                    overrides: Mapping[str, Any] | None = None, workers: int | None = None,
                    chunk: int = 256, progress: bool = False, trace: bool = False) -> BatchResult:
     """Run N variants of a scenario (metrics, and traces on request).
 
+    Every run gives the metrics that :func:`onepedal.simulate` gives for the same
+    scenario with the same values as overrides (to the last bit).
+
     Parameters
     ----------
     scenario : str, Path, Mapping or Scenario
-        Base scenario (its profiles are shared by all runs).
+        Base scenario.
     params : Mapping[str, array_like]
         Dotted keys -> N values each, e.g. ``{"vehicle.mass": m, "tire.D": d}``. Scalar keys
         of ``vehicle``, ``tire``, ``powertrain``, ``controller``, ``initial`` and
-        ``road.grade_offset`` [deg] may vary; each value is checked against its range.
+        ``road.grade_offset`` [deg] may vary; each value is checked against its range, and
+        the combined checks of a single run (wheelbase, torque limits, road friction, total
+        grade, tick grid) are applied to every run.
     controller : {"fcts", "fc"}, optional
         Overrides ``controller.kind``.
     overrides : Mapping[str, Any], optional
@@ -173,66 +202,104 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     -------
     BatchResult
     """
+    from .checks import scenario_warnings
+
     sc = load_scenario(scenario, overrides)
     arrays, n = _validate_params(params)
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise ScenarioError([f"workers must be an integer >= 1, got {workers!r}"], "simulate_batch")
+    if not (isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1):
+        raise ScenarioError([f"chunk must be an integer >= 1, got {chunk!r}"], "simulate_batch")
     kind = controller or sc.controller.kind
-    base = compile_scenario(sc, controller=kind, trace=False)
     view = _View(sc, arrays)
-    vdict, pdict, cdict = c_params(view, kind)
-    # combined checks the per-key ranges cannot see
+    # combined checks the per-key ranges cannot see (vectorised over the runs)
     lf = np.broadcast_to(view.vehicle.lf, (n,))
     lr = np.broadcast_to(view.vehicle.lr, (n,))
     if np.any(lf + lr > 10.0):
-        raise ScenarioError(["vehicle.lf + vehicle.lr (wheelbase) must be at most 10 m"], "batch params")
-    if np.any(np.broadcast_to(view.powertrain.torque_min, (n,)) >= np.broadcast_to(view.powertrain.torque_max, (n,))):
-        raise ScenarioError(["powertrain.torque_min must be below powertrain.torque_max"], "batch params")
-    ratio = np.broadcast_to(view.controller.sample_time, (n,))
-    if "controller.sample_time" in arrays and np.any(ratio != sc.controller.sample_time):
-        raise ScenarioError(["controller.sample_time cannot vary in a batch (the profiles are sampled on it)"],
+        i = int(np.argmax(lf + lr > 10.0))
+        raise ScenarioError([f"run {i}: vehicle.lf + vehicle.lr (wheelbase) = {lf[i] + lr[i]:g} m must be at most 10 m"],
                             "batch params")
+    tmin = np.broadcast_to(view.powertrain.torque_min, (n,))
+    tmax = np.broadcast_to(view.powertrain.torque_max, (n,))
+    if np.any(tmin >= tmax):
+        i = int(np.argmax(tmin >= tmax))
+        raise ScenarioError([f"run {i}: powertrain.torque_min ({tmin[i]:g} N*m) must be below powertrain.torque_max "
+                             f"({tmax[i]:g} N*m)"], "batch params")
+    group_keys = [k for k in _profile_keys(sc) if k in arrays]
+    base = compile_scenario(sc, controller=kind, trace=False)
+    fr = sc.road.friction
+    if "tire.D" in arrays and fr.unit == "scale":
+        # the road's scale is fixed; its peak friction D*scale must stay in (0, 1.5] for every D
+        fmin, fmax = float(np.min(base.profiles["mu_y"])), float(np.max(base.profiles["mu_y"]))
+        D = arrays["tire.D"]
+        bad = (D * fmax > 1.5 * (1 + 1e-12)) | (D * fmin <= 0.0)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ScenarioError([f"run {i}: tire.D = {D[i]:g} times road.friction (scale {fmin:g}..{fmax:g}) gives a "
+                                 f"peak friction up to {D[i] * fmax:g}, outside the allowed range (0, 1.5]"],
+                                "batch params")
+    g_off = np.ascontiguousarray(np.radians(np.broadcast_to(np.asarray(view.road.grade_offset, dtype=float), (n,))))
+    if "road.grade_offset" in arrays:
+        from .scenario import _check_total_grade
+
+        grade_knots = base.profiles["grade_y"]
+        try:
+            _check_total_grade(grade_knots, g_off, "batch params")
+        except ScenarioError as exc:
+            raise ScenarioError(exc.problems, "batch params") from None
+
+    # one compiled scenario per distinct value of the keys the signals depend on
+    if group_keys:
+        cols = np.column_stack([arrays[k] for k in group_keys])
+        uniq, inverse = np.unique(cols, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        groups = []
+        for gi, row in enumerate(uniq):
+            ov = {k: float(v) for k, v in zip(group_keys, row)}
+            try:
+                sc_g = load_scenario(sc, ov)
+                c_g = compile_scenario(sc_g, controller=kind, trace=False)
+            except ScenarioError as exc:
+                first = int(np.argmax(inverse == gi))
+                vals = ", ".join(f"{k} = {v:g}" for k, v in ov.items())
+                raise ScenarioError(exc.problems, f"batch params, run {first} ({vals})") from None
+            groups.append((c_g, np.flatnonzero(inverse == gi)))
+    else:
+        groups = [(base, np.arange(n))]
+
+    vdict, pdict, cdict = c_params(view, kind)
 
     def mat(d: dict, fields: list[str]) -> np.ndarray:
         return np.ascontiguousarray(np.column_stack([np.broadcast_to(np.asarray(d[f], dtype=float), (n,))
                                                      for f in fields]))
 
-    V = mat(vdict, _core.vehicle_fields())
-    Pm = mat(pdict, _core.powertrain_fields())
-    Cm = mat(cdict, _core.controller_fields())
-    v0 = np.broadcast_to(np.asarray(view.initial.v0, dtype=float), (n,))
-    x0v = np.broadcast_to(np.asarray(view.initial.x0, dtype=float), (n,))
+    vf, pf, cf = _core.vehicle_fields(), _core.powertrain_fields(), _core.controller_fields()
+    V, Pm, Cm = mat(vdict, vf), mat(pdict, pf), mat(cdict, cf)
     X0 = np.zeros((n, 6))
-    X0[:, 0] = x0v
-    X0[:, 1] = v0
-    # an acceleration reference starts at v0: other initial speeds shift it (x_ref by dv*t)
-    v_off = (v0 - sc.initial.v0) if sc.reference.kind == "acceleration" else np.zeros(n)
-    x_off = x0v - sc.initial.x0
-    profiles = dict(base.profiles)
-    if np.any(x_off != 0):
-        raise ScenarioError(["initial.x0 cannot vary in a batch (shift the reference instead)"], "batch params")
-    g_off = np.ascontiguousarray(np.radians(np.broadcast_to(np.asarray(view.road.grade_offset, dtype=float), (n,))))
-    v_off = np.ascontiguousarray(v_off, dtype=float)
-    workers = workers or os.cpu_count() or 1
-    chunk = max(1, min(chunk, -(-n // workers)))  # small batches still use every worker
-    chunks = [(i, min(i + chunk, n)) for i in range(0, n, chunk)]
+    X0[:, 0] = np.broadcast_to(np.asarray(view.initial.x0, dtype=float), (n,))
+    X0[:, 1] = np.broadcast_to(np.asarray(view.initial.v0, dtype=float), (n,))
+    workers = int(workers or os.cpu_count() or 1)
     metrics = np.empty((n, len(METRICS)))
     status = np.empty(n)
     t_end = np.empty(n)
-
     traces: list | None = [None] * n if trace else None
-    vf, pf, cf = _core.vehicle_fields(), _core.powertrain_fields(), _core.controller_fields()
-    cfg_traced = dict(base.config, trace_every=sc.sim.trace_every or 1)
+    # work items: (compiled, row indices) of at most `chunk` runs; small batches still use every worker
+    per = max(1, min(chunk, -(-n // workers)))
+    items = [(c_g, rows[i:i + per]) for c_g, rows in groups for i in range(0, len(rows), per)]
 
-    def work(lohi):
-        lo, hi = lohi
+    def work(item):
+        c_g, rows = item
         if not trace:
-            out = _core.run_batch(V[lo:hi], Pm[lo:hi], Cm[lo:hi], base.config, profiles, X0[lo:hi],
-                                  g_off[lo:hi], v_off[lo:hi])
-            metrics[lo:hi] = out["metrics"]
-            status[lo:hi] = out["status"]
-            t_end[lo:hi] = out["t_end_s"]
-            return hi - lo
-        for i in range(lo, hi):  # one C call per run: the trace buffer is per run
-            prof_i = dict(profiles, grade_offset_rad=float(g_off[i]), v_ref_offset_mps=float(v_off[i]))
+            sel = np.ascontiguousarray
+            out = _core.run_batch(sel(V[rows]), sel(Pm[rows]), sel(Cm[rows]), c_g.config, c_g.profiles,
+                                  sel(X0[rows]), sel(g_off[rows]))
+            metrics[rows] = out["metrics"]
+            status[rows] = out["status"]
+            t_end[rows] = out["t_end_s"]
+            return len(rows)
+        cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1)
+        for i in rows:  # one C call per run: the trace buffer is per run
+            prof_i = dict(c_g.profiles, grade_offset_rad=float(g_off[i]))
             out = _core.run(dict(zip(vf, V[i].tolist())), dict(zip(pf, Pm[i].tolist())),
                             dict(zip(cf, Cm[i].tolist())), cfg_traced, prof_i, X0[i])
             metrics[i] = out["metrics"]
@@ -240,27 +307,40 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
             t_end[i] = out["t_end_s"]
             arr = out["trace"][: out["n_trace_rows"]]
             traces[i] = {name: arr[:, j].copy() for j, (name, _, _) in enumerate(TRACE_COLUMNS)}
-        return hi - lo
+        return len(rows)
 
     if progress:
         from rich.progress import Progress
 
         with Progress(transient=True) as bar, ThreadPoolExecutor(workers) as ex:
             task = bar.add_task(f"{n} runs", total=n)
-            for done in ex.map(work, chunks):
+            for done in ex.map(work, items):
                 bar.advance(task, done)
     elif workers == 1:
-        for c in chunks:
-            work(c)
+        for it in items:
+            work(it)
     else:
         with ThreadPoolExecutor(workers) as ex:
-            list(ex.map(work, chunks))
-    return BatchResult({name: metrics[:, i].copy() for i, (name, _, _) in enumerate(METRICS)},
-                       _status_names(status), t_end, {k: v.copy() for k, v in arrays.items()}, traces)
+            list(ex.map(work, items))
+    names = _status_names(status)
+    if np.any(names == "bad_input"):  # everything the core checks is validated above: a bug, never a result
+        raise RuntimeError("the core refused a run of the batch (bad_input): please report this")
+    mets = {name: metrics[:, i].copy() for i, (name, _, _) in enumerate(METRICS)}
+    mu_u = np.broadcast_to(np.asarray(view.controller.mu_usable, dtype=float), (n,))
+    warn = [w for w in scenario_warnings(sc, kind) if not w.startswith("controller.mu_usable")]
+    over = mu_u > mets["min_road_mu"] * (1 + 1e-12)
+    if np.any(over):
+        warn.append(f"{int(over.sum())} of {n} runs had controller.mu_usable above the least peak friction the road "
+                    f"offered (metric min_road_mu): the controller may ask for more than the tire can carry")
+    past = mets["time_past_peak_slip"] > 0
+    if np.any(past):
+        warn.append(f"{int(past.sum())} of {n} runs had the front wheel past the tire's peak slip (metric "
+                    f"time_past_peak_slip > 0): it spun up or locked")
+    return BatchResult(mets, names, t_end, {k: v.copy() for k, v in arrays.items()}, traces, warn)
 
 
 def _status_names(status: np.ndarray) -> np.ndarray:
-    names = np.array([STATUS_NAMES.get(int(s), str(int(s))) for s in range(6)])
+    names = np.array([STATUS_NAMES.get(int(s), str(int(s))) for s in range(len(STATUS_NAMES))])
     return names[status.astype(int)]
 
 

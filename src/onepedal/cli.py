@@ -180,7 +180,13 @@ def _cmd_run(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .report import reproduce
 
-    reproduce(args.out, fit=args.fit, workers=args.workers, fit_budget=args.fit_budget, quiet=args.quiet)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f"error: --out {out}: exists and is not a directory", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    # --workers and --fit-budget were range-checked by the parser; reproduce checks them again
+    # and writes into a temporary folder, so an interrupted run leaves OUT as it was
+    reproduce(out, fit=args.fit, workers=args.workers, fit_budget=args.fit_budget, quiet=args.quiet)
     return EXIT_OK
 
 
@@ -225,10 +231,29 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("reproduce", help="rerun the paper's study and write the report", epilog=EPILOG_REPRODUCE,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    def _int_at_least(text: str, minimum: int, why: str = "") -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}{why}, got {text!r}")
+        return value
+
+    def _workers(text: str) -> int:
+        return _int_at_least(text, 1, " (omit it for all cores)")
+
+    def _fit_budget(text: str) -> int:
+        from .report import MIN_FIT_BUDGET, MIN_STAGE_SETS, N_SENSITIVITY_SETS
+
+        return _int_at_least(text, MIN_FIT_BUDGET, f" ({N_SENSITIVITY_SETS} sensitivity sets + {MIN_STAGE_SETS} "
+                                                   f"global + {MIN_STAGE_SETS} local)")
+
     s.add_argument("--out", default="out", help="output directory (default: out)")
     s.add_argument("--fit", action="store_true", help="also run the assumption study (sensitivity and fit)")
-    s.add_argument("--workers", type=int, default=0, help="worker threads for the fit (default: all cores)")
-    s.add_argument("--fit-budget", type=int, default=1000,
+    s.add_argument("--workers", type=_workers, default=None, help="worker threads for the fit (default: all cores)")
+    s.add_argument("--fit-budget", type=_fit_budget, default=1000,
                    help="value sets the fit may evaluate, 4 simulations each (default: 1000)")
     s.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     s.set_defaults(func=_cmd_reproduce)

@@ -103,17 +103,20 @@ class PiecewiseLinear:
         return I1, I2
 
 
-def from_segments(base: float, segments: Sequence, scale: float = 1.0, offset: float = 0.0) -> PiecewiseLinear:
+def from_segments(base: float | None, segments: Sequence, scale: float = 1.0, offset: float = 0.0,
+                  base_si: float | None = None) -> PiecewiseLinear:
     """Build the piecewise-linear function of a base value and step/ramp segments.
 
     A later segment overrides an earlier one where they overlap. Values are
-    multiplied by ``scale`` (unit conversion to SI).
+    multiplied by ``scale`` (unit conversion to SI). ``base_si``, when given, is
+    the value outside the segments already in SI units (it replaces ``base``).
     """
     starts = [float(s.start) for s in segments]
     ends = [float(s.end) for s in segments]
     bps = sorted(set(starts + ends))
+    b_si = float(base_si) if base_si is not None else (float(base) + offset) * scale
     if not bps:
-        return PiecewiseLinear(np.array([0.0]), np.array([(base + offset) * scale]))
+        return PiecewiseLinear(np.array([0.0]), np.array([b_si]))
 
     # value of the last segment that covers each breakpoint, just right (+) and just left (-) of it;
     # vectorised over breakpoints x segments (at most a few thousand each), same arithmetic as a loop
@@ -133,8 +136,7 @@ def from_segments(base: float, segments: Sequence, scale: float = 1.0, offset: f
         w = (B - st[j]) / (en[j] - st[j])
         ramp = fr[j] + w * (to[j] - fr[j])
         v = np.where(np.isnan(val[j]), ramp, val[j])
-        v = np.where(hit, v, float(base))
-        return (v + offset) * scale
+        return np.where(hit, (v + offset) * scale, b_si)
 
     left, right = values("-"), values("+")
     ts, ys = [], []
@@ -180,9 +182,25 @@ def read_series_csv(path: str | Path, value_column: str | None = None,
     return x, v
 
 
+#: Units a value column's name can state by its suffix (``v_kmh``, ``grade_pct``, ``mu``).
+_COLUMN_UNITS = {"mps2": "m/s^2", "ms2": "m/s^2", "mps": "m/s", "ms": "m/s", "kmh": "km/h", "kph": "km/h",
+                 "deg": "deg", "rad": "rad", "pct": "percent", "percent": "percent", "mu": "mu", "scale": "scale",
+                 "m": "m"}
+
+
+def column_unit(name: str) -> str | None:
+    """The unit a column name states by its last ``_`` part (``v_kmh`` -> ``km/h``), or None."""
+    tail = name.strip().lower().rsplit("_", 1)[-1]
+    return _COLUMN_UNITS.get(tail)
+
+
 def read_series_csv_lines(path: str | Path, value_column: str | None = None,
-                          index_column: str = "t_s") -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """:func:`read_series_csv`, with the file's line number of every row (for messages)."""
+                          index_column: str = "t_s", value_unit: str | None = None) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """:func:`read_series_csv`, with the file's line number of every row (for messages).
+
+    With ``value_unit``, a value column whose name states another unit (``v_kmh`` for a
+    profile in m/s) is refused: the file and the scenario disagree.
+    """
     p = Path(path)
     what = "time" if index_column == "t_s" else "position"
     unit = "seconds" if index_column == "t_s" else "metres"
@@ -220,6 +238,10 @@ def read_series_csv_lines(path: str | Path, value_column: str | None = None,
         value_column = others[0]
     if value_column not in cols:
         raise CsvError(f"{p}:{n0}: no column '{value_column}' (columns: {cols})")
+    named = column_unit(value_column)
+    if value_unit is not None and named is not None and named != value_unit:
+        raise CsvError(f"{p}:{n0}: the column '{value_column}' names the unit {named}, but the profile's unit is "
+                       f"'{value_unit}': set unit = \"{named}\" in the scenario or rename the column")
     it, iv = cols.index(index_column), cols.index(value_column)
     if len(lines) < 3:
         raise CsvError(f"{p}: needs a header and at least two data rows, got {len(lines) - 1} row(s)")

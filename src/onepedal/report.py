@@ -11,8 +11,11 @@ import csv
 import html
 import json
 import math
+import numbers
 import os
 import platform
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +31,7 @@ from .schema import Scenario
 from .simulate import Result, simulate
 
 __all__ = ["reproduce", "PAPER", "UNIT_CANDIDATES", "infer_units", "unavoidable_error", "traction_limits",
-           "ReportData", "OPEN_PARAMS"]
+           "ReportData", "OPEN_PARAMS", "MIN_FIT_BUDGET", "check_workers", "check_fit_budget"]
 
 MANEUVERS = ("paper-speed", "paper-position")
 CONTROLLERS = ("fcts", "fc")
@@ -83,6 +86,35 @@ OPEN_PARAMS = {
 
 WHEELBASE = 2.6  # lf + lr of Table 1 [m]
 
+#: Value sets of the one-at-a-time sensitivity: the defaults, then each open value at both ends of its range.
+N_SENSITIVITY_SETS = 1 + 2 * len(OPEN_PARAMS)
+#: Fewest sets of each search stage (Latin hypercube, local refinement) that still make it a search.
+MIN_STAGE_SETS = 4
+#: Smallest useful ``fit_budget``: the full sensitivity table plus both search stages at their minimum.
+MIN_FIT_BUDGET = N_SENSITIVITY_SETS + 2 * MIN_STAGE_SETS
+
+
+def _check_int(name: str, value: Any, minimum: int, why: str = "") -> int:
+    """``value`` as an int >= ``minimum``, or ValueError naming ``name`` and the allowed range."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be an integer >= {minimum}{why}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}{why}, got {value}")
+    return int(value)
+
+
+def check_workers(workers: Any, name: str = "workers") -> int:
+    """Worker threads for the study: None means all cores; otherwise an integer >= 1 (ValueError if not)."""
+    if workers is None:
+        return os.cpu_count() or 1
+    return _check_int(name, workers, 1, " (omit it for all cores)")
+
+
+def check_fit_budget(budget: Any, name: str = "fit_budget") -> int:
+    """Value sets the study may evaluate: an integer >= :data:`MIN_FIT_BUDGET` (ValueError if not)."""
+    return _check_int(name, budget, MIN_FIT_BUDGET,
+                      f" ({N_SENSITIVITY_SETS} sensitivity sets + {MIN_STAGE_SETS} global + {MIN_STAGE_SETS} local)")
+
 
 # --------------------------------------------------------------------------- physics checks
 
@@ -112,9 +144,9 @@ def traction_limits(sc: Scenario, v: np.ndarray, grade: np.ndarray, aero_factor:
 def _ideal_tracker(sc: Scenario, c, mu: float, k0: int = 0, stop_on_recovery: bool = False) -> np.ndarray:
     """Speed error of the ideal friction-limited tracker from tick k0 (e = 0 there)."""
     dt = sc.controller.sample_time
-    p, env = c.profiles, env_arrays(c)
+    p, env = c.sampled(), env_arrays(c)
     a_ref, v_ref = p["a_ref_mps2"], p["v_ref_mps"]
-    grade = env["grade_rad"] + p.get("grade_offset_rad", 0.0)
+    grade = env["grade_rad"]  # offset included (op_profiles_sample)
     af, wind = env["aero_factor"], env["wind_mps"]
     e = np.zeros_like(c.t)
     left = False
@@ -151,8 +183,8 @@ def unavoidable_error(sc: Scenario, mu: float) -> dict[str, Any]:
     t = c.t
     dt = sc.controller.sample_time
     e = _ideal_tracker(sc, c, mu)
-    p, env = c.profiles, env_arrays(c)
-    grade = env["grade_rad"] + p.get("grade_offset_rad", 0.0)
+    p, env = c.sampled(), env_arrays(c)
+    grade = env["grade_rad"]  # offset included (op_profiles_sample)
     amax, amin = traction_limits(sc, p["v_ref_mps"], grade, env["aero_factor"], env["wind_mps"], mu)
     over = (p["a_ref_mps2"] > amax) | (p["a_ref_mps2"] < amin)
     starts = [k for k in range(len(t)) if over[k] and (k == 0 or not over[k - 1])]
@@ -254,17 +286,22 @@ def assumption_study(budget: int = 400, workers: int | None = None, seed: int = 
     """Sensitivity table and a search for the open values that best match the paper.
 
     ``budget`` counts value sets; each set costs 4 simulations (2 maneuvers x 2 controllers).
+    Exactly ``budget`` sets are evaluated: the sensitivity sets (defaults, and each open value at
+    both ends of its range), then 60% of the rest in a Latin hypercube and the remainder in a
+    local refinement. ``budget`` must be at least :data:`MIN_FIT_BUDGET` and ``workers`` (None:
+    all cores) at least 1; ValueError otherwise.
     """
-    workers = workers or os.cpu_count() or 1
+    budget = check_fit_budget(budget, "budget")
+    workers = check_workers(workers)
     names = list(OPEN_PARAMS)
     lo = np.array([OPEN_PARAMS[k][1][0] for k in names])
     hi = np.array([OPEN_PARAMS[k][1][1] for k in names])
     base = _defaults()
-    n_sens = 2 * len(names)
-    budget = max(budget, n_sens + 8)
-    n_global = max(4, int(0.6 * (budget - n_sens)))
-    n_local = max(4, budget - n_sens - n_global)
-    total = 4 * (1 + n_sens + n_global + n_local)
+    n_sens = N_SENSITIVITY_SETS
+    rest = budget - n_sens  # >= 2 * MIN_STAGE_SETS
+    n_global = min(max(MIN_STAGE_SETS, int(0.6 * rest)), rest - MIN_STAGE_SETS)
+    n_local = rest - n_global
+    total = 4 * budget
 
     from contextlib import nullcontext
 
@@ -794,13 +831,15 @@ def reproduce(out: str | Path = "out", *, fit: bool = False, workers: int | None
     Parameters
     ----------
     out : path
-        Output directory.
+        Output directory. Files are written to a temporary folder next to it and moved in only
+        when the report is complete; on failure or interruption ``out`` is left as it was.
     fit : bool
         Also run the assumption study (sensitivity and best match to the paper).
     workers : int, optional
-        Threads for the study (default: all cores).
+        Threads for the study, an integer >= 1 (default None: all cores).
     fit_budget : int
-        Value sets the study may evaluate (4 simulations each).
+        Value sets the study evaluates (4 simulations each), never more; at least
+        :data:`MIN_FIT_BUDGET` (the full sensitivity table plus a minimal search).
     quiet : bool
         No progress output.
 
@@ -808,13 +847,81 @@ def reproduce(out: str | Path = "out", *, fit: bool = False, workers: int | None
     -------
     ReportData
         Everything the report states.
+
+    Raises
+    ------
+    ValueError
+        ``workers`` or ``fit_budget`` out of range (checked before anything runs).
+    NotADirectoryError
+        ``out`` exists and is not a directory.
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    d = _build(out, fit, workers or None, fit_budget, quiet)
-    md = write_markdown(d, out)
-    ht = write_html(d, out)
-    write_data(d, out)
+    workers = check_workers(workers)
+    fit_budget = check_fit_budget(fit_budget)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"out: {out} exists and is not a directory")
+    # Everything is written into a temporary folder next to ``out`` (same filesystem) and moved
+    # into place only once the report is complete: an interrupted or failed run leaves ``out``
+    # (and a previous report in it) as it was.
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.resolve().parent, prefix=".onepedal-"))
+    try:
+        stage = tmp / "new"
+        stage.mkdir()
+        d = _build(stage, fit, workers, fit_budget, quiet)
+        write_markdown(d, stage)
+        write_html(d, stage)
+        write_data(d, stage)
+        _move_into_place(stage, out, tmp / "previous")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    d.figures = {k: out / p.relative_to(stage) for k, p in d.figures.items()}
     if not quiet:
-        print(f"wrote {ht} and {md} ({d.elapsed_s:.1f} s)")
+        print(f"wrote {out / 'report.html'} and {out / 'report.md'} ({d.elapsed_s:.1f} s)")
     return d
+
+
+#: What reproduce writes, in the order it is moved into place (the report last).
+_OUTPUTS = ("figures", "metrics.csv", "metrics.json", "report.md", "report.html")
+
+
+def _move_into_place(stage: Path, out: Path, backup: Path) -> None:
+    """Move the finished outputs from ``stage`` into ``out``, replacing the previous ones.
+
+    Previous outputs are first moved aside into ``backup`` (figures/ as a whole, so no stale
+    figure survives); if a move fails, what was already moved is put back.
+    """
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    backup.mkdir()
+    done: list[tuple[str, bool]] = []  # (name, had a previous version)
+    try:
+        for name in _OUTPUTS:
+            src, dst = stage / name, out / name
+            if not src.exists():
+                continue
+            had = dst.exists() or dst.is_symlink()
+            if had:
+                os.replace(dst, backup / name)
+            done.append((name, had))
+            os.replace(src, dst)
+    except BaseException:
+        for name, had in reversed(done):  # best effort: put back as much as possible
+            dst = out / name
+            try:
+                if (stage / name).exists() or not (dst.exists() or dst.is_symlink()):
+                    pass  # this one was not moved in yet
+                elif dst.is_dir() and not dst.is_symlink():
+                    shutil.rmtree(dst)
+                else:
+                    dst.unlink()
+                if had:
+                    os.replace(backup / name, dst)
+            except OSError:
+                pass
+        if created:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        raise

@@ -29,7 +29,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["ScenarioError", "load_scenario", "list_scenarios", "compile_scenario", "Compiled",
-           "apply_overrides", "parse_value", "scenario_to_toml", "c_params", "env_arrays", "MAX_SCENARIO_BYTES"]
+           "apply_overrides", "parse_value", "scenario_to_toml", "c_params", "env_arrays", "MAX_SCENARIO_BYTES",
+           "CONTROLLER_KINDS", "MODES", "REF_KINDS", "SAMPLED_COLUMNS"]
 
 #: Largest scenario file accepted.
 MAX_SCENARIO_BYTES = 1024 * 1024
@@ -337,6 +338,7 @@ def load_scenario(source: Any, overrides: Mapping[str, Any] | None = None) -> Sc
     if base_dir is not None:
         sc._base_dir = base_dir  # relative CSV paths are relative to the scenario file
     sc._source = label
+    sc._overrides = [str(k) for k in (overrides or {})]
     return sc
 
 
@@ -358,7 +360,12 @@ def scenario_to_toml(sc: Scenario) -> str:
 
 @dataclass
 class Compiled:
-    """A scenario turned into the arguments of ``_core.run``."""
+    """A scenario turned into the arguments of ``_core.run``.
+
+    ``profiles`` holds the signals as knots (``ref_*``, ``grade_*``, ``wind_*``,
+    ``aero_*``, ``mu_*``); the core evaluates them every tick, so a run's memory
+    does not grow with its length.
+    """
 
     vehicle: dict
     powertrain: dict
@@ -366,7 +373,23 @@ class Compiled:
     config: dict
     profiles: dict
     x0: np.ndarray
-    t: np.ndarray
+
+    @property
+    def t(self) -> np.ndarray:
+        """The tick grid t = k*dt [s] (ARCHITECTURE principle 4)."""
+        return np.arange(self.config["n_steps"] + 1, dtype=float) * self.config["dt_s"]
+
+    def sampled(self) -> dict[str, np.ndarray]:
+        """The time signals on the tick grid, evaluated by the core exactly as a run sees them.
+
+        Keys ``x_ref_m``, ``v_ref_mps``, ``a_ref_mps2``, ``grade_rad`` (offset included),
+        ``wind_mps``, ``aero_factor``, ``mu_scale``; a channel placed against position is NaN.
+        O(ticks) memory: for plots, reports and tests, not needed by a run.
+        """
+        from . import _core
+
+        arr = _core.sample_profiles(self.config, self.profiles)
+        return {k: arr[:, i].copy() for i, k in enumerate(SAMPLED_COLUMNS)}
 
 
 def _csv_path(csv: str, base_dir: Path | None) -> Path:
@@ -392,7 +415,7 @@ def _profile_fn(p, scale: float, base_dir: Path | None, label: str, percent: boo
         path = _csv_path(p.csv, base_dir)
         index = "x_m" if p.by == "position" else "t_s"
         try:
-            t, y, lines = prof.read_series_csv_lines(path, index_column=index)
+            t, y, lines = prof.read_series_csv_lines(path, index_column=index, value_unit=p.unit)
         except prof.CsvError as exc:
             raise ScenarioError([f"{label}.csv: {exc}"], source) from None
         meta = type(p).value_meta(p.unit)
@@ -425,7 +448,9 @@ def _profile_fn(p, scale: float, base_dir: Path | None, label: str, percent: boo
                 else Segment.model_validate({"start": s.start, "end": s.end, "from": conv(s.from_), "to": conv(s.to)})
                 for s in p.segments]
         return prof.from_segments(conv(p.base), segs)
-    return prof.from_segments(p.base, p.segments, scale)
+    # road friction with no base: the tire's own D outside the segments, scale 1 exactly
+    base_si = 1.0 if (tire_D is not None and p.base is None) else None
+    return prof.from_segments(p.base, p.segments, scale, base_si=base_si)
 
 
 def _check_range_value(v: float, meta: dict) -> None:
@@ -434,25 +459,23 @@ def _check_range_value(v: float, meta: dict) -> None:
     _check_range(float(v), meta)
 
 
-def _reference(sc: Scenario, t: np.ndarray, base_dir: Path | None, source: str = "scenario"):
+#: Reference kinds of the C core (op_ref_kind).
+REF_KINDS = {"acceleration": 0, "speed": 1, "position": 2, "cycle": 1}
+
+
+def _reference(sc: Scenario, base_dir: Path | None, source: str = "scenario") -> dict:
+    """The reference as knots for the core: kind, signal and integration constants.
+
+    The core derives x_ref, v_ref and a_ref from the pieces (exact integrals of an
+    acceleration or speed profile, the slope of a position profile), so that x_ref
+    is the integral of v_ref by construction.
+    """
     ref = sc.reference
-    v0 = sc.initial.v0
-    x0 = sc.initial.x0
     if ref.kind == "acceleration":
         f = _profile_fn(ref.acceleration, 1.0, base_dir, "reference.acceleration", source=source)
-        a = f(t)
-        v, x = f.integrate(t, c0=x0, c1=v0)
-        return x, v, a
-    if ref.kind == "position":
+    elif ref.kind == "position":
         f = _profile_fn(ref.position, 1.0, base_dir, "reference.position", source=source)
-        x = f(t)
-        # speed: the slope of the piece ahead; acceleration: its forward difference on the
-        # tick grid (a change of slope is reached within one tick)
-        v = _slope_ahead(f, t)
-        a = np.zeros_like(t)
-        a[:-1] = np.diff(v) / np.diff(t)
-        return x, v, a
-    if ref.kind == "speed":
+    elif ref.kind == "speed":
         f = _profile_fn(ref.speed, prof.unit_scale(ref.speed.unit), base_dir, "reference.speed", source=source)
     else:
         from .cycles import load_cycle
@@ -461,22 +484,15 @@ def _reference(sc: Scenario, t: np.ndarray, base_dir: Path | None, source: str =
         except KeyError as exc:
             raise ScenarioError([f"reference.cycle: {exc.args[0]}"], source) from None
         f = prof.from_samples(cyc.t_s, cyc.v_mps)
-    v = f(t)
-    _, x = f.integrate(t, c0=x0, c1=0.0)
-    x = x  # integral of v from t[0]
-    # acceleration of a piecewise-linear speed: the slope of the piece ahead (ZOH-consistent)
-    return x, v, _slope_ahead(f, t)
+    return dict(ref_kind=REF_KINDS[ref.kind], ref_s=np.ascontiguousarray(f.t, dtype=float),
+                ref_y=np.ascontiguousarray(f.y, dtype=float), ref_x0_m=float(sc.initial.x0),
+                ref_v0_mps=float(sc.initial.v0))
 
 
-def _slope_ahead(f: prof.PiecewiseLinear, t: np.ndarray) -> np.ndarray:
-    """Slope of the piece of ``f`` that starts at or before each t (0 outside the knots)."""
-    tk = f.t
-    if len(tk) < 2:
-        return np.zeros_like(t)
-    dtk = np.diff(tk)
-    slopes = np.diff(f.y) / np.where(dtk > 0, dtk, 1.0)
-    i = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, len(tk) - 2)
-    return np.where((t >= tk[0]) & (t < tk[-1]), slopes[i], 0.0)
+#: Codes of the C core's enums (op_ctrl_kind, op_mode, op_fz_source); an unknown name is refused.
+CONTROLLER_KINDS = {"fcts": 0, "fc": 1}
+MODES = {"speed": 0, "position": 1}
+FZ_SOURCES = {"ideal": 0, "static": 1}
 
 
 def c_params(sc: Any, kind: str) -> tuple[dict, dict, dict]:
@@ -491,8 +507,15 @@ def c_params(sc: Any, kind: str) -> tuple[dict, dict, dict]:
                    B_r=tire.B, C_r=tire.C, D_r=tire.D)
     powertrain = dict(omega_n_radps=pt.omega_n, zeta=pt.zeta, T_max_Nm=pt.torque_max, T_min_Nm=pt.torque_min,
                       omega_max_radps=pt.omega_max)
-    control = dict(kind=0 if kind == "fcts" else 1, mode=0 if sc.mode == "speed" else 1,
-                   fz_source=0 if ct.fz_source == "ideal" else 1, mu_usable=ct.mu_usable, r_ratio=ct.r,
+    if kind not in CONTROLLER_KINDS:
+        raise ScenarioError([f"unknown controller '{kind}' (one of {', '.join(CONTROLLER_KINDS)})"], "controller.kind")
+    if sc.mode not in MODES:
+        raise ScenarioError([f"unknown mode '{sc.mode}' (one of {', '.join(MODES)})"], "mode")
+    if ct.fz_source not in FZ_SOURCES:
+        raise ScenarioError([f"unknown load source '{ct.fz_source}' (one of {', '.join(FZ_SOURCES)})"],
+                            "controller.fz_source")
+    control = dict(kind=CONTROLLER_KINDS[kind], mode=MODES[sc.mode],
+                   fz_source=FZ_SOURCES[ct.fz_source], mu_usable=ct.mu_usable, r_ratio=ct.r,
                    K_mps2=ct.K, K1_mps2=ct.K1, K2_mps2=ct.K2, e_scale=ct.e_scale, edot_scale_mps=ct.edot_scale,
                    m_kg=veh.mass * ct.model_mass_factor, r_w_m=veh.wheel_radius, J_w_kgm2=veh.wheel_inertia,
                    f_roll=veh.f_roll, v_roll_eps_mps=veh.v_roll_eps, g_mps2=veh.g, lf_m=veh.lf, lr_m=veh.lr,
@@ -500,31 +523,24 @@ def c_params(sc: Any, kind: str) -> tuple[dict, dict, dict]:
     return vehicle, powertrain, control
 
 
-def _time_profile(profiles: dict, key: str, const_key: str, fn: prof.PiecewiseLinear, t: np.ndarray) -> None:
-    """Sample a time profile on the tick grid, or pass a constant one as a scalar (the core
-    reads a NULL profile as its constant: no per-tick memory, no sampling)."""
-    if np.all(fn.y == fn.y[0]):
-        profiles[key] = None
-        profiles[const_key] = float(fn.y[0])
-    else:
-        profiles[key] = np.ascontiguousarray(fn(t))
+#: Columns of ``_core.sample_profiles`` (op_profiles_sample).
+SAMPLED_COLUMNS = ("x_ref_m", "v_ref_mps", "a_ref_mps2", "grade_rad", "wind_mps", "aero_factor", "mu_scale")
 
 
 def env_arrays(c: "Compiled") -> dict[str, np.ndarray]:
-    """The time profiles of a compiled scenario as arrays on the tick grid (constants expanded).
+    """The environment time signals of a compiled scenario on its tick grid (as the core evaluates them).
 
-    Channels given against position (``*_pos_*``) depend on the run and are not included."""
-    p, n = c.profiles, len(c.t)
-    out = {}
-    for key, const_key, default in (("grade_rad", "grade_const_rad", 0.0), ("wind_mps", "wind_const_mps", 0.0),
-                                    ("aero_factor", "aero_factor_const", 1.0), ("mu_scale", "mu_scale_const", 1.0)):
-        v = p.get(key)
-        out[key] = np.asarray(v) if v is not None else np.full(n, float(p.get(const_key, default)))
-    return out
+    Channels given against position depend on the run: they are NaN here (read them from the trace)."""
+    return {k: v for k, v in c.sampled().items() if k in ("grade_rad", "wind_mps", "aero_factor", "mu_scale")}
+
+
+def _signal(prefix: str, fn: prof.PiecewiseLinear, by: str) -> dict:
+    return {f"{prefix}_s": np.ascontiguousarray(fn.t, dtype=float), f"{prefix}_y": np.ascontiguousarray(fn.y, dtype=float),
+            f"{prefix}_by": 0 if by == "time" else 1}
 
 
 def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool = True) -> Compiled:
-    """Turn a validated scenario into C structs (as dicts) and profiles on the controller grid.
+    """Turn a validated scenario into C structs (as dicts) and its signals as knots.
 
     Raises
     ------
@@ -540,25 +556,17 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
         raise ScenarioError([f"unknown controller '{kind}' (fcts, fc)"], source)
     dt = ct.sample_time
     n = int(round(sc.sim.t_end / dt))
-    t = np.arange(n + 1, dtype=float) * dt  # t = k*dt (ARCHITECTURE principle 4)
 
     vehicle, powertrain, control = c_params(sc, kind)
     config = dict(dt_s=dt, n_steps=n, substeps=sc.sim.substeps, tol_mps=sc.sim.tol, jac_every=sc.sim.jac_every,
                   trace_every=sc.sim.trace_every if trace else 0,
                   torque_steady_init=1 if sc.sim.torque_steady_init else 0, v_max_mps=sc.sim.v_max)
 
-    x_ref, v_ref, a_ref = _reference(sc, t, base_dir, source)
-    profiles: dict[str, Any] = dict(x_ref_m=np.ascontiguousarray(x_ref), v_ref_mps=np.ascontiguousarray(v_ref),
-                                    a_ref_mps2=np.ascontiguousarray(a_ref))
+    profiles: dict[str, Any] = _reference(sc, base_dir, source)
     g = sc.road.grade
     gfun = _profile_fn(g, prof.unit_scale(g.unit) if g.unit != "percent" else 1.0, base_dir, "road.grade",
                        percent=g.unit == "percent", source=source)
-    if g.by == "time":
-        _time_profile(profiles, "grade_rad", "grade_const_rad", gfun, t)
-    else:
-        profiles["grade_const_rad"] = 0.0
-        profiles["grade_pos_x_m"] = np.ascontiguousarray(gfun.t)
-        profiles["grade_pos_rad"] = np.ascontiguousarray(gfun.y)
+    profiles.update(_signal("grade", gfun, g.by))
     fr = sc.road.friction
     fscale = 1.0 / tire.D if fr.unit == "mu" else 1.0
     ffun = _profile_fn(fr, fscale, base_dir, "road.friction", source=source, tire_D=tire.D)
@@ -566,37 +574,30 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
     if np.any(fvals * tire.D <= 0) or np.any(fvals * tire.D > 1.5 * (1 + 1e-12)):  # validated above; a guard
         raise ScenarioError([f"road.friction: peak friction D*scale must be in (0, 1.5], got "
                              f"{float(np.min(fvals * tire.D)):g}..{float(np.max(fvals * tire.D)):g}"], source)
-    if fr.by == "time":
-        _time_profile(profiles, "mu_scale", "mu_scale_const", ffun, t)
-    else:
-        profiles["mu_scale_const"] = 1.0
-        profiles["mu_pos_x_m"] = np.ascontiguousarray(ffun.t)
-        profiles["mu_pos_scale"] = np.ascontiguousarray(ffun.y)
+    profiles.update(_signal("mu", ffun, fr.by))
     w = sc.wind.speed
     wfun = _profile_fn(w, prof.unit_scale(w.unit), base_dir, "wind.speed", source=source)
-    if w.by == "time":
-        _time_profile(profiles, "wind_mps", "wind_const_mps", wfun, t)
-    else:  # a gust tied to a place (a bridge, a gap between buildings)
-        profiles.update(wind_mps=None, wind_const_mps=0.0, wind_pos_x_m=np.ascontiguousarray(wfun.t),
-                        wind_pos_mps=np.ascontiguousarray(wfun.y))
+    profiles.update(_signal("wind", wfun, w.by))  # by position: a gust tied to a place (a bridge, a gap)
     af = sc.wind.aero_factor
     afun = _profile_fn(af, 1.0, base_dir, "wind.aero_factor", source=source)
-    if af.by == "time":
-        _time_profile(profiles, "aero_factor", "aero_factor_const", afun, t)
-    else:
-        profiles.update(aero_factor=None, aero_factor_const=1.0, aero_pos_x_m=np.ascontiguousarray(afun.t),
-                        aero_pos_factor=np.ascontiguousarray(afun.y))
+    profiles.update(_signal("aero", afun, af.by))
     profiles["grade_offset_rad"] = math.radians(sc.road.grade_offset)
-    gr = profiles.get("grade_rad")
-    if gr is None:
-        gr = profiles.get("grade_pos_rad", np.array([profiles.get("grade_const_rad", 0.0)]))
-    gr = gr + profiles["grade_offset_rad"]
-    if np.any(np.abs(gr) > math.radians(45) * (1 + 1e-12)):
-        worst = float(np.degrees(gr[np.argmax(np.abs(gr))]))
-        raise ScenarioError([f"road.grade: the grade profile plus road.grade_offset reaches {worst:g} deg; "
-                             "|grade| must be at most 45 deg (100%), allowed range [-45, 45] deg"], source)
+    _check_total_grade(gfun.y, np.array([profiles["grade_offset_rad"]]), source)
     for k, v in profiles.items():
         if (isinstance(v, np.ndarray) and not np.all(np.isfinite(v))) or (isinstance(v, float) and not math.isfinite(v)):
             raise ScenarioError([f"profile {k}: non-finite values"], source)
     x0 = np.array([sc.initial.x0, sc.initial.v0, 0.0, 0.0, 0.0, 0.0])
-    return Compiled(vehicle, powertrain, control, config, profiles, x0, t)
+    return Compiled(vehicle, powertrain, control, config, profiles, x0)
+
+
+def _check_total_grade(grade_rad: np.ndarray, offset_rad: np.ndarray, source: str) -> None:
+    """Refuse a grade signal plus offset beyond 45 deg anywhere (every offset of a batch at once)."""
+    lo, hi = float(np.min(grade_rad)), float(np.max(grade_rad))
+    worst = np.maximum(np.abs(lo + offset_rad), np.abs(hi + offset_rad))
+    bad = worst > math.radians(45) * (1 + 1e-12)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        w = lo + offset_rad[i] if abs(lo + offset_rad[i]) >= abs(hi + offset_rad[i]) else hi + offset_rad[i]
+        where = f" (run {i})" if offset_rad.size > 1 else ""
+        raise ScenarioError([f"road.grade: the grade profile plus road.grade_offset reaches {math.degrees(w):g} deg"
+                             f"{where}; |grade| must be at most 45 deg (100%), allowed range [-45, 45] deg"], source)

@@ -323,7 +323,7 @@ class _Profile(_Base):
         if self.csv is not None and not self.csv.strip():
             problems.append(("csv", "empty path"))
         meta = self.value_meta(getattr(self, "unit"))
-        checks = [("base", self.base)]
+        checks = [("base", self.base)] if self.base is not None else []
         for i, seg in enumerate(self.segments):
             checks += [(f"segments.{i}.{k}", v) for k, v in (("value", seg.value), ("from", seg.from_), ("to", seg.to))
                        if v is not None]
@@ -380,7 +380,8 @@ class FrictionProfile(_Profile):
 
     VALUE_RANGES: ClassVar[Dict[str, Tuple[float, float, bool, bool]]] = {
         "scale": (0.0, 10.0, True, False), "mu": (0.0, 1.5, True, False)}
-    base: float = StrictKey(1.0, "convention: the tire's own D outside the segments", "value outside the segments, in 'unit'")
+    base: Optional[float] = StrictKey(None, "convention: the tire's own D outside the segments (scale 1, or mu = tire.D)",
+                                      "value outside the segments, in 'unit'; unset: the tire's D")
     unit: Literal["scale", "mu"] = Key("scale", "convention: 1 = the tire's D",
                                      "'scale' multiplies D; 'mu' gives the peak friction itself (divided by tire.D); "
                                      "either way D times the scale must lie in (0, 1.5]")
@@ -480,6 +481,7 @@ class Scenario(_Base):
     wind: Wind = T(Wind, "aero disturbance")
     _base_dir: Any = PrivateAttr(None)  # directory of the TOML file, for relative CSV paths
     _source: Any = PrivateAttr(None)    # where the scenario came from (file, built-in name), for messages
+    _overrides: Any = PrivateAttr(None) # dotted keys set by overrides (for "has no effect" warnings)
 
     @model_validator(mode="after")
     def _consistency(self) -> "Scenario":
@@ -510,7 +512,7 @@ class Scenario(_Base):
                              f"powertrain.torque_max ({self.powertrain.torque_max:g} N*m)"))
         # road friction: the peak friction D*scale the tire sees must be physical
         fr, D = self.road.friction, self.tire.D
-        vals = [("base", fr.base)] + [(f"segments.{i}.{k}", v) for i, s in enumerate(fr.segments)
+        vals = ([("base", fr.base)] if fr.base is not None else []) + [(f"segments.{i}.{k}", v) for i, s in enumerate(fr.segments)
                                       for k, v in (("value", s.value), ("from", s.from_), ("to", s.to)) if v is not None]
         for key, v in vals:
             mu = v if fr.unit == "mu" else v * D

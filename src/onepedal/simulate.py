@@ -12,7 +12,8 @@ from . import _core
 from .scenario import Compiled, compile_scenario, load_scenario
 from .schema import Scenario
 
-__all__ = ["simulate", "Result", "TRACE_COLUMNS", "METRICS", "STATUS_NAMES", "run_compiled"]
+__all__ = ["simulate", "Result", "TRACE_COLUMNS", "METRICS", "STATUS_NAMES", "run_compiled", "metrics_for_json",
+           "tick_time"]
 
 #: Trace columns (name, unit, description), in the C core's order.
 TRACE_COLUMNS: list[tuple[str, str, str]] = [tuple(c) for c in _core.trace_columns()]
@@ -40,6 +41,9 @@ class Result:
         Metric name -> value (SI units, see ``onepedal.METRICS``).
     trace : dict
         Column name -> numpy array (empty when run with ``trace=False``).
+    warnings : list of str
+        What the scenario or the run did that a user would want to know (a usable
+        friction above the road's, keys with no effect, a wheel past its peak slip).
     """
 
     scenario: Scenario
@@ -48,6 +52,7 @@ class Result:
     t_end: float
     metrics: dict[str, float]
     trace: dict[str, np.ndarray] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -58,7 +63,8 @@ class Result:
         """Flat metrics object as written to ``metrics.json``."""
         out: dict[str, Any] = {"scenario": self.scenario.name, "mode": self.scenario.mode,
                                "controller": self.controller, "status": self.status, "t_end": self.t_end}
-        out.update({k: float(v) for k, v in self.metrics.items()})
+        out.update(metrics_for_json(self.metrics))
+        out["warnings"] = list(self.warnings)
         return out
 
     def to_pandas(self):
@@ -90,6 +96,31 @@ class Result:
                 paths["trace"] = tp
         tmp.replace(paths["metrics"])
         return paths
+
+
+#: Metrics that count something (written as integers).
+INTEGER_METRICS = frozenset(name for name, unit, _ in METRICS if "an integer" in _ or name == "plant_steps")
+#: Metrics that are a number of ticks times dt [s] (written without float noise).
+TIME_METRICS = frozenset(name for name, unit, _ in METRICS if unit == "s")
+
+
+def tick_time(k: int, dt: float) -> float:
+    """k*dt without float noise (3090 * 0.01 is 30.900000000000002): rounded to 1e-9 of dt."""
+    return round(k * dt, max(0, 9 - int(np.floor(np.log10(dt)))))
+
+
+def metrics_for_json(metrics: dict[str, float]) -> dict[str, Any]:
+    """Metrics as JSON values: counts as integers, tick times rounded to their grid."""
+    out: dict[str, Any] = {}
+    for k, v in metrics.items():
+        v = float(v)
+        if k in INTEGER_METRICS and v.is_integer():
+            out[k] = int(v)
+        elif k in TIME_METRICS:
+            out[k] = round(v, 9)
+        else:
+            out[k] = v
+    return out
 
 
 def run_compiled(c: Compiled) -> dict:
@@ -124,14 +155,20 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     >>> r.ok
     True
     """
+    from .checks import run_warnings, scenario_warnings
+
     sc = load_scenario(scenario, overrides)
     kind = controller or sc.controller.kind
     c = compile_scenario(sc, controller=kind, trace=trace)
+    warn = scenario_warnings(sc, kind)
     raw = run_compiled(c)
     metrics = {name: float(v) for (name, _, _), v in zip(METRICS, raw["metrics"])}
     tr: dict[str, np.ndarray] = {}
     if trace and raw["n_trace_rows"] > 0:
         arr = raw["trace"][: raw["n_trace_rows"]]
         tr = {name: arr[:, i].copy() for i, (name, _, _) in enumerate(TRACE_COLUMNS)}
-    return Result(sc, kind, STATUS_NAMES.get(int(raw["status"]), str(raw["status"])), float(raw["t_end_s"]),
-                  metrics, tr)
+    status = STATUS_NAMES.get(int(raw["status"]), str(raw["status"]))
+    if status == "bad_input":  # the Python edge validates everything the core checks: a bug, never a result
+        raise RuntimeError(f"the core refused the compiled scenario {sc.name!r} (bad_input): please report this")
+    return Result(sc, kind, status, tick_time(int(raw["k_end"]), c.config["dt_s"]), metrics, tr,
+                  warn + run_warnings(metrics, sc))

@@ -11,7 +11,6 @@
 
 #include <math.h>
 #include <stdio.h>
-#include <stdlib.h>
 
 #define OP_TEST_PI 3.14159265358979323846
 #define OP_TEST_MAX_PRINT 25
@@ -102,30 +101,9 @@ static inline int op_test_eq_int(long a, long b, const char *file, int line, con
 /** Integer equality. */
 #define CHECK_EQ_INT(a, b) op_test_eq_int((long)(a), (long)(b), __FILE__, __LINE__, #a " == " #b)
 
-/** A check that documents a known core bug (reported, not fixed here). It
- *  prints "KNOWN BUG" with the values and is NOT counted as a failure, so the
- *  suite stays green while the bug is open; set OP_TEST_STRICT_KNOWN=1 in the
- *  environment to count it. When the condition starts to hold it prints a
- *  note that the marker can be removed. */
-static long op_test_known = 0;
-static inline void op_test_known_bug(int ok, const char *file, int line, const char *expr, double a,
-                                     double b)
-{
-    const char *strict = getenv("OP_TEST_STRICT_KNOWN");
-    if (ok) {
-        printf("%s:%d: known-bug check now passes (%s): remove the KNOWN BUG marker\n", file, line, expr);
-        return;
-    }
-    ++op_test_known;
-    fprintf(stderr, "%s:%d: KNOWN BUG %s  [a=%.17g b=%.17g]\n", file, line, expr, a, b);
-    if (strict && strict[0] == '1') op_test_report(0, file, line, expr, NULL, 0.0, 0.0, 0.0);
-}
-#define CHECK_KNOWN_BUG(cond, a, b) op_test_known_bug(!!(cond), __FILE__, __LINE__, #cond, (double)(a), (double)(b))
-
 #define OP_TEST_DONE()                                                                         \
     do {                                                                                       \
-        printf("%s: %ld checks, %ld failures, %ld known bugs\n", __FILE__, op_test_checks,    \
-               op_test_failures, op_test_known);                                               \
+        printf("%s: %ld checks, %ld failures\n", __FILE__, op_test_checks, op_test_failures); \
         return op_test_failures ? 1 : 0;                                                       \
     } while (0)
 

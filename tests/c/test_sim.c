@@ -11,7 +11,9 @@
 #define N_CRUISE 3000 /* 30 s at 10 ms */
 #define SENTINEL 12345.678
 
-static op_real xr[N_CRUISE + 1], vr[N_CRUISE + 1], ar[N_CRUISE + 1];
+/* knots of the test signals (static: the profiles point into them) */
+static const op_real k_zero = 0.0, k_one = 1.0;
+static op_real k_v0;
 
 static op_sim_config base_config(int32_t n, int32_t trace_every)
 {
@@ -28,22 +30,27 @@ static op_sim_config base_config(int32_t n, int32_t trace_every)
     return cfg;
 }
 
-/* constant-speed reference v = v0, a = 0 */
+/* a constant signal by time */
+static op_signal const_signal(const op_real *value)
+{
+    return op_signal_const(&k_zero, value);
+}
+
+/* constant-speed reference v = v0, a = 0 (a speed reference of one knot) */
 static op_profiles cruise_profiles(double v0, int32_t n)
 {
     op_profiles pr;
-    int32_t k;
-    for (k = 0; k <= n; ++k) {
-        xr[k] = v0 * 0.01 * k;
-        vr[k] = v0;
-        ar[k] = 0.0;
-    }
+    (void)n;
     memset(&pr, 0, sizeof pr);
-    pr.x_ref_m = xr;
-    pr.v_ref_mps = vr;
-    pr.a_ref_mps2 = ar;
-    pr.aero_factor_const = 1.0;
-    pr.mu_scale_const = 1.0;
+    k_v0 = v0;
+    pr.ref.kind = OP_REF_SPEED;
+    pr.ref.sig = const_signal(&k_v0);
+    pr.ref.x0_m = 0.0;
+    pr.ref.v0_mps = v0;
+    pr.grade_rad = const_signal(&k_zero);
+    pr.wind_mps = const_signal(&k_zero);
+    pr.aero_factor = const_signal(&k_one);
+    pr.mu_scale = const_signal(&k_one);
     return pr;
 }
 
@@ -125,36 +132,57 @@ static void test_cruise(void)
 }
 
 /* A manoeuvre that exercises saturation, grade and aero: used for the
- * trace/metrics equivalence and the decimation checks. */
-static op_profiles manoeuvre(int32_t n, op_real *gr, op_real *af)
+ * trace/metrics equivalence and the decimation checks. Steps as knots. */
+static const op_real ma_s[] = {2.0, 2.0, 6.0, 6.0, 12.0, 12.0, 14.0, 14.0};
+static const op_real ma_y[] = {0.0, 3.0, 3.0, 0.0, 0.0, -2.0, -2.0, 0.0};
+static const op_real mg_s[] = {7.0, 7.0, 9.0, 9.0};
+static const op_real mg_y[] = {0.0, 0.15, 0.15, 0.0};
+static const op_real mf_s[] = {9.0, 9.0, 10.0, 10.0};
+static const op_real mf_y[] = {1.0, 1.3, 1.3, 1.0};
+
+static op_signal knots(const op_real *s_, const op_real *y_, int32_t n)
 {
-    op_profiles pr;
-    int32_t k;
-    double v = 10.0, x = 0.0;
-    for (k = 0; k <= n; ++k) {
-        const double t = 0.01 * k;
-        const double a = (t >= 2.0 && t < 6.0) ? 3.0 : (t >= 12.0 && t < 14.0 ? -2.0 : 0.0);
-        xr[k] = x;
-        vr[k] = v;
-        ar[k] = a;
-        gr[k] = (t >= 7.0 && t < 9.0) ? 0.15 : 0.0;
-        af[k] = (t >= 9.0 && t < 10.0) ? 1.3 : 1.0;
-        x += v * 0.01 + 0.5 * a * 1e-4;
-        v += a * 0.01;
-    }
-    memset(&pr, 0, sizeof pr);
-    pr.x_ref_m = xr;
-    pr.v_ref_mps = vr;
-    pr.a_ref_mps2 = ar;
-    pr.grade_rad = gr;
-    pr.aero_factor = af;
-    pr.mu_scale_const = 1.0;
+    op_signal sg;
+    sg.s = s_;
+    sg.y = y_;
+    sg.n = n;
+    sg.by = OP_BY_TIME;
+    return sg;
+}
+
+/* closed form of the manoeuvre's reference: a steps of 3 on [2, 6) and -2 on [12, 14) from v0 = 10 */
+static op_real man_a(op_real t, int last)
+{
+    /* left limit at the last tick (t = 16 s here: no step there, same value) */
+    (void)last;
+    return (t >= 2.0 && t < 6.0) ? 3.0 : ((t >= 12.0 && t < 14.0) ? -2.0 : 0.0);
+}
+static op_real step_v(op_real t, op_real t0, op_real t1, op_real a)
+{
+    const op_real u = t < t0 ? 0.0 : (t > t1 ? t1 - t0 : t - t0);
+    return a * u;
+}
+static op_real step_x(op_real t, op_real t0, op_real t1, op_real a)
+{
+    const op_real u = t < t0 ? 0.0 : (t > t1 ? t1 - t0 : t - t0);
+    return 0.5 * a * u * u + a * (t1 - t0) * (t > t1 ? t - t1 : 0.0);
+}
+static op_real man_v(op_real t) { return 10.0 + step_v(t, 2.0, 6.0, 3.0) + step_v(t, 12.0, 14.0, -2.0); }
+static op_real man_x(op_real t) { return 10.0 * t + step_x(t, 2.0, 6.0, 3.0) + step_x(t, 12.0, 14.0, -2.0); }
+
+static op_profiles manoeuvre(int32_t n)
+{
+    op_profiles pr = cruise_profiles(10.0, n);
+    pr.ref.kind = OP_REF_ACCELERATION;
+    pr.ref.sig = knots(ma_s, ma_y, 8);
+    pr.ref.v0_mps = 10.0;
+    pr.grade_rad = knots(mg_s, mg_y, 4);
+    pr.aero_factor = knots(mf_s, mf_y, 4);
     return pr;
 }
 
 static void test_trace_and_metrics(void)
 {
-    static op_real gr[N_CRUISE + 1], af[N_CRUISE + 1];
     const op_vehicle_params vp = op_test_vehicle();
     const op_powertrain_params pt = op_test_powertrain();
     const op_real x0[OP_NX] = {0.0, 10.0, 0.0, 0.0, 0.0, 0.0};
@@ -163,7 +191,7 @@ static void test_trace_and_metrics(void)
     int kind, ie;
     for (kind = 0; kind < 2; ++kind) {
         op_ctrl_params cp = op_test_ctrl(&vp);
-        const op_profiles pr = manoeuvre(n, gr, af);
+        const op_profiles pr = manoeuvre(n);
         op_sim_config cfg0 = base_config(n, 0);
         op_sim_result r0;
         cp.kind = kind == 0 ? OP_CTRL_FCTS : OP_CTRL_FC;
@@ -196,8 +224,15 @@ static void test_trace_and_metrics(void)
                 const int32_t k = i * everys[ie];
                 const op_real *row = tr + (size_t)i * OP_N_TRACE;
                 if (!(row[OP_TR_t] == (op_real)k * cfg.dt_s)) CHECK_MSG(0, row[OP_TR_t], k);
-                if (!(row[OP_TR_v_ref] == vr[k] && row[OP_TR_a_ref] == ar[k])) CHECK_MSG(0, i, k);
-                if (!(row[OP_TR_grade] == gr[k])) CHECK_MSG(0, i, k);
+                /* the reference derived in C equals the closed form of the steps */
+                {
+                    const op_real t = (op_real)k * cfg.dt_s;
+                    const int last = k == n;
+                    if (fabs(row[OP_TR_a_ref] - man_a(t, last)) > 1e-12) CHECK_MSG(0, i, row[OP_TR_a_ref]);
+                    if (fabs(row[OP_TR_v_ref] - man_v(t)) > 1e-9) CHECK_MSG(0, i, row[OP_TR_v_ref]);
+                    if (fabs(row[OP_TR_x_ref] - man_x(t)) > 1e-8) CHECK_MSG(0, i, row[OP_TR_x_ref]);
+                    if (!(row[OP_TR_grade] == ((t >= 7.0 && t < 9.0) ? 0.15 : 0.0))) CHECK_MSG(0, i, k);
+                }
             }
             for (i = rows * OP_N_TRACE; i < (rows + 2) * OP_N_TRACE; ++i) {
                 if (tr[i] != SENTINEL) { CHECK_MSG(tr[i] == SENTINEL, i, tr[i]); break; }
@@ -224,13 +259,17 @@ static void test_bad_input(void)
 {
     const op_vehicle_params vp = op_test_vehicle();
     const op_powertrain_params pt = op_test_powertrain();
-    const op_ctrl_params cp = op_test_ctrl(&vp);
+    const op_ctrl_params cp0 = op_test_ctrl(&vp);
+    const op_ctrl_params cp = cp0;
     const op_real x0c[OP_NX] = {1.0, 20.0, 3.0, 4.0, 5.0, 6.0};
+    static const op_real bad_s[] = {0.0, 2.0, 1.0}, bad3_s[] = {1.0, 1.0, 1.0}, nan_s[] = {0.0, NAN};
+    static const op_real bad_y[] = {1.0, 1.0, 1.0};
     op_real tr[4 * OP_N_TRACE];
     int c, i;
-    for (c = 0; c < 9; ++c) {
+    for (c = 0; c < 20; ++c) {
         op_sim_config cfg = base_config(3, 1);
         op_profiles pr = cruise_profiles(20.0, 3);
+        op_ctrl_params cpc = cp0;
         op_real x0[OP_NX];
         op_sim_result res;
         for (i = 0; i < OP_NX; ++i) x0[i] = x0c[i];
@@ -239,16 +278,27 @@ static void test_bad_input(void)
         case 0: cfg.dt_s = 0.0; break;
         case 1: cfg.dt_s = -0.01; break;
         case 2: cfg.n_steps = 0; break;
-        case 3: pr.x_ref_m = NULL; break;
-        case 4: pr.v_ref_mps = NULL; break;
-        case 5: pr.a_ref_mps2 = NULL; break;
+        case 3: pr.ref.sig.s = NULL; break;
+        case 4: pr.ref.sig.n = 0; break;
+        case 5: pr.ref.kind = 7; break;              /* unknown reference kind */
         case 6: cfg.substeps = 0; break;
         case 7: cfg.dt_s = NAN; break;
-        default: cfg.n_steps = -5; break;
+        case 8: cfg.n_steps = -5; break;
+        case 9: cpc.kind = 7; break;                 /* unknown controller: refused, never run as FC */
+        case 10: cpc.kind = -1; break;
+        case 11: cpc.mode = 5; break;                /* unknown mode: refused, never run as position */
+        case 12: cpc.fz_source = 2; break;
+        case 13: pr.mu_scale.s = bad_s; pr.mu_scale.y = bad_y; pr.mu_scale.n = 3; break; /* decreasing knots */
+        case 14: pr.grade_rad.s = bad3_s; pr.grade_rad.y = bad_y; pr.grade_rad.n = 3; break; /* 3 equal knots */
+        case 15: pr.wind_mps.s = nan_s; pr.wind_mps.y = bad_y; pr.wind_mps.n = 2; break;
+        case 16: pr.aero_factor.by = 2; break;       /* unknown abscissa */
+        case 17: pr.ref.sig.by = OP_BY_POSITION; break; /* a reference is a trajectory in time */
+        case 18: pr.ref.x0_m = NAN; break;
+        default: pr.grade_offset_rad = INFINITY; break;
         }
         res.status = -1;
         res.k_end = -1;
-        CHECK_EQ_INT(op_sim_run(&vp, &pt, &cp, &cfg, &pr, x0, tr, 4, &res), OP_ERR_BAD_INPUT);
+        CHECK_MSG(op_sim_run(&vp, &pt, &cpc, &cfg, &pr, x0, tr, 4, &res) == OP_ERR_BAD_INPUT, c, res.status);
         CHECK_EQ_INT(res.status, OP_ERR_BAD_INPUT);
         CHECK_EQ_INT(res.k_end, 0);
         CHECK_EQ_INT(res.n_trace_rows, 0);

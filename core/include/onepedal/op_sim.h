@@ -4,7 +4,8 @@
  *        accumulated in C (a run without trace uses constant memory).
  *
  * Per controller tick k (t = k*dt, never t += dt):
- *   sensors (ideal: plant's true values) -> reference -> control law ->
+ *   environment and reference (signals, op_signal.h) -> sensors (ideal: plant's
+ *   true values) -> control law ->
  *   wheel inverse dynamics -> torque limits -> plant over the tick
  *   (powertrain lag + vehicle, ZOH input, Rosenbrock substeps) -> trace, metrics.
  */
@@ -13,6 +14,7 @@
 
 #include "op_control.h"
 #include "op_plant.h"
+#include "op_signal.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -46,7 +48,7 @@ extern "C" {
     X(Fx_max, "N", "mu_usable*Fz_f used by the law (FCTS bound)")                      \
     X(F_net, "N", "net force F of Eq. 17 / Eq. 34")                                    \
     X(gain, "N", "m*K (speed) or m*K2 (position) used by the law")                     \
-    X(saturated, "-", "1 when |F| > Fx_max and the FCTS law saturates")                \
+    X(saturated, "-", "what limited the command, a sum of flags: 1 the FCTS law saturated (|F| > Fx_max), 2 the actuator clipped the torque request, 4 the commanded front force exceeded the road's peak (D*mu_scale*Fz_f)") \
     X(grade, "rad", "road slope")                                                      \
     X(wind, "m/s", "wind speed, positive = head wind")                                 \
     X(aero_factor, "-", "aero force multiplier")                                       \
@@ -69,14 +71,16 @@ enum {
     X(rms_error, "m/s or m", "root mean square of e over the run")                             \
     X(max_abs_speed_error, "m/s", "max |v - v_ref|")                                           \
     X(peak_mu_front, "-", "max |mu_f|")                                                        \
-    X(time_above_mu_usable, "s", "time with |mu_f| > mu_usable")                               \
+    X(time_above_mu_usable, "s", "time the front tire worked beyond the usable region: |mu_f| > mu_usable, or past the tire's peak slip (where |mu_f| falls while the tire uses all the road offers)") \
     X(torque_rate_rms, "N*m/s", "RMS of dT/dt of the hub torque")                              \
     X(max_abs_torque, "N*m", "max |T|")                                                        \
     X(traction_energy, "J", "integral of max(T*omega_f, 0) dt")                                \
     X(regen_energy, "J", "integral of max(-T*omega_f, 0) dt: energy recovered at the hub")    \
     X(max_abs_slip_front, "-", "max |slip_f|")                                                 \
-    X(time_saturated, "s", "time the FCTS law spent saturated (|F| > F_max)")                  \
-    X(plant_steps, "-", "accepted plant integration steps (cost of the run)")                 \
+    X(time_saturated, "s", "time the command was limited: the FCTS law saturated (|F| > F_max), the actuator clipped the torque, or the commanded front force exceeded the road's peak") \
+    X(time_past_peak_slip, "s", "time with |slip_f| beyond the Magic Formula's peak slip tan(pi/(2C))/B (wheel spinning up or locking)") \
+    X(min_road_mu, "-", "least peak friction the road offered the front tire over the run, D*mu_scale")     \
+    X(plant_steps, "-", "accepted plant integration steps (cost of the run; an integer)")     \
     X(final_error, "m/s or m", "e at the last tick")                                           \
     X(final_speed, "m/s", "v at the last tick")                                                \
     X(distance, "m", "x(t_end) - x(0)")
@@ -102,30 +106,17 @@ typedef struct {
     op_real v_max_mps;     /**< |v| beyond this stops the run as diverged [m/s] */
 } op_sim_config;
 
-/** Profiles sampled on the controller grid (length n_steps+1). A NULL pointer
- *  means the constant in the matching *_const field. Road friction can also be
- *  given against position (piecewise linear, held past the ends). */
+/** The maneuver as signals (knots, evaluated in C every tick; ::op_signal).
+ *  Time signals take their left limit at the last tick, so a piece that ends at
+ *  t_end covers the whole run; position signals are read at the car's position
+ *  at the tick. */
 typedef struct {
-    const op_real *x_ref_m, *v_ref_mps, *a_ref_mps2; /**< reference (required) */
-    const op_real *grade_rad;   op_real grade_const_rad;
-    const op_real *wind_mps;    op_real wind_const_mps;
-    const op_real *aero_factor; op_real aero_factor_const;
-    const op_real *mu_scale;    op_real mu_scale_const;
-    const op_real *mu_pos_x_m;  /**< knots in position, strictly increasing (may be NULL) */
-    const op_real *mu_pos_scale;/**< friction scale at the knots, multiplies the time profile */
-    int32_t mu_pos_n;           /**< number of knots (0 = none) */
-    const op_real *grade_pos_x_m;  /**< knots in position, strictly increasing (may be NULL) */
-    const op_real *grade_pos_rad;  /**< grade at the knots, added to the time profile [rad] */
-    int32_t grade_pos_n;           /**< number of knots (0 = none) */
-    const op_real *wind_pos_x_m;   /**< knots in position, strictly increasing (may be NULL) */
-    const op_real *wind_pos_mps;   /**< wind at the knots, added to the time profile [m/s] */
-    int32_t wind_pos_n;            /**< number of knots (0 = none) */
-    const op_real *aero_pos_x_m;   /**< knots in position, strictly increasing (may be NULL) */
-    const op_real *aero_pos_factor;/**< aero factor at the knots, multiplies the time profile [-] */
-    int32_t aero_pos_n;            /**< number of knots (0 = none) */
-    op_real grade_offset_rad;      /**< constant grade added to the profiles [rad] */
-    op_real v_ref_offset_mps;      /**< constant added to v_ref, and v_ref_offset*t to x_ref [m/s]
-                                        (the same maneuver from another initial speed) */
+    op_reference ref;        /**< reference trajectory (x_ref, v_ref, a_ref derived from it) */
+    op_signal grade_rad;     /**< road slope, positive uphill [rad] */
+    op_signal wind_mps;      /**< wind speed, positive = head wind [m/s] */
+    op_signal aero_factor;   /**< aero force multiplier [-] */
+    op_signal mu_scale;      /**< road friction: scale on D of both axles [-] */
+    op_real grade_offset_rad;/**< constant grade added to the grade signal [rad] */
 } op_profiles;
 
 typedef struct {
@@ -135,6 +126,20 @@ typedef struct {
     int32_t n_trace_rows;  /**< rows written to the trace */
     op_real metrics[OP_N_METRICS];
 } op_sim_result;
+
+/** Columns of op_profiles_sample: x_ref [m], v_ref [m/s], a_ref [m/s^2], grade
+ *  incl. offset [rad], wind [m/s], aero factor [-], friction scale [-]. */
+#define OP_N_SAMPLED 7
+
+/**
+ * @brief The time signals of a run on its tick grid, as the runner sees them.
+ * For tools and tests (plots, reports); the runner itself never samples ahead.
+ * Channels placed against position are NaN (they depend on the run).
+ * @param out row-major buffer [n_steps+1][OP_N_SAMPLED]
+ * @note O(ticks) memory in the caller's buffer: not for an ECU.
+ * @return OP_OK or OP_ERR_BAD_INPUT
+ */
+int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op_real *out);
 
 /** Rows of trace a run needs for a given decimation. */
 int32_t op_sim_trace_rows(const op_sim_config *cfg);

@@ -1,0 +1,132 @@
+"""Warnings about a scenario that is valid but will not do what it seems to say.
+
+A warning never stops a run: ``validate`` and ``run`` print them, ``Result`` and
+``BatchResult`` carry them. Two kinds:
+
+* before a run (:func:`scenario_warnings`): a usable friction above what the road
+  offers, keys that the scenario's reference kind, controller or mode never reads;
+* after a run (:func:`run_warnings`): the front wheel past the tire's peak slip.
+"""
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+import numpy as np
+
+__all__ = ["scenario_warnings", "run_warnings", "road_mu_range", "unused_keys", "peak_slip"]
+
+
+def peak_slip(B: float, C: float) -> float:
+    """Slip at the Magic Formula's peak, tan(pi/(2C))/B (inf for C <= 1: no interior peak)."""
+    from . import _core
+
+    return float(_core.tire_peak_slip(B, C))
+
+
+def road_mu_range(sc: Any) -> tuple[float, float, str]:
+    """Least and largest peak friction D*scale the road offers, and where the least is.
+
+    Time profiles count over [0, sim.t_end]; position profiles anywhere on their
+    knots (the route is not known before the run).
+    """
+    from .scenario import _profile_fn
+
+    fr = sc.road.friction
+    D = sc.tire.D
+    f = _profile_fn(fr, 1.0 / D if fr.unit == "mu" else 1.0, sc._base_dir, "road.friction",
+                    source=sc._source or sc.name, tire_D=D)
+    s, y = np.asarray(f.t), np.asarray(f.y)
+    if fr.by == "time":
+        t_end = sc.sim.t_end
+        keep = (s >= 0.0) & (s <= t_end)
+        pts = np.concatenate([[0.0, t_end], s[keep]])
+        vals = np.concatenate([f(np.array([0.0, t_end])), y[keep]])
+        unit = "s"
+        where_label = "t"
+    else:
+        pts, vals, unit, where_label = s, y, "m", "x"
+    i = int(np.argmin(vals))
+    return float(D * vals[i]), float(D * np.max(vals)), f"{where_label} = {pts[i]:g} {unit}"
+
+
+#: Keys each reference kind, controller and mode reads (others of these tables are ignored).
+_REF_TABLES = ("acceleration", "speed", "position")
+
+
+def unused_keys(sc: Any, controller: str | None = None) -> list[str]:
+    """Dotted key prefixes that this scenario, with this controller, never reads."""
+    kind = controller or sc.controller.kind
+    out = [f"reference.{t}" for t in _REF_TABLES if t != sc.reference.kind]
+    if sc.reference.kind != "cycle":
+        out.append("reference.cycle")
+    used = {"fcts": {"speed": set(), "position": {"r", "edot_scale"}},
+            "fc": {"speed": {"K"}, "position": {"K1", "K2", "edot_scale"}}}.get(kind, {}).get(sc.mode, set())
+    out += [f"controller.{k}" for k in ("r", "K", "K1", "K2", "edot_scale") if k not in used]
+    return out
+
+
+def _changed_reference_tables(sc: Any) -> list[str]:
+    """Reference tables whose content differs from the defaults."""
+    from .schema import Reference
+
+    d = Reference().model_dump(by_alias=True)
+    cur = sc.reference.model_dump(by_alias=True)
+    out = [f"reference.{t}" for t in _REF_TABLES if cur[t] != d[t]]
+    if cur.get("cycle") is not None:
+        out.append("reference.cycle")
+    return out
+
+
+def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterable[str] | None = None) -> list[str]:
+    """Warnings about a validated scenario, before it runs.
+
+    Parameters
+    ----------
+    sc : Scenario
+        A validated scenario (``load_scenario``).
+    controller : str, optional
+        The controller that will run (default ``controller.kind``).
+    overrides : iterable of str, optional
+        Dotted keys the user set explicitly (``--set``, ``overrides=``); a key among
+        them that the run never reads is named. Default: the overrides recorded by
+        ``load_scenario``.
+
+    Returns
+    -------
+    list of str
+        One sentence per warning, naming the key.
+    """
+    out: list[str] = []
+    mu_min, _, where = road_mu_range(sc)
+    mu_u = sc.controller.mu_usable
+    if mu_u > mu_min * (1 + 1e-12):
+        out.append(f"controller.mu_usable = {mu_u:g} is above the peak friction the road offers ({mu_min:g} at "
+                   f"{where}: tire.D = {sc.tire.D:g} times road.friction): the controller may ask the front tire for "
+                   f"more than it can carry, and the wheel can spin or lock; set controller.mu_usable below "
+                   f"{mu_min:g}")
+    unused = unused_keys(sc, controller)
+    seen = set()
+    keys = list(overrides) if overrides is not None else list(getattr(sc, "_overrides", None) or [])
+    for key in keys:
+        for u in unused:
+            if key == u or key.startswith(u + "."):
+                why = (f"reference.kind = '{sc.reference.kind}'" if u.startswith("reference.")
+                       else f"controller '{controller or sc.controller.kind}' in {sc.mode} mode")
+                out.append(f"{key} is set but has no effect: {why} does not read it")
+                seen.add(u)
+    for t in _changed_reference_tables(sc):
+        if t in unused and t not in seen:
+            out.append(f"{t} is given but has no effect: reference.kind = '{sc.reference.kind}' does not read it")
+    return out
+
+
+def run_warnings(metrics: dict, sc: Any) -> list[str]:
+    """Warnings from a finished run's metrics (the wheel past the tire's peak slip)."""
+    out = []
+    t_past = float(metrics.get("time_past_peak_slip", 0.0))
+    if t_past > 0.0:
+        sp = peak_slip(sc.tire.B, sc.tire.C)
+        out.append(f"the front wheel was past the tire's peak slip ({sp:.3g}) for {t_past:g} s, peak |slip_f| "
+                   f"{metrics['max_abs_slip_front']:.3g}: it spun up or locked (least road friction "
+                   f"{metrics['min_road_mu']:.3g}, controller.mu_usable {sc.controller.mu_usable:g})")
+    return out
