@@ -100,7 +100,7 @@ def near_capacity_state(draw):
 @settings(max_examples=1000, deadline=None)
 @given(inp=st.one_of(state, near_capacity_state()), mode=st.sampled_from(["speed", "position"]))
 def test_fcts_feedback_sign_is_stabilising(inp, mode):
-    """NOTES 1: the feedback opposes the error (Eq. 29 as printed has the unstable sign), both modes.
+    """docs/paper-notes.md 1: the feedback opposes the error (Eq. 29 as printed has the unstable sign), both modes.
 
     Speed: Fxf_cmd - F = -(F_max - |F|) tanh(e); position (Eq. 38): Fxf_cmd - F =
     -(F_max - |F|)/(r+1) (r tanh(e) + tanh(edot)); checked against the sign of the bracket."""

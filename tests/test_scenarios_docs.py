@@ -195,7 +195,7 @@ def test_validate_quiet_and_json(tmp_path, capsys):
     assert main(["validate", "paper-speed"]) == EXIT_OK
     assert "ok" in capsys.readouterr().out
     assert main(["validate", "paper-speed", "--json"]) == EXIT_OK
-    assert json.loads(capsys.readouterr().out) == {"file": "paper-speed", "ok": True, "problems": []}
+    assert json.loads(capsys.readouterr().out) == {"file": "paper-speed", "ok": True, "problems": [], "warnings": []}
 
 
 def test_run_quiet_and_json(tmp_path, capsys):

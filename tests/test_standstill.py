@@ -1,4 +1,4 @@
-"""Brake to a stop and hold (NOTES 3): no NaN in either mode. Speed mode holds for 20 s with no
+"""Brake to a stop and hold (docs/paper-notes.md 3): no NaN in either mode. Speed mode holds for 20 s with no
 oscillation and no creep beyond 1 cm, the hub torque balancing grade and rolling resistance; position
 mode brings the car back to within 1 cm of the held reference point."""
 import numpy as np
@@ -18,7 +18,7 @@ def _stop_and_hold(mode, grade_percent):
 
 
 def _smooth_sign(u):
-    """The plant's sign of the rolling resistance (NOTES 4): u / sqrt(1 + u^2)."""
+    """The plant's sign of the rolling resistance (docs/paper-notes.md 4): u / sqrt(1 + u^2)."""
     return u / np.sqrt(1.0 + u * u)
 
 

@@ -16,7 +16,7 @@ op_real op_fcts_speed_force(op_real F_N, op_real Fmax_N, op_real e, op_real *gai
         return Fmax_N * sgn(F_N);
     }
     {
-        /* Eq. 29, stable sign (NOTES 1): mK = F_max - |F| (corner of Fig. 4) */
+        /* Eq. 29, stable sign (docs/paper-notes.md 1): mK = F_max - |F| (corner of Fig. 4) */
         const op_real mK = Fmax_N - aF;
         if (gain_N) *gain_N = mK;
         if (sat) *sat = 0;
@@ -62,7 +62,7 @@ op_real op_inverse_torque_c(const op_ctrl_params *p, op_real Fxf_cmd_N, op_real 
                             op_real cos_grade, op_real omega_f_radps, op_real a_cmd_mps2)
 {
     /* Front row of Eq. 3 solved for T_f; rolling resistance with the plant's
-     * smooth sign (NOTES 4): s(u) = u / sqrt(1 + u^2), u = r_w omega / v_eps. */
+     * smooth sign (docs/paper-notes.md 4): s(u) = u / sqrt(1 + u^2), u = r_w omega / v_eps. */
     const op_real u = p->r_w_m * omega_f_radps / p->v_roll_eps_mps;
     const op_real s = u / sqrt(1.0 + u * u);
     return p->J_w_kgm2 * a_cmd_mps2 / p->r_w_m + p->r_w_m * Fxf_cmd_N

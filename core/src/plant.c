@@ -15,7 +15,7 @@ op_real op_smooth_sign(op_real u, op_real *du)
 
 op_real op_aero_force(const op_vehicle_params *vp, const op_env *env, op_real v_mps)
 {
-    /* Eq. 2 with the sign of the relative air speed kept, times the aero factor (NOTES 6) */
+    /* Eq. 2 with the sign of the relative air speed kept, times the aero factor (docs/paper-notes.md 6) */
     const op_real va = v_mps + env->v_wind_mps;
     return 0.5 * vp->rho_kgpm3 * vp->cd * vp->area_m2 * env->aero_factor * va * fabs(va);
 }
@@ -143,7 +143,7 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
     const op_real Fa = ka * va * fabs(va);
     const op_real dFa_dv = 2.0 * ka * fabs(va);
 
-    /* Eqs 4-5: F_z = A -/+ c_lt dv/dt; Eq. 1 then has dv/dt in closed form (NOTES 2) */
+    /* Eqs 4-5: F_z = A -/+ c_lt dv/dt; Eq. 1 then has dv/dt in closed form (docs/paper-notes.md 2) */
     const op_real Af = (-m * vp->h_cg_m * g * sth - Fa * vp->h_a_m + m * g * vp->lr_m * cth) * inv_L;
     const op_real Ar = (m * vp->h_cg_m * g * sth + Fa * vp->h_a_m + m * g * vp->lf_m * cth) * inv_L;
     const op_real W = m * g * sth + Fa;
@@ -155,7 +155,7 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
     const op_real Fxf = muf * Fzf; /* Eq. 6 */
     const op_real Fxr = mur * Fzr;
 
-    /* Rolling resistance opposing rotation, fading to 0 through standstill (NOTES 4) */
+    /* Rolling resistance opposing rotation, fading to 0 through standstill (docs/paper-notes.md 4) */
     const op_real kroll = r * vp->f_roll * cth;
     op_real dssf, dssr;
     const op_real ssf = op_smooth_sign(r * wf * pm->inv_vroll, &dssf);

@@ -1,4 +1,4 @@
-/* Tire block: Eq. 7 (Magic Formula) and Eq. 8 (slip), regularised (NOTES 3). */
+/* Tire block: Eq. 7 (Magic Formula) and Eq. 8 (slip), regularised (docs/paper-notes.md 3). */
 #include "onepedal/op_tire.h"
 
 #include <math.h>
@@ -20,7 +20,7 @@ op_real op_tire_slip(op_real v_rw_mps, op_real v_mps, op_real v_eps_mps,
 {
     /* Eq. 8 with the denominator max(v_rw, v) replaced by
      * sqrt(max(v_rw^2, v^2) + v_eps^2): correct sign in reverse, finite and C1
-     * through standstill (NOTES 3). At |v| = 20 m/s and v_eps = 0.1 m/s the
+     * through standstill (docs/paper-notes.md 3). At |v| = 20 m/s and v_eps = 0.1 m/s the
      * relative change of the denominator is 1.3e-5. */
     const op_real a2 = v_rw_mps * v_rw_mps;
     const op_real b2 = v_mps * v_mps;

@@ -210,7 +210,7 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
         raise ScenarioError([f"workers must be an integer >= 1, got {workers!r}"], "simulate_batch")
     if not (isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1):
         raise ScenarioError([f"chunk must be an integer >= 1, got {chunk!r}"], "simulate_batch")
-    kind = controller or sc.controller.kind
+    kind = (controller if controller is not None else sc.controller.kind)
     view = _View(sc, arrays)
     # combined checks the per-key ranges cannot see (vectorised over the runs)
     lf = np.broadcast_to(view.vehicle.lf, (n,))
@@ -226,13 +226,14 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
         raise ScenarioError([f"run {i}: powertrain.torque_min ({tmin[i]:g} N*m) must be below powertrain.torque_max "
                              f"({tmax[i]:g} N*m)"], "batch params")
     group_keys = [k for k in _profile_keys(sc) if k in arrays]
-    base = compile_scenario(sc, controller=kind, trace=False)
+    base = compile_scenario(sc, controller=kind, trace=trace)  # trace: the row limit of a traced run applies
     fr = sc.road.friction
     if "tire.D" in arrays and fr.unit == "scale":
         # the road's scale is fixed; its peak friction D*scale must stay in (0, 1.5] for every D
         fmin, fmax = float(np.min(base.profiles["mu_y"])), float(np.max(base.profiles["mu_y"]))
         D = arrays["tire.D"]
-        bad = (D * fmax > 1.5 * (1 + 1e-12)) | (D * fmin <= 0.0)
+        # exactly the single run's check (schema: 0 < D*scale <= 1.5, no slack)
+        bad = ~((fmax * D <= 1.5) & (fmin * D > 0.0))
         if np.any(bad):
             i = int(np.argmax(bad))
             raise ScenarioError([f"run {i}: tire.D = {D[i]:g} times road.friction (scale {fmin:g}..{fmax:g}) gives a "
@@ -258,7 +259,7 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
             ov = {k: float(v) for k, v in zip(group_keys, row)}
             try:
                 sc_g = load_scenario(sc, ov)
-                c_g = compile_scenario(sc_g, controller=kind, trace=False)
+                c_g = compile_scenario(sc_g, controller=kind, trace=trace)
             except ScenarioError as exc:
                 first = int(np.argmax(inverse == gi))
                 vals = ", ".join(f"{k} = {v:g}" for k, v in ov.items())
@@ -371,7 +372,7 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
     for i, s in enumerate(scenarios):
         try:
             sc = load_scenario(s)
-            compiled.append(compile_scenario(sc, controller=controller or sc.controller.kind, trace=trace))
+            compiled.append(compile_scenario(sc, controller=(controller if controller is not None else sc.controller.kind), trace=trace))
         except ScenarioError as exc:
             raise ScenarioError(exc.problems, f"scenarios[{i}] ({exc.source})") from None
     n = len(compiled)

@@ -55,7 +55,7 @@ _REF_TABLES = ("acceleration", "speed", "position")
 
 def unused_keys(sc: Any, controller: str | None = None) -> list[str]:
     """Dotted key prefixes that this scenario, with this controller, never reads."""
-    kind = controller or sc.controller.kind
+    kind = (controller if controller is not None else sc.controller.kind)
     out = [f"reference.{t}" for t in _REF_TABLES if t != sc.reference.kind]
     if sc.reference.kind != "cycle":
         out.append("reference.cycle")
@@ -111,7 +111,7 @@ def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterabl
         for u in unused:
             if key == u or key.startswith(u + "."):
                 why = (f"reference.kind = '{sc.reference.kind}'" if u.startswith("reference.")
-                       else f"controller '{controller or sc.controller.kind}' in {sc.mode} mode")
+                       else f"controller '{(controller if controller is not None else sc.controller.kind)}' in {sc.mode} mode")
                 out.append(f"{key} is set but has no effect: {why} does not read it")
                 seen.add(u)
     for t in _changed_reference_tables(sc):

@@ -32,11 +32,14 @@ EPILOG_RUN = """examples:
   onepedal run paper-position --controller fc --out out/fc
   onepedal run my_car.toml --set vehicle.mass=1600 --set tire.D=0.3 --json
   onepedal run cycle-wltc3b --no-trace -q && cat out/run/metrics.json
+  onepedal run paper-speed --json > m.json     # metrics to stdout, no files
   onepedal run paper-speed --format parquet --out out/pq
 
-writes OUT/metrics.json (flat object, SI units) and OUT/trace.csv (one header row).
-a bad scenario exits 2 and writes nothing; a run that diverges exits 3 and keeps
-the results up to the stop.
+writes OUT/metrics.json (flat object, SI units) and OUT/trace.csv (one header row);
+with --json the metrics go to stdout and files are written only when --out is given.
+warnings (a usable friction above the road's, keys with no effect, a wheel past its
+peak slip) go to stderr and into metrics.json. a bad scenario exits 2 and writes
+nothing; a run that diverges exits 3 and keeps the results up to the stop.
 """
 EPILOG_LIST = """examples:
   onepedal list
@@ -58,7 +61,9 @@ EPILOG_VALIDATE = """examples:
   onepedal validate my.toml -q && onepedal run my.toml
 
 checks the keys, types and ranges, and reads the CSV profiles; prints one line
-per problem (file, key, value, allowed range) and exits 2, or exits 0.
+per problem (file, key, value, allowed range) and exits 2, or exits 0. warnings
+(e.g. controller.mu_usable above the road's peak friction, keys with no effect)
+go to stderr and do not change the exit code.
 """
 EPILOG_REPRODUCE = """examples:
   onepedal reproduce                     # both paper maneuvers, FCTS and FC -> out/report.html
@@ -125,22 +130,50 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_validate(args) -> int:
+    from .checks import scenario_warnings
     from .scenario import ScenarioError, compile_scenario, load_scenario
 
     problems: list[str] = []
+    warnings: list[str] = []
     try:
         sc = load_scenario(args.file, _parse_sets(args.set))
         compile_scenario(sc)  # profiles (CSV files, friction ranges) are checked here
+        warnings = scenario_warnings(sc)
     except ScenarioError as exc:
         problems = [f"{exc.source}: {p}" for p in exc.problems]
     if args.json:
-        print(json.dumps({"file": str(args.file), "ok": not problems, "problems": problems}, indent=2))
+        print(json.dumps({"file": str(args.file), "ok": not problems, "problems": problems, "warnings": warnings},
+                         indent=2))
     elif problems:
         for p in problems:
             print(p, file=sys.stderr)
-    elif not args.quiet:
-        print(f"{args.file}: ok")
+    else:
+        for w in warnings:  # a warning does not make the file invalid
+            print(f"warning: {w}", file=sys.stderr)
+        if not args.quiet:
+            print(f"{args.file}: ok" + (f" ({len(warnings)} warning{'s' * (len(warnings) != 1)})" if warnings else ""))
     return EXIT_BAD_INPUT if problems else EXIT_OK
+
+
+def _summary(res, paths: dict) -> list[str]:
+    """The run summary: every number with its unit."""
+    from .checks import peak_slip
+
+    sc, m = res.scenario, res.metrics
+    e_unit, i_unit = ("m/s", "m") if sc.mode == "speed" else ("m", "m*s")
+    sp = peak_slip(sc.tire.B, sc.tire.C)
+    lines = [f"{sc.name} [{res.controller}, {sc.mode}] status={res.status} t_end={res.t_end:g} s",
+             f"  tracking_error_integral {m['tracking_error_integral']:.4g} {i_unit}   max |e| "
+             f"{m['max_abs_error']:.4g} {e_unit}   final e {m['final_error']:.4g} {e_unit}",
+             f"  torque_integral {m['torque_integral']:.4g} N*m*s   power_integral {m['power_integral']:.4g} J   "
+             f"max |T| {m['max_abs_torque']:.4g} N*m",
+             f"  peak |mu_f| {m['peak_mu_front']:.4f} (-)   least road mu {m['min_road_mu']:.4g} (-)   "
+             f"time |mu_f| > mu_usable or past peak slip {m['time_above_mu_usable']:g} s",
+             f"  peak |slip_f| {m['max_abs_slip_front']:.3g} (-)   time past the tire's peak slip ({sp:.3g}) "
+             f"{m['time_past_peak_slip']:g} s   time limited {m['time_saturated']:g} s"]
+    if paths:
+        lines.append(f"  wrote {', '.join(str(p) for p in paths.values())}")
+    return lines
 
 
 def _cmd_run(args) -> int:
@@ -153,23 +186,22 @@ def _cmd_run(args) -> int:
         except ImportError:
             print("--format parquet needs pyarrow: pip install 'onepedal[parquet]'", file=sys.stderr)
             return EXIT_BAD_INPUT
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
+    # --json prints the metrics to stdout and writes files only where --out asks for them
+    write = args.out is not None or not args.json
+    out = Path(args.out if args.out is not None else "out/run")
+    if write and out.exists() and not out.is_dir():
         print(f"error: --out {out}: exists and is not a directory", file=sys.stderr)
         return EXIT_BAD_INPUT
     sc = load_scenario(args.scenario, _parse_sets(args.set))
     # simulate validates and compiles first: bad input raises before anything is written
-    res = simulate(sc, controller=args.controller, trace=not args.no_trace)
-    paths = res.write(out, fmt=args.format)
+    res = simulate(sc, controller=args.controller, trace=write and not args.no_trace)
+    paths = res.write(out, fmt=args.format) if write else {}
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(res.metrics_json(), indent=2))
     elif not args.quiet:
-        m = res.metrics
-        unit = "m/s" if sc.mode == "speed" else "m"
-        print(f"{sc.name} [{res.controller}, {sc.mode}] status={res.status} t_end={res.t_end:g} s")
-        print(f"  tracking_error_integral {m['tracking_error_integral']:.4g}   max |e| {m['max_abs_error']:.4g} {unit}")
-        print(f"  torque_integral {m['torque_integral']:.4g} N*m*s   power_integral {m['power_integral']:.4g} J")
-        print(f"  peak |mu_f| {m['peak_mu_front']:.4f}   wrote {', '.join(str(p) for p in paths.values())}")
+        print("\n".join(_summary(res, paths)))
     if not res.ok:
         print(f"run stopped early: {res.status} at t = {res.t_end:g} s (results up to then were written)",
               file=sys.stderr)
@@ -222,7 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("scenario", help="built-in name (onepedal list) or TOML file")
     s.add_argument("--controller", choices=["fcts", "fc"], help="override controller.kind")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key (repeatable)")
-    s.add_argument("--out", default="out/run", help="output directory (default: out/run)")
+    s.add_argument("--out", default=None,
+                   help="output directory (default: out/run; with --json nothing is written unless --out is given)")
     s.add_argument("--format", choices=["csv", "parquet"], default="csv", help="trace format")
     s.add_argument("--no-trace", action="store_true", help="metrics only")
     s.add_argument("--json", action="store_true", help="print metrics.json to stdout")

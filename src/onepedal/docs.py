@@ -156,13 +156,14 @@ def _sub_models(model: type[BaseModel]) -> list[tuple[str, type[BaseModel]]]:
 
 _CONSISTENCY = [
     "`controller.sample_time` must not exceed `sim.t_end`, and `sim.t_end` must be a whole number of sample times.",
-    f"`sim.t_end / controller.sample_time` at most {S.MAX_STEPS:,} ticks; the trace at most "
-    f"{S.MAX_TRACE_ROWS:,} rows (raise `sim.trace_every`, or 0 for none).",
+    f"`sim.t_end / controller.sample_time` at most {S.MAX_STEPS:,} ticks; a traced run at most "
+    f"{S.MAX_TRACE_ROWS:,} trace rows (raise `sim.trace_every`, 0 for none, or run without a trace: a "
+    "metrics-only run of any length uses the same memory).",
     "`vehicle.lf + vehicle.lr` (wheelbase) at most 10 m.",
     "`powertrain.torque_min` below `powertrain.torque_max`.",
     "`reference.cycle` is required when `reference.kind = \"cycle\"`.",
     "Road friction: `tire.D` times every scale (or every `mu` value) of `road.friction` in (0, 1.5].",
-    "Grade: the grade profile plus `road.grade_offset` within [-45, 45] deg (checked on the sampled profile).",
+    "Grade: the grade profile plus `road.grade_offset` within [-45, 45] deg (checked on its knots).",
     "A profile gives `segments` or `csv`, not both.",
 ]
 
@@ -192,7 +193,7 @@ def scenario_reference() -> str:
           f"{MAX_CSV_BYTES:,} bytes.", "",
           "Units are SI unless a profile's `unit` key says otherwise. *Source* says where a default comes from:",
           "a table or section of the paper, `assumption: why` for values the paper leaves open",
-          "(`NOTES n` is item n of the project's reading notes on the paper), or `convention`.", ""]
+          "(`docs/paper-notes.md n` is item n of docs/paper-notes.md, the errata and open values of the paper), or `convention`.", ""]
 
     L += ["## Top level", ""]
     top = [r for r in _rows(S.Scenario, "") if r[1] != "table"]
@@ -216,14 +217,24 @@ def scenario_reference() -> str:
           "`segments` is an array of tables; each one is a step `{ start, end, value }` or a ramp",
           "`{ start, end, from, to }` over `[start, end)`, in time [s] or position [m] after the profile's `by`.",
           "A later segment overrides an earlier one where they overlap; outside every segment the profile is",
-          f"`base`. At most {S.MAX_SEGMENTS} segments per profile (use a CSV series for more).", ""]
+          f"`base`. At most {S.MAX_SEGMENTS} segments per profile (use a CSV series for more).", "",
+          "The core evaluates every profile from its knots at each controller tick (nothing is sampled",
+          "ahead). A profile in time takes its value from the left at the last tick, so a segment that ends",
+          "at `sim.t_end` holds to the end of the run; a profile in position is read at the car's position.",
+          "Past its first and last knot a profile holds its end values. The reference speed and position",
+          "come from the profile by exact integration: `x_ref` is `initial.x0` plus the integral of `v_ref`",
+          "(speed, cycle and acceleration references), and `v_ref` is `initial.v0` plus the integral of",
+          "`a_ref` (acceleration references).", ""]
     L += _table(_rows(S.Segment, "segments[].")) + [""]
     L += ["### CSV series", "",
           "`csv = \"path.csv\"` replaces `segments` (a relative path is relative to the scenario file; the",
           "built-ins' to their folder). The file has one header row and at least two data rows:", "",
           "```text", "t_s,v_kmh        # by = \"time\": first column t_s [s]; by = \"position\": x_m [m]",
           "0,0", "10,50", "30,50", "```", "",
-          "The value column (any name) is in the profile's `unit`. Between rows the profile is linear, beyond",
+          "The value column is in the profile's `unit`; a column name that states another unit by its last",
+          "`_` part (`v_kmh` for km/h, `_mps`, `_mps2`, `_deg`, `_rad`, `_pct`, `_mu`, `_scale`) while the",
+          "profile's `unit` says otherwise is refused (set `unit` or rename the column; the example above needs",
+          "`unit = \"km/h\"`). Between rows the profile is linear, beyond",
           "the ends it holds the first or last value. Refused, with the file and line named: a UTF-8",
           "byte-order mark, `;` or tab separators, decimal commas (`1,5`), empty cells, non-numeric, NaN or",
           "infinite cells, a time (or position) that is not strictly increasing (duplicates included), a header",

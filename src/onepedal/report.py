@@ -37,7 +37,7 @@ MANEUVERS = ("paper-speed", "paper-position")
 CONTROLLERS = ("fcts", "fc")
 KMH = 3.6
 
-#: The paper's numbers (Tables 2-3 and Sec. 4 text), units not stated (NOTES 8).
+#: The paper's numbers (Tables 2-3 and Sec. 4 text), units not stated (docs/paper-notes.md 8).
 PAPER = {
     "paper-speed": {
         "table": "Table 2",
@@ -69,19 +69,19 @@ UNIT_CANDIDATES = {
     ("paper-position", "power_integral"): [("J (SI)", 1.0), ("kJ", 1e-3), ("MJ", 1e-6), ("kWh", 1 / 3.6e6)],
 }
 
-#: Values the paper leaves open (NOTES 5, 6, 9): key -> (label, plausible range, why the range).
+#: Values the paper leaves open (docs/paper-notes.md 5, 6, 9): key -> (label, plausible range, why the range).
 OPEN_PARAMS = {
     "initial.v0": ("initial speed v0 [m/s]", (0.0, 25.0), "not stated; from standstill to 90 km/h"),
     "powertrain.omega_n": ("powertrain omega_n [rad/s]", (5.0, 100.0), "not stated; 1-16 Hz torque bandwidth"),
     "powertrain.zeta": ("powertrain zeta [-]", (0.3, 1.5), "not stated; underdamped to overdamped"),
     "controller.r": ("FCTS ratio r [-]", (1.1, 10.0), "paper: only r > 1"),
-    "controller.K": ("FC speed gain K [m/s^2]", (0.5, 20.0), "not stated (NOTES 7)"),
-    "controller.K1": ("FC position gain K1 [m/s^2]", (0.2, 10.0), "not stated (NOTES 7)"),
-    "controller.K2": ("FC position gain K2 [m/s^2]", (0.5, 20.0), "not stated (NOTES 7)"),
+    "controller.K": ("FC speed gain K [m/s^2]", (0.5, 20.0), "not stated (docs/paper-notes.md 7)"),
+    "controller.K1": ("FC position gain K1 [m/s^2]", (0.2, 10.0), "not stated (docs/paper-notes.md 7)"),
+    "controller.K2": ("FC position gain K2 [m/s^2]", (0.5, 20.0), "not stated (docs/paper-notes.md 7)"),
     "front_load": ("static front load share l_r/L [-]", (0.4, 0.6),
-                   "Table 1 gives 0.40, unusual for front drive (NOTES 9); the wheelbase 2.6 m is kept"),
+                   "Table 1 gives 0.40, unusual for front drive (docs/paper-notes.md 9); the wheelbase 2.6 m is kept"),
     "vehicle.wheel_inertia": ("front axle inertia J_w [kg m^2]", (1.632, 6.528),
-                              "per wheel or per axle not stated (NOTES 5): 3.264/2 to 2x3.264"),
+                              "per wheel or per axle not stated (docs/paper-notes.md 5): 3.264/2 to 2x3.264"),
 }
 
 WHEELBASE = 2.6  # lf + lr of Table 1 [m]
@@ -251,7 +251,7 @@ def _distance(res: dict[str, dict[str, dict]], units: dict | None = None) -> tup
     """RMS log10 distance to the paper's Tables 2-3 and stated worst errors, and per-entry residuals.
 
     Units of each table row are the candidate closest to the paper for that set (they are
-    unknown, NOTES 8) unless ``units`` fixes them.
+    unknown, docs/paper-notes.md 8) unless ``units`` fixes them.
     """
     resid = {}
     for m in MANEUVERS:
@@ -403,16 +403,16 @@ def _assumption_rows() -> list[dict]:
             meta = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
             if isinstance(val, BaseModel):
                 walk(val, f"{prefix}{name}.")
-            elif meta.get("source", "").startswith("assumption") or "NOTES" in meta.get("source", ""):
+            elif meta.get("source", "").startswith("assumption") or "paper-notes.md" in meta.get("source", ""):
                 rows.append({"key": f"{prefix}{name}", "value": val, "unit": meta.get("unit", ""),
                              "why": meta.get("source", "")})
 
     walk(sc, "")
     rows.append({"key": "wind (both maneuvers)", "value": "aero_factor 1.3 in the window, wind speed 0",
                  "unit": "-", "why": "the paper states a 30% force increase (Figs 8c, 11c); a 30 km/h wind in Eq. 2 "
-                                     "adds 30% only near 214 km/h (NOTES 6); the variant with the real wind is reported"})
+                                     "adds 30% only near 214 km/h (docs/paper-notes.md 6); the variant with the real wind is reported"})
     rows.append({"key": "plant integrator", "value": "ROS2 Rosenbrock (L-stable), exact powertrain update, step halving",
-                 "unit": "-", "why": "not stated (NOTES 5); stiff slip dynamics at low speed (NOTES 3)"})
+                 "unit": "-", "why": "not stated (docs/paper-notes.md 5); stiff slip dynamics at low speed (docs/paper-notes.md 3)"})
     return rows
 
 
@@ -495,9 +495,9 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         unav[m] = {"fcts": unavoidable_error(sc, sc.controller.mu_usable), "peak": unavoidable_error(sc, sc.tire.D)}
     # variants that answer the obvious reviewer questions without a fit
     variants = {}
-    for name, ov in (("front-heavy load split (lf, lr swapped: 60% front, NOTES 9)",
+    for name, ov in (("front-heavy load split (lf, lr swapped: 60% front, docs/paper-notes.md 9)",
                       {"vehicle.lf": 1.04, "vehicle.lr": 1.56}),
-                     ("real 30 km/h head wind in Eq. 2 (no aero factor, NOTES 6)",
+                     ("real 30 km/h head wind in Eq. 2 (no aero factor, docs/paper-notes.md 6)",
                       {"wind.aero_factor.segments": [], "wind.speed.unit": "km/h"})):
         res = {}
         for m in MANEUVERS:
@@ -600,7 +600,7 @@ def _discussion(d: ReportData) -> list[str]:
                f"with Table 1 as printed)")
     if d_swap < d_base:
         verdict += (": the paper's figures are more consistent with a front-heavy car, so Table 1's l_f/l_r may be "
-                    "swapped (NOTES 9). We keep Table 1 as printed for the defaults and report this as a finding, "
+                    "swapped (docs/paper-notes.md 9). We keep Table 1 as printed for the defaults and report this as a finding, "
                     "not a fit.")
     else:
         verdict = "not " + verdict + ": the load split does not explain the difference."
@@ -623,7 +623,7 @@ def _discussion(d: ReportData) -> list[str]:
         f"{100 * max(chg):.2g}%: " + ("the choice of wind model does not change the comparison." if max(chg) < 0.05
                                       else "the wind model matters for these metrics."))
     out.append(
-        "**Units.** The paper gives no units for Tables 2-3 (NOTES 8). For each row we show the candidate unit "
+        "**Units.** The paper gives no units for Tables 2-3 (docs/paper-notes.md 8). For each row we show the candidate unit "
         "that brings both of our values closest to the paper's (smallest RMS log distance); this is an inference, "
         "and the SI values are always shown beside it.")
     return out
@@ -667,7 +667,7 @@ def _blocks(d: ReportData) -> list[tuple]:
         "fig09_speed_tracking": "Speed tracking, FCTS vs FC (paper Fig. 9)",
         "fig10_speed_inputs": "Speed control inputs with the F_max bound and the 0.45 / 0.5 friction lines (paper Fig. 10)",
         "fig11_position_maneuver": "Position maneuver definition (paper Fig. 11)",
-        "fig12_position_tracking": "Position tracking, FCTS vs FC (paper Fig. 12; its caption says speed, NOTES 11)",
+        "fig12_position_tracking": "Position tracking, FCTS vs FC (paper Fig. 12; its caption says speed, docs/paper-notes.md 11)",
         "fig13_position_inputs": "Position control inputs (paper Fig. 13)",
     }
     for k, cap in captions.items():

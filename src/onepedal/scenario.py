@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from . import profiles as prof
-from .schema import PROFILE_MODELS, Scenario
+from .schema import MAX_TRACE_ROWS, PROFILE_MODELS, Scenario
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -142,7 +142,13 @@ def parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        return text
+        pass
+    # numbers TOML does not spell (".3", "3.", "+.5e2"): a number, not a string
+    import re
+
+    if re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", text.strip()):
+        return float(text)
+    return text
 
 
 def _known_keys(model: type[BaseModel]) -> list[str]:
@@ -338,7 +344,8 @@ def load_scenario(source: Any, overrides: Mapping[str, Any] | None = None) -> Sc
     if base_dir is not None:
         sc._base_dir = base_dir  # relative CSV paths are relative to the scenario file
     sc._source = label
-    sc._overrides = [str(k) for k in (overrides or {})]
+    earlier = list(getattr(source, "_overrides", None) or []) if isinstance(source, Scenario) else []
+    sc._overrides = earlier + [str(k) for k in (overrides or {}) if str(k) not in earlier]
     return sc
 
 
@@ -484,9 +491,12 @@ def _reference(sc: Scenario, base_dir: Path | None, source: str = "scenario") ->
         except KeyError as exc:
             raise ScenarioError([f"reference.cycle: {exc.args[0]}"], source) from None
         f = prof.from_samples(cyc.t_s, cyc.v_mps)
+    # the integration constants each kind reads (0 where the kind does not integrate), so that the
+    # compiled signals depend on exactly the keys batch._profile_keys lists
     return dict(ref_kind=REF_KINDS[ref.kind], ref_s=np.ascontiguousarray(f.t, dtype=float),
-                ref_y=np.ascontiguousarray(f.y, dtype=float), ref_x0_m=float(sc.initial.x0),
-                ref_v0_mps=float(sc.initial.v0))
+                ref_y=np.ascontiguousarray(f.y, dtype=float),
+                ref_x0_m=float(sc.initial.x0) if ref.kind != "position" else 0.0,
+                ref_v0_mps=float(sc.initial.v0) if ref.kind == "acceleration" else 0.0)
 
 
 #: Codes of the C core's enums (op_ctrl_kind, op_mode, op_fz_source); an unknown name is refused.
@@ -551,12 +561,17 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
     base_dir = sc._base_dir
     source = sc._source or sc.name
     tire, ct = sc.tire, sc.controller
-    kind = controller or ct.kind
+    kind = controller if controller is not None else ct.kind
     if kind not in ("fcts", "fc"):
         raise ScenarioError([f"unknown controller '{kind}' (fcts, fc)"], source)
     dt = ct.sample_time
     n = int(round(sc.sim.t_end / dt))
 
+    if trace and sc.sim.trace_every > 0 and n // sc.sim.trace_every + 1 > MAX_TRACE_ROWS:
+        # only a traced run needs the rows; a metrics-only run of any length is fine
+        raise ScenarioError([f"sim.trace_every: the trace would have {n // sc.sim.trace_every + 1:d} rows (limit "
+                             f"{MAX_TRACE_ROWS:d}): raise sim.trace_every, set it to 0, or run without a trace"],
+                            source)
     vehicle, powertrain, control = c_params(sc, kind)
     config = dict(dt_s=dt, n_steps=n, substeps=sc.sim.substeps, tol_mps=sc.sim.tol, jac_every=sc.sim.jac_every,
                   trace_every=sc.sim.trace_every if trace else 0,

@@ -146,9 +146,9 @@ class Vehicle(_Base):
     """Vehicle body and wheels (Table 1)."""
 
     mass: float = P(1346.0, "kg", 0.0, 1e5, "Table 1", "vehicle mass m", lo_open=True)
-    lf: float = P(1.56, "m", 0.0, 10.0, "Table 1 (front carries 40%, see NOTES 9)",
+    lf: float = P(1.56, "m", 0.0, 10.0, "Table 1 (front carries 40%, see docs/paper-notes.md 9)",
                   "CG to front axle l_f", lo_open=True)
-    lr: float = P(1.04, "m", 0.0, 10.0, "Table 1 (see NOTES 9)", "CG to rear axle l_r", lo_open=True)
+    lr: float = P(1.04, "m", 0.0, 10.0, "Table 1 (see docs/paper-notes.md 9)", "CG to rear axle l_r", lo_open=True)
     h_cg: float = P(0.5, "m", 0.0, 5.0, "Table 1", "CG height h_CG")
     h_a: float = P(1.39, "m", 0.0, 10.0, "Table 1", "height of the aero force h_a")
     cd: float = P(0.335, "-", 0.0, 3.0, "Table 1", "drag coefficient C_d")
@@ -158,11 +158,11 @@ class Vehicle(_Base):
                  "gravitational acceleration", lo_open=True)
     wheel_radius: float = P(0.282, "m", 0.05, 2.0, "Table 1", "effective wheel radius r_w")
     wheel_inertia: float = P(3.264, "kg*m^2", 0.0, 100.0,
-                             "Table 1, read as the inertia of one axle as Eq. 3 is written per axle (NOTES 5)",
+                             "Table 1, read as the inertia of one axle as Eq. 3 is written per axle (docs/paper-notes.md 5)",
                              "rotational inertia J_w of one axle (both wheels)", lo_open=True)
-    f_roll: float = P(0.015, "-", 0.0, 0.1, "Table 1 ('f_r', NOTES 10)", "rolling resistance coefficient")
+    f_roll: float = P(0.015, "-", 0.0, 0.1, "Table 1 ('f_r', docs/paper-notes.md 10)", "rolling resistance coefficient")
     v_roll_eps: float = P(0.1, "m/s", 0.0, 5.0,
-                          "assumption: rolling resistance fades to zero over walking pace so it opposes rotation and vanishes smoothly at rest (NOTES 4)",
+                          "assumption: rolling resistance fades to zero over walking pace so it opposes rotation and vanishes smoothly at rest (docs/paper-notes.md 4)",
                           "fade speed of the rolling resistance through standstill", lo_open=True)
 
 
@@ -174,7 +174,7 @@ class Tire(_Base):
     D: float = P(0.5, "-", 0.0, 1.5, "Table 1 (low-friction road, paper Sec. 4)",
                  "peak friction coefficient D", lo_open=True)
     v_slip_eps: float = P(0.1, "m/s", 0.0, 2.0,
-                          "assumption: slip denominator floor well below driving speeds (1.3e-5 relative effect at 20 m/s) that keeps slip finite through a stop (NOTES 3)",
+                          "assumption: slip denominator floor well below driving speeds (1.3e-5 relative effect at 20 m/s) that keeps slip finite through a stop (docs/paper-notes.md 3)",
                           "regularisation speed of the slip definition", lo_open=True)
 
 
@@ -182,10 +182,10 @@ class Powertrain(_Base):
     """Powertrain lag (Eq. 10) and actuator limits."""
 
     omega_n: float = P(30.0, "rad/s", 0.0, 2000.0,
-                       "assumption: about 5 Hz torque bandwidth of motor, inverter and half-shafts; the paper does not state it (NOTES 5)",
+                       "assumption: about 5 Hz torque bandwidth of motor, inverter and half-shafts; the paper does not state it (docs/paper-notes.md 5)",
                        "natural frequency omega_n of Eq. 10", lo_open=True)
     zeta: float = P(1.0, "-", 0.0, 10.0,
-                    "assumption: critically damped; an underdamped lag overshoots F_max at every step, the paper reports mu_f < 0.45 throughout (NOTES 5)",
+                    "assumption: critically damped; an underdamped lag overshoots F_max at every step, the paper reports mu_f < 0.45 throughout (docs/paper-notes.md 5)",
                     "damping ratio xi of Eq. 10", lo_open=True)
     torque_max: float = P(2500.0, "N*m", 0.0, 20000.0, "paper Sec. 4", "largest drive torque request", lo_open=True)
     torque_min: float = P(-2000.0, "N*m", -20000.0, 0.0, "paper Sec. 4", "most negative (regenerative) torque request",
@@ -205,20 +205,20 @@ class Controller(_Base):
     r: float = P(2.0, "-", 1.0, 100.0, "assumption: the paper only requires r > 1 (Eq. 36); 2 weights position twice speed",
                  "ratio K1 = r K2 of the FCTS position law", lo_open=True)
     K: float = P(5.0, "m/s^2", 0.0, 100.0,
-                 "assumption: the paper gives no FC gains (NOTES 7); 5 m/s^2 asks for full torque at about 1 m/s error, a stiff dry-road tuning",
+                 "assumption: the paper gives no FC gains (docs/paper-notes.md 7); 5 m/s^2 asks for full torque at about 1 m/s error, a stiff dry-road tuning",
                  "FC speed gain K of Eq. 12", lo_open=True)
-    K1: float = P(2.0, "m/s^2", 0.0, 100.0, "assumption: FC gains not given (NOTES 7)", "FC position gain K1 of Eq. 31",
+    K1: float = P(2.0, "m/s^2", 0.0, 100.0, "assumption: FC gains not given (docs/paper-notes.md 7)", "FC position gain K1 of Eq. 31",
                   lo_open=True)
-    K2: float = P(4.0, "m/s^2", 0.0, 100.0, "assumption: FC gains not given (NOTES 7)", "FC position gain K2 of Eq. 31",
+    K2: float = P(4.0, "m/s^2", 0.0, 100.0, "assumption: FC gains not given (docs/paper-notes.md 7)", "FC position gain K2 of Eq. 31",
                   lo_open=True)
     e_scale: float = P(1.0, "m/s or m", 0.0, 1e3, "paper (tanh(e) with e in SI units)",
                        "error scale inside tanh: tanh(e/e_scale)", lo_open=True)
     edot_scale: float = P(1.0, "m/s", 0.0, 1e3, "paper (tanh(e_dot) in m/s)", "error-rate scale of the position law",
                           lo_open=True)
-    sample_time: float = P(0.01, "s", 1e-4, 1.0, "assumption: 100 Hz, a usual ECU rate; the paper does not state it (NOTES 5)",
+    sample_time: float = P(0.01, "s", 1e-4, 1.0, "assumption: 100 Hz, a usual ECU rate; the paper does not state it (docs/paper-notes.md 5)",
                            "controller sample time (zero-order hold)")
     fz_source: Literal["ideal", "static"] = Key(
-        "ideal", "assumption: the paper does not say which F_zf sets F_max; the ideal one isolates the control law (NOTES 5)",
+        "ideal", "assumption: the paper does not say which F_zf sets F_max; the ideal one isolates the control law (docs/paper-notes.md 5)",
         "front load that sets F_max: ideal = plant's true F_zf at the tick; static = load on the grade without transfer")
     model_mass_factor: float = P(1.0, "-", 0.2, 5.0, "assumption: the controller knows the mass (paper)",
                                  "controller's model mass / true mass")
@@ -228,7 +228,7 @@ class Initial(_Base):
     """Initial conditions."""
 
     v0: float = P(10.0, "m/s", -70.0, 70.0,
-                  "assumption: not stated (NOTES 5); 10 m/s keeps the paper speed maneuver between 36 and 126 km/h",
+                  "assumption: not stated (docs/paper-notes.md 5); 10 m/s keeps the paper speed maneuver between 36 and 126 km/h",
                   "initial speed (wheels start with zero slip)")
     x0: float = P(0.0, "m", -1e7, 1e7, "assumption: origin", "initial position")
 
@@ -396,7 +396,7 @@ class WindProfile(_Profile):
 
 
 class AeroFactorProfile(_Profile):
-    """Multiplier on the aero force (NOTES 6)."""
+    """Multiplier on the aero force (docs/paper-notes.md 6)."""
 
     VALUE_RANGES: ClassVar[Dict[str, Tuple[float, float, bool, bool]]] = {"-": (0.0, 10.0, False, False)}
     base: float = StrictKey(1.0, "convention: Eq. 2 unchanged outside the segments", "factor outside the segments")
@@ -457,7 +457,7 @@ class Road(_Base):
 
 
 class Wind(_Base):
-    """Aerodynamic disturbance: wind speed and/or a force factor (NOTES 6)."""
+    """Aerodynamic disturbance: wind speed and/or a force factor (docs/paper-notes.md 6)."""
 
     speed: WindProfile = T(WindProfile, "wind speed, positive = head wind")
     aero_factor: AeroFactorProfile = T(AeroFactorProfile, "aero force multiplier")
@@ -498,9 +498,6 @@ class Scenario(_Base):
             elif round(n) > MAX_STEPS:
                 problems.append(("sim.t_end", f"sim.t_end / controller.sample_time = {round(n):d} ticks exceeds the "
                                  f"limit of {MAX_STEPS:d} (allowed range [1, {MAX_STEPS:d}] ticks)"))
-            elif self.sim.trace_every > 0 and round(n) // self.sim.trace_every + 1 > MAX_TRACE_ROWS:
-                problems.append(("sim.trace_every", f"the trace would have {round(n) // self.sim.trace_every + 1:d} "
-                                 f"rows (limit {MAX_TRACE_ROWS:d}): raise sim.trace_every or set it to 0"))
         if self.vehicle.lf + self.vehicle.lr > 10.0:
             problems.append(("vehicle.lf", f"vehicle.lf + vehicle.lr (wheelbase) = {self.vehicle.lf + self.vehicle.lr:g} m "
                              "must be at most 10 m"))

@@ -158,7 +158,7 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     from .checks import run_warnings, scenario_warnings
 
     sc = load_scenario(scenario, overrides)
-    kind = controller or sc.controller.kind
+    kind = (controller if controller is not None else sc.controller.kind)
     c = compile_scenario(sc, controller=kind, trace=trace)
     warn = scenario_warnings(sc, kind)
     raw = run_compiled(c)

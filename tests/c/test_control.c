@@ -1,4 +1,4 @@
-/* Controllers: FCTS speed (Eq. 29, stable sign, NOTES 1) and position (Eq. 38)
+/* Controllers: FCTS speed (Eq. 29, stable sign, docs/paper-notes.md 1) and position (Eq. 38)
  * laws, FC baseline (Eqs 12, 31), wheel inverse dynamics (Eq. 3) and one
  * controller tick. Linked against onepedal_ctrl ONLY: it includes nothing but
  * op_control.h, so a successful link proves the ECU part builds without the
@@ -62,7 +62,7 @@ static void test_fcts_speed(void)
                     /* gain at the corner of the triangle (Fig. 4): mK = F_max - |F| */
                     if (!(gain == Fmax - fabs(F) && sat == 0)) CHECK_MSG(0, F, e);
                     if (!op_test_close(Fx, F - (Fmax - fabs(F)) * tanh(e), 1e-12, 1e-9)) CHECK_MSG(0, F, e);
-                    /* stabilising sign (NOTES 1): too fast -> less force, too slow -> more */
+                    /* stabilising sign (docs/paper-notes.md 1): too fast -> less force, too slow -> more */
                     if (e > 0.0 && !(Fx <= F)) CHECK_MSG(Fx <= F, F, e);
                     if (e < 0.0 && !(Fx >= F)) CHECK_MSG(Fx >= F, F, e);
                     if (e == 0.0 && !(Fx == F)) CHECK_MSG(Fx == F, F, e);

@@ -1,5 +1,5 @@
-/* Plant block: Eqs 1-6, 9, closed-form load transfer (NOTES 2), aero (Eq. 2),
- * rolling resistance (NOTES 4), analytic Jacobian, powertrain (Eq. 10) and the
+/* Plant block: Eqs 1-6, 9, closed-form load transfer (docs/paper-notes.md 2), aero (Eq. 2),
+ * rolling resistance (docs/paper-notes.md 4), analytic Jacobian, powertrain (Eq. 10) and the
  * actuator limits. */
 #include "onepedal/op_plant.h"
 
@@ -66,7 +66,7 @@ static void test_load_transfer(void)
             CHECK_NEAR(o.Fz_f_N + o.Fz_r_N, m * g * cth, 1e-9 * scale);
             /* Eq. 2 */
             CHECK_NEAR(Fa, op_aero_force(&vp, &env, y[OP_V]), 1e-12 * (1.0 + fabs(Fa)));
-            /* Eq. 3 with rolling resistance r f Fz cos(th) s(r omega / v_eps) (NOTES 4) */
+            /* Eq. 3 with rolling resistance r f Fz cos(th) s(r omega / v_eps) (docs/paper-notes.md 4) */
             {
                 const double uf = r * y[OP_WF] / vp.v_roll_eps_mps, ur = r * y[OP_WR] / vp.v_roll_eps_mps;
                 const double Rf = r * vp.f_roll * o.Fz_f_N * cth * uf / sqrt(1.0 + uf * uf);
@@ -106,7 +106,7 @@ static void test_static_loads(void)
     op_plant_deriv(&pm, &env, y, 0.0, dy, &o, NULL);
     CHECK_NEAR(o.Fz_f_N, m * g * vp.lr_m / L, 1e-9 * m * g);
     CHECK_NEAR(o.Fz_r_N, m * g * vp.lf_m / L, 1e-9 * m * g);
-    CHECK_NEAR(o.Fz_f_N, 1346.0 * 9.81 * 0.4, 1e-9 * m * g); /* 40 % on the front (NOTES 9) */
+    CHECK_NEAR(o.Fz_f_N, 1346.0 * 9.81 * 0.4, 1e-9 * m * g); /* 40 % on the front (docs/paper-notes.md 9) */
     CHECK(o.a_mps2 == 0.0);
     CHECK(o.Fa_N == 0.0);
     CHECK(o.slip_f == 0.0 && o.slip_r == 0.0);

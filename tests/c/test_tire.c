@@ -1,4 +1,4 @@
-/* Tire block: Magic Formula (Eq. 7) and regularised slip (Eq. 8, NOTES 3). */
+/* Tire block: Magic Formula (Eq. 7) and regularised slip (Eq. 8, docs/paper-notes.md 3). */
 #include "onepedal/op_tire.h"
 
 #include "op_test.h"

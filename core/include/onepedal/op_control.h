@@ -5,9 +5,9 @@
  *        the wheel inverse dynamics (Eq. 3 solved for the torque request).
  *
  * Compiles without the plant (only op_types.h): it is the ECU part.
- * Every law has the same shape: params + input -> output. The laws are static,
- * so the state struct is empty today; it exists so that laws with memory
- * (integrators, filters) plug in without changing the runner.
+ * Every law has the same shape: params + state + input -> output. The laws
+ * themselves are static (no integrator, no filter); the state only caches
+ * sin/cos of the last grade, and it is where laws with memory keep theirs.
  */
 #ifndef ONEPEDAL_OP_CONTROL_H
 #define ONEPEDAL_OP_CONTROL_H
@@ -20,7 +20,7 @@ extern "C" {
 
 typedef enum { OP_MODE_SPEED = 0, OP_MODE_POSITION = 1 } op_mode;
 typedef enum { OP_CTRL_FCTS = 0, OP_CTRL_FC = 1 } op_ctrl_kind;
-/** Which front load sets F_max = mu_usable * F_zf inside the controller (NOTES 5). */
+/** Which front load sets F_max = mu_usable * F_zf inside the controller (docs/paper-notes.md 5). */
 typedef enum { OP_FZ_IDEAL = 0, OP_FZ_STATIC = 1 } op_fz_source;
 
 #define OP_CTRL_FIELDS(X)                                                      \
@@ -100,7 +100,7 @@ void op_ctrl_step(const op_ctrl_params *p, op_ctrl_state *s, const op_ctrl_input
                   op_ctrl_output *out);
 
 /**
- * @brief FCTS speed law (Eq. 29 with the stable sign, NOTES 1).
+ * @brief FCTS speed law (Eq. 29 with the stable sign, docs/paper-notes.md 1).
  * F_xf = F - (F_max - |F|) tanh(e) for |F| <= F_max, F_max sign(F) beyond.
  * @param gain_N optional output m K used [N]; @param sat optional output saturation flag
  */

@@ -6,7 +6,7 @@
  * (F_z depends on dv/dt, which depends on F_x = mu F_z) is solved in closed form:
  * F_z is affine in dv/dt, so
  *   dv/dt = (mu_f A_f + mu_r A_r - m g sin(theta) - F_a) / (m + (mu_f - mu_r) m h / L)
- * with A_f, A_r the load of each axle without the acceleration term (NOTES 2).
+ * with A_f, A_r the load of each axle without the acceleration term (docs/paper-notes.md 2).
  */
 #ifndef ONEPEDAL_OP_PLANT_H
 #define ONEPEDAL_OP_PLANT_H
@@ -59,8 +59,8 @@ typedef struct {
     op_real r_w_m;         /**< effective wheel radius [m] */
     op_real J_w_kgm2;      /**< rotational inertia of one axle (both wheels) [kg m^2] */
     op_real f_roll;        /**< rolling resistance coefficient [-] */
-    op_real v_roll_eps_mps;/**< speed over which rolling resistance fades to 0 through standstill [m/s] (NOTES 4) */
-    op_real v_slip_eps_mps;/**< slip regularisation speed [m/s] (NOTES 3) */
+    op_real v_roll_eps_mps;/**< speed over which rolling resistance fades to 0 through standstill [m/s] (docs/paper-notes.md 4) */
+    op_real v_slip_eps_mps;/**< slip regularisation speed [m/s] (docs/paper-notes.md 3) */
     op_real B_f, C_f, D_f; /**< front Magic Formula */
     op_real B_r, C_r, D_r; /**< rear Magic Formula */
 } op_vehicle_params;
@@ -85,7 +85,7 @@ typedef struct {
 typedef struct {
     op_real grade_rad;   /**< road slope theta, positive uphill [rad] */
     op_real v_wind_mps;  /**< wind speed, positive = head wind (Eq. 2) [m/s] */
-    op_real aero_factor; /**< multiplier on the aero force (NOTES 6) [-] */
+    op_real aero_factor; /**< multiplier on the aero force (docs/paper-notes.md 6) [-] */
     op_real mu_scale;    /**< road friction scale applied to D of both axles [-] */
     op_real sin_grade;   /**< sin(grade_rad), cached by op_env_update [-] */
     op_real cos_grade;   /**< cos(grade_rad), cached by op_env_update [-] */

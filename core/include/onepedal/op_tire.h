@@ -29,7 +29,7 @@ typedef struct {
 op_real op_tire_mu(const op_tire_params *p, op_real d_scale, op_real slip, op_real *dmu_dslip);
 
 /**
- * @brief Regularised longitudinal slip (Eq. 8, NOTES 3).
+ * @brief Regularised longitudinal slip (Eq. 8, docs/paper-notes.md 3).
  *
  * sigma = (v_rw - v) / sqrt(max(v_rw^2, v^2) + v_eps^2).
  * Equal to Eq. 8 for |v| >> v_eps when the wheel and the car move forward, keeps
