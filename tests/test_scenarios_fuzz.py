@@ -230,5 +230,5 @@ def test_valid_random_profiles_compile():
     sc = load_scenario({"sim": {"t_end": 2.0}, "road": {"grade": {"unit": "percent", "segments": [
         {"start": 0.0, "end": 1.0, "from": 0.0, "to": 10.0}]}}})
     c = compile_scenario(sc)
-    # a percent ramp is linear in the angle between its converted ends
-    assert c.sampled()["grade_rad"][50] == pytest.approx(0.5 * math.atan(0.1))
+    # a ramp from 0% to 10% is 5% halfway (as the file says), i.e. atan(0.05), not half of atan(0.1)
+    assert c.sampled()["grade_rad"][50] == pytest.approx(math.atan(0.05), abs=1e-7)

@@ -126,19 +126,19 @@ static void integrate_to(const op_signal *sg, op_ref_state *st, op_real t)
     }
 }
 
-void op_ref_eval(const op_reference *ref, op_ref_state *st, op_real t, op_real dt_s, int32_t last,
+void op_ref_eval(const op_reference *ref, op_ref_state *st, op_real t, op_real t_next_s, int32_t last,
                  int32_t next_last, op_real *x_m, op_real *v_mps, op_real *a_mps2)
 {
     const op_signal *sg = &ref->sig;
     if (ref->kind == OP_REF_POSITION) {
         *x_m = op_signal_eval(sg, &st->cur, t, last);
         *v_mps = op_signal_slope(sg, &st->cur, t, last);
-        if (last || !(dt_s > 0.0)) {
+        if (last || !(t_next_s > t)) {
             *a_mps2 = 0.0;
         } else {
             /* a change of slope is reached within one tick */
-            const op_real v1 = op_signal_slope(sg, &st->cur2, t + dt_s, next_last);
-            *a_mps2 = (v1 - *v_mps) / dt_s;
+            const op_real v1 = op_signal_slope(sg, &st->cur2, t_next_s, next_last);
+            *a_mps2 = (v1 - *v_mps) / (t_next_s - t);
         }
         return;
     }

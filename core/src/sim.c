@@ -94,7 +94,8 @@ int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op
         const op_signal *ch[4];
         op_cursor *cc[4];
         int32_t j;
-        op_ref_eval(&prof->ref, &rs, t, cfg->dt_s, last, k + 1 == cfg->n_steps, &row[0], &row[1], &row[2]);
+        op_ref_eval(&prof->ref, &rs, t, (op_real)(k + 1) * cfg->dt_s, last, k + 1 == cfg->n_steps, &row[0], &row[1],
+                    &row[2]);
         ch[0] = &prof->grade_rad; ch[1] = &prof->wind_mps; ch[2] = &prof->aero_factor; ch[3] = &prof->mu_scale;
         cc[0] = &cur.grade; cc[1] = &cur.wind; cc[2] = &cur.aero; cc[3] = &cur.mu;
         for (j = 0; j < 4; ++j) {
@@ -305,8 +306,8 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         in.Fa_N = o.Fa_N;
         in.Fx_r_N = o.Fx_r_N;
         in.Fz_f_N = o.Fz_f_N;
-        op_ref_eval(&prof->ref, &rs, t, dt, last, k + 1 == cfg->n_steps, &in.x_ref_m, &in.v_ref_mps,
-                    &in.a_ref_mps2);
+        op_ref_eval(&prof->ref, &rs, t, (op_real)(k + 1) * dt, last, k + 1 == cfg->n_steps, &in.x_ref_m,
+                    &in.v_ref_mps, &in.a_ref_mps2);
         op_ctrl_step(cp, &cs, &in, &c);
 
         /* actuator limits of the powertrain */

@@ -21,7 +21,7 @@ from pydantic import BaseModel
 from . import _core
 from .scenario import ScenarioError, c_params, compile_scenario, load_scenario
 from .schema import Scenario, _check_range, range_text
-from .simulate import METRICS, STATUS_NAMES, TRACE_COLUMNS
+from .simulate import METRICS, STATUS_NAMES, TRACE_COLUMNS, tick_time, tick_times
 
 __all__ = ["simulate_batch", "simulate_many", "BatchResult", "BATCH_KEYS"]
 
@@ -296,7 +296,7 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
                                   sel(X0[rows]), sel(g_off[rows]))
             metrics[rows] = out["metrics"]
             status[rows] = out["status"]
-            t_end[rows] = out["t_end_s"]
+            t_end[rows] = tick_times(out["t_end_s"], c_g.config["dt_s"])  # as simulate() reports it
             return len(rows)
         cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1)
         for i in rows:  # one C call per run: the trace buffer is per run
@@ -305,7 +305,7 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
                             dict(zip(cf, Cm[i].tolist())), cfg_traced, prof_i, X0[i])
             metrics[i] = out["metrics"]
             status[i] = out["status"]
-            t_end[i] = out["t_end_s"]
+            t_end[i] = tick_time(int(out["k_end"]), c_g.config["dt_s"])
             arr = out["trace"][: out["n_trace_rows"]]
             traces[i] = {name: arr[:, j].copy() for j, (name, _, _) in enumerate(TRACE_COLUMNS)}
         return len(rows)
@@ -388,7 +388,7 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
         out = _core.run(c.vehicle, c.powertrain, c.controller, c.config, c.profiles, c.x0)
         metrics[i] = out["metrics"]
         status[i] = out["status"]
-        t_end[i] = out["t_end_s"]
+        t_end[i] = tick_time(int(out["k_end"]), c.config["dt_s"])
         if trace:
             arr = out["trace"][: out["n_trace_rows"]]
             traces[i] = {name: arr[:, j].copy() for j, (name, _, _) in enumerate(TRACE_COLUMNS)}

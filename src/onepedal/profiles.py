@@ -150,6 +150,40 @@ def from_segments(base: float | None, segments: Sequence, scale: float = 1.0, of
     return PiecewiseLinear(np.array(ts), np.array(ys))
 
 
+#: Largest angle error of a percent grade's knots [rad] (1e-7 rad = 6e-6 deg).
+PERCENT_GRADE_TOL_RAD = 1e-7
+#: Most knots a percent profile may gain by densification.
+MAX_PERCENT_KNOTS = 2_000_000
+
+
+def percent_to_angle(f: PiecewiseLinear, tol_rad: float = PERCENT_GRADE_TOL_RAD) -> PiecewiseLinear:
+    """A grade linear in percent between its knots, as a function linear in the angle [rad].
+
+    atan(p/100) is not linear in p, so each piece is split until linear interpolation of
+    the angle is within ``tol_rad`` of atan of the linear percent everywhere: the error of a
+    piece of width du (u = p/100) is at most du^2/8 * max|atan''| <= 0.65 du^2/8.
+    """
+    t, y = np.asarray(f.t, dtype=float), np.asarray(f.y, dtype=float) / 100.0
+    ts, ys = [t[:1]], [y[:1]]
+    per = math.sqrt(0.65 / (8.0 * tol_rad))
+    total = 1
+    for i in range(len(t) - 1):
+        du = abs(y[i + 1] - y[i])
+        n = 1 if t[i + 1] == t[i] or du == 0.0 else int(math.ceil(du * per))
+        total += n
+        if total > MAX_PERCENT_KNOTS:
+            raise ValueError(f"a grade in percent needs more than {MAX_PERCENT_KNOTS} knots; give it in deg or rad")
+        w = np.arange(1, n) / n  # interior points; the piece's own end knot exactly
+        if t[i + 1] > t[i]:
+            ts.append(np.concatenate([np.minimum(t[i] + w * (t[i + 1] - t[i]), t[i + 1]), t[i + 1:i + 2]]))
+            ys.append(np.concatenate([y[i] + w * (y[i + 1] - y[i]), y[i + 1:i + 2]]))
+        else:
+            ts.append(t[i + 1:i + 2])
+            ys.append(y[i + 1:i + 2])
+    tt, uu = np.concatenate(ts), np.concatenate(ys)
+    return PiecewiseLinear(tt, np.arctan(uu))
+
+
 def from_samples(t: np.ndarray, y: np.ndarray) -> PiecewiseLinear:
     """Piecewise-linear interpolant of samples (t strictly increasing)."""
     return PiecewiseLinear(np.asarray(t, dtype=float), np.asarray(y, dtype=float))

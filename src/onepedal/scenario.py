@@ -415,9 +415,6 @@ def _profile_fn(p, scale: float, base_dir: Path | None, label: str, percent: boo
     values are checked against the profile's range in its declared unit, and the
     message names the scenario file, the key, the CSV file and the line.
     """
-    def conv(v):
-        return math.atan(v / 100.0) if percent else v * scale
-
     if p.csv is not None:
         path = _csv_path(p.csv, base_dir)
         index = "x_m" if p.by == "position" else "t_s"
@@ -446,18 +443,22 @@ def _profile_fn(p, scale: float, base_dir: Path | None, label: str, percent: boo
             problems.append(f"{label}.csv: {path}: {np.count_nonzero(bad) - len(problems)} more rows out of range")
         if problems:
             raise ScenarioError(problems, source)
-        y = np.arctan(y / 100.0) if percent else y * scale
-        return prof.from_samples(t, y)
+        if percent:
+            return _percent(prof.from_samples(t, y), label, source)
+        return prof.from_samples(t, y * scale)
     if percent:
-        # percent grade is not linear in the angle: convert base and each segment value
-        from .schema import Segment
-        segs = [Segment.model_validate({"start": s.start, "end": s.end, "value": conv(s.value)}) if s.value is not None
-                else Segment.model_validate({"start": s.start, "end": s.end, "from": conv(s.from_), "to": conv(s.to)})
-                for s in p.segments]
-        return prof.from_segments(conv(p.base), segs)
+        return _percent(prof.from_segments(p.base, p.segments), label, source)
     # road friction with no base: the tire's own D outside the segments, scale 1 exactly
     base_si = 1.0 if (tire_D is not None and p.base is None) else None
     return prof.from_segments(p.base, p.segments, scale, base_si=base_si)
+
+
+def _percent(f: prof.PiecewiseLinear, label: str, source: str) -> prof.PiecewiseLinear:
+    """A grade linear in percent (as the file says) as knots of the angle, within 1e-7 rad."""
+    try:
+        return prof.percent_to_angle(f)
+    except ValueError as exc:
+        raise ScenarioError([f"{label}: {exc}"], source) from None
 
 
 def _check_range_value(v: float, meta: dict) -> None:
@@ -544,8 +545,30 @@ def env_arrays(c: "Compiled") -> dict[str, np.ndarray]:
     return {k: v for k, v in c.sampled().items() if k in ("grade_rad", "wind_mps", "aero_factor", "mu_scale")}
 
 
-def _signal(prefix: str, fn: prof.PiecewiseLinear, by: str) -> dict:
-    return {f"{prefix}_s": np.ascontiguousarray(fn.t, dtype=float), f"{prefix}_y": np.ascontiguousarray(fn.y, dtype=float),
+def _snap_to_ticks(s: np.ndarray, dt: float) -> np.ndarray:
+    """Time knots that are a tick in decimal (30.9 s at 10 ms) placed exactly on the tick k*dt.
+
+    The core's tick times are k*dt in floating point (3090 * 0.01 = 30.900000000000002), so
+    a knot written as 30.9 would fall an ulp before its tick: a step would start a tick
+    late, and a segment ending at t_end would miss the last tick. Knots within 1e-9 s
+    (relative, at most 1e-6 of a tick) of a tick move onto it; the others stay.
+    """
+    s = np.asarray(s, dtype=float)
+    k = np.round(s / dt)
+    grid = k * dt  # the same IEEE product as the core's (op_real)k * dt
+    close = np.abs(s - grid) <= np.minimum(1e-9 * np.maximum(1.0, np.abs(s)), 1e-6 * dt)
+    out = np.where(close, grid, s)
+    # never more than a jump (two equal knots) and never out of order
+    if np.any(np.diff(out) < 0) or (out.size > 2 and np.any(out[2:] == out[:-2])):
+        return s
+    return out
+
+
+def _signal(prefix: str, fn: prof.PiecewiseLinear, by: str, dt: float | None = None) -> dict:
+    s = np.ascontiguousarray(fn.t, dtype=float)
+    if by == "time" and dt is not None:
+        s = np.ascontiguousarray(_snap_to_ticks(s, dt))
+    return {f"{prefix}_s": s, f"{prefix}_y": np.ascontiguousarray(fn.y, dtype=float),
             f"{prefix}_by": 0 if by == "time" else 1}
 
 
@@ -578,10 +601,11 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
                   torque_steady_init=1 if sc.sim.torque_steady_init else 0, v_max_mps=sc.sim.v_max)
 
     profiles: dict[str, Any] = _reference(sc, base_dir, source)
+    profiles["ref_s"] = np.ascontiguousarray(_snap_to_ticks(profiles["ref_s"], dt))
     g = sc.road.grade
     gfun = _profile_fn(g, prof.unit_scale(g.unit) if g.unit != "percent" else 1.0, base_dir, "road.grade",
                        percent=g.unit == "percent", source=source)
-    profiles.update(_signal("grade", gfun, g.by))
+    profiles.update(_signal("grade", gfun, g.by, dt))
     fr = sc.road.friction
     fscale = 1.0 / tire.D if fr.unit == "mu" else 1.0
     ffun = _profile_fn(fr, fscale, base_dir, "road.friction", source=source, tire_D=tire.D)
@@ -589,13 +613,13 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
     if np.any(fvals * tire.D <= 0) or np.any(fvals * tire.D > 1.5 * (1 + 1e-12)):  # validated above; a guard
         raise ScenarioError([f"road.friction: peak friction D*scale must be in (0, 1.5], got "
                              f"{float(np.min(fvals * tire.D)):g}..{float(np.max(fvals * tire.D)):g}"], source)
-    profiles.update(_signal("mu", ffun, fr.by))
+    profiles.update(_signal("mu", ffun, fr.by, dt))
     w = sc.wind.speed
     wfun = _profile_fn(w, prof.unit_scale(w.unit), base_dir, "wind.speed", source=source)
-    profiles.update(_signal("wind", wfun, w.by))  # by position: a gust tied to a place (a bridge, a gap)
+    profiles.update(_signal("wind", wfun, w.by, dt))  # by position: a gust tied to a place (a bridge, a gap)
     af = sc.wind.aero_factor
     afun = _profile_fn(af, 1.0, base_dir, "wind.aero_factor", source=source)
-    profiles.update(_signal("aero", afun, af.by))
+    profiles.update(_signal("aero", afun, af.by, dt))
     profiles["grade_offset_rad"] = math.radians(sc.road.grade_offset)
     _check_total_grade(gfun.y, np.array([profiles["grade_offset_rad"]]), source)
     for k, v in profiles.items():

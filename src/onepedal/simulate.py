@@ -109,6 +109,12 @@ def tick_time(k: int, dt: float) -> float:
     return round(k * dt, max(0, 9 - int(np.floor(np.log10(dt)))))
 
 
+def tick_times(t: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`tick_time` of an array of times that are whole ticks (batch results)."""
+    k = np.round(np.asarray(t, dtype=float) / dt)
+    return np.array([tick_time(int(v), dt) for v in k], dtype=float)  # Python's round, as tick_time
+
+
 def metrics_for_json(metrics: dict[str, float]) -> dict[str, Any]:
     """Metrics as JSON values: counts as integers, tick times rounded to their grid."""
     out: dict[str, Any] = {}

@@ -152,7 +152,7 @@ static void test_reference_acceleration(void)
     for (k = 0; k <= n; ++k) {
         const op_real t = (op_real)k * dt;
         op_real x, v, a, xe, ve, ae;
-        op_ref_eval(&r, &st, t, dt, k == n, k + 1 == n, &x, &v, &a);
+        op_ref_eval(&r, &st, t, (op_real)(k + 1) * dt, k == n, k + 1 == n, &x, &v, &a);
         closed_acc(t, &ae, &ve, &xe);
         if (fabs(a - ae) > 1e-12 || fabs(v - ve) > 1e-11 || fabs(x - xe) > 1e-10) {
             CHECK_MSG(0, t, x - xe);
@@ -179,7 +179,7 @@ static void test_reference_speed_and_position(void)
     for (k = 0; k <= n; ++k) {
         const op_real t = (op_real)k * dt;
         op_real x, v, a, xe, ve, ae;
-        op_ref_eval(&r, &st, t, dt, k == n, k + 1 == n, &x, &v, &a);
+        op_ref_eval(&r, &st, t, (op_real)(k + 1) * dt, k == n, k + 1 == n, &x, &v, &a);
         if (t < 2.0) { ve = 10.0; ae = 0.0; xe = 100.0 + 10.0 * t; }
         else if (t < 4.0) { ve = 10.0 + 5.0 * (t - 2.0); ae = 5.0; xe = 120.0 + 10.0 * (t - 2.0) + 2.5 * (t - 2.0) * (t - 2.0); }
         else { ve = 20.0; ae = 0.0; xe = 150.0 + 20.0 * (t - 4.0); }
@@ -198,7 +198,7 @@ static void test_reference_speed_and_position(void)
         op_ref_reset(&r, &st);
         for (k = 0; k <= 400; ++k) {
             const op_real t = (op_real)k * dt;
-            op_ref_eval(&r, &st, t, dt, k == 400, k + 1 == 400, &x, &v, &a);
+            op_ref_eval(&r, &st, t, (op_real)(k + 1) * dt, k == 400, k + 1 == 400, &x, &v, &a);
             CHECK_NEAR(x, t < 3.0 ? 10.0 * t : 30.0, 1e-12);
             CHECK_NEAR(v, t < 3.0 ? 10.0 : 0.0, 1e-12);
             sum_a += a * dt;

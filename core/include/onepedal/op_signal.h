@@ -98,13 +98,13 @@ void op_ref_reset(const op_reference *ref, op_ref_state *st);
 
 /**
  * @brief x_ref, v_ref and a_ref at time t (t >= 0, not decreasing between calls).
- * @param dt_s   controller tick, for the position kind's a_ref [s]
+ * @param t_next_s time of the next tick, (k+1)*dt, for the position kind's a_ref [s]
  * @param last   1 at the last tick of the run: values are left limits and the
  *               position kind's a_ref is 0
- * @param next_last 1 when t + dt_s is the last tick (the position kind takes the
+ * @param next_last 1 when t_next_s is the last tick (the position kind takes the
  *               left slope there)
  */
-void op_ref_eval(const op_reference *ref, op_ref_state *st, op_real t, op_real dt_s, int32_t last,
+void op_ref_eval(const op_reference *ref, op_ref_state *st, op_real t, op_real t_next_s, int32_t last,
                  int32_t next_last, op_real *x_m, op_real *v_mps, op_real *a_mps2);
 
 #ifdef __cplusplus
