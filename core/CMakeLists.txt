@@ -19,7 +19,7 @@ function(op_c99_target tgt)
   endif()
 endfunction()
 
-add_library(onepedal_core STATIC src/tire.c src/plant.c src/control.c src/signal.c src/sim.c)
+add_library(onepedal_core STATIC src/tire.c src/plant.c src/control.c src/signal.c src/sim.c src/bound.c)
 op_c99_target(onepedal_core)
 
 # The controller alone, as it would be built for an ECU (no plant, no runner).

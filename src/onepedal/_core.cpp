@@ -13,6 +13,7 @@
 #include <vector>
 
 extern "C" {
+#include "onepedal/op_bound.h"
 #include "onepedal/op_sim.h"
 }
 
@@ -317,6 +318,58 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
     return out;
 }
 
+// Per-tick environments of an analysis (grade, wind, aero factor arrays of length n).
+std::vector<op_env> env_list(Arr grade, Arr wind, Arr aero, size_t n) {
+    if (grade.shape(0) != n || wind.shape(0) != n || aero.shape(0) != n)
+        throw nb::value_error("grade, wind and aero must have one entry per tick");
+    std::vector<op_env> env(n);
+    for (size_t k = 0; k < n; ++k) {
+        env[k].grade_rad = grade.data()[k];
+        env[k].v_wind_mps = wind.data()[k];
+        env[k].aero_factor = aero.data()[k];
+        env[k].mu_scale = 1.0;
+        op_env_update(&env[k]);
+    }
+    return env;
+}
+
+// Traction limits (op_traction_limits) at each (v, environment, mu); a loop, no maths.
+nb::dict traction_limits(nb::dict vehicle, Arr v, Arr grade, Arr wind, Arr aero, Arr mu) {
+    const op_vehicle_params vp = to_vehicle(vehicle);
+    const size_t n = v.shape(0);
+    if (mu.shape(0) != n) throw nb::value_error("mu must have one entry per speed");
+    std::vector<op_env> env = env_list(grade, wind, aero, n);
+    auto amax = owned_array({n}), amin = owned_array({n}), dmax = owned_array({n}), dmin = owned_array({n});
+    auto fzmax = owned_array({n}), fzmin = owned_array({n});
+    for (size_t k = 0; k < n; ++k) {
+        op_traction t;
+        op_traction_limits(&vp, &env[k], v.data()[k], mu.data()[k], &t);
+        amax.data()[k] = t.a_max_mps2; amin.data()[k] = t.a_min_mps2;
+        dmax.data()[k] = t.da_max_dv; dmin.data()[k] = t.da_min_dv;
+        fzmax.data()[k] = t.Fz_f_max_N; fzmin.data()[k] = t.Fz_f_min_N;
+    }
+    nb::dict out;
+    out["a_max"] = amax; out["a_min"] = amin; out["da_max_dv"] = dmax; out["da_min_dv"] = dmin;
+    out["Fz_f_at_max"] = fzmax; out["Fz_f_at_min"] = fzmin;
+    return out;
+}
+
+double speed_error_bound(nb::dict vehicle, Arr v_ref, Arr grade, Arr wind, Arr aero, Arr mu, double h_s,
+                         int k0, double v0, double tol) {
+    const op_vehicle_params vp = to_vehicle(vehicle);
+    const size_t n = v_ref.shape(0);
+    if (mu.shape(0) != n) throw nb::value_error("mu must have one entry per tick");
+    if (n < 1 || k0 < 0 || (size_t)k0 >= n || !(h_s > 0.0) || !(tol > 0.0))
+        throw nb::value_error("speed_error_bound: need n >= 1, 0 <= k0 < n, h > 0, tol > 0");
+    std::vector<op_env> env = env_list(grade, wind, aero, n);
+    double out;
+    {
+        nb::gil_scoped_release release;
+        out = op_speed_error_bound(&vp, env.data(), mu.data(), v_ref.data(), (int32_t)n, k0, h_s, v0, tol);
+    }
+    return out;
+}
+
 std::vector<std::tuple<std::string, std::string, std::string>> trace_columns() {
     std::vector<std::tuple<std::string, std::string, std::string>> v;
     for (int32_t i = 0; i < OP_N_TRACE; ++i) v.emplace_back(op_trace_name(i), op_trace_unit(i), op_trace_desc(i));
@@ -345,6 +398,11 @@ NB_MODULE(_core, m) {
         op_tire_params p{B, C, 1.0};
         return op_tire_peak_slip(&p);
     });
+    m.def("traction_limits", &traction_limits, nb::arg("vehicle"), nb::arg("v"), nb::arg("grade"), nb::arg("wind"),
+          nb::arg("aero"), nb::arg("mu"), "Largest/smallest body accelerations at each speed (op_traction_limits).");
+    m.def("speed_error_bound", &speed_error_bound, nb::arg("vehicle"), nb::arg("v_ref"), nb::arg("grade"),
+          nb::arg("wind"), nb::arg("aero"), nb::arg("mu"), nb::arg("h"), nb::arg("k0"), nb::arg("v0"), nb::arg("tol"),
+          "Smallest worst-case speed error any controller can reach from v0 at tick k0 (op_speed_error_bound).");
     m.def("trace_columns", &trace_columns);
     m.def("metric_list", &metric_list);
     m.def("vehicle_fields", &vehicle_fields);
