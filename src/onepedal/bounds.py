@@ -11,9 +11,10 @@ Two bounds, each named for what it applies to:
   chords below the concave a_min, and the trapezoid rule's error as a slack), so
   its optimum is below the error of any such trajectory.
 * **conditional**: from a run's own state where the reference first asks for more
-  than ``mu`` allows (each such window), the smallest worst-case error over the
-  rest of the run that any controller could still reach. The run itself is one
-  such controller, so its worst error is at least this bound.
+  than ``mu`` allows (each such window), the smallest worst-case error that any
+  controller could still reach over the rest of the run (speed) or the next
+  :data:`CONDITIONAL_HORIZON_S` (position; a maximum over fewer ticks is still a
+  bound). The run itself is one such controller, so its worst error is at least this.
 
 The traction limits are the plant's own equations (``op_traction_limits``); the
 only idealisation is a rear wheel rolling without slip (its slip is ~1e-4 here).
@@ -106,10 +107,10 @@ def _speed_bound(sc, c, mu_arr, k0: int, v0: float) -> float:
                                          float(v0), SPEED_TOL))
 
 
-def _reachable_speeds(sc, c, mu_arr, k0: int, v0: float) -> tuple[np.ndarray, np.ndarray]:
-    """Interval of speeds reachable at each tick from v0 at k0 (no tube), as the C bound propagates it."""
+def _reachable_speeds(sc, c, mu_arr, k0: int, v0: float, k1: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Interval of speeds reachable at each tick k0..k1 from v0 at k0 (no tube), as the C bound propagates it."""
     s = _env(c)
-    n, h = len(mu_arr), c.config["dt_s"]
+    n, h = (len(mu_arr) if k1 is None else k1 + 1), c.config["dt_s"]
     lo = np.full(n, np.nan)
     hi = np.full(n, np.nan)
     lo[k0] = hi[k0] = v0
@@ -132,28 +133,36 @@ V_SCOPE = 2.0
 _CACHE: dict = {}
 
 
-def _position_bound(sc, c, mu_arr, k0: int, x0: float, v0: float, n_tangents: int = 3) -> tuple[float, dict]:
-    """LP lower bound on max_k>=k0 |x_k - x_ref,k| (see the module docstring), cached per input."""
-    key = (sc.model_dump_json(), hash(np.asarray(mu_arr).tobytes()), int(k0), float(x0), float(v0), n_tangents)
+def _position_bound(sc, c, mu_arr, k0: int, x0: float, v0: float, n_tangents: int = 3,
+                    k1: int | None = None) -> tuple[float, dict]:
+    """LP lower bound on max over ticks k0..k1 of |x_k - x_ref,k| (see the module docstring), cached.
+
+    Any horizon gives a valid bound of the error over the whole run (a maximum over fewer
+    ticks is not larger); the full horizon gives the tightest.
+    """
+    n = c.config["n_steps"] + 1
+    k1 = n - 1 if k1 is None else min(int(k1), n - 1)
+    key = (sc.model_dump_json(), hash(np.asarray(mu_arr).tobytes()), int(k0), int(k1), float(x0), float(v0),
+           n_tangents)
     if key not in _CACHE:
         if len(_CACHE) > 64:
             _CACHE.clear()
-        _CACHE[key] = _position_bound_lp(sc, c, mu_arr, k0, x0, v0, n_tangents)
+        _CACHE[key] = _position_bound_lp(sc, c, mu_arr, k0, k1, x0, v0, n_tangents)
     val, det = _CACHE[key]
     return val, dict(det)
 
 
-def _position_bound_lp(sc, c, mu_arr, k0: int, x0: float, v0: float, n_tangents: int) -> tuple[float, dict]:
+def _position_bound_lp(sc, c, mu_arr, k0: int, k1: int, x0: float, v0: float, n_tangents: int) -> tuple[float, dict]:
     from scipy.optimize import linprog
     from scipy.sparse import coo_matrix
 
-    s = _env(c)
+    s = {k: v[:k1 + 1] for k, v in _env(c).items()}
     h = c.config["dt_s"]
-    xr = c.sampled()["x_ref_m"][k0:]
-    mu = mu_arr[k0:]
+    xr = c.sampled()["x_ref_m"][k0:k1 + 1]
+    mu = mu_arr[k0:k1 + 1]
     m = len(xr)
-    lo, hi = _reachable_speeds(sc, c, mu_arr, k0, v0)
-    lo, hi = lo[k0:], hi[k0:]
+    lo, hi = _reachable_speeds(sc, c, mu_arr, k0, v0, k1)
+    lo, hi = lo[k0:k1 + 1], hi[k0:k1 + 1]
     # scope: forward driving at least V_SCOPE into the relative wind (where a_max, a_min are concave)
     floor = np.maximum(V_SCOPE, V_SCOPE - s["wind_mps"][k0:])
     if v0 < floor[0]:
@@ -257,7 +266,8 @@ def _position_bound_lp(sc, c, mu_arr, k0: int, x0: float, v0: float, n_tangents:
     val = float(res.fun) - 1e-6
     return max(val, 0.0), {"lp_rows": int(r), "lp_vars": int(nv), "trapezoid_slack_m": float(np.sum(slack)),
                            "solver": "HiGHS dual simplex", "message": res.message,
-                           "relaxation_margin_mps2": nonconcave, "scope_v_min_mps": float(floor[0])}
+                           "relaxation_margin_mps2": nonconcave, "scope_v_min_mps": float(floor[0]),
+                           "horizon_s": [k0 * h, k1 * h]}
 
 
 def unconditional_bound(sc: Any, mu: float | np.ndarray | None = None, *, c: Compiled | None = None) -> ErrorBound:
@@ -281,6 +291,10 @@ def unconditional_bound(sc: Any, mu: float | np.ndarray | None = None, *, c: Com
         return ErrorBound(val, "m/s", "unconditional", float(np.min(mu_arr)), who, {"tol_mps": SPEED_TOL})
     val, det = _position_bound(sc, c, mu_arr, 0, sc.initial.x0, sc.initial.v0)
     return ErrorBound(val, "m", "unconditional", float(np.min(mu_arr)), who, det)
+
+
+#: Horizon of a conditional position bound after its window's start [s] (a shorter horizon is still a bound).
+CONDITIONAL_HORIZON_S = 30.0
 
 
 def conditional_bound(run: Any, mu: float | np.ndarray | None = None) -> ErrorBound:
@@ -308,7 +322,8 @@ def conditional_bound(run: Any, mu: float | np.ndarray | None = None) -> ErrorBo
         if sc.mode == "speed":
             val = _speed_bound(sc, c, mu_arr, k0, float(tr["v"][k0]))
         else:
-            val, _ = _position_bound(sc, c, mu_arr, k0, float(tr["x"][k0]), float(tr["v"][k0]))
+            k1 = k0 + int(round(CONDITIONAL_HORIZON_S / c.config["dt_s"]))
+            val, _ = _position_bound(sc, c, mu_arr, k0, float(tr["x"][k0]), float(tr["v"][k0]), k1=k1)
         per.append({"t_start": k0 * c.config["dt_s"], "bound": val,
                     "run_error_after": float(np.max(np.abs(tr["error"][k0:])))})
     best = max((w["bound"] for w in per), default=0.0)
