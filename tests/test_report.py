@@ -59,13 +59,22 @@ def test_table_numbers_are_the_runs(rep):
     for (m, c), met in fresh.items():
         for k, v in met.items():
             assert saved["runs"][f"{m}/{c}"][k] == v
+    traced = {(m, c): onepedal.simulate(m, controller=c) for m in report.MANEUVERS for c in report.CONTROLLERS}
     for e in d.extras:
         for c in report.CONTROLLERS:
-            assert e[c] == fresh[(e["maneuver"], c)][e["metric"]]
+            if e["source"] == "metric":
+                assert e[c] == fresh[(e["maneuver"], c)][e["metric"]]
+            else:  # read from the trace (onepedal.report.trace_figures)
+                mu_tol = d.trace_figs[(e["maneuver"], c)]["mu_tol"]
+                want = report.trace_figures(traced[(e["maneuver"], c)], mu_tol)[e["metric"]] * e["factor"]
+                assert e[c] == pytest.approx(want, rel=1e-12)
+    for m in report.MANEUVERS:  # the paper's numbers as printed
+        for r in d.tables[m]:
+            assert f"| {r['paper_text_fcts']} | {r['paper_text_fc']} |" in md
 
 
 def test_claims_follow_the_runs(rep):
-    """The comparison claims of the discussion are recomputed from fresh runs."""
+    """The comparison claims of the discussion are recomputed from fresh runs, with their margins."""
     _, d = rep
     fresh = {(m, c): onepedal.simulate(m, controller=c, trace=False).metrics
              for m in report.MANEUVERS for c in report.CONTROLLERS}
@@ -77,32 +86,37 @@ def test_claims_follow_the_runs(rep):
     for cl in d.claims:
         m = cl["maneuver"]
         a, b = fresh[(m, "fcts")], fresh[(m, "fc")]
-        if cl["claim"].startswith("FCTS has a "):
+        if cl.get("kind") == "comparison":
             what = cl["claim"][len("FCTS has a "):-len(" than FC")]
             key = metric_of[what]
-            assert cl["holds"] == (a[key] < b[key])
+            assert cl["metric"] == key and cl["margin"] >= report.MARGIN_MIN
+            assert cl["verdict"] == report.verdict_lower(a[key], b[key], cl["margin"])
+            assert cl["holds"] == (cl["verdict"] == "holds")
             n += 1
-        elif cl["claim"].startswith("FCTS keeps |mu_f| under 0.45"):
-            assert cl["holds"] == (a["peak_mu_front"] <= 0.45 * 1.005)
+        elif cl["claim"].startswith("FCTS keeps |mu_f| <= 0.45"):
+            assert cl["holds"] == (a["peak_mu_front"] <= 0.45 * (1 + cl["tol"]))
             assert ("the 0.45 bound holds" in text) or not cl["holds"]
             n += 1
-        elif cl["claim"].startswith("FC exceeds"):
-            assert cl["holds"] == (b["peak_mu_front"] > 0.45)
+        elif cl["claim"].startswith("FC drives the front tire beyond"):
+            assert cl["holds"] == (cl["time_fc"] > 0)
             n += 1
     assert n == 12
     # FCTS keeps friction under the usable value in both maneuvers (the paper's claim, asserted)
     for m in report.MANEUVERS:
         assert fresh[(m, "fcts")]["peak_mu_front"] <= 0.45 * 1.005
-    # a failed claim is reported as such, a held one as held
+    # a held claim is reported as held, a tie as a tie, a failed one as failed
     for m in report.MANEUVERS:
         para = [b[1] for b in d.blocks if b[0] == "p" and b[1].startswith(f"**{m}.**")][0]
+        head = para.split("Within the margin")[0].split("Unlike the paper")[0]
         for cl in d.claims:
-            if cl["maneuver"] == m and cl["claim"].startswith("FCTS has a "):
+            if cl["maneuver"] == m and cl.get("kind") == "comparison":
                 what = cl["claim"][len("FCTS has a "):-len(" than FC")]
-                if cl["holds"]:
-                    assert what in para.split("Unlike the paper")[0]
+                if cl["verdict"] == "holds":
+                    assert what in head
+                elif cl["verdict"] == "tie":
+                    assert what not in head and what[len("lower "):] in para.split("Within the margin")[1]
                 else:
-                    assert "Unlike the paper" in para and what in para.split("Unlike the paper")[1]
+                    assert what not in head and what in para.split("Unlike the paper")[1]
 
 
 def test_unavoidable_bound_closed_form():
@@ -122,6 +136,13 @@ def test_unavoidable_bound_closed_form():
     # and the simulated FCTS cannot beat it
     r = onepedal.simulate(sc, trace=False)
     assert r.metrics["max_abs_error"] >= u["max_speed_error"] * (1 - 1e-3)
+
+
+def test_reproducibility_names_the_fit(rep):
+    out, d = rep
+    para = (out / "report.md").read_text().split("## Reproducibility")[1]
+    assert f"seed {report.FIT_SEED}, budget 30 value sets, 2 workers" in para
+    assert "--fit --fit-budget 30 --workers 2" in para
 
 
 def test_cli_reproduce(tmp_path):

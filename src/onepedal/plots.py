@@ -60,8 +60,9 @@ def fig_maneuver(runs: Mapping[str, "object"], path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
-def fig_tracking(runs: Mapping[str, "object"], mode: str, path: Path, title: str) -> Path:
-    """Tracking (Fig. 9 / Fig. 12): reference vs actual, and the tracking error."""
+def fig_tracking(runs: Mapping[str, "object"], mode: str, path: Path, title: str, band: float | None = None) -> Path:
+    """Tracking (Fig. 9 / Fig. 12): reference vs actual, and the tracking error (with the +-``band``
+    lines that count the error's sign changes, when given)."""
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
     ref = runs["fcts"].trace
@@ -80,6 +81,11 @@ def fig_tracking(runs: Mapping[str, "object"], mode: str, path: Path, title: str
             ax[0].plot(r.trace["t"], r.trace["x"], **STYLE[k])
             ax[1].plot(r.trace["t"], r.trace["error"], **STYLE[k])
         ax[0].set_ylabel("position [m]")
+        if band is not None:
+            for sgn in (1, -1):
+                ax[1].axhline(sgn * band, color="0.4", lw=0.7, ls=":",
+                              label=f"$\\pm${band:g} m (sign-change threshold)" if sgn > 0 else None)
+            ax[1].legend(loc="lower left")
         ax[1].set_ylabel("position error x - x_r [m]")
         ax[0].set_title("(a) position")
         ax[1].set_title("(b) position tracking error")

@@ -30,8 +30,10 @@ from pydantic import BaseModel
 from .schema import Scenario
 from .simulate import Result, simulate
 
-__all__ = ["reproduce", "PAPER", "UNIT_CANDIDATES", "infer_units", "unavoidable_error", "traction_limits",
-           "ReportData", "OPEN_PARAMS", "MIN_FIT_BUDGET", "check_workers", "check_fit_budget"]
+__all__ = ["reproduce", "PAPER", "PAPER_TEXT", "UNIT_CANDIDATES", "QUANTITIES", "infer_units", "choose_units",
+           "physical_floors", "paper_floors", "verdict_lower", "numerical_accuracy", "trace_figures",
+           "unavoidable_error", "traction_limits", "ReportData", "OPEN_PARAMS", "MIN_FIT_BUDGET", "check_workers",
+           "check_fit_budget"]
 
 MANEUVERS = ("paper-speed", "paper-position")
 CONTROLLERS = ("fcts", "fc")
@@ -56,18 +58,75 @@ PAPER = {
         "max_abs_error": {"fcts": 15.0, "fc": 30.0},
     },
 }
+#: The same numbers as printed (verbatim: 149.06 keeps its digits, 220 has none); float(text) == PAPER value.
+PAPER_TEXT = {
+    "paper-speed": {"tracking_error_integral": {"fcts": "69.64", "fc": "220"},
+                    "torque_integral": {"fcts": "42.36", "fc": "76.31"},
+                    "power_integral": {"fcts": "1.41", "fc": "27.17"},
+                    "max_abs_error": {"fcts": "11 km/h", "fc": "27 km/h"}},
+    "paper-position": {"tracking_error_integral": {"fcts": "149.06", "fc": "604.4"},
+                       "torque_integral": {"fcts": "49.54", "fc": "92.18"},
+                       "power_integral": {"fcts": "1.37", "fc": "39.11"},
+                       "max_abs_error": {"fcts": "15 m", "fc": "30 m"}},
+}
 TABLE_ROWS = [("tracking_error_integral", "integral |e| dt"), ("torque_integral", "integral |tau_f| dt"),
               ("power_integral", "integral |tau_f omega| dt")]
-
-#: Candidate units of the paper's table entries: (label, factor from SI), per (maneuver, metric).
-UNIT_CANDIDATES = {
-    ("paper-speed", "tracking_error_integral"): [("m (SI, m/s*s)", 1.0), ("km/h*s", KMH)],
-    ("paper-position", "tracking_error_integral"): [("m*s (SI)", 1.0), ("km*s", 1e-3)],
-    ("paper-speed", "torque_integral"): [("N*m*s (SI)", 1.0), ("kN*m*s", 1e-3)],
-    ("paper-position", "torque_integral"): [("N*m*s (SI)", 1.0), ("kN*m*s", 1e-3)],
-    ("paper-speed", "power_integral"): [("J (SI)", 1.0), ("kJ", 1e-3), ("MJ", 1e-6), ("kWh", 1 / 3.6e6)],
-    ("paper-position", "power_integral"): [("J (SI)", 1.0), ("kJ", 1e-3), ("MJ", 1e-6), ("kWh", 1 / 3.6e6)],
+#: Row labels per maneuver (Table 3 prints e_v for the position error, docs/paper-notes.md 8).
+ROW_LABELS = {
+    "paper-speed": {"tracking_error_integral": "integral |e_v| dt", "torque_integral": "integral |tau_f| dt",
+                    "power_integral": "integral |tau_f omega_f| dt", "max_abs_error": "max |e_v| (Sec. 4.1 text)"},
+    "paper-position": {"tracking_error_integral": "integral |e_x| dt (printed e_v)",
+                       "torque_integral": "integral |tau_f| dt", "power_integral": "integral |tau_f omega_f| dt",
+                       "max_abs_error": "max |e_x| (Sec. 4.2 text)"},
 }
+#: SI unit of each table metric per maneuver (onepedal.METRICS).
+SI_UNITS = {
+    "paper-speed": {"tracking_error_integral": "m", "torque_integral": "N*m*s", "power_integral": "J",
+                    "max_abs_error": "m/s", "rms_error": "m/s"},
+    "paper-position": {"tracking_error_integral": "m*s", "torque_integral": "N*m*s", "power_integral": "J",
+                       "max_abs_error": "m", "rms_error": "m"},
+}
+
+#: One unit per physical quantity across Tables 2 and 3 (docs/paper-notes.md 8): the table rows it
+#: covers and its candidate units (label, factor from SI). The speed and the position error integrals
+#: are different quantities (m and m*s), so each has its own unit.
+QUANTITIES = {
+    "speed error integral": {"rows": [("paper-speed", "tracking_error_integral")],
+                             "units": [("m", 1.0), ("km/h*s", KMH)]},
+    "position error integral": {"rows": [("paper-position", "tracking_error_integral")],
+                                "units": [("m*s", 1.0), ("km*s", 1e-3)]},
+    "torque integral": {"rows": [("paper-speed", "torque_integral"), ("paper-position", "torque_integral")],
+                        "units": [("N*m*s", 1.0), ("kN*m*s", 1e-3)]},
+    "power integral": {"rows": [("paper-speed", "power_integral"), ("paper-position", "power_integral")],
+                       "units": [("J", 1.0), ("kJ", 1e-3), ("MJ", 1e-6), ("kWh", 1 / 3.6e6)]},
+}
+#: (maneuver, metric) -> quantity name.
+QUANTITY_OF = {row: q for q, spec in QUANTITIES.items() for row in spec["rows"]}
+#: Candidate units of the paper's table entries: (label, factor from SI), per (maneuver, metric).
+UNIT_CANDIDATES = {row: list(QUANTITIES[q]["units"]) for row, q in QUANTITY_OF.items()}
+
+#: The paper's own statements of the FCTS tracking error that the physical floors assume: a floor
+#: bounds what any run that tracks the reference at least this well must use. Speed: the larger of
+#: the two values Sec. 4.1 reads from Fig. 9(b) (11 and 17 km/h, docs/paper-notes.md 11).
+FLOOR_TRACKING = {"paper-speed": {"speed_tol": 17.0 / KMH, "text": "speed within 17 km/h of the reference"},
+                  "paper-position": {"position_tol": 15.0, "text": "position within 15 m of the reference"}}
+
+#: Claims are decided with a margin: a difference counts only beyond max(MARGIN_MIN, MARGIN_FACTOR x
+#: the numerical accuracy of the metric), the accuracy measured by rerunning with each of REFINEMENTS.
+MARGIN_MIN = 0.01
+MARGIN_FACTOR = 10.0
+REFINEMENTS = ({"sim.substeps": 4}, {"sim.tol": 1e-5})
+#: Tolerance of the FCTS friction claim (Sec. 4.1: "below the threshold of 0.45"): the law bounds the
+#: commanded force at each tick, the powertrain lag and the wheel dynamics act between ticks.
+MU_TOL = 0.005
+#: A statement "approximately X" read from a figure holds when ours is within this fraction of X.
+APPROX_TOL = 0.20
+#: Position-error oscillation: sign changes of x - x_ref between below -OSC_THRESHOLD and above +OSC_THRESHOLD.
+OSC_THRESHOLD = 1.0
+#: Fewest such sign changes that make an oscillation (one full cycle).
+OSC_MIN_CHANGES = 2
+#: Seed of the assumption study (--fit).
+FIT_SEED = 1
 
 #: Values the paper leaves open (docs/paper-notes.md 5, 6, 9): key -> (label, plausible range, why the range).
 OPEN_PARAMS = {
@@ -199,18 +258,256 @@ def unavoidable_error(sc: Scenario, mu: float) -> dict[str, Any]:
             "max_position_error": best_x, "windows": windows}
 
 
-def infer_units(ours: dict[str, dict[str, float]], maneuver: str, metric: str) -> tuple[str, float, float]:
-    """Pick the candidate unit that brings both controllers closest to the paper (log distance).
+# --------------------------------------------------------------------------- units of Tables 2-3
 
-    Returns (label, factor from SI, rms log10 distance).
+def _pieces(p: dict[str, np.ndarray]) -> list[int]:
+    """Tick indices that cut the run into pieces of constant grade, aero factor and wind and of
+    either zero or non-zero reference acceleration (the environment is held over a tick)."""
+    chans = [p["grade_rad"], p["aero_factor"], p["wind_mps"], (p["a_ref_mps2"] != 0).astype(float)]
+    n = len(p["grade_rad"])
+    change = np.zeros(n, dtype=bool)
+    for a in chans:
+        change[1:] |= a[1:] != a[:-1]
+    cuts = [0] + [int(k) for k in np.flatnonzero(change) if 0 < k < n - 1] + [n - 1]
+    return sorted(set(cuts))
+
+
+def physical_floors(sc: Scenario, *, speed_tol: float | None = None,
+                    position_tol: float | None = None) -> dict[str, float] | None:
+    """Lower bounds on int |T| dt [N m s] and int |T omega_f| dt [J] for any run of ``sc``'s maneuver that
+    tracks its reference within ``speed_tol`` [m/s] (|v - v_ref| at every instant) or ``position_tol`` [m].
+
+    Sure for any controller, tire and powertrain on the plant of Eqs 1-5 with both axles (inertia J
+    each, free-rolling rear), while the car and the wheels move forward, the wheels start at zero
+    slip and no wind blows from behind. Summing Eq. 3 for both axles with r x Eq. 1 gives, exactly,
+
+        T = J (w_f' + w_r') + r m v' + r (m g sin(theta) + F_a) + R                 (torque balance)
+        T w_f = d/dt(m v^2/2 + J w_f^2/2 + J w_r^2/2) + (m g sin(theta) + F_a) v + P   (power balance)
+
+    with R (rolling resistance) >= 0 and P (rolling and slip losses) >= 0 (the tire force has the
+    sign of the slip velocity). Both are dropped, so the floors are weaker than the truth but sure.
+    The run is cut into pieces p of constant grade, aero factor and wind; on each, the distance
+    covered is at least D_p = int max(v_ref - speed_tol, 0) dt or x_ref(end) - x_ref(start) - 2
+    position_tol, so int F_a v >= k a_f D_p^3 / |p|^2 and int F_a >= k a_f D_p^2 / |p| (Hoelder,
+    Cauchy-Schwarz, k = rho C_d A_F / 2) and int m g sin(theta) v >= m g min sin(theta) D_p. In
+    each piece I = [t1, t2] some instant t* has v(t*) >= D_I / |I| (mean value theorem); integrating
+    the balances over [0, t*] (|x| >= x, and the pieces before t1 count in full) gives
+
+        int |T| dt       >= r m (D_I/|I| - v0) - 2 J w0 + r m g int_0^t1 sin(theta) dt + r sum_p k a_f D_p^2/|p|
+        int |T w_f| dt   >= m (D_I/|I|)^2 / 2 - m v0^2 / 2 - J w0^2 + sum_p (m g min sin D_p + k a_f D_p^3/|p|^2)
+
+    (w0 = v0 / r_w), and the floor is the largest over the pieces I. Returns None when the maneuver
+    leaves these assumptions (a downhill grade or a tail wind).
     """
-    best = None
-    for label, fac in UNIT_CANDIDATES[(maneuver, metric)]:
-        d = [math.log10(max(ours[c][metric] * fac, 1e-300) / PAPER[maneuver][metric][c]) for c in CONTROLLERS]
-        score = math.sqrt(sum(x * x for x in d) / len(d))
-        if best is None or score < best[2]:
-            best = (label, fac, score)
-    return best
+    if (speed_tol is None) == (position_tol is None):
+        raise ValueError("give exactly one of speed_tol, position_tol")
+    c = compile_scenario(sc, trace=False)
+    p = c.sampled()
+    t, dt = c.t, sc.controller.sample_time
+    sin = np.sin(p["grade_rad"])
+    if (sin < 0).any() or (p["wind_mps"] < 0).any():
+        return None
+    veh = sc.vehicle
+    m, g, r, J = veh.mass, veh.g, veh.wheel_radius, veh.wheel_inertia
+    k = 0.5 * veh.rho * veh.cd * veh.area
+    v0 = float(sc.initial.v0)
+    w0 = v0 / r
+    if speed_tol is not None:
+        lo = np.maximum(p["v_ref_mps"] - speed_tol, 0.0)
+        # lower Riemann sum: v_ref is linear over each tick, so min of the ends bounds the tick's integral
+        cum = np.concatenate([[0.0], np.cumsum(np.minimum(lo[1:], lo[:-1]) * dt)])
+
+        def dist(a, b):
+            return float(cum[b] - cum[a])
+    else:
+        x = p["x_ref_m"]
+
+        def dist(a, b):
+            return max(float(x[b] - x[a]) - 2.0 * position_tol, 0.0)
+    grade_time = np.concatenate([[0.0], np.cumsum(sin[:-1] * dt)])  # int_0^t sin(theta) dt (held per tick)
+    cuts = _pieces(p)
+    best_T = best_E = 0.0
+    acc_T = acc_E = 0.0
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        L = float(t[b] - t[a])
+        D = dist(a, b)
+        vs = D / L
+        best_T = max(best_T, r * m * (vs - v0) - 2.0 * J * w0 + r * m * g * float(grade_time[a]) + acc_T)
+        best_E = max(best_E, 0.5 * m * vs * vs - 0.5 * m * v0 * v0 - J * w0 * w0 + acc_E)
+        af = float(p["aero_factor"][a])
+        acc_T += r * k * af * D * D / L
+        acc_E += m * g * float(sin[a:b].min()) * D + k * af * D ** 3 / (L * L)
+    return {"torque_integral": best_T, "power_integral": best_E}
+
+
+_PAPER_FLOORS: dict[str, dict[str, float] | None] = {}
+
+
+def paper_floors() -> dict[str, dict[str, float] | None]:
+    """:func:`physical_floors` of both paper maneuvers for a run that tracks as well as the paper says
+    its FCTS does (:data:`FLOOR_TRACKING`); computed once."""
+    if not _PAPER_FLOORS:
+        for m in MANEUVERS:
+            tol = {k: v for k, v in FLOOR_TRACKING[m].items() if k != "text"}
+            _PAPER_FLOORS[m] = physical_floors(load_scenario(m), **tol)
+    return dict(_PAPER_FLOORS)
+
+
+def _candidate(quantity: str, label: str, fac: float, fcts: dict[str, dict[str, float]],
+               floors: dict | None, maneuvers=None) -> dict:
+    """One candidate unit of a quantity: FCTS's values in it, their log distance to the paper's, the floors."""
+    per = []
+    for m, metric in QUANTITIES[quantity]["rows"]:
+        if maneuvers is not None and m not in maneuvers:
+            continue
+        ours = fcts[m][metric] * fac
+        paper = PAPER[m][metric]["fcts"]
+        fl = (floors or {}).get(m) or {}
+        floor = fl.get(metric) * fac if fl.get(metric) is not None else None
+        per.append({"maneuver": m, "metric": metric, "ours": ours, "paper": paper, "paper_text": PAPER_TEXT[m][metric]["fcts"],
+                    "log10": math.log10(max(ours, 1e-300) / paper), "floor": floor,
+                    "excluded": floor is not None and paper < floor})
+    rms = math.sqrt(sum(x["log10"] ** 2 for x in per) / len(per))
+    return {"quantity": quantity, "unit": label, "factor": fac, "rows": per, "rms_log10": rms,
+            "excluded": any(x["excluded"] for x in per), "chosen": False}
+
+
+def choose_units(metrics: dict[str, dict[str, dict[str, float]]], floors: dict | None | str = "paper",
+                 ) -> tuple[dict[tuple[str, str], tuple[str, float, float]], list[dict]]:
+    """One unit per quantity across Tables 2-3, chosen from FCTS alone (docs/paper-notes.md 8).
+
+    ``metrics[maneuver][controller][metric]``; only the ``"fcts"`` entries are read: the paper fully
+    specifies FCTS, while FC's gains are ours (docs/paper-notes.md 7), so FC's values say nothing
+    about the paper's units. A candidate is excluded where it puts the paper's FCTS number below a
+    physical floor (``floors``: per maneuver, from :func:`physical_floors`; ``"paper"``:
+    :func:`paper_floors`; None: no floors); among the others the one with the smallest RMS log10
+    distance between our FCTS values and the paper's is chosen (if every candidate is excluded, the
+    closest of all). Returns ({(maneuver, metric): (label, factor, rms log10 distance)}, candidates).
+    """
+    if isinstance(floors, str):
+        floors = paper_floors()
+    fcts = {m: metrics[m]["fcts"] for m in metrics}
+    units, cands = {}, []
+    for q, spec in QUANTITIES.items():
+        if not all(m in fcts for m, _ in spec["rows"]):
+            continue
+        cs = [_candidate(q, label, fac, fcts, floors) for label, fac in spec["units"]]
+        allowed = [c for c in cs if not c["excluded"]] or cs
+        best = min(allowed, key=lambda c: c["rms_log10"])
+        best["chosen"] = True
+        for row in spec["rows"]:
+            units[row] = (best["unit"], best["factor"], best["rms_log10"])
+        cands += cs
+    return units, cands
+
+
+def infer_units(ours: dict[str, dict[str, float]], maneuver: str, metric: str,
+                floors: dict | None | str = "paper") -> tuple[str, float, float]:
+    """The unit of one table row from this maneuver's FCTS value alone (``ours[controller][metric]``;
+    FC's entry is not read), candidates below the physical floor excluded (see :func:`choose_units`,
+    which decides across both tables).
+
+    Returns (label, factor from SI, |log10 distance|).
+    """
+    if isinstance(floors, str):
+        floors = paper_floors()
+    q = QUANTITY_OF[(maneuver, metric)]
+    cs = [_candidate(q, label, fac, {maneuver: ours["fcts"]}, floors, maneuvers=(maneuver,))
+          for label, fac in QUANTITIES[q]["units"]]
+    allowed = [c for c in cs if not c["excluded"]] or cs
+    best = min(allowed, key=lambda c: c["rms_log10"])
+    return best["unit"], best["factor"], best["rms_log10"]
+
+
+# --------------------------------------------------------------------------- margins and trace figures
+
+def verdict_lower(a: float, b: float, margin: float) -> str:
+    """Is ``a`` lower than ``b``? ``"holds"`` if lower by more than ``margin`` (a fraction of the larger
+    magnitude), ``"fails"`` if higher by more than that, else ``"tie"``."""
+    scale = max(abs(a), abs(b))
+    if scale == 0 or not math.isfinite(scale):
+        return "tie"
+    d = (b - a) / scale
+    return "holds" if d > margin else "fails" if d < -margin else "tie"
+
+
+def _rel_change(a: float, b: float) -> float:
+    scale = max(abs(a), abs(b))
+    return 0.0 if scale == 0 else abs(a - b) / scale
+
+
+def sign_changes(e: np.ndarray, threshold: float) -> int:
+    """Sign changes of ``e`` with hysteresis: each move from below -threshold to above +threshold, or back."""
+    s = np.where(e > threshold, 1, np.where(e < -threshold, -1, 0))
+    s = s[s != 0]
+    return int(np.count_nonzero(np.diff(s)))
+
+
+def _window(tr: dict[str, np.ndarray], name: str, t0: float, t1: float) -> np.ndarray:
+    t = tr["t"]
+    return tr[name][(t >= t0 - 1e-9) & (t <= t1 + 1e-9)]
+
+
+def trace_figures(r: Result, mu_tol: float = MU_TOL) -> dict[str, float]:
+    """Numbers the claims read from a run's trace (the metrics do not hold them)."""
+    sc, tr = r.scenario, r.trace
+    dt = sc.controller.sample_time
+    mu_u = sc.controller.mu_usable
+    peak_slip = math.tan(math.pi / (2 * sc.tire.C)) / sc.tire.B
+    mu, slip = np.abs(tr["mu_f"]), np.abs(tr["slip_f"])
+    past = slip > peak_slip
+    band = 0.9 * sc.powertrain.omega_max
+    out = {
+        "mu_tol": mu_tol,
+        "time_above_mu_usable": float(np.count_nonzero((mu > mu_u) | past) * dt),
+        "time_beyond_mu_tol": float(np.count_nonzero((mu > mu_u * (1 + mu_tol)) | past) * dt),
+        "time_mu_above_tol": float(np.count_nonzero(mu > mu_u * (1 + mu_tol)) * dt),
+        "time_past_peak_slip": float(np.count_nonzero(past) * dt),
+        "time_mu_above_usable": float(np.count_nonzero(mu > mu_u) * dt),
+        "time_mu_above_usable_law_saturated": float(
+            np.count_nonzero((mu > mu_u) & ((tr["saturated"].astype(np.int64) & 1) > 0)) * dt),
+        "derate_band": band,
+        "time_in_derate_band": float(np.count_nonzero(tr["omega_f"] > band) * dt),
+        "omega_f_max": float(np.max(tr["omega_f"])),
+        "torque_request_raw_max": float(np.max(tr["torque_request_raw"])),
+        "torque_request_max": float(np.max(tr["torque_request"])),
+        "torque_max": float(np.max(tr["torque"])),
+        "torque_min": float(np.min(tr["torque"])),
+    }
+    if sc.mode == "speed":
+        out["max_abs_error_20_30"] = float(np.max(np.abs(_window(tr, "error", 20.0, 30.0))))
+        out["torque_max_30_40"] = float(np.max(_window(tr, "torque", 30.0, 40.0)))
+        out["torque_min_30_40"] = float(np.min(_window(tr, "torque", 30.0, 40.0)))
+    else:
+        out["error_sign_changes"] = float(sign_changes(tr["error"], OSC_THRESHOLD))
+    return out
+
+
+def numerical_accuracy(runs: dict[tuple[str, str], Result]) -> dict[tuple[str, str], dict[str, float]]:
+    """Relative change of every metric and trace figure when each run is repeated with each of
+    :data:`REFINEMENTS` (finer plant steps, tighter step-halving tolerance); the largest change per
+    (maneuver, controller) and name. The controller's sample time is part of the model, not refined."""
+    out = {}
+    for (m, c), r in runs.items():
+        base = {**r.metrics, **trace_figures(r)}
+        ch: dict[str, float] = {}
+        for ov in REFINEMENTS:
+            r2 = simulate(r.scenario, controller=c, overrides=ov)
+            if not r2.ok:
+                raise RuntimeError(f"{m}/{c} with {ov} stopped early: {r2.status}")
+            new = {**r2.metrics, **trace_figures(r2)}
+            for k, v in base.items():
+                if k in ("plant_steps", "mu_tol", "derate_band"):
+                    continue
+                ch[k] = max(ch.get(k, 0.0), _rel_change(v, new[k]))
+        out[(m, c)] = ch
+    return out
+
+
+def _margin(acc: dict | None, m: str, name: str) -> tuple[float, float]:
+    """(margin, accuracy) of a quantity: max(MARGIN_MIN, MARGIN_FACTOR x the worse controller's accuracy)."""
+    a = max((acc.get((m, c), {}).get(name, 0.0) for c in CONTROLLERS), default=0.0) if acc else 0.0
+    return max(MARGIN_MIN, MARGIN_FACTOR * a), a
 
 
 # --------------------------------------------------------------------------- assumption study
@@ -390,10 +687,26 @@ class ReportData:
     fit: dict | None = None
     blocks: list[tuple] = field(default_factory=list)
     elapsed_s: float = 0.0
+    #: every candidate unit of every quantity (:func:`choose_units`)
+    unit_candidates: list[dict] = field(default_factory=list)
+    #: physical floors per maneuver (:func:`paper_floors`), and at twice the paper's stated errors
+    floors: dict = field(default_factory=dict)
+    floors_2x: dict = field(default_factory=dict)
+    #: (maneuver, controller) -> name -> relative change under :data:`REFINEMENTS`
+    accuracy: dict = field(default_factory=dict)
+    #: (maneuver, controller) -> :func:`trace_figures`
+    trace_figs: dict = field(default_factory=dict)
+    #: git commit, version, platform, command, fit seed and budget
+    meta: dict = field(default_factory=dict)
 
 
-def _assumption_rows() -> list[dict]:
-    """Every value the paper leaves open, with the value used and why (from the schema)."""
+DERATE_VARIANT = "motor-speed limit doubled (powertrain.omega_max = 400 rad/s)"
+
+
+def _assumption_rows(figs: dict | None = None, variants: dict | None = None,
+                     runs: dict | None = None) -> list[dict]:
+    """Every value the paper leaves open, with the value used and why (from the schema), and the
+    modelling choices the schema does not list, with what they decide in these runs."""
     sc = load_scenario("paper-speed")
     rows = []
 
@@ -413,25 +726,171 @@ def _assumption_rows() -> list[dict]:
                                      "adds 30% only near 214 km/h (docs/paper-notes.md 6); the variant with the real wind is reported"})
     rows.append({"key": "plant integrator", "value": "ROS2 Rosenbrock (L-stable), exact powertrain update, step halving",
                  "unit": "-", "why": "not stated (docs/paper-notes.md 5); stiff slip dynamics at low speed (docs/paper-notes.md 3)"})
+    rows.append({"key": "sign of the feedback term of Eq. 29 (FCTS speed law)", "value": "F - (F_max - |F|) tanh(e)",
+                 "unit": "N", "why": "Eq. 29 as printed adds (F_max - |F|) tanh(e): a negative gain in Eq. 17, i.e. "
+                                     "positive feedback, against Theorem 1; the stable sign is implemented and no key "
+                                     "selects the printed one (docs/paper-notes.md 1)"})
+    rows.append({"key": "wheel acceleration in the inverse dynamics (Eq. 3 solved for T)",
+                 "value": "a_cmd / r_w, a_cmd = a_ref + (F_xf - F) / m", "unit": "rad/s^2",
+                 "why": "Eq. 3 needs d omega_f/dt and the paper does not say which; onepedal uses the acceleration "
+                        "the commanded force produces (docs/paper-notes.md 5, docs/model.md, Controllers)"})
+    pt = sc.powertrain
+    why = (f"Sec. 4 gives the limits, not where they act (docs/paper-notes.md 5). For zeta >= 1 the lag's impulse "
+           f"response is >= 0, so the hub torque is a weighted mean of past requests and stays inside the limits; "
+           f"with zeta < 1 it overshoots the request and can pass them (zeta = {pt.zeta:g} here).")
+    if figs:
+        why += (" Hub torque reached: " + "; ".join(
+            f"{m} {c.upper()} {_fmt(figs[(m, c)]['torque_min'])} .. {_fmt(figs[(m, c)]['torque_max'])} N*m"
+            for m in MANEUVERS for c in CONTROLLERS) + ".")
+    rows.append({"key": "torque limits (Sec. 4)",
+                 "value": f"request clamped to [{pt.torque_min:g}, {pt.torque_max:g}] N*m before the lag of Eq. 10",
+                 "unit": "N*m", "why": why})
+    if figs:
+        fs, fp = figs[("paper-speed", "fc")], figs[("paper-position", "fc")]
+        band = fs["derate_band"]
+        why = (f"measured in the FC runs: FC spends {_fmt(fs['time_in_derate_band'])} s (speed) and "
+               f"{_fmt(fp['time_in_derate_band'])} s (position) with omega_f > {band:g} rad/s "
+               f"(largest omega_f {_fmt(fs['omega_f_max'])} and {_fmt(fp['omega_f_max'])} rad/s); its largest raw "
+               f"request, {_fmt(fs['torque_request_raw_max'])} and {_fmt(fp['torque_request_raw_max'])} N*m, is "
+               f"applied as at most {_fmt(fs['torque_request_max'])} and {_fmt(fp['torque_request_max'])} N*m. "
+               f"FCTS spends {_fmt(figs[('paper-speed', 'fcts')]['time_in_derate_band'])} s and "
+               f"{_fmt(figs[('paper-position', 'fcts')]['time_in_derate_band'])} s there.")
+        if variants and runs and DERATE_VARIANT in variants:
+            v = variants[DERATE_VARIANT]
+            ch = {(m, k): v[m]["fc"][k] / runs[(m, "fc")].metrics[k] - 1 for m in MANEUVERS
+                  for k in ("tracking_error_integral", "torque_integral", "power_integral")}
+            why += (f" With omega_max doubled, FC's power integral changes by {100 * ch[('paper-speed', 'power_integral')]:+.0f}% "
+                    f"(speed) and {100 * ch[('paper-position', 'power_integral')]:+.0f}% (position), its torque "
+                    f"integral by {100 * ch[('paper-speed', 'torque_integral')]:+.0f}% and "
+                    f"{100 * ch[('paper-position', 'torque_integral')]:+.0f}%, its error integral by "
+                    f"{100 * ch[('paper-speed', 'tracking_error_integral')]:+.0f}% and "
+                    f"{100 * ch[('paper-position', 'tracking_error_integral')]:+.0f}% (variant table): this assumed "
+                    f"limit, not the paper, sets FC's power numbers.")
+        rows.append({"key": "motor-speed derate (powertrain.omega_max): what it decides for FC",
+                     "value": f"drive torque derated to 0 over omega_f = {band:g} .. {pt.omega_max:g} rad/s",
+                     "unit": "rad/s", "why": why})
     return rows
 
 
-def _claims(runs, units, unav) -> list[dict]:
-    """Statements of the discussion, each with the numbers it rests on and whether it holds."""
+def _tol_claim(m: str, what: str, ours: float, paper: float, unit: str, extra: dict | None = None) -> dict:
+    """A statement "approximately ``paper``" checked against ours within :data:`APPROX_TOL`."""
+    ok = abs(ours / paper - 1) <= APPROX_TOL
+    return {"maneuver": m, "kind": "paper statement", "claim": what, "unit": unit,
+            "rule": f"about {_fmt(paper)} {unit}: within +-{APPROX_TOL:.0%} of it (a value read from a figure)",
+            "verdict": "holds" if ok else "fails", "holds": ok, "paper_says": True, **(extra or {})}
+
+
+def _limit_claim(m: str, what: str, value: float, limit: float, margin: float, accu: float, fcts: float) -> dict:
+    """"The torque reaches ``limit``": |value| >= |limit| (1 - margin) on the limit's side."""
+    ok = (value >= limit * (1 - margin)) if limit > 0 else (value <= limit * (1 - margin))
+    rel = ">=" if limit > 0 else "<="
+    return {"maneuver": m, "kind": "paper statement", "claim": what, "fcts": fcts, "fc": value, "unit": "N*m",
+            "margin": margin, "accuracy": accu,
+            "rule": f"FC's {'largest' if limit > 0 else 'smallest'} hub torque {rel} {limit:g} x (1 - {margin:.0%}); "
+                    f"margin max(1%, 10 x accuracy {accu:.1e})",
+            "verdict": "holds" if ok else "fails", "holds": ok, "paper_says": True}
+
+
+def _claims(runs, units, unav, acc=None, figs=None) -> list[dict]:
+    """Statements of the paper, each with the numbers it rests on and its verdict in our runs.
+
+    Comparisons are decided with a margin: ``"holds"`` / ``"fails"`` only beyond
+    max(:data:`MARGIN_MIN`, :data:`MARGIN_FACTOR` x numerical accuracy), ``"tie"`` inside it.
+    ``acc`` is :func:`numerical_accuracy` (None: accuracy 0, margin 1%); ``figs`` the runs'
+    :func:`trace_figures` (computed here when None).
+    """
     out = []
+    if figs is None:
+        figs = {k: trace_figures(r) for k, r in runs.items() if r.trace}
     for m in MANEUVERS:
         a, b = runs[(m, "fcts")].metrics, runs[(m, "fc")].metrics
+        fa, fb = figs[(m, "fcts")], figs[(m, "fc")]
+        sc = runs[(m, "fcts")].scenario
+        speed = m == "paper-speed"
         for key, what in (("tracking_error_integral", "lower tracking error integral"),
                           ("torque_integral", "lower torque integral"),
                           ("power_integral", "lower power integral (energy through the hub)"),
                           ("max_abs_error", "lower worst-case error")):
-            out.append({"maneuver": m, "claim": f"FCTS has a {what} than FC", "fcts": a[key], "fc": b[key],
-                        "holds": bool(a[key] < b[key]), "paper_says": True})
-        out.append({"maneuver": m, "claim": "FCTS keeps |mu_f| under 0.45 (within 0.5%: powertrain/wheel transients)",
-                    "fcts": a["peak_mu_front"], "fc": b["peak_mu_front"],
-                    "holds": bool(a["peak_mu_front"] <= 0.45 * 1.005), "paper_says": True})
-        out.append({"maneuver": m, "claim": "FC exceeds mu_usable = 0.45", "fcts": a["peak_mu_front"],
-                    "fc": b["peak_mu_front"], "holds": bool(b["peak_mu_front"] > 0.45), "paper_says": True})
+            margin, accu = _margin(acc, m, key)
+            v = verdict_lower(a[key], b[key], margin)
+            out.append({"maneuver": m, "kind": "comparison", "claim": f"FCTS has a {what} than FC", "metric": key,
+                        "fcts": a[key], "fc": b[key], "unit": SI_UNITS[m][key],
+                        "difference": (b[key] - a[key]) / max(abs(a[key]), abs(b[key])),
+                        "margin": margin, "accuracy": accu,
+                        "rule": f"FCTS lower by more than {margin:.0%} of the larger, max(1%, 10 x numerical "
+                                f"accuracy {accu:.1e}); inside the margin: tie",
+                        "verdict": v, "holds": v == "holds", "paper_says": True})
+        mu_u, tol = sc.controller.mu_usable, fa["mu_tol"]
+        thr = mu_u * (1 + tol)
+        ok = a["peak_mu_front"] <= thr and fa["time_beyond_mu_tol"] == 0
+        out.append({"maneuver": m, "kind": "friction",
+                    "claim": f"FCTS keeps |mu_f| <= {mu_u:g} x (1 + {tol:.1%}) = {thr:.5g} and the front tire below its "
+                             f"peak slip (" + ("Sec. 4.1: 'remaining below the threshold of 0.45'" if speed else
+                                               "Sec. 4.2: 'within the specified limit throughout the maneuver'")
+                             + f"; with tolerance {tol:.1%})",
+                    "fcts": a["peak_mu_front"], "fc": b["peak_mu_front"], "unit": "",
+                    "time_fcts": fa["time_beyond_mu_tol"], "time_fc": fb["time_beyond_mu_tol"], "tol": tol,
+                    "fcts_text": f"peak {_fmt(a['peak_mu_front'])}; {_fmt(fa['time_beyond_mu_tol'])} s beyond",
+                    "fc_text": f"peak {_fmt(b['peak_mu_front'])}; {_fmt(fb['time_beyond_mu_tol'])} s beyond",
+                    "rule": f"time with |mu_f| > {thr:.5g} or past the peak slip = 0 s (tolerance {tol:.1%}: the law "
+                            f"bounds the force at each tick, the lag and the wheel act between ticks)",
+                    "verdict": "holds" if ok else "fails", "holds": ok, "paper_says": True})
+        ok = fb["time_beyond_mu_tol"] > 0
+        out.append({"maneuver": m, "kind": "friction",
+                    "claim": f"FC drives the front tire beyond |mu_f| = {thr:.5g} or past its peak slip (Fig. "
+                             f"{'10(c)' if speed else '13(c)'}: FC does not limit the friction it asks for)",
+                    "fcts": a["peak_mu_front"], "fc": b["peak_mu_front"], "unit": "", "tol": tol,
+                    "time_fcts": fa["time_beyond_mu_tol"], "time_fc": fb["time_beyond_mu_tol"],
+                    "fcts_text": f"peak {_fmt(a['peak_mu_front'])}; {_fmt(fa['time_beyond_mu_tol'])} s beyond",
+                    "fc_text": f"peak {_fmt(b['peak_mu_front'])}; {_fmt(fb['time_beyond_mu_tol'])} s beyond",
+                    "rule": "FC's time beyond (same tolerance) > 0 s",
+                    "verdict": "holds" if ok else "fails", "holds": ok, "paper_says": True})
+        pt = sc.powertrain
+        mg, ac = _margin(acc, m, "torque_max")
+        sec = "4.1, Fig. 10(a)" if speed else "4.2, Fig. 13(a)"
+        out.append(_limit_claim(m, f"FC's hub torque reaches the {pt.torque_max:+g} N*m drive limit (Sec. {sec})",
+                                fb["torque_max"], pt.torque_max, mg, ac, fa["torque_max"]))
+        if speed:
+            mg, ac = _margin(acc, m, "torque_min")
+            out.append(_limit_claim(m, f"FC's hub torque reaches the {pt.torque_min:+g} N*m regenerative limit "
+                                       f"(Sec. 4.1, Fig. 10(a))", fb["torque_min"], pt.torque_min, mg, ac,
+                                    fa["torque_min"]))
+            mg = max(_margin(acc, m, "torque_max_30_40")[0], _margin(acc, m, "torque_min_30_40")[0])
+            ok = (fb["torque_max_30_40"] >= pt.torque_max * (1 - mg)) and (fb["torque_min_30_40"] <= pt.torque_min * (1 - mg))
+            out.append({"maneuver": m, "kind": "paper statement",
+                        "claim": f"FC's torque swings from {pt.torque_max:+g} to {pt.torque_min:+g} N*m around 35 s (Sec. 4.1)",
+                        "fcts": fa["torque_max_30_40"], "fc": fb["torque_max_30_40"], "unit": "N*m",
+                        "fcts_text": f"{_fmt(fa['torque_min_30_40'])} .. {_fmt(fa['torque_max_30_40'])} N*m",
+                        "fc_text": f"{_fmt(fb['torque_min_30_40'])} .. {_fmt(fb['torque_max_30_40'])} N*m",
+                        "rule": f"hub torque over 30-40 s reaches both limits within {mg:.0%}",
+                        "verdict": "holds" if ok else "fails", "holds": ok, "paper_says": True})
+            out.append(_tol_claim(m, "FCTS's speed error reaches 17 km/h between 20 and 30 s (Sec. 4.1, Fig. 9(b))",
+                                  fa["max_abs_error_20_30"] * KMH, 17.0, "km/h",
+                                  {"fcts": fa["max_abs_error_20_30"] * KMH, "fc": fb["max_abs_error_20_30"] * KMH}))
+            c1 = _tol_claim(m, "worst-case speed error about 11 km/h with FCTS (Sec. 4.1)", a["max_abs_error"] * KMH,
+                            11.0, "km/h", {"fcts": a["max_abs_error"] * KMH, "fc": b["max_abs_error"] * KMH})
+            c2 = _tol_claim(m, "worst-case speed error about 27 km/h with FC (Sec. 4.1)", b["max_abs_error"] * KMH,
+                            27.0, "km/h", {"fcts": a["max_abs_error"] * KMH, "fc": b["max_abs_error"] * KMH})
+            out += [c1, c2]
+        else:
+            n_fc, n_fcts = int(fb["error_sign_changes"]), int(fa["error_sign_changes"])
+            rule = (f"oscillation = at least {OSC_MIN_CHANGES} sign changes of x - x_ref between below "
+                    f"-{OSC_THRESHOLD:g} m and above +{OSC_THRESHOLD:g} m")
+            out.append({"maneuver": m, "kind": "paper statement",
+                        "claim": "FC's position error oscillates (Sec. 4.2, Fig. 12(b): 'significant oscillations')",
+                        "fcts": n_fcts, "fc": n_fc, "unit": "sign changes", "rule": rule,
+                        "verdict": "holds" if n_fc >= OSC_MIN_CHANGES else "fails",
+                        "holds": n_fc >= OSC_MIN_CHANGES, "paper_says": True})
+            out.append({"maneuver": m, "kind": "paper statement",
+                        "claim": "FCTS's position error shows no significant oscillation (Sec. 4.2)",
+                        "fcts": n_fcts, "fc": n_fc, "unit": "sign changes", "rule": rule,
+                        "verdict": "holds" if n_fcts < OSC_MIN_CHANGES else "fails",
+                        "holds": n_fcts < OSC_MIN_CHANGES, "paper_says": True})
+            c1 = _tol_claim(m, "worst-case position error about 15 m with FCTS (Sec. 4.2)", a["max_abs_error"], 15.0,
+                            "m", {"fcts": a["max_abs_error"], "fc": b["max_abs_error"]})
+            c2 = _tol_claim(m, "worst-case position error about 30 m with FC (Sec. 4.2)", b["max_abs_error"], 30.0,
+                            "m", {"fcts": a["max_abs_error"], "fc": b["max_abs_error"]})
+            out += [c1, c2]
         ub = unav[m]["fcts"]
         key = "max_speed_error" if m == "paper-speed" else "max_position_error"
         what = ("FCTS worst-case error is at least the friction-limited bound" if m == "paper-speed" else
@@ -439,6 +898,48 @@ def _claims(runs, units, unav) -> list[dict]:
         out.append({"maneuver": m, "claim": what,
                     "fcts": a["max_abs_error"], "fc": ub[key],
                     "holds": bool(a["max_abs_error"] >= ub[key] * (1 - 1e-3)), "paper_says": None})
+    return out
+
+
+def _paper_consistency() -> list[dict]:
+    """The paper's prose against its own numbers (Sec. 4.3 against Tables 2-3, Sec. 4.1 against itself),
+    computed from :data:`PAPER`. A ratio stated as "1/n" is consistent when 1/ratio rounds to n; a
+    stated integer (times, percent) when the computed value rounds to it."""
+    out = []
+
+    def row(m, statement, numbers, value, shown, stated, kind):
+        ok = round(1.0 / value) == stated if kind == "fraction" else round(value) == stated
+        rule = (f"1 / ratio rounds to {stated}" if kind == "fraction" else f"the computed value rounds to {stated}")
+        out.append({"maneuver": m, "kind": "paper consistency", "claim": statement, "paper_numbers": numbers,
+                    "computed": shown, "value": value, "rule": rule,
+                    "verdict": "consistent" if ok else "inconsistent", "holds": ok, "paper_says": True})
+
+    for m, table, err in (("paper-speed", "Table 2", "velocity error"), ("paper-position", "Table 3", "position error")):
+        P, T = PAPER[m], PAPER_TEXT[m]
+        num = lambda k: f"FCTS {T[k]['fcts']}, FC {T[k]['fc']} ({table})"
+        x = P["tracking_error_integral"]["fcts"] / P["tracking_error_integral"]["fc"]
+        n = 3 if m == "paper-speed" else 4
+        row(m, f"Sec. 4.3: the FCTS {err} integral is about one-{'third' if n == 3 else 'fourth'} of FC's",
+            num("tracking_error_integral"), x, f"FCTS/FC = {x:.4f} = 1/{1 / x:.2f}", n, "fraction")
+        t_a, t_b = P["torque_integral"]["fcts"], P["torque_integral"]["fc"]
+        if m == "paper-speed":
+            x = 100 * (1 - t_a / t_b)
+            row(m, "Sec. 4.3: the FCTS control effort is 'roughly 80% lower' than FC's", num("torque_integral"), x,
+                f"FCTS is {x:.1f}% lower (FC is {100 * (t_b / t_a - 1):.1f}% higher)", 80, "integer")
+        else:
+            x = 100 * (t_b / t_a - 1)
+            row(m, "Sec. 4.3: the FC control effort is 'approximately 86% greater' than FCTS's", num("torque_integral"),
+                x, f"FC is {x:.2f}% higher", 86, "integer")
+        x = P["power_integral"]["fc"] / P["power_integral"]["fcts"]
+        n = 19 if m == "paper-speed" else 26
+        row(m, f"Sec. 4.3: FC's power index is '{'about 19' if n == 19 else 'almost 26'} times' FCTS's",
+            num("power_integral"), x, f"FC/FCTS = {x:.2f}", n, "integer")
+    out.append({"maneuver": "paper-speed", "kind": "paper consistency",
+                "claim": "Sec. 4.1: the FCTS worst-case speed error is 'approximately 11 km/h', yet it 'reaches 17 km/h "
+                         "between 20 and 30 seconds'", "paper_numbers": "11 km/h, 17 km/h (both read from Fig. 9(b))",
+                "computed": "17 km/h > 11 km/h", "value": 17.0 - 11.0,
+                "rule": "a value reached cannot exceed the worst case",
+                "verdict": "inconsistent", "holds": False, "paper_says": True})
     return out
 
 
@@ -453,6 +954,51 @@ def _fmt(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
+def _fmt_u(x: float, unit: str, digits: int = 4) -> str:
+    """A number with its unit ("163.6 m"); no unit for dimensionless values."""
+    s = _fmt(x, digits)
+    return f"{s} {unit}" if unit and unit != "-" and s != "n/a" else s
+
+
+def _ratio(x: float) -> str:
+    """A ratio with three significant digits, trailing zeros kept (1.00, not 1)."""
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:#.3g}".rstrip(".")
+
+
+def _git_info() -> dict[str, Any]:
+    """The git commit of the source: the package's own checkout (an editable install), else the
+    working directory's; "not a git checkout" when neither is one."""
+    import subprocess
+
+    def git(where, *args):
+        try:
+            r = subprocess.run(["git", "-C", str(where), *args], capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout.strip() if r.returncode == 0 else None
+
+    pkg = Path(__file__).resolve().parent
+    tracked = git(pkg, "ls-files", "--error-unmatch", Path(__file__).name) is not None
+    for where, source in ((pkg, "package source"), (Path.cwd(), "working directory")):
+        if where is pkg and not tracked:
+            continue
+        commit = git(where, "rev-parse", "HEAD")
+        if commit:
+            dirty = git(where, "status", "--porcelain", "--untracked-files=no")
+            return {"commit": commit, "dirty": bool(dirty), "where": git(where, "rev-parse", "--show-toplevel"),
+                    "source": source, "package_path": str(pkg)}
+    return {"commit": "not a git checkout", "dirty": None, "where": None, "source": None, "package_path": str(pkg)}
+
+
+def _reproducibility(fit: bool, fit_budget: int, workers: int | None) -> dict[str, Any]:
+    cmd = "onepedal reproduce" + (f" --fit --fit-budget {fit_budget} --workers {workers}" if fit else "")
+    meta = {"onepedal": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "platform": platform.platform(), "machine": platform.machine(), "git": _git_info(), "command": cmd}
+    if fit:
+        meta["fit"] = {"seed": FIT_SEED, "budget": fit_budget, "workers": workers}
+    return meta
+
+
 def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool) -> ReportData:
     t0 = time.perf_counter()
     runs = {(m, c): simulate(m, controller=c) for m in MANEUVERS for c in CONTROLLERS}
@@ -460,35 +1006,61 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         if not r.ok:
             raise RuntimeError(f"{m}/{c} stopped early: {r.status} at t = {r.t_end:g} s")
     metrics = {m: {c: runs[(m, c)].metrics for c in CONTROLLERS} for m in MANEUVERS}
-    units = {(m, k): infer_units(metrics[m], m, k) for m in MANEUVERS for k, _ in TABLE_ROWS}
+    units, unit_cands = choose_units(metrics)
+    floors = paper_floors()
+    floors_2x = {m: physical_floors(load_scenario(m), **{k: 2 * v for k, v in FLOOR_TRACKING[m].items() if k != "text"})
+                 for m in MANEUVERS}
+    acc = numerical_accuracy(runs)
+    mu_tol = max(MU_TOL, MARGIN_FACTOR * max(acc[k].get("peak_mu_front", 0.0) for k in acc))
+    figs = {k: trace_figures(r, mu_tol) for k, r in runs.items()}
     tables = {}
     for m in MANEUVERS:
         rows = []
-        for k, label in TABLE_ROWS + [("max_abs_error", "max |e| (Sec. 4 text)")]:
+        for k in [k for k, _ in TABLE_ROWS] + ["max_abs_error"]:
             p = PAPER[m][k]
             if k == "max_abs_error":
                 lab, fac = ("km/h", KMH) if m == "paper-speed" else ("m", 1.0)
             else:
                 lab, fac, _ = units[(m, k)]
             ours = {c: metrics[m][c][k] for c in CONTROLLERS}
-            rows.append({"metric": k, "label": label, "paper_fcts": p["fcts"] * (fac if k == "max_abs_error" else 1),
+            rows.append({"metric": k, "label": ROW_LABELS[m][k], "paper_fcts": p["fcts"] * (fac if k == "max_abs_error" else 1),
                          "paper_fc": p["fc"] * (fac if k == "max_abs_error" else 1),
-                         "si_fcts": ours["fcts"], "si_fc": ours["fc"], "unit": lab, "fac": fac,
+                         "paper_text_fcts": PAPER_TEXT[m][k]["fcts"], "paper_text_fc": PAPER_TEXT[m][k]["fc"],
+                         "si_fcts": ours["fcts"], "si_fc": ours["fc"], "si_unit": SI_UNITS[m][k], "unit": lab, "fac": fac,
                          "conv_fcts": ours["fcts"] * fac, "conv_fc": ours["fc"] * fac,
                          "ratio_paper": p["fc"] / p["fcts"], "ratio_ours": ours["fc"] / ours["fcts"]})
         tables[m] = rows
     extras = []
     for m in MANEUVERS:
-        e_unit = "m/s" if m == "paper-speed" else "m"
+        e_unit = SI_UNITS[m]["max_abs_error"]
+        mu_u = load_scenario(m).controller.mu_usable
         for k, label, unit in (("max_abs_error", "max |e|", e_unit), ("rms_error", "RMS e", e_unit),
                                ("peak_mu_front", "peak |mu_f|", "-"),
-                               ("time_above_mu_usable", "time with |mu_f| > 0.45", "s"),
+                               ("time_above_mu_usable", f"time with |mu_f| > {mu_u:g} or the tire past its peak slip "
+                                                        f"(time_above_mu_usable)", "s"),
+                               ("time_past_peak_slip", "time with the tire past its peak slip", "s"),
                                ("torque_rate_rms", "RMS dT/dt", "N*m/s"),
                                ("regen_energy", "energy recovered by regeneration (hub)", "J"),
                                ("traction_energy", "traction energy (hub)", "J"),
                                ("max_abs_slip_front", "max |slip_f|", "-")):
-            extras.append({"maneuver": m, "metric": k, "label": label, "unit": unit,
+            extras.append({"maneuver": m, "metric": k, "label": label, "unit": unit, "source": "metric",
                            "fcts": metrics[m]["fcts"][k], "fc": metrics[m]["fc"][k]})
+        f = figs[(m, "fcts")]
+        trace_rows = [("time_beyond_mu_tol", f"time with |mu_f| > {mu_u:g} x (1 + {f['mu_tol']:.1%}) or past the peak "
+                                             f"slip (the friction claim's tolerance)", "s", 1.0),
+                      ("torque_max", "largest hub torque", "N*m", 1.0),
+                      ("torque_min", "smallest hub torque", "N*m", 1.0),
+                      ("torque_request_raw_max", "largest raw torque request (before limits and derate)", "N*m", 1.0),
+                      ("torque_request_max", "largest applied torque request", "N*m", 1.0),
+                      ("time_in_derate_band", f"time in the motor-speed derate band (omega_f > {f['derate_band']:g} rad/s)",
+                       "s", 1.0)]
+        if m == "paper-speed":
+            trace_rows.append(("max_abs_error_20_30", "max |e_v| between 20 and 30 s", "km/h", KMH))
+        else:
+            trace_rows.append(("error_sign_changes", f"sign changes of x - x_ref beyond +-{OSC_THRESHOLD:g} m", "-", 1.0))
+        for k, label, unit, fac in trace_rows:
+            extras.append({"maneuver": m, "metric": k, "label": label, "unit": unit, "source": "trace", "factor": fac,
+                           "fcts": figs[(m, "fcts")][k] * fac, "fc": figs[(m, "fc")][k] * fac})
     unav = {}
     for m in MANEUVERS:
         sc = load_scenario(m)
@@ -498,7 +1070,8 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
     for name, ov in (("front-heavy load split (lf, lr swapped: 60% front, docs/paper-notes.md 9)",
                       {"vehicle.lf": 1.04, "vehicle.lr": 1.56}),
                      ("real 30 km/h head wind in Eq. 2 (no aero factor, docs/paper-notes.md 6)",
-                      {"wind.aero_factor.segments": [], "wind.speed.unit": "km/h"})):
+                      {"wind.aero_factor.segments": [], "wind.speed.unit": "km/h"}),
+                     (DERATE_VARIANT, {"powertrain.omega_max": 400.0})):
         res = {}
         for m in MANEUVERS:
             ov2 = dict(ov)
@@ -517,19 +1090,22 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         num = "8" if m == "paper-speed" else "11"
         figures[fa] = plots.fig_maneuver(rr, figs_dir / f"{fa}.png", f"Fig. {num}: {m} maneuver definition")
         figures[fb] = plots.fig_tracking(rr, sc.mode, figs_dir / f"{fb}.png",
-                                         f"Fig. {int(num) + 1}: {sc.mode} tracking, FCTS vs FC")
+                                         f"Fig. {int(num) + 1}: {sc.mode} tracking, FCTS vs FC",
+                                         band=OSC_THRESHOLD if sc.mode == "position" else None)
         figures[fc_] = plots.fig_inputs(rr, figs_dir / f"{fc_}.png", f"Fig. {int(num) + 2}: control inputs ({sc.mode})",
                                         sc.controller.mu_usable, sc.tire.D,
                                         (sc.powertrain.torque_max, sc.powertrain.torque_min))
     fit_res = None
     if fit:
-        fit_res = assumption_study(fit_budget, workers, quiet=quiet)
+        fit_res = assumption_study(fit_budget, workers, seed=FIT_SEED, quiet=quiet)
         cols = list(fit_res["sensitivity"][0]["effects"])
         figures["fit_sensitivity"] = plots.fig_sensitivity(
             fit_res["sensitivity"], cols, figs_dir / "fit_sensitivity.png",
             "one-at-a-time sensitivity of the metrics to the open values")
-    data = ReportData(runs, tables, extras, units, unav, _claims(runs, units, unav), _assumption_rows(), figures,
-                      variants, fit_res)
+    claims = _claims(runs, units, unav, acc, figs) + _paper_consistency()
+    data = ReportData(runs, tables, extras, units, unav, claims, _assumption_rows(figs, variants, runs), figures,
+                      variants, fit_res, unit_candidates=unit_cands, floors=floors, floors_2x=floors_2x,
+                      accuracy=acc, trace_figs=figs, meta=_reproducibility(fit, fit_budget, workers))
     data.blocks = _blocks(data)
     data.elapsed_s = time.perf_counter() - t0
     return data
@@ -558,31 +1134,56 @@ def _discussion(d: ReportData) -> list[str]:
                f"mu_usable*F_zf is small: an ideal tracker limited to 0.45*F_zf already has a worst-case error of "
                f"{_fmt(lb * f)} {u} ({_fmt(lbp * f)} {u} even at the peak friction 0.5), i.e. {100 * share:.0f}% of "
                f"the FCTS error is unavoidable on this road with this load split. ")
-        better = [c for c in d.claims if c["maneuver"] == m and c["claim"].startswith("FCTS has a")]
-        held = [c["claim"][len("FCTS has a "):-len(" than FC")] for c in better if c["holds"]]
-        failed = [c["claim"][len("FCTS has a "):-len(" than FC")] for c in better if not c["holds"]]
+        comp = [c for c in d.claims if c["maneuver"] == m and c.get("kind") == "comparison"]
+        name = lambda c: c["claim"][len("FCTS has a "):-len(" than FC")]
+        held = [name(c) for c in comp if c["verdict"] == "holds"]
+        tied = [c for c in comp if c["verdict"] == "tie"]
+        failed = [name(c) for c in comp if c["verdict"] == "fails"]
+        mgs = {round(c["margin"], 6) for c in comp}
+        mg = f"the {next(iter(mgs)):.0%} margin" if len(mgs) == 1 else "each claim's margin"
         if held:
-            txt += f"FCTS has a {', '.join(held)} than FC, as the paper reports. "
+            txt += f"FCTS has a {', '.join(held)} than FC by more than {mg}, as the paper reports. "
+        if tied:
+            txt += ("Within the margin, FCTS and FC tie on the " + ", ".join(
+                f"{name(c)[len('lower '):]} ({_fmt_u(c['fcts'], c['unit'])} against {_fmt_u(c['fc'], c['unit'])}, "
+                f"{100 * abs(c['difference']):.2g}% apart)" for c in tied) + ", where the paper reports FCTS lower. ")
         if failed:
-            txt += (f"Unlike the paper, FCTS does not have a {', '.join(failed)} than FC in our runs. ")
+            txt += (f"Unlike the paper, FCTS does not have a {', '.join(failed)} than FC in our runs "
+                    f"(FC is lower by more than the margin). ")
         rt = [r for r in d.tables[m] if r["metric"] == "torque_integral"][0]
         rp = [r for r in d.tables[m] if r["metric"] == "power_integral"][0]
-        txt += (f"The FC/FCTS ratios are {_fmt(rt['ratio_ours'], 3)} for the torque index (paper "
-                f"{_fmt(rt['ratio_paper'], 3)}) and {_fmt(rp['ratio_ours'], 3)} for the power index (paper "
-                f"{_fmt(rp['ratio_paper'], 3)}). ")
+        txt += (f"The FC/FCTS ratios are {_ratio(rt['ratio_ours'])} for the torque index (paper "
+                f"{_ratio(rt['ratio_paper'])}) and {_ratio(rp['ratio_ours'])} for the power index (paper "
+                f"{_ratio(rp['ratio_paper'])}). ")
+        fa, fb = d.trace_figs[(m, "fcts")], d.trace_figs[(m, "fc")]
         spins = b["max_abs_slip_front"] > 2 * a["max_abs_slip_front"]
         if rt["ratio_ours"] < rt["ratio_paper"] and rp["ratio_ours"] < rp["ratio_paper"]:
-            txt += ("Both are below the paper's" + (
+            txt += "Both are below the paper's" + (
                 f": our FC saturates the tire and spins the wheel (peak slip {_fmt(b['max_abs_slip_front'], 3)} vs "
-                f"{_fmt(a['max_abs_slip_front'], 3)} under FCTS), and its torque then stays bounded by what the "
-                f"slipping tire transmits. " if spins else ". "))
+                f"{_fmt(a['max_abs_slip_front'], 3)} under FCTS); the spinning wheel then runs into the motor-speed "
+                f"derate (omega_f > {fb['derate_band']:g} rad/s for {_fmt(fb['time_in_derate_band'])} s), which "
+                f"applies its largest raw request of {_fmt(fb['torque_request_raw_max'])} N*m as at most "
+                f"{_fmt(fb['torque_request_max'])} N*m, and its hub torque never exceeds "
+                f"{_fmt(fb['torque_max'])} N*m" + (
+                    f"; with omega_max doubled FC's power integral changes by "
+                    f"{100 * (d.variants[DERATE_VARIANT][m]['fc']['power_integral'] / b['power_integral'] - 1):+.0f}%"
+                    if DERATE_VARIANT in d.variants else "") + ". " if spins else ". ")
         else:
             txt += "At least one of them reaches the paper's. "
-        pk = [c for c in d.claims if c["maneuver"] == m and c["claim"].startswith("FCTS keeps")][0]
-        txt += (f"Peak |mu_f| is {_fmt(a['peak_mu_front'], 4)} under FCTS "
-                + ("(the 0.45 bound holds, up to powertrain/wheel transients of at most 0.5%) " if pk["holds"]
-                   else "(the 0.45 bound is broken) ")
-                + f"and {_fmt(b['peak_mu_front'], 4)} under FC.")
+        pk = [c for c in d.claims if c["maneuver"] == m and c.get("kind") == "friction"
+              and c["claim"].startswith("FCTS keeps")][0]
+        thr = sc.controller.mu_usable * (1 + pk["tol"])
+        txt += (f"Peak |mu_f| is {_fmt(a['peak_mu_front'], 4)} under FCTS: "
+                + (f"the {sc.controller.mu_usable:g} bound holds within its {pk['tol']:.1%} tolerance (0 s with "
+                   f"|mu_f| > {thr:.5g} or past the peak slip; |mu_f| exceeds {sc.controller.mu_usable:g} itself for "
+                   f"{_fmt(fa['time_mu_above_usable'])} s, by at most "
+                   f"{100 * (a['peak_mu_front'] / sc.controller.mu_usable - 1):.2f}%, "
+                   f"{_fmt(fa['time_mu_above_usable_law_saturated'])} s of it while the FCTS law is saturated at "
+                   f"F_max) " if pk["holds"]
+                   else f"the {sc.controller.mu_usable:g} bound is broken beyond its {pk['tol']:.1%} tolerance "
+                        f"({_fmt(pk['time_fcts'])} s beyond) ")
+                + f"and {_fmt(b['peak_mu_front'], 4)} under FC, whose tire is beyond |mu_f| = {thr:.5g} or past its "
+                  f"peak slip for {_fmt(fb['time_beyond_mu_tol'])} s.")
         out.append(txt)
     # the load split variant: is it closer to the paper's stated worst-case errors? (log distance)
     name = [k for k in d.variants if k.startswith("front-heavy")][0]
@@ -616,17 +1217,44 @@ def _discussion(d: ReportData) -> list[str]:
            for m in MANEUVERS]
     out.append(
         f"**Wind.** Modelled as the paper's stated 30% aero-force increase. With the real 30 km/h head wind in Eq. 2 "
-        f"the FCTS tracking error integral changes from {_fmt(d.runs[('paper-speed', 'fcts')].metrics['tracking_error_integral'])} "
-        f"to {_fmt(w['paper-speed']['fcts']['tracking_error_integral'])} m (speed) and from "
-        f"{_fmt(d.runs[('paper-position', 'fcts')].metrics['tracking_error_integral'])} to "
-        f"{_fmt(w['paper-position']['fcts']['tracking_error_integral'])} m*s (position), by at most "
+        f"the FCTS tracking error integral changes from {_fmt(d.runs[('paper-speed', 'fcts')].metrics['tracking_error_integral'], 6)} "
+        f"to {_fmt(w['paper-speed']['fcts']['tracking_error_integral'], 6)} m (speed) and from "
+        f"{_fmt(d.runs[('paper-position', 'fcts')].metrics['tracking_error_integral'], 6)} to "
+        f"{_fmt(w['paper-position']['fcts']['tracking_error_integral'], 6)} m*s (position), by at most "
         f"{100 * max(chg):.2g}%: " + ("the choice of wind model does not change the comparison." if max(chg) < 0.05
                                       else "the wind model matters for these metrics."))
+    ch_u = [c for c in d.unit_candidates if c["chosen"]]
     out.append(
-        "**Units.** The paper gives no units for Tables 2-3 (docs/paper-notes.md 8). For each row we show the candidate unit "
-        "that brings both of our values closest to the paper's (smallest RMS log distance); this is an inference, "
-        "and the SI values are always shown beside it.")
+        "**Units.** The paper gives no units for Tables 2-3 (docs/paper-notes.md 8). Each quantity gets one unit "
+        "across both tables, chosen from FCTS alone: " + "; ".join(f"{c['quantity']} in {c['unit']}" for c in ch_u)
+        + ". FC cannot decide the units: its gains are not in the paper (docs/paper-notes.md 7), so our FC values "
+          "follow from gains we chose and carry no information about the paper's units. A candidate unit is "
+          "excluded where it would put the paper's FCTS number below a physical floor, a sure lower bound for any "
+          "run that tracks the reference as well as the paper says its FCTS does; among the rest the one with the "
+          "smallest RMS log10 distance between our FCTS values and the paper's is chosen (table 'Units of Tables "
+          "2-3'). This is an inference; the SI values are always shown beside it.")
     return out
+
+
+def _claim_cell(c: dict, who: str) -> str:
+    """A claims-table cell: the claim's own text, or its number with the unit (claims without a unit
+    compare tracking errors, in the maneuver's error unit)."""
+    if f"{who}_text" in c:
+        return c[f"{who}_text"]
+    v = c.get(who)
+    if v is None:
+        return "-"
+    unit = c.get("unit")
+    if unit is None:
+        unit = SI_UNITS.get(c["maneuver"], {}).get("max_abs_error", "") if "error" in c["claim"] else ""
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+        return f"{v} {unit}".strip()
+    return _fmt_u(v, unit)
+
+
+def _verdict_text(c: dict) -> str:
+    v = c.get("verdict") or ("holds" if c["holds"] else "fails")
+    return {"fails": "FAILS", "inconsistent": "INCONSISTENT"}.get(v, v)
 
 
 def _blocks(d: ReportData) -> list[tuple]:
@@ -640,13 +1268,70 @@ def _blocks(d: ReportData) -> list[tuple]:
     for m in MANEUVERS:
         rows = []
         for r in d.tables[m]:
-            rows.append([r["label"], _fmt(r["paper_fcts"]), _fmt(r["paper_fc"]), _fmt(r["si_fcts"]), _fmt(r["si_fc"]),
-                         r["unit"], _fmt(r["conv_fcts"]), _fmt(r["conv_fc"]), _fmt(r["ratio_paper"], 3),
-                         _fmt(r["ratio_ours"], 3)])
+            rows.append([r["label"], r["paper_text_fcts"], r["paper_text_fc"], _fmt_u(r["si_fcts"], r["si_unit"]),
+                         _fmt_u(r["si_fc"], r["si_unit"]),
+                         f"{r['unit']} (stated in the text)" if r["metric"] == "max_abs_error" else r["unit"], _fmt_u(r["conv_fcts"], r["unit"]),
+                         _fmt_u(r["conv_fc"], r["unit"]), _ratio(r["ratio_paper"]), _ratio(r["ratio_ours"])])
         B.append(("h", 2, f"{PAPER[m]['table']} ({m}): paper vs onepedal"))
-        B.append(("table", ["index", "paper FCTS", "paper FC", "ours FCTS (SI)", "ours FC (SI)",
-                            "comparable unit (inferred)", "ours FCTS", "ours FC", "FC/FCTS paper", "FC/FCTS ours"],
-                  rows))
+        B.append(("table", ["index", "paper FCTS (as printed)", "paper FC (as printed)", "ours FCTS (SI)", "ours FC (SI)",
+                            "comparable unit (inferred from FCTS)", "ours FCTS in it", "ours FC in it",
+                            "FC/FCTS paper", "FC/FCTS ours"], rows))
+    B.append(("p", "The paper prints Tables 2-3 without units; its numbers are quoted as printed. The worst-case errors "
+                   "are the values Sec. 4 reads from Figs 9(b) and 12(b). The comparable unit is inferred (next section)."))
+    B.append(("h", 2, "Units of Tables 2-3 (inferred)"))
+    B.append(("p", "One unit per quantity across both tables, chosen from FCTS alone. FC cannot decide it: the paper "
+                   "does not give FC's gains (docs/paper-notes.md 7), so our FC values follow from gains we chose and "
+                   "say nothing about the paper's units. A unit is excluded when it puts the paper's FCTS number below "
+                   "a physical floor expressed in that unit; the tracking error integrals have no floor (>= 0 only). "
+                   "Floors (onepedal.report.physical_floors): from the exact torque and power balances of Eqs 1 and 3 "
+                   "(both axles), dropping the rolling and slip losses (>= 0), for any run that tracks the reference "
+                   "as well as the paper says its FCTS does (" + "; ".join(
+                       f"{m}: {FLOOR_TRACKING[m]['text']}" for m in MANEUVERS) + ") on the reference as simulated "
+                   f"here (initial.v0 = {load_scenario('paper-speed').initial.v0:g} m/s, an assumption, "
+                   "docs/paper-notes.md 5): the torque floor counts the "
+                   "momentum gained, the grade impulse and the least aero impulse over the distance the reference "
+                   "forces; the energy floor the kinetic energy gained, the work up the grade and the least aero work "
+                   "over that distance, less the wheels' initial energy."))
+    rows = []
+    for c in d.unit_candidates:
+        for x in c["rows"]:
+            rows.append([c["quantity"], c["unit"], f"{x['maneuver']} ({PAPER[x['maneuver']]['table']})", x["paper_text"],
+                         _fmt_u(x["ours"], c["unit"]), f"{x['log10']:+.3f}",
+                         "none" if x["floor"] is None else _fmt_u(x["floor"], c["unit"]),
+                         "yes: paper below floor" if x["excluded"] else "no", f"{c['rms_log10']:.3f}",
+                         "chosen" if c["chosen"] else ""])
+    B.append(("table", ["quantity", "candidate unit", "table", "paper FCTS", "ours FCTS in the unit",
+                        "log10(ours/paper)", "floor in the unit", "excluded by the floor", "RMS log10 (both tables)",
+                        "choice"], rows))
+    if d.floors_2x:
+        metrics = {m: {c: d.runs[(m, c)].metrics for c in CONTROLLERS} for m in MANEUVERS}
+        _, cands2 = choose_units(metrics, d.floors_2x)
+        lost = [c2 for c, c2 in zip(d.unit_candidates, cands2) if c["excluded"] and not c2["excluded"]]
+        chosen2 = {c["quantity"]: c["unit"] for c in cands2 if c["chosen"]}
+        same = all(chosen2[c["quantity"]] == c["unit"] for c in d.unit_candidates if c["chosen"])
+        if not lost:
+            txt = "At twice those errors the floors still exclude every unit excluded above."
+        else:
+            txt = ("At twice those errors the floors would no longer exclude " + "; ".join(
+                f"{c['unit']} for the {c['quantity']} (floor " + ", ".join(
+                    f"{_fmt_u(x['floor'], c['unit'])} in {PAPER[x['maneuver']]['table']}" for x in c["rows"])
+                + f"; paper {', '.join(x['paper_text'] for x in c['rows'])})" for c in lost) + ". "
+                + ("The chosen units stay the same: the FCTS distance alone picks them." if same else
+                   "The choice would then change to " + "; ".join(f"{q} in {u}" for q, u in chosen2.items()) + "."))
+        B.append(("p", "The floors assume the paper's stated tracking errors. " + txt))
+    B.append(("h", 2, "Numerical accuracy and the margin of every claim"))
+    acc_rows = []
+    for m in MANEUVERS:
+        for k in ("tracking_error_integral", "torque_integral", "power_integral", "max_abs_error", "peak_mu_front"):
+            mg, a = _margin(d.accuracy, m, k)
+            acc_rows.append([m, k, f"{d.accuracy[(m, 'fcts')].get(k, 0.0):.1e}",
+                             f"{d.accuracy[(m, 'fc')].get(k, 0.0):.1e}", f"{mg:.0%}"])
+    B.append(("p", "Each run was repeated with " + " and with ".join(
+        ", ".join(f"{k} = {v:g}" for k, v in ov.items()) for ov in REFINEMENTS) + " (the controller's "
+        f"{load_scenario('paper-speed').controller.sample_time * 1e3:g} ms tick is part of the model and is kept); the accuracy of a number is its largest relative change. A comparison "
+        f"counts only beyond max({MARGIN_MIN:.0%}, {MARGIN_FACTOR:g} x accuracy) of the larger value; inside that "
+        f"margin it is a tie."))
+    B.append(("table", ["maneuver", "metric", "accuracy FCTS (relative)", "accuracy FC (relative)", "margin"], acc_rows))
     B.append(("h", 2, "Further figures of merit"))
     B.append(("table", ["maneuver", "figure of merit", "unit", "FCTS", "FC"],
               [[e["maneuver"], e["label"], e["unit"], _fmt(e["fcts"]), _fmt(e["fc"])] for e in d.extras]))
@@ -676,19 +1361,31 @@ def _blocks(d: ReportData) -> list[tuple]:
     for para in _discussion(d):
         B.append(("p", para))
     B.append(("h", 3, "Claims checked against the runs"))
-    B.append(("table", ["maneuver", "claim", "FCTS", "FC / bound", "holds in our runs"],
-              [[c["maneuver"], c["claim"], _fmt(c["fcts"]), _fmt(c["fc"]), "yes" if c["holds"] else "NO"]
-               for c in d.claims]))
+    B.append(("p", "Each statement of the paper with the numbers it rests on and the rule that decides it. "
+                   "Comparisons count only beyond their margin (previous section): inside it they are a tie, neither "
+                   "held nor failed. 'FAILS' marks a statement of the paper that our runs do not reproduce."))
+    B.append(("table", ["maneuver", "claim", "FCTS", "FC (or bound)", "rule", "verdict"],
+              [[c["maneuver"], c["claim"], _claim_cell(c, "fcts"), _claim_cell(c, "fc"), c.get("rule", ""),
+                _verdict_text(c)] for c in d.claims if c.get("kind") != "paper consistency"]))
+    B.append(("h", 3, "The paper against its own numbers"))
+    B.append(("p", "Sec. 4.3 restates Tables 2-3 in words, and Sec. 4.1 reads two values from one figure; computed "
+                   "from the paper's own numbers (docs/paper-notes.md 8, 11):"))
+    B.append(("table", ["table", "statement", "the paper's numbers", "computed from them", "rule", "verdict"],
+              [[PAPER[c["maneuver"]]["table"] if c["claim"].startswith("Sec. 4.3") else "Sec. 4.1", c["claim"],
+                c["paper_numbers"], c["computed"], c["rule"], _verdict_text(c)]
+               for c in d.claims if c.get("kind") == "paper consistency"]))
     B.append(("h", 3, "Variants"))
     rows = []
     for name, res in d.variants.items():
         for m in MANEUVERS:
             for c in CONTROLLERS:
                 mm = res[m][c]
-                rows.append([name, m, c, _fmt(mm["tracking_error_integral"]), _fmt(mm["torque_integral"]),
-                             _fmt(mm["power_integral"]), _fmt(mm["max_abs_error"])])
-    B.append(("table", ["variant", "maneuver", "controller", "int |e| dt (SI)", "int |T| dt [N m s]",
-                        "int |T w| dt [J]", "max |e| (SI)"], rows))
+                su = SI_UNITS[m]
+                rows.append([name, m, c, _fmt_u(mm["tracking_error_integral"], su["tracking_error_integral"]),
+                             _fmt_u(mm["torque_integral"], "N*m*s"), _fmt_u(mm["power_integral"], "J"),
+                             _fmt_u(mm["max_abs_error"], su["max_abs_error"])])
+    B.append(("table", ["variant", "maneuver", "controller", "int |e| dt", "int |T| dt", "int |T omega_f| dt",
+                        "max |e|"], rows))
     B.append(("h", 2, "Assumptions: values the paper leaves open"))
     B.append(("table", ["key", "value used", "unit", "why"],
               [[a["key"], str(a["value"]), a["unit"], a["why"]] for a in d.assumptions]))
@@ -740,9 +1437,20 @@ def _blocks(d: ReportData) -> list[tuple]:
         B.append(("img", "fit_sensitivity", "Sensitivity: change of each metric [%] when one open value moves "
                                             "from the low to the high end of its range (others at defaults)"))
     B.append(("h", 2, "Reproducibility"))
-    B.append(("p", f"onepedal {__version__}, Python {platform.python_version()}, {platform.platform()}. "
-                   f"Command: onepedal reproduce{' --fit' if d.fit else ''}. Metrics of every run: metrics.json, "
-                   f"metrics.csv; figures as PNG in figures/."))
+    meta = d.meta or _reproducibility(d.fit is not None, 0, None)
+    g = meta["git"]
+    if g["commit"] == "not a git checkout":
+        src = "git commit: not a git checkout"
+    else:
+        src = (f"git commit {g['commit']}{' (with uncommitted changes)' if g['dirty'] else ''} of the {g['source']} "
+               f"{g['where']}" + ("" if g["source"] == "package source" else
+                                  f"; the package ran from {g['package_path']}, an installed copy"))
+    fit_txt = (f" Assumption study: seed {meta['fit']['seed']}, budget {meta['fit']['budget']} value sets, "
+               f"{meta['fit']['workers']} workers." if meta.get("fit") else " No assumption study (--fit not given).")
+    B.append(("p", f"onepedal {meta['onepedal']}, {src}. Python {meta['python']}, numpy {meta['numpy']}, "
+                   f"{meta['platform']}. Command: {meta['command']}.{fit_txt} The runs are deterministic (fixed "
+                   f"steps, no random input). Metrics of every run: metrics.json, metrics.csv; figures as PNG in "
+                   f"figures/."))
     return B
 
 
@@ -805,6 +1513,11 @@ def write_data(d: ReportData, out: Path) -> dict[str, Path]:
            "units": {f"{m}/{k}": {"unit": v[0], "factor": v[1], "rms_log10_distance": v[2]} for (m, k), v in d.units.items()},
            "unavoidable": {m: {k: {kk: vv for kk, vv in u.items() if not isinstance(vv, (np.ndarray, list))}
                                for k, u in d.unavoidable[m].items()} for m in MANEUVERS},
+           "unit_candidates": d.unit_candidates, "floors": d.floors, "floors_at_twice_the_stated_error": d.floors_2x,
+           "accuracy": {f"{m}/{c}": v for (m, c), v in d.accuracy.items()},
+           "trace_figures": {f"{m}/{c}": v for (m, c), v in d.trace_figs.items()},
+           "margin": {"min": MARGIN_MIN, "factor": MARGIN_FACTOR, "refinements": list(REFINEMENTS)},
+           "reproducibility": d.meta,
            "claims": d.claims, "variants": d.variants}
     if d.fit is not None:
         f = d.fit
