@@ -120,22 +120,29 @@ def test_claims_follow_the_runs(rep):
 
 
 def test_unavoidable_bound_closed_form():
-    """Flat road, no drag or rolling resistance, a_ref = 2.5 m/s^2 for 10 s on mu = 0.45:
-    a_max = mu g l_r / L / (1 + mu h / L); the deficit grows at (2.5 - a_max) for 10 s and
-    is recovered at a_max: max e = d, int |e| = d*10/2 + d^2/(2 a_max)."""
+    """Flat road, no drag or rolling resistance, a_ref = 2.5 m/s^2 over [2, 12) s on mu = 0.45, from v0 on
+    the reference. a_max = mu m g l_r/L / (m + mu m h/L + J/r^2) (the free rear wheel's inertia included).
+    From the window's start on the reference no controller avoids the deficit d = (2.5 - a_max) 10 s
+    (conditional bound of a run that enters on the reference); knowing the reference from t = 0, a
+    controller goes ahead by at most 2 a_max before the window, so the unconditional bound is
+    d - min(d/2, 2 a_max)."""
+    from onepedal import bounds
+
     sc = onepedal.load_scenario(maneuver(segments=[{"start": 2.0, "end": 12.0, "value": 2.5}], t_end=40.0,
-                                         v0=10.0, vehicle={"cd": 0.0, "f_roll": 0.0}))
-    mu, g, L, h = 0.45, P["g"], P["lf"] + P["lr"], P["h"]
-    amax = mu * g * P["lr"] / L / (1 + mu * h / L)
+                                         v0=10.0, vehicle={"cd": 0.0, "f_roll": 0.0},
+                                         controller={"mu_usable": 0.45}))
+    v = sc.vehicle
+    mu, L = 0.45, v.lf + v.lr
+    amax = mu * v.mass * v.g * v.lr / L / (v.mass + mu * v.mass * v.h_cg / L + v.wheel_inertia / v.wheel_radius ** 2)
     d = (2.5 - amax) * 10.0
-    u = report.unavoidable_error(sc, mu)
-    assert u["max_speed_error"] == pytest.approx(d, rel=2e-3)
-    area = d * 10.0 / 2 + d * d / (2 * amax)
-    assert u["speed_error_integral"] == pytest.approx(area, rel=5e-3)
-    assert u["max_position_error"] == pytest.approx(area, rel=5e-3)
-    # and the simulated FCTS cannot beat it
-    r = onepedal.simulate(sc, trace=False)
-    assert r.metrics["max_abs_error"] >= u["max_speed_error"] * (1 - 1e-3)
+    unc = bounds.unconditional_bound(sc, mu=mu)
+    assert unc.value == pytest.approx(d - min(d / 2, 2 * amax), abs=0.02 * 2.5)
+    r = onepedal.simulate(sc)
+    cond = bounds.conditional_bound(r, mu=mu * 1.001)  # FCTS's tire stays within mu_usable to 0.1%
+    assert cond.detail["windows"][0]["t_start"] == pytest.approx(2.0)
+    assert cond.value == pytest.approx(d, rel=0.01)
+    # and the simulated FCTS beats neither
+    assert r.metrics["max_abs_error"] >= cond.value >= unc.value
 
 
 def test_reproducibility_names_the_fit(rep):

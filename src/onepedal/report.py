@@ -32,7 +32,7 @@ from .simulate import Result, simulate
 
 __all__ = ["reproduce", "PAPER", "PAPER_TEXT", "UNIT_CANDIDATES", "QUANTITIES", "infer_units", "choose_units",
            "physical_floors", "paper_floors", "verdict_lower", "numerical_accuracy", "trace_figures",
-           "unavoidable_error", "traction_limits", "ReportData", "OPEN_PARAMS", "MIN_FIT_BUDGET", "check_workers",
+           "ReportData", "OPEN_PARAMS", "MIN_FIT_BUDGET", "check_workers",
            "check_fit_budget"]
 
 MANEUVERS = ("paper-speed", "paper-position")
@@ -177,88 +177,9 @@ def check_fit_budget(budget: Any, name: str = "fit_budget") -> int:
 
 # --------------------------------------------------------------------------- physics checks
 
-def traction_limits(sc: Scenario, v: np.ndarray, grade: np.ndarray, aero_factor: np.ndarray,
-                    wind: np.ndarray, mu: float) -> tuple[np.ndarray, np.ndarray]:
-    """Largest and smallest accelerations the front axle can give at friction ``mu``.
+# The traction limits and the lower bounds on the error are computed in C from the plant's own
+# equations (onepedal.bounds, core/src/bound.c); the report's section is onepedal.report_bounds.
 
-    From Eqs 1, 4, 5 with F_xf = +-mu F_zf(a) and a free-rolling rear axle
-    (F_xr = -f_roll F_zr(a)), solved for a in closed form (as in the plant).
-    """
-    veh = sc.vehicle
-    m, g, h, L, ha, f = veh.mass, veh.g, veh.h_cg, veh.lf + veh.lr, veh.h_a, veh.f_roll
-    va = v + wind
-    Fa = 0.5 * veh.rho * veh.cd * veh.area * aero_factor * va * abs(va)
-    s, c = (math.sin(grade), math.cos(grade)) if isinstance(grade, float) else (np.sin(grade), np.cos(grade))
-    Af = (m * g * veh.lr * c - m * h * g * s - Fa * ha) / L
-    Ar = (m * g * veh.lf * c + m * h * g * s + Fa * ha) / L
-    out = []
-    for sign in (1.0, -1.0):
-        # m a = sign mu (Af - m h a / L) - f (Ar + m h a / L) - m g s - Fa
-        num = sign * mu * Af - f * Ar - m * g * s - Fa
-        den = m + sign * mu * m * h / L + f * m * h / L
-        out.append(num / den)
-    return out[0], out[1]
-
-
-def _ideal_tracker(sc: Scenario, c, mu: float, k0: int = 0, stop_on_recovery: bool = False) -> np.ndarray:
-    """Speed error of the ideal friction-limited tracker from tick k0 (e = 0 there)."""
-    dt = sc.controller.sample_time
-    p, env = c.sampled(), env_arrays(c)
-    a_ref, v_ref = p["a_ref_mps2"], p["v_ref_mps"]
-    grade = env["grade_rad"]  # offset included (op_profiles_sample)
-    af, wind = env["aero_factor"], env["wind_mps"]
-    e = np.zeros_like(c.t)
-    left = False
-    for k in range(k0, len(c.t) - 1):
-        v = v_ref[k] + e[k]
-        amax, amin = traction_limits(sc, float(v), float(grade[k]), float(af[k]), float(wind[k]), mu)
-        # ask for a_ref plus the correction back to zero error, within the capacity
-        a = min(max(a_ref[k] - e[k] / dt, float(amin)), float(amax))
-        e[k + 1] = e[k] + (a - a_ref[k]) * dt
-        left = left or abs(e[k + 1]) > 1e-9
-        if stop_on_recovery and left and abs(e[k + 1]) <= 1e-9:
-            break
-    return e
-
-
-def unavoidable_error(sc: Scenario, mu: float) -> dict[str, Any]:
-    """Tracking error that a controller limited to ``mu`` F_zf cannot avoid.
-
-    Speed: an ideal tracker follows the reference exactly while the reference asks for
-    less than the front axle can give at friction ``mu`` and uses all of it otherwise;
-    its speed error e_lb obeys de/dt = a_max(v) - a_ref while behind (a_min - a_ref while
-    ahead) and returns to zero as fast as the capacity allows. Any controller starting on
-    the reference has a speed error at least as large (comparison principle), so max|e_lb|
-    and int|e_lb| dt bound the speed results from below.
-
-    Position: for each window where the reference asks for more than the capacity, the
-    ideal tracker enters on the reference (e = de/dt = 0); the integral of its speed error
-    until the speed error is recovered is the position error it cannot avoid. The largest
-    over the windows bounds max|e_x| of a controller that enters the windows on the
-    reference (a position controller that enters a window ahead of the reference in speed
-    can do better; the report says so).
-    """
-    c = compile_scenario(sc, trace=False)
-    t = c.t
-    dt = sc.controller.sample_time
-    e = _ideal_tracker(sc, c, mu)
-    p, env = c.sampled(), env_arrays(c)
-    grade = env["grade_rad"]  # offset included (op_profiles_sample)
-    amax, amin = traction_limits(sc, p["v_ref_mps"], grade, env["aero_factor"], env["wind_mps"], mu)
-    over = (p["a_ref_mps2"] > amax) | (p["a_ref_mps2"] < amin)
-    starts = [k for k in range(len(t)) if over[k] and (k == 0 or not over[k - 1])]
-    best_x, windows = 0.0, []
-    for k0 in starts:
-        ew = _ideal_tracker(sc, c, mu, k0, stop_on_recovery=True)
-        dx = float(np.sum(0.5 * (ew[1:] + ew[:-1]) * dt))
-        windows.append({"t_start": float(t[k0]), "position_error": abs(dx), "speed_error": float(np.max(np.abs(ew)))})
-        best_x = max(best_x, abs(dx))
-    return {"t": t, "e_speed": e, "max_speed_error": float(np.max(np.abs(e))),
-            "speed_error_integral": float(np.sum(0.5 * (np.abs(e[1:]) + np.abs(e[:-1])) * dt)),
-            "max_position_error": best_x, "windows": windows}
-
-
-# --------------------------------------------------------------------------- units of Tables 2-3
 
 def _pieces(p: dict[str, np.ndarray]) -> list[int]:
     """Tick indices that cut the run into pieces of constant grade, aero factor and wind and of
@@ -891,13 +812,17 @@ def _claims(runs, units, unav, acc=None, figs=None) -> list[dict]:
             c2 = _tol_claim(m, "worst-case position error about 30 m with FC (Sec. 4.2)", b["max_abs_error"], 30.0,
                             "m", {"fcts": a["max_abs_error"], "fc": b["max_abs_error"]})
             out += [c1, c2]
-        ub = unav[m]["fcts"]
-        key = "max_speed_error" if m == "paper-speed" else "max_position_error"
-        what = ("FCTS worst-case error is at least the friction-limited bound" if m == "paper-speed" else
-                "FCTS worst-case error is at least the bound of an ideal tracker entering each window on the reference")
-        out.append({"maneuver": m, "claim": what,
-                    "fcts": a["max_abs_error"], "fc": ub[key],
-                    "holds": bool(a["max_abs_error"] >= ub[key] * (1 - 1e-3)), "paper_says": None})
+        for r in unav["rows"]:
+            if r["maneuver"] != m:
+                continue
+            for c in r["controllers"]:
+                e = r["errors"][c]
+                out.append({"maneuver": m, "kind": "bound",
+                            "claim": f"{c.upper()} max |e| is at least the {r['bound']} bound ({r['friction']})",
+                            "fcts": e if c == "fcts" else None, "fc": r["value"] if c == "fcts" else e,
+                            "unit": r["unit"], "rule": "a bound no run that it applies to may beat",
+                            "verdict": "holds" if e >= r["value"] else "fails", "holds": bool(e >= r["value"]),
+                            "paper_says": None})
     return out
 
 
@@ -1061,10 +986,11 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         for k, label, unit, fac in trace_rows:
             extras.append({"maneuver": m, "metric": k, "label": label, "unit": unit, "source": "trace", "factor": fac,
                            "fcts": figs[(m, "fcts")][k] * fac, "fc": figs[(m, "fc")][k] * fac})
-    unav = {}
-    for m in MANEUVERS:
-        sc = load_scenario(m)
-        unav[m] = {"fcts": unavoidable_error(sc, sc.controller.mu_usable), "peak": unavoidable_error(sc, sc.tire.D)}
+    from .report_bounds import bound_rows, load_split_finding
+
+    if not quiet:
+        print("bounds: reachability and linear programs of the tire-road limits ...", flush=True)
+    unav = {"rows": bound_rows(runs, MANEUVERS), "split": load_split_finding(PAPER["paper-speed"]["max_abs_error"]["fcts"] * KMH)}
     # variants that answer the obvious reviewer questions without a fit
     variants = {}
     for name, ov in (("front-heavy load split (lf, lr swapped: 60% front, docs/paper-notes.md 9)",
@@ -1122,18 +1048,14 @@ def _discussion(d: ReportData) -> list[str]:
         u = "km/h" if speed else "m"
         f = KMH if speed else 1.0
         p = PAPER[m]["max_abs_error"]
-        un = d.unavoidable[m]["fcts"]
-        unp = d.unavoidable[m]["peak"]
-        lb = un["max_speed_error"] if speed else un["max_position_error"]
-        lbp = unp["max_speed_error"] if speed else unp["max_position_error"]
-        share = lb / a["max_abs_error"] if a["max_abs_error"] > 0 else float("nan")
+        use = [r for r in d.unavoidable["rows"] if r["maneuver"] == m and r["bound"] == "unconditional"
+               and "mu_usable" in r["friction"]][0]
         txt = (f"**{m}.** Our worst-case {sc.mode} error is {_fmt(a['max_abs_error'] * f)} {u} with FCTS and "
                f"{_fmt(b['max_abs_error'] * f)} {u} with FC; the paper states about {_fmt(p['fcts'] * f)} and "
                f"{_fmt(p['fc'] * f)} {u}. With Table 1 as printed the front axle carries "
-               f"{100 * sc.vehicle.lr / (sc.vehicle.lf + sc.vehicle.lr):.0f}% of the static load, so "
-               f"mu_usable*F_zf is small: an ideal tracker limited to 0.45*F_zf already has a worst-case error of "
-               f"{_fmt(lb * f)} {u} ({_fmt(lbp * f)} {u} even at the peak friction 0.5), i.e. {100 * share:.0f}% of "
-               f"the FCTS error is unavoidable on this road with this load split. ")
+               f"{100 * sc.vehicle.lr / (sc.vehicle.lf + sc.vehicle.lr):.0f}% of the static load; no controller "
+               f"within mu_usable gets below {_fmt(use['value'] * f)} {u} here, even knowing the reference in "
+               f"advance (section on the bounds). ")
         comp = [c for c in d.claims if c["maneuver"] == m and c.get("kind") == "comparison"]
         name = lambda c: c["claim"][len("FCTS has a "):-len(" than FC")]
         held = [name(c) for c in comp if c["verdict"] == "holds"]
@@ -1185,32 +1107,16 @@ def _discussion(d: ReportData) -> list[str]:
                 + f"and {_fmt(b['peak_mu_front'], 4)} under FC, whose tire is beyond |mu_f| = {thr:.5g} or past its "
                   f"peak slip for {_fmt(fb['time_beyond_mu_tol'])} s.")
         out.append(txt)
-    # the load split variant: is it closer to the paper's stated worst-case errors? (log distance)
+    # the load split: decided by the unconditional bound (section on the bounds), not by a distance
     name = [k for k in d.variants if k.startswith("front-heavy")][0]
     v = d.variants[name]
-
-    def worst_dist(res):
-        return math.sqrt(sum(math.log10(res[m][c]["max_abs_error"] / PAPER[m]["max_abs_error"][c]) ** 2
-                             for m in MANEUVERS for c in CONTROLLERS) / 4)
-
-    base_res = {m: {c: d.runs[(m, c)].metrics for c in CONTROLLERS} for m in MANEUVERS}
-    d_base, d_swap = worst_dist(base_res), worst_dist(v)
-    ps, pp = PAPER["paper-speed"]["max_abs_error"], PAPER["paper-position"]["max_abs_error"]
-    verdict = (f"closer to the paper's {_fmt(ps['fcts'] * KMH, 3)}/{_fmt(ps['fc'] * KMH, 3)} km/h and "
-               f"{_fmt(pp['fcts'], 3)}/{_fmt(pp['fc'], 3)} m (RMS log10 distance {d_swap:.2f} against {d_base:.2f} "
-               f"with Table 1 as printed)")
-    if d_swap < d_base:
-        verdict += (": the paper's figures are more consistent with a front-heavy car, so Table 1's l_f/l_r may be "
-                    "swapped (docs/paper-notes.md 9). We keep Table 1 as printed for the defaults and report this as a finding, "
-                    "not a fit.")
-    else:
-        verdict = "not " + verdict + ": the load split does not explain the difference."
     out.append(
-        f"**Load split.** With l_f and l_r swapped ({100 * 1.56 / 2.6:.0f}% of the static load on the driven axle) the "
-        f"worst-case errors become {_fmt(v['paper-speed']['fcts']['max_abs_error'] * KMH)} km/h (FCTS) and "
+        f"**Load split, as a run.** With l_f and l_r swapped ({100 * 1.56 / 2.6:.0f}% of the static load on the driven "
+        f"axle) the worst-case errors become {_fmt(v['paper-speed']['fcts']['max_abs_error'] * KMH)} km/h (FCTS) and "
         f"{_fmt(v['paper-speed']['fc']['max_abs_error'] * KMH)} km/h (FC) in the speed maneuver and "
         f"{_fmt(v['paper-position']['fcts']['max_abs_error'])} m (FCTS) and "
-        f"{_fmt(v['paper-position']['fc']['max_abs_error'])} m (FC) in the position maneuver, {verdict}")
+        f"{_fmt(v['paper-position']['fc']['max_abs_error'])} m (FC) in the position maneuver (the paper: about 11 and "
+        f"27 km/h, 15 and 30 m). What the geometry allows at all is the bound's finding below.")
     wname = [k for k in d.variants if k.startswith("real 30")][0]
     w = d.variants[wname]
     chg = [abs(w[m]["fcts"]["tracking_error_integral"] / d.runs[(m, "fcts")].metrics["tracking_error_integral"] - 1)
@@ -1335,17 +1241,9 @@ def _blocks(d: ReportData) -> list[tuple]:
     B.append(("h", 2, "Further figures of merit"))
     B.append(("table", ["maneuver", "figure of merit", "unit", "FCTS", "FC"],
               [[e["maneuver"], e["label"], e["unit"], _fmt(e["fcts"]), _fmt(e["fc"])] for e in d.extras]))
-    B.append(("h", 2, "Unavoidable error (friction limit)"))
-    B.append(("p", "Lower bound on the tracking error of any non-anticipating controller whose front tire force is "
-                   "limited to mu*F_zf (closed-form traction limit of Eqs 1, 4, 5; see onepedal.report.unavoidable_error)."))
-    rows = []
-    for m in MANEUVERS:
-        for lab, key in (("mu_usable = 0.45", "fcts"), ("peak D = 0.5", "peak")):
-            u = d.unavoidable[m][key]
-            rows.append([m, lab, _fmt(u["max_speed_error"] * KMH), _fmt(u["speed_error_integral"]),
-                         _fmt(u["max_position_error"])])
-    B.append(("table", ["maneuver", "friction", "max speed error [km/h]", "int |e_v| dt [m]", "max position error [m]"],
-              rows))
+    from .report_bounds import bound_blocks
+
+    B += bound_blocks(d.unavoidable["rows"], d.unavoidable["split"], PAPER)
     B.append(("h", 2, "Figures"))
     captions = {
         "fig08_speed_maneuver": "Speed maneuver definition (paper Fig. 8)",
@@ -1511,8 +1409,8 @@ def write_data(d: ReportData, out: Path) -> dict[str, Path]:
     obj = {"onepedal": __version__, "runs": runs,
            "tables": {m: rows for m, rows in d.tables.items()},
            "units": {f"{m}/{k}": {"unit": v[0], "factor": v[1], "rms_log10_distance": v[2]} for (m, k), v in d.units.items()},
-           "unavoidable": {m: {k: {kk: vv for kk, vv in u.items() if not isinstance(vv, (np.ndarray, list))}
-                               for k, u in d.unavoidable[m].items()} for m in MANEUVERS},
+           "bounds": [{k: v for k, v in r.items() if k != "windows"} for r in d.unavoidable["rows"]],
+           "load_split_bound": d.unavoidable["split"],
            "unit_candidates": d.unit_candidates, "floors": d.floors, "floors_at_twice_the_stated_error": d.floors_2x,
            "accuracy": {f"{m}/{c}": v for (m, c), v in d.accuracy.items()},
            "trace_figures": {f"{m}/{c}": v for (m, c), v in d.trace_figs.items()},

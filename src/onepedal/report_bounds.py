@@ -109,7 +109,7 @@ def bound_blocks(rows: list[dict], split: dict, paper_max: dict) -> list[tuple]:
             raise RuntimeError(f"{m}: a bound above the FCTS error (shares {share_u:.3g}, {share_c:.3g}): a bug")
         speed = use["unit"] == "m/s"
         f, u = (KMH, "km/h") if speed else (1.0, "m")
-        B.append(("p", f"**{m}.** Of the FCTS worst-case error ({_fmt(e * f)} {u}), {100 * share_u:.0f}% "
+        B.append(("p", f"**Unavoidable share, {m}.** Of the FCTS worst-case error ({_fmt(e * f)} {u}), {100 * share_u:.0f}% "
                        f"({_fmt(use['value'] * f)} {u}) is unavoidable for any controller within mu_usable even with "
                        f"the reference known in advance, and {100 * share_c:.0f}% ({_fmt(cond['value'] * f)} {u}) was "
                        f"unavoidable from the state FCTS was in when the reference first outran the tire. So FCTS does "
