@@ -12,7 +12,9 @@ purpose ODE solver. Every peer reproduces, line by line:
   as two ODE states (T, dT/dt) integrated by the solver, where the core uses the
   exact zero-order-hold update;
 * the runner: at each tick k (t = k dt) the environment of profile sample k is
-  held over the tick; the plant outputs at the tick feed the FCTS speed law and
+  held over the tick (the signals sampled on the tick grid by the core itself,
+  ``Compiled.sampled()``, so every peer sees the values the core's runner
+  evaluates from the knots); the plant outputs at the tick feed the FCTS speed law and
   the wheel inverse dynamics (op_ctrl_step), the request is clamped/derated by
   op_powertrain_limit and held (ZOH) while the plant is integrated over the tick;
   the first tick sets T to the first request (torque_steady_init), the wheels
@@ -56,11 +58,9 @@ NP = len(P_NAMES)
  I_TMAX, I_TMIN, I_WMAX, I_KIND, I_MODE, I_FZS, I_MU, I_K, I_ESC, I_MC, I_RC, I_JC, I_FROLLC, I_VROLLC,
  I_GC, I_LFC, I_LRC, I_HC, I_DT, I_STEADY) = range(NP)
 
-#: Profile rows of ``prof`` (shape (7, n_steps + 1)), sampled on the tick grid.
+#: Profile rows of ``prof`` (shape (7, n_steps + 1)) on the tick grid: the keys of
+#: ``Compiled.sampled()``; rows 0-2 are the reference, rows 3-6 the environment.
 PROF_KEYS = ["x_ref_m", "v_ref_mps", "a_ref_mps2", "grade_rad", "wind_mps", "aero_factor", "mu_scale"]
-PROF_DEFAULT_CONST = {"grade_rad": "grade_const_rad", "wind_mps": "wind_const_mps",
-                      "aero_factor": "aero_factor_const", "mu_scale": "mu_scale_const"}
-PROF_DEFAULT = {"grade_rad": 0.0, "wind_mps": 0.0, "aero_factor": 1.0, "mu_scale": 1.0}
 
 #: Metrics every peer computes, in this order (names of onepedal.METRICS).
 METRIC_KEYS = ["tracking_error_integral", "torque_integral", "power_integral", "max_abs_error", "peak_mu_front"]
@@ -71,9 +71,9 @@ class Problem:
     """One closed-loop run, as flat arrays taken from ``onepedal.scenario.compile_scenario``."""
 
     p: np.ndarray            # parameter vector (P_NAMES)
-    prof: np.ndarray         # (7, n+1) profiles on the tick grid
-    grade_offset: float      # [rad], added to the grade profile
-    v_ref_offset: float      # [m/s], added to v_ref (and offset*t to x_ref)
+    prof: np.ndarray         # (7, n+1) profiles on the tick grid (PROF_KEYS)
+    grade_offset: float      # [rad], added to the grade row (0 from a compiled scenario: its
+                             # sampled grade includes the scenario's road.grade_offset)
     x0: np.ndarray           # initial state [x, v, omega_f, omega_r, T, dT]
     n_steps: int
     extra: dict = field(default_factory=dict)
@@ -109,23 +109,42 @@ def param_vector(vehicle: dict, powertrain: dict, controller: dict, config: dict
     return np.array([float(vals[n]) for n in P_NAMES])
 
 
+def sampled_rows(c) -> np.ndarray:
+    """(7, n+1) per-tick rows of a compiled scenario: its knots evaluated by the core on the tick
+    grid (``Compiled.sampled()``, grade with the scenario's offset included)."""
+    s = c.sampled()
+    prof = np.ascontiguousarray(np.vstack([np.asarray(s[k], dtype=float) for k in PROF_KEYS]))
+    if not np.all(np.isfinite(prof)):
+        bad = [k for i, k in enumerate(PROF_KEYS) if not np.all(np.isfinite(prof[i]))]
+        raise NotImplementedError(f"peers take signals in time only ({', '.join(bad)} placed by position)")
+    return prof
+
+
 def problem_from_compiled(c) -> Problem:
     """Build a :class:`Problem` from ``onepedal.scenario.compile_scenario(...)`` (the exact C inputs)."""
-    pr = c.profiles
-    if any(pr.get(k) is not None for k in ("mu_pos_x_m", "grade_pos_x_m", "wind_pos_x_m", "aero_pos_x_m")):
-        raise NotImplementedError("peers sample profiles in time only")
-    n = int(c.config["n_steps"])
-    rows = []
-    for k in PROF_KEYS:
-        if pr.get(k) is not None:
-            a = np.asarray(pr[k], dtype=float)
-        else:
-            a = np.full(n + 1, float(pr.get(PROF_DEFAULT_CONST.get(k, ""), PROF_DEFAULT.get(k, 0.0))))
-        rows.append(a)
-    prof = np.ascontiguousarray(np.vstack(rows))
-    return Problem(param_vector(c.vehicle, c.powertrain, c.controller, c.config), prof,
-                   float(pr.get("grade_offset_rad", 0.0)), float(pr.get("v_ref_offset_mps", 0.0)),
-                   np.asarray(c.x0, dtype=float).copy(), n)
+    prof = sampled_rows(c)
+    return Problem(param_vector(c.vehicle, c.powertrain, c.controller, c.config), prof, 0.0,
+                   np.asarray(c.x0, dtype=float).copy(), int(c.config["n_steps"]),
+                   extra={"scenario_grade_offset_rad": float(c.profiles["grade_offset_rad"])})
+
+
+def references_for_v0(sc, v0, controller: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Reference rows (x_ref, v_ref, a_ref) for runs with initial speeds ``v0``: the scenario compiled
+    with each distinct ``initial.v0`` (an acceleration reference starts at v0) and sampled by the core.
+    Returns ``(REF, gi)``: REF of shape (G, 3, n+1) for the G distinct values, gi the group of each run."""
+    from onepedal.scenario import compile_scenario, load_scenario
+
+    v0 = np.asarray(v0, dtype=float)
+    if sc.reference.kind != "acceleration":  # the reference does not depend on v0
+        c = compile_scenario(sc, controller=controller, trace=False)
+        return sampled_rows(c)[None, :3].copy(), np.zeros(len(v0), dtype=np.int64)
+    uniq, gi = np.unique(v0, return_inverse=True)
+    c0 = compile_scenario(sc, controller=controller, trace=False)
+    REF = np.empty((len(uniq), 3, int(c0.config["n_steps"]) + 1))
+    for j, v in enumerate(uniq):
+        c = compile_scenario(load_scenario(sc, {"initial.v0": float(v)}), controller=controller, trace=False)
+        REF[j] = sampled_rows(c)[:3]
+    return REF, gi.reshape(-1).astype(np.int64)
 
 
 # Dormand-Prince 5(4) tableau (as scipy.integrate.RK45); row 6 = 5th-order weights (FSAL)
@@ -309,9 +328,10 @@ def _make(jit):
         return h_next, nacc
 
     @jit
-    def run_loop(p, prof, grade_off, v_off, x0, n_steps, method, nsub, rtol, atol, out):
-        """Whole closed-loop run; method 0: fixed-step RK4 (nsub steps per tick), 1: adaptive
-        Dormand-Prince (rtol, atol). Metrics into out[0:8]: 5 metrics of METRIC_KEYS,
+    def run_loop(p, ref, env, grade_off, x0, n_steps, method, nsub, rtol, atol, out):
+        """Whole closed-loop run; ref: (3, n+1) rows x_ref, v_ref, a_ref; env: (4, n+1) rows grade,
+        wind, aero factor, friction scale (PROF_KEYS). method 0: fixed-step RK4 (nsub steps per tick),
+        1: adaptive Dormand-Prince (rtol, atol). Metrics into out[0:8]: 5 metrics of METRIC_KEYS,
         status (0 ok, 1 non-finite), ticks reached, plant steps."""
         dt = p[I_DT]
         h = dt / nsub
@@ -330,19 +350,17 @@ def _make(jit):
         steps = 0
         hprop = dt
         for k in range(n_steps + 1):
-            t = k * dt
-            grade = prof[3, k] + grade_off
+            grade = env[0, k] + grade_off
             sth = math.sin(grade)
             cth = math.cos(grade)
-            wind = prof[4, k]
-            aero = prof[5, k]
-            mus = prof[6, k]
+            wind = env[1, k]
+            aero = env[2, k]
+            mus = env[3, k]
             a, Fxf, Fxr, Fzf, Fzr, muf, Fa, Rf, Rr = forces(p, y[1], y[2], y[3], sth, cth, wind, aero, mus)
             if not (math.isfinite(a) and math.isfinite(y[1]) and math.isfinite(y[2])):
                 status = 1.0
                 break
-            Treq, e = control(p, y[0], y[1], y[2], grade, Fa, Fxr, Fzf, prof[0, k] + v_off * t,
-                              prof[1, k] + v_off, prof[2, k])
+            Treq, e = control(p, y[0], y[1], y[2], grade, Fa, Fxr, Fzf, ref[0, k], ref[1, k], ref[2, k])
             if k == 0 and p[I_STEADY] != 0.0:
                 y[4] = Treq
                 y[5] = 0.0
@@ -400,7 +418,7 @@ def run_ticks(prob: Problem, integrate_tick, deadline: float | None = None) -> d
     ie = iT = iP = maxe = peakmu = 0.0
     pe = pT = pP = 0.0
     status = "ok"
-    goff, voff = prob.grade_offset, prob.v_ref_offset
+    goff = prob.grade_offset
     n = prob.n_steps
     for k in range(n + 1):
         t = k * dt
@@ -410,7 +428,7 @@ def run_ticks(prob: Problem, integrate_tick, deadline: float | None = None) -> d
         if not (math.isfinite(a) and all(math.isfinite(v) for v in y)):
             status = "nonfinite"
             break
-        Treq, e = control(p, y[0], y[1], y[2], grade, Fa, Fxr, Fzf, xr_[k] + voff * t, vr_[k] + voff, ar_[k])
+        Treq, e = control(p, y[0], y[1], y[2], grade, Fa, Fxr, Fzf, xr_[k], vr_[k], ar_[k])
         if k == 0 and p[I_STEADY] != 0.0:
             y[4] = Treq
             y[5] = 0.0
@@ -547,9 +565,9 @@ def numba_funcs():
         run_loop = nb["run_loop"]
 
         @numba.njit(parallel=True, cache=False)
-        def run_batch(P, prof, grade_off, v_off, X0, n_steps, method, nsub, rtol, atol, OUT):
+        def run_batch(P, REF, gi, env, grade_off, X0, n_steps, method, nsub, rtol, atol, OUT):
             for i in numba.prange(P.shape[0]):
-                run_loop(P[i], prof, grade_off[i], v_off[i], X0[i], n_steps, method, nsub, rtol, atol, OUT[i])
+                run_loop(P[i], REF[gi[i]], env, grade_off[i], X0[i], n_steps, method, nsub, rtol, atol, OUT[i])
 
         nb["run_batch"] = run_batch
         _NB = nb
@@ -565,7 +583,7 @@ def _nb_result(out) -> dict:
 def numba_rk4(prob: Problem, nsub: int = 2) -> dict:
     """Whole run in one jitted call, classical RK4 with ``nsub`` fixed steps per tick (h = dt/nsub)."""
     out = np.zeros(8)
-    numba_funcs()["run_loop"](prob.p, prob.prof, prob.grade_offset, prob.v_ref_offset, prob.x0, prob.n_steps,
+    numba_funcs()["run_loop"](prob.p, prob.prof[:3], prob.prof[3:], prob.grade_offset, prob.x0, prob.n_steps,
                               0, nsub, 0.0, 0.0, out)
     return _nb_result(out)
 
@@ -573,29 +591,31 @@ def numba_rk4(prob: Problem, nsub: int = 2) -> dict:
 def numba_dopri(prob: Problem, rtol: float = 1e-6, atol: float = 1e-8) -> dict:
     """Whole run in one jitted call, adaptive Dormand-Prince 5(4) restarted per tick (step carried over)."""
     out = np.zeros(8)
-    numba_funcs()["run_loop"](prob.p, prob.prof, prob.grade_offset, prob.v_ref_offset, prob.x0, prob.n_steps,
+    numba_funcs()["run_loop"](prob.p, prob.prof[:3], prob.prof[3:], prob.grade_offset, prob.x0, prob.n_steps,
                               1, 1, rtol, atol, out)
     return _nb_result(out)
 
 
-def numba_batch(P, prof, grade_off, v_off, X0, n_steps, method: str = "rk4", nsub: int = 2,
+def numba_batch(P, REF, gi, env, grade_off, X0, n_steps, method: str = "rk4", nsub: int = 2,
                 rtol: float = 1e-6, atol: float = 1e-8) -> np.ndarray:
-    """Batch sharing the profiles, parallel over runs (numba.prange). Returns (N, 8) as run_loop."""
+    """Batch parallel over runs (numba.prange): run i uses the reference rows REF[gi[i]] (one per
+    distinct initial speed, :func:`references_for_v0`) and the shared environment rows ``env``
+    (prof[3:]). Returns (N, 8) as run_loop."""
     out = np.zeros((P.shape[0], 8))
-    numba_funcs()["run_batch"](np.ascontiguousarray(P), prof, np.ascontiguousarray(grade_off, dtype=float),
-                               np.ascontiguousarray(v_off, dtype=float), np.ascontiguousarray(X0), n_steps,
-                               0 if method == "rk4" else 1, nsub, rtol, atol, out)
+    numba_funcs()["run_batch"](np.ascontiguousarray(P), REF, np.ascontiguousarray(gi, dtype=np.int64),
+                               np.ascontiguousarray(env), np.ascontiguousarray(grade_off, dtype=float),
+                               np.ascontiguousarray(X0), n_steps, 0 if method == "rk4" else 1, nsub, rtol, atol, out)
     return out
 
 
 # ----------------------------------------------------------------------------- batch parameters
 
-def batch_params(base: Problem, mass: np.ndarray, D: np.ndarray, grade_offset_rad: np.ndarray, v0: np.ndarray,
-                 v0_nominal: float):
+def batch_params(base: Problem, mass: np.ndarray, D: np.ndarray, grade_offset_rad: np.ndarray, v0: np.ndarray):
     """Per-run parameter rows as the scenario overrides set them: vehicle.mass sets the plant mass
     and the controller's model mass (model_mass_factor = 1 kept as the ratio), tire.D sets D of
-    both axles, road.grade_offset adds to the grade, initial.v0 shifts v_ref by v0 - v0_nominal and
-    x_ref by (v0 - v0_nominal) t (acceleration reference)."""
+    both axles, road.grade_offset replaces the scenario's grade offset, initial.v0 sets the initial
+    speed (the reference of each v0 comes from :func:`references_for_v0`). Returns (P, goff, X0),
+    goff added to the base's grade row (which holds the scenario's own offset)."""
     n = len(mass)
     P = np.repeat(base.p[None, :], n, axis=0)
     P[:, I_M] = mass
@@ -605,8 +625,12 @@ def batch_params(base: Problem, mass: np.ndarray, D: np.ndarray, grade_offset_ra
     P[:, I_DR] = D
     X0 = np.repeat(base.x0[None, :], n, axis=0)
     X0[:, 1] = v0
-    return P, np.asarray(grade_offset_rad, float) + base.grade_offset, base.v_ref_offset + (np.asarray(v0) - v0_nominal), X0
+    goff = np.asarray(grade_offset_rad, float) - base.extra.get("scenario_grade_offset_rad", 0.0) + base.grade_offset
+    return P, goff, X0
 
 
-def subproblem(base: Problem, P, goff, voff, X0, i) -> Problem:
-    return Problem(P[i].copy(), base.prof, float(goff[i]), float(voff[i]), X0[i].copy(), base.n_steps)
+def subproblem(base: Problem, P, goff, X0, REF, gi, i) -> Problem:
+    """Run i of a batch as a single :class:`Problem` (its own reference rows, the shared environment)."""
+    prof = base.prof.copy()
+    prof[:3] = REF[gi[i]]
+    return Problem(P[i].copy(), prof, float(goff[i]), X0[i].copy(), base.n_steps, extra=dict(base.extra))

@@ -14,7 +14,13 @@ Workloads (benchmarks/README.md explains the method):
   (b) a batch of 10,000 maneuvers (mass, tire.D, grade offset, initial speed varied);
   (c) cost against maneuver length (x1, x10, x100 of a periodic paper-speed profile);
   (d) cost against batch size (1e2 .. 1e4, 1e5 in full mode);
-  (e) peak memory per run with and without traces (subprocesses: tracemalloc + ru_maxrss).
+  (e) peak memory per run with and without traces (subprocesses: tracemalloc + ru_maxrss);
+  (f) long runs, metrics only: onepedal.simulate for 120 s, 12,000 s and 100,000 s (paper-speed with
+      sim.t_end raised; WLTC 3b repeated as a CSV speed profile): cost per simulated second and peak
+      memory (fresh subprocess each), and simulate vs the C core for paper-speed in the same process.
+
+The maneuvers reach the core as knots (onepedal.scenario.compile_scenario -> Compiled.profiles);
+the peers, which take per-tick arrays, get them from Compiled.sampled() (the core's own evaluation).
 
 Every comparison is a ratio measured in the same process, repetitions interleaved, medians taken.
 """
@@ -237,12 +243,29 @@ def bench_core_build(tmp: Path, debug: bool = False, project_flags: bool = False
     return exe
 
 
+#: Signals of a compiled scenario in the order of bench_core's profile file.
+KNOT_SIGNALS = ("ref", "grade", "wind", "aero", "mu")
+
+
+def knot_bytes(c) -> int:
+    """Bytes of the knots a compiled scenario hands to the core (what a run's inputs weigh now)."""
+    return int(sum(v.nbytes for v in c.profiles.values() if isinstance(v, np.ndarray)))
+
+
 def write_profiles_bin(c, path: Path) -> None:
-    n = int(c.config["n_steps"])
-    prob = peers.problem_from_compiled(c)
-    prof = prob.prof.copy()
-    prof[3] += prob.grade_offset
-    np.concatenate([[float(n)], prof.ravel()]).astype("<f8").tofile(path)
+    """The knots of a compiled scenario for bench_core (format in bench_core.c): a header of 19
+    little-endian doubles (version 2, n_steps, dt_s, v_max_mps, ref_kind, ref_x0_m, ref_v0_mps,
+    grade_offset_rad, initial x and v, the knot counts of ref/grade/wind/aero/mu, the `by` of
+    grade/wind/aero/mu), then each signal's s and y."""
+    pr = c.profiles
+    sig = {k: (np.asarray(pr[f"{k}_s"], dtype=float), np.asarray(pr[f"{k}_y"], dtype=float)) for k in KNOT_SIGNALS}
+    head = [2.0, float(c.config["n_steps"]), float(c.config["dt_s"]), float(c.config["v_max_mps"]),
+            float(pr["ref_kind"]), float(pr["ref_x0_m"]), float(pr["ref_v0_mps"]), float(pr["grade_offset_rad"]),
+            float(c.x0[0]), float(c.x0[1])]
+    head += [float(len(sig[k][0])) for k in KNOT_SIGNALS]
+    head += [float(pr[f"{k}_by"]) for k in KNOT_SIGNALS[1:]]
+    body = [a for k in KNOT_SIGNALS for a in sig[k]]
+    np.concatenate([np.array(head), *body]).astype("<f8").tofile(path)
 
 
 #: Run settings of the compiled paper-speed scenario that bench_core must share (set by workload_single).
@@ -436,10 +459,9 @@ def batch_subsample(params: dict, k_random: int) -> tuple[np.ndarray, np.ndarray
     return np.array(rnd + corner), np.array(corner, dtype=int)
 
 
-def batch_peer_inputs(params: dict, base: peers.Problem, v0_nom: float):
+def batch_peer_inputs(params: dict, base: peers.Problem):
     return peers.batch_params(base, np.asarray(params["vehicle.mass"]), np.asarray(params["tire.D"]),
-                              np.radians(np.asarray(params["road.grade_offset"])), np.asarray(params["initial.v0"]),
-                              v0_nom)
+                              np.radians(np.asarray(params["road.grade_offset"])), np.asarray(params["initial.v0"]))
 
 
 def batch_errors(out_metrics: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -455,7 +477,15 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
     sc = load_scenario("paper-speed")
     base = peers.problem_from_compiled(compile_scenario(sc, trace=False))
     params = batch_inputs(N)
-    P, goff, voff, X0 = batch_peer_inputs(params, base, sc.initial.v0)
+    P, goff, X0 = batch_peer_inputs(params, base)
+    # the peers' reference rows: the scenario compiled per distinct initial.v0 (as simulate_batch does)
+    t = now()
+    REF, gi = peers.references_for_v0(sc, params["initial.v0"])
+    ref_rows = {"distinct_v0": int(REF.shape[0]), "build_s": now() - t, "mib": REF.nbytes / 2**20,
+                "note": "compile_scenario per distinct initial.v0 + Compiled.sampled(); not in the peers' timings"}
+    log(f"  peers' reference rows for {REF.shape[0]:,} initial speeds: {fmt_s(ref_rows['build_s'])} "
+        f"({ref_rows['mib']:.0f} MiB, not timed)")
+    env = base.prof[3:]
     K = 30 if quick else 100
     acc_idx, corner_idx = batch_subsample(params, K)
     sub = take(params, acc_idx)
@@ -484,10 +514,10 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
         """One setting on the accuracy subsample, against the converged reference."""
         t = now()
         if method == "rk4":
-            out = peers.numba_batch(P[acc_idx], base.prof, goff[acc_idx], voff[acc_idx], X0[acc_idx],
+            out = peers.numba_batch(P[acc_idx], REF, gi[acc_idx], env, goff[acc_idx], X0[acc_idx],
                                     base.n_steps, "rk4", nsub=st)
         else:
-            out = peers.numba_batch(P[acc_idx], base.prof, goff[acc_idx], voff[acc_idx], X0[acc_idx],
+            out = peers.numba_batch(P[acc_idx], REF, gi[acc_idx], env, goff[acc_idx], X0[acc_idx],
                                     base.n_steps, "dopri", rtol=st, atol=st * 1e-2)
         el = now() - t
         err = batch_errors(out[:, :5], ref)
@@ -529,7 +559,7 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
             sp.use(s)
             errs, times_rnd, ok = [], [], True
             for i in sidx:
-                pr = peers.subproblem(base, P, goff, voff, X0, i)
+                pr = peers.subproblem(base, P, goff, X0, REF, gi, i)
                 runner = {"scipy_rk45": lambda: peers.scipy_solve_ivp(pr, "RK45", s, s * 1e-2),
                           "scipy_lsoda": lambda: peers.scipy_solve_ivp(pr, "LSODA", s, s * 1e-2, max_step=dt),
                           "scipy_radau": lambda: peers.scipy_solve_ivp(pr, "Radau", s, s * 1e-2),
@@ -585,8 +615,8 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
 
     def run_nb(method, st, n):
         if method == "rk4":
-            return peers.numba_batch(P[:n], base.prof, goff[:n], voff[:n], X0[:n], base.n_steps, "rk4", nsub=st)
-        return peers.numba_batch(P[:n], base.prof, goff[:n], voff[:n], X0[:n], base.n_steps, "dopri",
+            return peers.numba_batch(P[:n], REF, gi[:n], env, goff[:n], X0[:n], base.n_steps, "rk4", nsub=st)
+        return peers.numba_batch(P[:n], REF, gi[:n], env, goff[:n], X0[:n], base.n_steps, "dopri",
                                  rtol=st, atol=st * 1e-2)
 
     def validate(method, st, cost, ladder, fmt, tried):
@@ -629,7 +659,7 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
     # numba at the single-run step (2 steps/tick): fast but not equal accuracy on the batch
     t = now()
     nq = 2000 if not quick else 500
-    out2 = peers.numba_batch(P[:nq], base.prof, goff[:nq], voff[:nq], X0[:nq], base.n_steps, "rk4", nsub=2)
+    out2 = peers.numba_batch(P[:nq], REF, gi[:nq], env, goff[:nq], X0[:nq], base.n_steps, "rk4", nsub=2)
     t_rk4_2 = (now() - t) * N / nq
     e2 = batch_errors(out2[:, :5], op_all[:nq])
     frac2 = float((e2 > REL_TOL).mean())
@@ -647,6 +677,7 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
         "n_runs": N, "workers": WORKERS, "params": {"vehicle.mass": "1346 kg x U(0.8, 1.2)", "tire.D": "U(0.2, 1.0)",
                                                     "road.grade_offset": "U(-3, 3) deg", "initial.v0": "U(5, 15) m/s"},
         "status_counts": statuses,
+        "peer_reference_rows": ref_rows,
         "onepedal_s": top, "onepedal_s_rounds": t_op, "onepedal_per_run_ms": top / N * 1e3,
         "extrapolated_1e6_min": top * 100 / 60.0,
         "accuracy_subsample": {"runs": int(len(acc_idx)), "random": int(min(K, N)), "corners": int(len(corner_idx)),
@@ -823,7 +854,7 @@ def _mem_child(kind: str, arg: int, trace: bool) -> dict:
     del res
     if kind != "batch":
         c2 = compile_scenario(load_scenario(raw), trace=trace)
-        out["profile_bytes"] = int(sum(v.nbytes for v in c2.profiles.values() if isinstance(v, np.ndarray)))
+        out["knot_bytes"] = knot_bytes(c2)  # the run's inputs: the signals' knots (O(segments), not O(ticks))
         out["ticks"] = int(c2.config["n_steps"])
     out.update(tracemalloc_peak_bytes=int(peak), peak_rss_growth_kib=int(peak_rss), hwm_reset=reset,
                ru_maxrss_kib=int(maxrss), rss_before_kib=int(rss0))
@@ -850,8 +881,8 @@ def workload_memory(R: dict, rows: list, quick: bool) -> None:
     core1, core100 = get("core", 1, False), get("core", 100, False)
     sim1, sim100 = get("simulate", 1, False), get("simulate", 100, False)
     b1, b10 = get("batch", 1000, False), get("batch", 10_000, False)
-    # beyond the input profiles (sampled on the tick grid, 8 B x 7 per tick) the run itself is constant
-    excess = lambda r: r["tracemalloc_peak_bytes"] - r.get("profile_bytes", 0)  # noqa: E731
+    # the inputs are the signals' knots (16 B per knot, O(segments)); nothing is sampled per tick
+    excess = lambda r: r["tracemalloc_peak_bytes"] - r.get("knot_bytes", 0)  # noqa: E731
     R["memory"] = {
         "cases": res,
         "core_run_metrics_only_peak_bytes_x1_x100": [core1["tracemalloc_peak_bytes"], core100["tracemalloc_peak_bytes"]],
@@ -868,8 +899,9 @@ def workload_memory(R: dict, rows: list, quick: bool) -> None:
         "simulate_trace_peak_rss_bytes_per_tick": (get("simulate", 10, True)["peak_rss_growth_kib"]
                                                    - get("simulate", 1, True)["peak_rss_growth_kib"]) * 1024
         / (get("simulate", 10, True)["ticks"] - get("simulate", 1, True)["ticks"]),
-        "simulate_metrics_only_excess_over_profiles_bytes_x1_x100": [excess(sim1), excess(sim100)],
-        "profile_bytes_per_tick": sim100["profile_bytes"] / (sim100["ticks"] + 1),
+        "simulate_metrics_only_excess_over_knots_bytes_x1_x100": [excess(sim1), excess(sim100)],
+        "knot_bytes_x1_x100": [sim1["knot_bytes"], sim100["knot_bytes"]],
+        "knot_bytes_per_tick": sim100["knot_bytes"] / (sim100["ticks"] + 1),
     }
     M = R["memory"]
     rows.append(("section", "(e) peak memory per run (fresh subprocess; tracemalloc peak, peak RSS growth)"))
@@ -882,9 +914,206 @@ def workload_memory(R: dict, rows: list, quick: bool) -> None:
     rows.append(("per tick: simulate metrics only / with trace", "", "",
                  f"{M['simulate_metrics_only_peak_bytes_per_tick']:.0f} B / {M['simulate_trace_peak_bytes_per_tick']:.0f} B",
                  f"{M['simulate_metrics_only_peak_rss_bytes_per_tick']:.0f} B / {M['simulate_trace_peak_rss_bytes_per_tick']:.0f} B",
-                 "metrics only: input profiles sampled per tick"))
+                 f"metrics only: inputs are knots ({M['knot_bytes_x1_x100'][0]:,} B at x1, "
+                 f"{M['knot_bytes_x1_x100'][1]:,} B at x100)"))
     rows.append(("per run: simulate_batch (N 1,000 -> 10,000)", "", "", f"{M['batch_peak_bytes_per_run']:.0f} B",
                  f"{M['batch_peak_rss_bytes_per_run']:.0f} B", "metrics matrix, parameters"))
+
+
+# ----------------------------------------------------------------------------- long runs (metrics only)
+
+#: Lengths of the long-run workload (f): paper-speed with sim.t_end raised [s].
+LONG_T_END = (120.0, 12_000.0, 100_000.0)
+#: Repetitions of WLTC class 3b in the drive-cycle family (1,800 s each): 1,800 s, 12,600 s, 99,000 s
+#: (100,800 s would pass the 10,000,000-tick limit of a scenario).
+LONG_CYCLE_REPS = (1, 7, 55)
+
+
+def write_cycle_csv(reps: int, path: Path, name: str = "wltc3b") -> float:
+    """A drive cycle repeated ``reps`` times as a CSV speed profile (t_s, v_mps; one knot per row).
+    Returns its duration [s]."""
+    from onepedal.cycles import load_cycle
+
+    cyc = load_cycle(name)
+    t, v = np.asarray(cyc.t_s, float), np.asarray(cyc.v_mps, float)
+    T = float(t[-1] - t[0])
+    ts = [t] + [t[1:] + T * r for r in range(1, reps)]  # the next period starts where the last one ended
+    vs = [v] + [v[1:] for _ in range(1, reps)]
+    tt, vv = np.concatenate(ts), np.concatenate(vs)
+    with open(path, "w") as f:
+        f.write("t_s,v_mps\n")
+        f.write("\n".join(f"{a:.10g},{b:.10g}" for a, b in zip(tt, vv)))
+        f.write("\n")
+    return T * reps
+
+
+def long_scenario(family: str, arg: float, csv: str | None = None) -> dict:
+    """``paper-speed``: the paper maneuver with sim.t_end = ``arg`` s (the same 8 reference knots;
+    after 110 s the car cruises at 20 m/s). ``cycle``: WLTC 3b repeated ``arg`` times, given as the
+    CSV speed profile ``csv`` (knots grow with the repetitions)."""
+    if family == "paper-speed":
+        raw = scenario_raw("paper-speed")
+        raw["sim"]["t_end"] = float(arg)
+    else:
+        raw = scenario_raw("cycle-wltc3b")
+        raw["reference"] = {"kind": "speed", "speed": {"csv": str(csv), "unit": "m/s"}}
+        raw["sim"]["t_end"] = 1800.0 * int(arg)
+    raw["sim"]["trace_every"] = 0
+    raw["name"] = f"{family}-long-{arg:g}"
+    return raw
+
+
+def _long_child(family: str, arg: float, csv: str | None) -> dict:
+    """Runs in a fresh interpreter: peak memory of one metrics-only ``onepedal.simulate`` of a long
+    run, end to end (validate, compile, C run, Result). (1) VmHWM after resetting the high-water
+    mark, over the RSS before the run; ru_maxrss before/after (cannot be reset: the imports' peak
+    hides a smaller run); (2) the peak of the Python allocations (tracemalloc)."""
+    import tracemalloc
+
+    raw = long_scenario(family, arg, csv)
+    warm = scenario_raw()
+    warm["sim"]["t_end"] = 1.0
+    onepedal.simulate(warm, trace=False)
+    gc.collect()
+    maxrss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    reset = _reset_peak_rss()
+    rss0 = _rss_kib() if reset else _hwm_kib()
+    t = now()
+    res = onepedal.simulate(raw, trace=False)
+    wall = now() - t
+    peak_rss = _hwm_kib() - rss0
+    maxrss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    status = res.status
+    del res
+    gc.collect()
+    tracemalloc.start()
+    res = onepedal.simulate(raw, trace=False)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    del res
+    c = compile_scenario(load_scenario(raw), trace=False)
+    return {"family": family, "arg": arg, "status": status, "ticks": int(c.config["n_steps"]),
+            "knot_bytes": knot_bytes(c), "knots": int(sum(len(c.profiles[f"{k}_s"]) for k in KNOT_SIGNALS)),
+            "peak_rss_growth_kib": int(peak_rss), "hwm_reset": reset, "rss_before_kib": int(rss0),
+            "ru_maxrss_before_kib": int(maxrss0), "ru_maxrss_after_kib": int(maxrss1),
+            "ru_maxrss_growth_kib": int(maxrss1 - maxrss0), "tracemalloc_peak_bytes": int(peak),
+            "first_call_wall_s": wall}
+
+
+def long_mem_case(family: str, arg: float, csv: str | None) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--_long", family, repr(float(arg)), str(csv or "-")]
+    r = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _single_vs_core(quick: bool, exe: Path | None, tmp: Path) -> dict:
+    """onepedal.simulate("paper-speed", trace=False) end to end against the C core on the same inputs
+    in the same process (run_compiled: one _core.run call on the precompiled scenario), interleaved;
+    bench_core (the C core alone, another process) on the same knots."""
+    sc = load_scenario("paper-speed")
+    c = compile_scenario(sc, trace=False)
+    sim = lambda: onepedal.simulate("paper-speed", trace=False)  # noqa: E731
+    raw = lambda: run_compiled(c)  # noqa: E731
+    time_calls(sim, 10)
+    time_calls(raw, 10)
+    rounds, n = (1, 30) if quick else (3, 60)
+    ts, tc = [], []
+    for _ in range(rounds):
+        for _ in range(n):  # interleave call by call
+            t = now()
+            sim()
+            ts.append(now() - t)
+            t = now()
+            raw()
+            tc.append(now() - t)
+    out = {"simulate_ms": median(ts) * 1e3, "run_compiled_ms": median(tc) * 1e3, "calls_each": len(ts),
+           "load_scenario_ms": median(time_calls(lambda: load_scenario("paper-speed"), n)) * 1e3,
+           "compile_scenario_ms": median(time_calls(lambda: compile_scenario(sc, trace=False), n)) * 1e3}
+    out["python_side_ms"] = out["simulate_ms"] - out["run_compiled_ms"]
+    out["simulate_over_core"] = out["simulate_ms"] / out["run_compiled_ms"]
+    if exe:
+        pb = tmp / "paper_speed_knots_f.bin"
+        write_profiles_bin(c, pb)
+        bc = bench_core_run(exe, pb, 200 if quick else 400)
+        ref = sim().metrics
+        out["bench_core_median_ms"] = bc["median_ms"]
+        out["bench_core_metrics_max_rel_vs_simulate"] = max(
+            abs(bc["metrics"][k] - ref[k]) / max(abs(ref[k]), 1e-300) for k in ref if k in bc["metrics"])
+    return out
+
+
+def workload_long(R: dict, rows: list, quick: bool, tmp: Path) -> None:
+    log("(f) long runs, metrics only: onepedal.simulate at 120 s .. 100,000 s")
+    try:
+        exe = bench_core_build(tmp)
+    except subprocess.CalledProcessError:
+        exe = None
+    sv = _single_vs_core(quick, exe, tmp)
+    log(f"  paper-speed: simulate {sv['simulate_ms']:.2f} ms, run_compiled {sv['run_compiled_ms']:.2f} ms"
+        + (f", bench_core {sv['bench_core_median_ms']:.2f} ms" if exe else ""))
+    cases = [("paper-speed", L, None) for L in LONG_T_END]
+    for reps in LONG_CYCLE_REPS:
+        path = tmp / f"wltc3b_x{reps}.csv"
+        write_cycle_csv(reps, path)
+        cases.append(("cycle", reps, str(path)))
+    pts = []
+    for fam, arg, csv in cases:
+        raw = long_scenario(fam, arg, csv)
+        sim_s = float(raw["sim"]["t_end"])
+        c = compile_scenario(load_scenario(raw), trace=False)
+        n = max(3, min(20 if quick else 40, int((1.5 if quick else 4.0) / (sim_s * 25e-6))))  # ~25 us per sim s
+        onepedal.simulate(raw, trace=False)  # warm: page faults of the first big run, the CSV in the page cache
+        ts, tc = [], []
+        res = None
+        for _ in range(n):
+            t = now()
+            res = onepedal.simulate(raw, trace=False)
+            ts.append(now() - t)
+            t = now()
+            run_compiled(c)
+            tc.append(now() - t)
+        mem = long_mem_case(fam, arg, csv)
+        p = {"family": fam, "t_end_s": sim_s, "ticks": int(c.config["n_steps"]), "reps": n,
+             "status": res.status, "plant_steps": res.metrics["plant_steps"],
+             "simulate_s": median(ts), "core_s": median(tc),
+             "simulate_us_per_sim_s": median(ts) / sim_s * 1e6, "core_us_per_sim_s": median(tc) / sim_s * 1e6,
+             "knots": mem["knots"], "knot_bytes": mem["knot_bytes"], "memory": mem}
+        if fam == "cycle":
+            p["cycle_repeats"] = int(arg)
+        pts.append(p)
+        log(f"  {fam:11s} {sim_s:>9,.0f} s: simulate {fmt_s(p['simulate_s'])} ({p['simulate_us_per_sim_s']:.1f} us/sim s),"
+            f" core {fmt_s(p['core_s'])}; peak RSS +{mem['peak_rss_growth_kib']:,} KiB, tracemalloc"
+            f" {mem['tracemalloc_peak_bytes'] / 1e3:,.1f} kB, knots {mem['knots']:,}")
+
+    def fam_ratio(fam, key):
+        f = [p for p in pts if p["family"] == fam]
+        return {f"{f[i]['t_end_s']:.0f}_vs_{f[0]['t_end_s']:.0f}": f[i][key] / f[0][key] for i in range(1, len(f))}
+
+    R["long_runs"] = {
+        "what": "onepedal.simulate(scenario, trace=False) end to end, metrics only; core = run_compiled on the "
+                "precompiled scenario, same process, interleaved; memory in a fresh subprocess per case",
+        "families": {"paper-speed": "built-in paper-speed with sim.t_end raised (8 reference knots; cruise at "
+                                    "20 m/s after 110 s)",
+                     "cycle": "WLTC class 3b repeated 1/7/55 times as a CSV speed profile (knots grow with length)"},
+        "paper_speed_simulate_vs_core": sv,
+        "points": pts,
+        "simulate_cost_per_sim_s_ratio": {f: fam_ratio(f, "simulate_us_per_sim_s") for f in ("paper-speed", "cycle")},
+        "core_cost_per_sim_s_ratio": {f: fam_ratio(f, "core_us_per_sim_s") for f in ("paper-speed", "cycle")},
+    }
+    rows.append(("section", "(f) long runs, metrics only: onepedal.simulate end to end (peak memory: fresh process)"))
+    rows.append(("paper-speed 120 s: simulate / run_compiled", "same process, interleaved", "",
+                 f"{sv['simulate_ms']:.2f} ms / {sv['run_compiled_ms']:.2f} ms", f"{sv['simulate_over_core']:.2f}",
+                 f"Python side {sv['python_side_ms']:.2f} ms"
+                 + (f"; bench_core {sv['bench_core_median_ms']:.2f} ms" if exe else "")))
+    for p in pts:
+        m = p["memory"]
+        label = (f"paper-speed, t_end {p['t_end_s']:,.0f} s" if p["family"] == "paper-speed"
+                 else f"WLTC 3b x{p['cycle_repeats']} CSV ({p['t_end_s']:,.0f} s)")
+        rows.append((label, f"{p['ticks']:,} ticks, {p['knots']:,} knots", "",
+                     f"{fmt_s(p['simulate_s'])} / {fmt_s(p['core_s'])}",
+                     f"{p['simulate_us_per_sim_s']:.1f} / {p['core_us_per_sim_s']:.1f}",
+                     f"us/sim s simulate / core; peak RSS +{m['peak_rss_growth_kib']:,} KiB, "
+                     f"tracemalloc {m['tracemalloc_peak_bytes'] / 1e3:,.1f} kB"))
 
 
 # ----------------------------------------------------------------------------- targets and output
@@ -918,8 +1147,10 @@ def evaluate_targets(R: dict) -> list[dict]:
         r2 = L["simulate_cost_ratio_x100_vs_x1_per_sim_s"]
         T.append({"target": "cost linear in maneuver length (C run, per simulated s, x100 / x1)", "measured": f"{r:.2f}",
                   "goal": "0.8 .. 1.25", "pass": 0.8 <= r <= 1.25})
-        T.append({"target": "same, onepedal.simulate (incl. compile of the profiles)", "measured": f"{r2:.2f}",
-                  "goal": "0.8 .. 1.25", "pass": 0.8 <= r2 <= 1.25})
+        # end to end a fixed per-call cost (validate, compile the knots, Result: ~1 ms) is spread over the
+        # length, so the cost per simulated s may fall; linear means it does not grow
+        T.append({"target": "same, onepedal.simulate end to end (fixed per-call cost included)", "measured": f"{r2:.2f}",
+                  "goal": "<= 1.25", "pass": r2 <= 1.25})
     S = R.get("batch_size_scaling")
     if S:
         r = S["per_run_ratio_largest_vs_previous"]
@@ -933,12 +1164,34 @@ def evaluate_targets(R: dict) -> list[dict]:
                   "measured": f"{a / 1e3:.1f} kB -> {c / 1e3:.1f} kB; peak RSS +{ra} -> +{rc} KiB", "goal": "constant",
                   "pass": (c - a) < 64e3 and (rc - ra) < 1024})
         bpt = M["simulate_metrics_only_peak_bytes_per_tick"]
-        ppt = M.get("profile_bytes_per_tick", 0.0)
+        kb = M.get("knot_bytes_x1_x100", [0, 0])
         T.append({"target": "same, onepedal.simulate end to end",
-                  "measured": f"{bpt:.0f} B/tick (profiles {ppt:.0f} + compile temporaries)", "goal": "constant",
+                  "measured": f"{bpt:.2f} B/tick (knots {kb[0]:,} B at x1, {kb[1]:,} B at x100)", "goal": "constant",
                   "pass": abs(bpt) < 1.0})
         T.append({"target": "batch memory per run, metrics only", "measured": f"{M['batch_peak_bytes_per_run']:.0f} B/run",
                   "goal": "constant per run", "pass": M["batch_peak_bytes_per_run"] < 4096})
+    Lr = R.get("long_runs")
+    if Lr:
+        ps = [p for p in Lr["points"] if p["family"] == "paper-speed"]
+        a, b = ps[0], ps[1]
+        r = b["simulate_us_per_sim_s"] / a["simulate_us_per_sim_s"]
+        # beyond 120 s the car cruises (cheaper ticks than the maneuver): the claim is no growth with length
+        T.append({"target": f"long run: simulate cost per simulated s, {b['t_end_s']:,.0f} s / {a['t_end_s']:,.0f} s "
+                            "(paper-speed, t_end raised, metrics only)",
+                  "measured": f"{r:.2f}", "goal": "<= 1.25", "pass": r <= 1.25})
+        cy = [p for p in Lr["points"] if p["family"] == "cycle"]
+        if len(cy) >= 2:
+            rc = cy[1]["simulate_us_per_sim_s"] / cy[0]["simulate_us_per_sim_s"]
+            T.append({"target": f"same, WLTC 3b x{cy[1]['cycle_repeats']} / x{cy[0]['cycle_repeats']} "
+                                "(same content per period, CSV speed knots)",
+                      "measured": f"{rc:.2f}", "goal": "0.8 .. 1.25", "pass": 0.8 <= rc <= 1.25})
+        z = ps[-1]
+        g0, g1 = a["memory"]["peak_rss_growth_kib"], z["memory"]["peak_rss_growth_kib"]
+        T.append({"target": f"long run: simulate peak memory, {a['t_end_s']:,.0f} s -> {z['t_end_s']:,.0f} s (metrics only)",
+                  "measured": f"peak RSS +{g0} -> +{g1} KiB; tracemalloc {a['memory']['tracemalloc_peak_bytes'] / 1e3:.1f}"
+                              f" -> {z['memory']['tracemalloc_peak_bytes'] / 1e3:.1f} kB",
+                  "goal": "constant", "pass": (g1 - g0) < 1024
+                  and z["memory"]["tracemalloc_peak_bytes"] - a["memory"]["tracemalloc_peak_bytes"] < 64e3})
     return T
 
 
@@ -988,7 +1241,7 @@ def environment() -> dict:
                                capture_output=True, text=True).stdout.strip()
     except OSError:  # pragma: no cover
         head, dirty = "", ""
-    return {"git_head": head, "core_or_src_modified": bool(dirty), "cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+    return {"git_head": head, "core_or_src_modified": bool(dirty), "loadavg_at_start": list(os.getloadavg()), "cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
             "scipy": scipy.__version__, "numba": numba.__version__, "casadi": casadi.__version__,
             "onepedal": onepedal.__version__, "gcc": gcc, "platform": platform.platform()}
 
@@ -997,11 +1250,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short smoke version (about 2-3 min on 2 cores)")
     ap.add_argument("--out", default=str(HERE / "results.json"), help="results JSON (default benchmarks/results.json)")
-    ap.add_argument("--only", default="abcde", help="workloads to run, e.g. 'a' or 'ce' (default all)")
+    ap.add_argument("--only", default="abcdef", help="workloads to run, e.g. 'a' or 'cf' (default all)")
     ap.add_argument("--_mem", nargs=3, help=argparse.SUPPRESS)
+    ap.add_argument("--_long", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args._mem:
         print(json.dumps(_mem_child(args._mem[0], int(args._mem[1]), args._mem[2] == "1")))
+        return 0
+    if args._long:
+        fam, arg, csv = args._long
+        print(json.dumps(_long_child(fam, float(arg), None if csv == "-" else csv)))
         return 0
     t0 = now()
     R: dict = {"mode": "quick" if args.quick else "full", "environment": environment(), "rel_tol": REL_TOL,
@@ -1009,7 +1267,10 @@ def main(argv=None) -> int:
     rows: list = []
     with tempfile.TemporaryDirectory(prefix="onepedal-bench-") as tmpd:
         tmp = Path(tmpd)
+        load = R["loadavg_per_workload"] = {}  # 1/5/15-min load averages at the start of each (2 cores: other
+        # processes on the machine show here, and in the timings)
         if "a" in args.only or "b" in args.only:
+            load["a"] = list(os.getloadavg())
             workload_single(R, rows, args.quick, tmp)
             if True:
                 try:
@@ -1017,17 +1278,25 @@ def main(argv=None) -> int:
                 except Exception as exc:  # pragma: no cover
                     R["callgrind"] = {"error": str(exc)}
         if "b" in args.only:
+            load["b"] = list(os.getloadavg())
             workload_batch(R, rows, args.quick)
         if "c" in args.only:
+            load["c"] = list(os.getloadavg())
             workload_length(R, rows, args.quick)
         if "d" in args.only:
+            load["d"] = list(os.getloadavg())
             workload_batch_size(R, rows, args.quick)
         if "e" in args.only:
+            load["e"] = list(os.getloadavg())
             workload_memory(R, rows, args.quick)
+        if "f" in args.only:
+            load["f"] = list(os.getloadavg())
+            workload_long(R, rows, args.quick, tmp)
     targets = evaluate_targets(R)
     elapsed = now() - t0
     R["targets"] = targets
     R["elapsed_s"] = elapsed
+    R["loadavg_at_end"] = list(os.getloadavg())
     out = {k: v for k, v in R.items() if not k.startswith("_")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2, default=float) + "\n")

@@ -431,14 +431,9 @@ def test_profile_keys_list_every_key_the_signals_depend_on(scenario):
         except ScenarioError:
             continue  # an invalid combination (checked above)
         tested += 1
-        # constants the core reads only for some reference kinds (op_ref_reset): v0 for an
-        # acceleration reference, x0 for all but a position reference; the grade offset is
-        # passed per run by the batch
-        unread = {"grade_offset_rad"}
-        if base_sc.reference.kind != "acceleration":
-            unread.add("ref_v0_mps")
-        if base_sc.reference.kind == "position":
-            unread.add("ref_x0_m")
+        # passed per run by the batch: the grade offset, and the reference's integration constants
+        # (scenario.reference_constants, the same rule for single runs and batches)
+        unread = {"grade_offset_rad", "ref_v0_mps", "ref_x0_m"}
         changed = [k for k in set(base.profiles) | set(c.profiles)
                    if k not in unread and not _same(base.profiles.get(k), c.profiles.get(k))]
         changed += [f"config.{k}" for k in set(base.config) | set(c.config) if base.config.get(k) != c.config.get(k)]

@@ -253,12 +253,12 @@ using Mat = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu
 // fz_source, then OP_CTRL_FIELDS). The GIL is released: Python threads run
 // chunks in parallel (the core is reentrant, no globals).
 nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config, nb::dict profiles,
-                   Mat x0, Arr grade_offset) {
+                   Mat x0, Arr grade_offset, Mat ref0) {
     const size_t n = vehicle.shape(0);
     const size_t nv = vehicle_fields().size(), np_ = powertrain_fields().size(), nc = controller_fields().size();
     if (vehicle.shape(1) != nv || powertrain.shape(0) != n || powertrain.shape(1) != np_ ||
         controller.shape(0) != n || controller.shape(1) != nc || x0.shape(0) != n || x0.shape(1) != OP_NX ||
-        grade_offset.shape(0) != n)
+        grade_offset.shape(0) != n || ref0.shape(0) != n || ref0.shape(1) != 2)
         throw nb::value_error("run_batch: parameter matrices must be (N, fields) with the same N");
     RunArgs a;
     nb::dict v0, p0, c0;
@@ -304,6 +304,8 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
             OP_CTRL_FIELDS(X)
 #undef X
             pr.grade_offset_rad = grade_offset.data()[i];
+            pr.ref.x0_m = ref0.data()[2 * i];      // integration constants of the run's reference
+            pr.ref.v0_mps = ref0.data()[2 * i + 1];
             op_sim_result res;
             op_sim_run(&vp, &pt, &cp, &a.cfg, &pr, x0.data() + i * OP_NX, nullptr, 0, &res);
             std::memcpy(metrics.data() + i * OP_N_METRICS, res.metrics, sizeof(double) * OP_N_METRICS);
@@ -389,7 +391,7 @@ NB_MODULE(_core, m) {
           nb::arg("config"), nb::arg("profiles"), nb::arg("x0"),
           "Run one closed-loop simulation in C; returns status, metrics and the trace array.");
     m.def("run_batch", &run_batch, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("controller"),
-          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("grade_offset"),
+          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("grade_offset"), nb::arg("ref0"),
           "Run N simulations that share profiles; returns metrics (N, M), status and t_end.");
     m.def("sample_profiles", &sample_profiles, nb::arg("config"), nb::arg("profiles"),
           "The time signals on the tick grid (n_steps+1, 7): x_ref, v_ref, a_ref, grade, wind, aero, mu_scale.");

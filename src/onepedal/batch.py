@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from . import _core
-from .scenario import ScenarioError, c_params, compile_scenario, load_scenario
+from .scenario import ScenarioError, c_params, compile_scenario, load_scenario, reference_constants
 from .schema import Scenario, _check_range, range_text
 from .simulate import METRICS, STATUS_NAMES, TRACE_COLUMNS, tick_time, tick_times
 
@@ -157,10 +157,8 @@ def _profile_keys(sc: Scenario) -> list[str]:
     parameter matrices; ``tests/test_front_ends.py`` checks the list.
     """
     keys = ["controller.sample_time"]            # tick grid: dt and n_steps
-    if sc.reference.kind != "position":
-        keys.append("initial.x0")                # x_ref(0) of acceleration, speed and cycle references
-    if sc.reference.kind == "acceleration":
-        keys.append("initial.v0")                # v_ref(0) of an acceleration reference
+    # (initial.x0 and initial.v0 enter the reference only as its integration constants, passed per
+    # run through scenario.reference_constants: no compile per value)
     if sc.road.friction.unit == "mu":
         keys.append("tire.D")                    # absolute friction becomes a scale on D
     return keys
@@ -279,6 +277,8 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     X0 = np.zeros((n, 6))
     X0[:, 0] = np.broadcast_to(np.asarray(view.initial.x0, dtype=float), (n,))
     X0[:, 1] = np.broadcast_to(np.asarray(view.initial.v0, dtype=float), (n,))
+    rx0, rv0 = reference_constants(sc.reference.kind, X0[:, 0].copy(), X0[:, 1].copy())
+    REF0 = np.ascontiguousarray(np.column_stack([rx0, rv0]), dtype=float)
     workers = int(workers or os.cpu_count() or 1)
     metrics = np.empty((n, len(METRICS)))
     status = np.empty(n)
@@ -293,14 +293,15 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
         if not trace:
             sel = np.ascontiguousarray
             out = _core.run_batch(sel(V[rows]), sel(Pm[rows]), sel(Cm[rows]), c_g.config, c_g.profiles,
-                                  sel(X0[rows]), sel(g_off[rows]))
+                                  sel(X0[rows]), sel(g_off[rows]), sel(REF0[rows]))
             metrics[rows] = out["metrics"]
             status[rows] = out["status"]
             t_end[rows] = tick_times(out["t_end_s"], c_g.config["dt_s"])  # as simulate() reports it
             return len(rows)
         cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1)
         for i in rows:  # one C call per run: the trace buffer is per run
-            prof_i = dict(c_g.profiles, grade_offset_rad=float(g_off[i]))
+            prof_i = dict(c_g.profiles, grade_offset_rad=float(g_off[i]), ref_x0_m=float(REF0[i, 0]),
+                          ref_v0_mps=float(REF0[i, 1]))
             out = _core.run(dict(zip(vf, V[i].tolist())), dict(zip(pf, Pm[i].tolist())),
                             dict(zip(cf, Cm[i].tolist())), cfg_traced, prof_i, X0[i])
             metrics[i] = out["metrics"]

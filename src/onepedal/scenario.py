@@ -30,7 +30,7 @@ else:  # pragma: no cover
 
 __all__ = ["ScenarioError", "load_scenario", "list_scenarios", "compile_scenario", "Compiled",
            "apply_overrides", "parse_value", "scenario_to_toml", "c_params", "env_arrays", "MAX_SCENARIO_BYTES",
-           "CONTROLLER_KINDS", "MODES", "REF_KINDS", "SAMPLED_COLUMNS"]
+           "CONTROLLER_KINDS", "MODES", "REF_KINDS", "SAMPLED_COLUMNS", "reference_constants"]
 
 #: Largest scenario file accepted.
 MAX_SCENARIO_BYTES = 1024 * 1024
@@ -492,12 +492,18 @@ def _reference(sc: Scenario, base_dir: Path | None, source: str = "scenario") ->
         except KeyError as exc:
             raise ScenarioError([f"reference.cycle: {exc.args[0]}"], source) from None
         f = prof.from_samples(cyc.t_s, cyc.v_mps)
-    # the integration constants each kind reads (0 where the kind does not integrate), so that the
-    # compiled signals depend on exactly the keys batch._profile_keys lists
+    x0_ref, v0_ref = reference_constants(ref.kind, sc.initial.x0, sc.initial.v0)
     return dict(ref_kind=REF_KINDS[ref.kind], ref_s=np.ascontiguousarray(f.t, dtype=float),
-                ref_y=np.ascontiguousarray(f.y, dtype=float),
-                ref_x0_m=float(sc.initial.x0) if ref.kind != "position" else 0.0,
-                ref_v0_mps=float(sc.initial.v0) if ref.kind == "acceleration" else 0.0)
+                ref_y=np.ascontiguousarray(f.y, dtype=float), ref_x0_m=float(x0_ref), ref_v0_mps=float(v0_ref))
+
+
+def reference_constants(kind: str, x0: Any, v0: Any) -> tuple[Any, Any]:
+    """The integration constants (x_ref(0), v_ref(0)) a reference kind starts from (0 where it does not
+    integrate): the one rule, used by single runs and, with arrays, by batches."""
+    zero = np.zeros_like(np.asarray(x0, dtype=float)) if np.ndim(x0) else 0.0
+    x_ref0 = x0 if kind != "position" else zero
+    v_ref0 = v0 if kind == "acceleration" else (np.zeros_like(np.asarray(v0, dtype=float)) if np.ndim(v0) else 0.0)
+    return x_ref0, v_ref0
 
 
 #: Codes of the C core's enums (op_ctrl_kind, op_mode, op_fz_source); an unknown name is refused.
