@@ -250,3 +250,61 @@ def test_docs_cite_the_projects_own_paper_notes():
         assert not re.search(r"\bNOTES \d", text), p
         cited |= {int(n) for n in re.findall(r"paper-notes\.md (\d+)", text)}
     assert cited and cited <= sections, cited - sections
+
+
+# --------------------------------------------------------------------------- a new user's second look
+
+def test_run_refuses_an_unwritable_out_before_running(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    assert main(["run", "paper-speed", "-q", "--out", str(tmp_path / "afile" / "sub")]) == EXIT_BAD_INPUT
+    assert "is not a directory" in capsys.readouterr().err
+
+
+def test_a_metrics_only_run_removes_an_earlier_trace(tmp_path):
+    assert main(["run", "paper-speed", "-q", "--set", "sim.t_end=2", "--out", str(tmp_path)]) == EXIT_OK
+    assert (tmp_path / "trace.csv").is_file()
+    assert main(["run", "paper-position", "-q", "--no-trace", "--set", "sim.t_end=2", "--out", str(tmp_path)]) == EXIT_OK
+    assert not (tmp_path / "trace.csv").exists()
+    assert json.loads((tmp_path / "metrics.json").read_text())["scenario"] == "paper-position"
+
+
+def test_counts_are_integers_in_every_front_end():
+    r = onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}, trace=False)
+    assert isinstance(r.metrics["plant_steps"], int)
+    b = onepedal.simulate_batch("paper-speed", {"vehicle.mass": [1300.0, 1400.0]}, overrides={"sim.t_end": 2.0})
+    assert b.metrics["plant_steps"].dtype.kind == "i"
+
+
+def test_batch_names_a_varied_key_the_run_does_not_read():
+    b = onepedal.simulate_batch("paper-speed", {"controller.K": [1.0, 2.0]}, overrides={"sim.t_end": 5.0})
+    assert b.metrics["tracking_error_integral"][0] == b.metrics["tracking_error_integral"][1]
+    assert any(w.startswith("controller.K is set but has no effect") for w in b.warnings)
+
+
+@pytest.mark.parametrize("header", ["t_s,v_km/h", "t_s,v_kph", "t_s,speed_kmh"])
+def test_csv_units_spelled_in_the_header_are_read(tmp_path, header):
+    (tmp_path / "v.csv").write_text(f"{header}\n0,36\n10,72\n")
+    (tmp_path / "s.toml").write_text('[sim]\nt_end = 10.0\n[reference]\nkind = "speed"\n'
+                                     '[reference.speed]\ncsv = "v.csv"\n')
+    with pytest.raises(ScenarioError, match="names the unit km/h"):
+        compile_scenario(load_scenario(tmp_path / "s.toml"))
+
+
+def test_csv_unit_message_does_not_suggest_a_unit_the_profile_cannot_take(tmp_path):
+    (tmp_path / "a.csv").write_text("t_s,v_kmh\n0,1\n10,1\n")
+    (tmp_path / "s.toml").write_text('[sim]\nt_end = 10.0\n[reference.acceleration]\ncsv = "a.csv"\n')
+    with pytest.raises(ScenarioError) as exc:
+        compile_scenario(load_scenario(tmp_path / "s.toml"))
+    assert 'set unit = "km/h"' not in str(exc.value) and "this profile takes m/s^2" in str(exc.value)
+
+
+def test_csv_not_a_number_names_the_bad_cell(tmp_path):
+    (tmp_path / "w.csv").write_text("t_s,w_mps\n0,abc\n1,2\n")
+    (tmp_path / "s.toml").write_text('[sim]\nt_end = 1.0\n[wind.speed]\ncsv = "w.csv"\n')
+    with pytest.raises(ScenarioError, match=r"w.csv:2: not a number: w_mps = 'abc'$"):
+        compile_scenario(load_scenario(tmp_path / "s.toml"))
+
+
+def test_validate_a_long_maneuver_warns_instead_of_refusing(capsys):
+    assert main(["validate", "paper-speed", "--set", "sim.t_end=20000"]) == EXIT_OK
+    assert "run --no-trace" in capsys.readouterr().err

@@ -220,6 +220,12 @@ def test_cli_run_refuses(tmp_path, capsys, case):
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_cli_validate_lists_problems(tmp_path, capsys, case):
     path, needles = _write(tmp_path, case)
+    if case == "trace-too-long":
+        # valid for a metrics-only run: validate warns (exit 0), a traced `run` refuses it
+        assert main(["validate", str(path)]) == EXIT_OK
+        err = capsys.readouterr().err
+        assert err.startswith("warning: ") and all(n in err for n in needles) and "--no-trace" in err
+        return
     assert main(["validate", str(path)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.strip()]

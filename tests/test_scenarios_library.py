@@ -214,12 +214,16 @@ def test_grade_by_position(tmp_path):
 
 @pytest.mark.parametrize("ctrl", ["fcts", "fc"])
 def test_hill_start_hold_creep_below_1cm(ctrl):
+    """As the scenario says: the stop at 35 s settles within 3 cm (FCTS rolls back about 2.7 cm
+    while its speed error settles), then the car creeps under 1 cm over the rest of the hold."""
     r = onepedal.simulate("hill-start-hold", controller=ctrl)
     assert r.ok
     t, x, v = r.trace["t"], r.trace["x"], r.trace["v"]
     before = t <= 5.0                       # hold before the start
+    stop = t >= 35.0                        # the whole hold after the stop
     after = t >= 40.0                       # hold after the stop at 35 s (settled)
     assert np.ptp(x[before]) < 0.01
+    assert np.ptp(x[stop]) < 0.03
     assert np.ptp(x[after]) < 0.01
     assert np.max(np.abs(v[after])) < 1e-3
     assert np.all(r.trace["grade"] == pytest.approx(math.atan(0.10)))

@@ -21,7 +21,7 @@ from pydantic import BaseModel
 from . import _core
 from .scenario import ScenarioError, c_params, compile_scenario, load_scenario, reference_constants
 from .schema import Scenario, _check_range, range_text
-from .simulate import METRICS, STATUS_NAMES, TRACE_COLUMNS, tick_time, tick_times
+from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES, TRACE_COLUMNS, tick_time, tick_times
 
 __all__ = ["simulate_batch", "simulate_many", "BatchResult", "BATCH_KEYS"]
 
@@ -327,9 +327,12 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     names = _status_names(status)
     if np.any(names == "bad_input"):  # everything the core checks is validated above: a bug, never a result
         raise RuntimeError("the core refused a run of the batch (bad_input): please report this")
-    mets = {name: metrics[:, i].copy() for i, (name, _, _) in enumerate(METRICS)}
+    mets = {name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else metrics[:, i].copy())
+            for i, (name, _, _) in enumerate(METRICS)}
     mu_u = np.broadcast_to(np.asarray(view.controller.mu_usable, dtype=float), (n,))
-    warn = [w for w in scenario_warnings(sc, kind) if not w.startswith("controller.mu_usable")]
+    # varied keys the run never reads are named like a --set key (overrides included)
+    warn = [w for w in scenario_warnings(sc, kind, overrides=list(sc._overrides or []) + list(arrays))
+            if not w.startswith("controller.mu_usable")]
     over = mu_u > mets["min_road_mu"] * (1 + 1e-12)
     if np.any(over):
         warn.append(f"{int(over.sum())} of {n} runs had controller.mu_usable above the least peak friction the road "
@@ -406,5 +409,6 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
                     bar.advance(task, done)
         else:
             list(ex.map(work, range(n)))
-    return BatchResult({name: metrics[:, i].copy() for i, (name, _, _) in enumerate(METRICS)},
+    return BatchResult({name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else metrics[:, i].copy())
+                        for i, (name, _, _) in enumerate(METRICS)},
                        _status_names(status), t_end, {"index": np.arange(n)}, traces)

@@ -62,8 +62,11 @@ EPILOG_VALIDATE = """examples:
 
 checks the keys, types and ranges, and reads the CSV profiles; prints one line
 per problem (file, key, value, allowed range) and exits 2, or exits 0. warnings
-(e.g. controller.mu_usable above the road's peak friction, keys with no effect)
-go to stderr and do not change the exit code.
+go to stderr and do not change the exit code: controller.mu_usable above the
+road's peak friction; a --set key the run does not read (an FC gain for FCTS, a
+profile of another reference kind); a reference table the file gives that its
+reference kind does not read (a file may carry the other controller's gains);
+a trace too long for a traced run (run --no-trace runs it).
 """
 EPILOG_REPRODUCE = """examples:
   onepedal reproduce                     # both paper maneuvers, FCTS and FC -> out/report.html
@@ -137,8 +140,12 @@ def _cmd_validate(args) -> int:
     warnings: list[str] = []
     try:
         sc = load_scenario(args.file, _parse_sets(args.set))
-        compile_scenario(sc)  # profiles (CSV files, friction ranges) are checked here
+        compile_scenario(sc, trace=False)  # profiles (CSV files, friction ranges) are checked here
         warnings = scenario_warnings(sc)
+        try:
+            compile_scenario(sc, trace=True)
+        except ScenarioError as exc:  # a traced run would be too long: valid for a metrics-only run
+            warnings += [f"{p} (`run --no-trace` runs it)" for p in exc.problems]
     except ScenarioError as exc:
         problems = [f"{exc.source}: {p}" for p in exc.problems]
     if args.json:
@@ -176,6 +183,22 @@ def _summary(res, paths: dict) -> list[str]:
     return lines
 
 
+def _out_dir_problem(out: Path) -> str | None:
+    """Why the run could not write into ``out`` (checked before the run), or None."""
+    import os
+
+    if out.exists():
+        if not out.is_dir():
+            return "exists and is not a directory"
+        return None if os.access(out, os.W_OK | os.X_OK) else "is not writable"
+    parent = out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a directory"
+    return None if os.access(parent, os.W_OK | os.X_OK) else f"cannot create it: {parent} is not writable"
+
+
 def _cmd_run(args) -> int:
     from .scenario import load_scenario
     from .simulate import simulate
@@ -189,9 +212,11 @@ def _cmd_run(args) -> int:
     # --json prints the metrics to stdout and writes files only where --out asks for them
     write = args.out is not None or not args.json
     out = Path(args.out if args.out is not None else "out/run")
-    if write and out.exists() and not out.is_dir():
-        print(f"error: --out {out}: exists and is not a directory", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    if write:
+        problem = _out_dir_problem(out)
+        if problem:
+            print(f"error: --out {out}: {problem}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     sc = load_scenario(args.scenario, _parse_sets(args.set))
     # simulate validates and compiles first: bad input raises before anything is written
     res = simulate(sc, controller=args.controller, trace=write and not args.no_trace)
@@ -278,16 +303,22 @@ def build_parser() -> argparse.ArgumentParser:
         return _int_at_least(text, 1, " (omit it for all cores)")
 
     def _fit_budget(text: str) -> int:
-        from .report import MIN_FIT_BUDGET, MIN_STAGE_SETS, N_SENSITIVITY_SETS
+        from .study import check_fit_budget  # the study's own check and message
 
-        return _int_at_least(text, MIN_FIT_BUDGET, f" ({N_SENSITIVITY_SETS} sensitivity sets + {MIN_STAGE_SETS} "
-                                                   f"global + {MIN_STAGE_SETS} local)")
+        try:
+            value = int(text)
+        except ValueError:
+            value = text  # not an integer: refused below, with the allowed range
+        try:
+            return check_fit_budget(value, "value")
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     s.add_argument("--out", default="out", help="output directory (default: out)")
     s.add_argument("--fit", action="store_true", help="also run the assumption study (sensitivity and fit)")
     s.add_argument("--workers", type=_workers, default=None, help="worker threads for the fit (default: all cores)")
     s.add_argument("--fit-budget", type=_fit_budget, default=1000,
-                   help="value sets the fit may evaluate, 4 simulations each (default: 1000)")
+                   help="value sets to evaluate, exactly; 4 simulations each (default: 1000)")
     s.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     s.set_defaults(func=_cmd_reproduce)
     for action in sub._choices_actions:  # each command's --help starts with its one-line summary

@@ -222,14 +222,25 @@ _COLUMN_UNITS = {"mps2": "m/s^2", "ms2": "m/s^2", "mps": "m/s", "ms": "m/s", "km
                  "m": "m"}
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
 def column_unit(name: str) -> str | None:
     """The unit a column name states by its last ``_`` part (``v_kmh`` -> ``km/h``), or None."""
     tail = name.strip().lower().rsplit("_", 1)[-1]
-    return _COLUMN_UNITS.get(tail)
+    # a unit written out in the name (v_km/h, a_m/s^2, grade_%) counts too
+    spelled = {"km/h": "km/h", "m/s": "m/s", "m/s^2": "m/s^2", "m/s2": "m/s^2", "%": "percent"}
+    return _COLUMN_UNITS.get(tail) or spelled.get(tail.strip("[]() "))
 
 
 def read_series_csv_lines(path: str | Path, value_column: str | None = None,
-                          index_column: str = "t_s", value_unit: str | None = None) -> tuple[np.ndarray, np.ndarray, list[int]]:
+                          index_column: str = "t_s", value_unit: str | None = None,
+                          allowed_units: list[str] | None = None) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """:func:`read_series_csv`, with the file's line number of every row (for messages).
 
     With ``value_unit``, a value column whose name states another unit (``v_kmh`` for a
@@ -274,8 +285,10 @@ def read_series_csv_lines(path: str | Path, value_column: str | None = None,
         raise CsvError(f"{p}:{n0}: no column '{value_column}' (columns: {cols})")
     named = column_unit(value_column)
     if value_unit is not None and named is not None and named != value_unit:
+        fix = (f"set unit = \"{named}\" in the scenario or rename the column" if named in (allowed_units or [named])
+               else f"this profile takes {', '.join(allowed_units)}: is it the right file?")
         raise CsvError(f"{p}:{n0}: the column '{value_column}' names the unit {named}, but the profile's unit is "
-                       f"'{value_unit}': set unit = \"{named}\" in the scenario or rename the column")
+                       f"'{value_unit}': {fix}")
     it, iv = cols.index(index_column), cols.index(value_column)
     if len(lines) < 3:
         raise CsvError(f"{p}: needs a header and at least two data rows, got {len(lines) - 1} row(s)")
@@ -293,7 +306,8 @@ def read_series_csv_lines(path: str | Path, value_column: str | None = None,
         try:
             t, v = float(cells[it]), float(cells[iv])
         except ValueError:
-            raise CsvError(f"{p}:{n}: not a number: {cells[it][:40]!r}, {cells[iv][:40]!r}") from None
+            bad = [f"{cols[j]} = {cells[j][:40]!r}" for j in (it, iv) if not _is_number(cells[j])]
+            raise CsvError(f"{p}:{n}: not a number: {', '.join(bad)}") from None
         if not (math.isfinite(t) and math.isfinite(v)):
             raise CsvError(f"{p}:{n}: NaN or infinite value")
         if ts and t <= ts[-1]:

@@ -419,7 +419,8 @@ def _profile_fn(p, scale: float, base_dir: Path | None, label: str, percent: boo
         path = _csv_path(p.csv, base_dir)
         index = "x_m" if p.by == "position" else "t_s"
         try:
-            t, y, lines = prof.read_series_csv_lines(path, index_column=index, value_unit=p.unit)
+            t, y, lines = prof.read_series_csv_lines(path, index_column=index, value_unit=p.unit,
+                                                     allowed_units=list(type(p).VALUE_RANGES))
         except prof.CsvError as exc:
             raise ScenarioError([f"{label}.csv: {exc}"], source) from None
         meta = type(p).value_meta(p.unit)

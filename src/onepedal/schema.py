@@ -219,7 +219,8 @@ class Controller(_Base):
                            "controller sample time (zero-order hold)")
     fz_source: Literal["ideal", "static"] = Key(
         "ideal", "assumption: the paper does not say which F_zf sets F_max; the ideal one isolates the control law (docs/paper-notes.md 5)",
-        "front load that sets F_max: ideal = plant's true F_zf at the tick; static = load on the grade without transfer")
+        "front load the controller uses, for F_max (FCTS) and for the rolling resistance of the inverse dynamics "
+        "(both controllers): ideal = plant's true F_zf at the tick; static = load on the grade without transfer")
     model_mass_factor: float = P(1.0, "-", 0.2, 5.0, "assumption: the controller knows the mass (paper)",
                                  "controller's model mass / true mass")
 

@@ -38,7 +38,7 @@ class Result:
     t_end : float
         Time of the last tick reached [s].
     metrics : dict
-        Metric name -> value (SI units, see ``onepedal.METRICS``).
+        Metric name -> value (SI units, see ``onepedal.METRICS``; counts such as ``plant_steps`` are int).
     trace : dict
         Column name -> numpy array (empty when run with ``trace=False``).
     warnings : list of str
@@ -95,6 +95,11 @@ class Result:
                 np.savetxt(tp, data, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
                 paths["trace"] = tp
         tmp.replace(paths["metrics"])
+        # a trace left by an earlier run in the same folder would not belong to these metrics
+        for stale in ("trace.csv", "trace.parquet"):
+            sp = out / stale
+            if sp.exists() and sp not in paths.values():
+                sp.unlink()
         return paths
 
 
@@ -168,7 +173,7 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     c = compile_scenario(sc, controller=kind, trace=trace)
     warn = scenario_warnings(sc, kind)
     raw = run_compiled(c)
-    metrics = {name: float(v) for (name, _, _), v in zip(METRICS, raw["metrics"])}
+    metrics = {name: (int(v) if name in INTEGER_METRICS else float(v)) for (name, _, _), v in zip(METRICS, raw["metrics"])}
     tr: dict[str, np.ndarray] = {}
     if trace and raw["n_trace_rows"] > 0:
         arr = raw["trace"][: raw["n_trace_rows"]]
