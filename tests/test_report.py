@@ -6,15 +6,19 @@ import numpy as np
 import pytest
 
 import onepedal
-from onepedal import report
+from onepedal import report, study
 from onepedal.cli import main
 from conftest import TABLE1 as P, maneuver
+
+
+#: The smallest valid budget keeps the report tests short (the study itself is tested in test_study.py).
+FIT_BUDGET = study.MIN_FIT_BUDGET
 
 
 @pytest.fixture(scope="module")
 def rep(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep")
-    d = report.reproduce(out, fit=True, fit_budget=30, workers=2, quiet=True)
+    d = report.reproduce(out, fit=True, fit_budget=FIT_BUDGET, workers=2, quiet=True)
     return out, d
 
 
@@ -145,11 +149,49 @@ def test_unavoidable_bound_closed_form():
     assert r.metrics["max_abs_error"] >= cond.value >= unc.value
 
 
+def test_fit_section_is_the_study(rep):
+    """The report's assumption study is onepedal.study's, scored in the report's own units, and every
+    block of it reaches report.md, report.html and metrics.json."""
+    out, d = rep
+    f = d.fit
+    assert f["n_sets"] == FIT_BUDGET and f["seed"] == report.FIT_SEED
+    # the units chosen by FCTS and the floors (one per quantity), fixed before the fit
+    assert {row: (u["label"], u["factor"]) for row, u in f["units"].items()} == {
+        row: (u[0], u[1]) for row, u in d.units.items()}
+    assert {u["source"] for u in f["units"].values()} == {
+        "chosen before the fit from our FCTS runs at the defaults and the physical floors, section "
+        "'Units of Tables 2-3'"}
+    assert f["dof"]["units_fixed"] == 6 and f["dof"]["unit_choices"] == len(report.QUANTITIES)
+    blocks = study.fit_blocks(f)
+    i = d.blocks.index(blocks[0])
+    assert d.blocks[i:i + len(blocks)] == blocks
+    md, html = (out / "report.md").read_text(), (out / "report.html").read_text()
+    section = md.split("## Assumption study (--fit)")[1].split("## Reproducibility")[0]
+    for b in blocks:
+        if b[0] == "h":
+            assert "#" * b[1] + " " + b[2] in md
+        elif b[0] == "p":
+            assert b[1] in section
+        elif b[0] == "table":
+            assert report._md_table(b[1], b[2]) in section
+        else:
+            assert f"![{b[2]}](figures/fit_sensitivity.png)" in section
+    assert "<h2>Assumption study (--fit)</h2>" in html and html.count("<b>") == html.count("</b>")
+    # metrics.json: strict JSON, tuple keys as "maneuver/metric" and "maneuver/metric/controller"
+    saved = json.loads((out / "metrics.json").read_text(),
+                       parse_constant=lambda c: pytest.fail(f"{c} in metrics.json"))["fit"]
+    for (m, metric), u in f["units"].items():
+        assert saved["units"][f"{m}/{metric}"] == u
+    for (m, metric, c), v in f["best_residuals"].items():
+        assert saved["best_residuals"][f"{m}/{metric}/{c}"] == pytest.approx(v, rel=1e-15)
+    assert saved["n_sets"] == len(saved["sets"]) == FIT_BUDGET and saved["best_index"] == f["best_index"]
+
+
 def test_reproducibility_names_the_fit(rep):
     out, d = rep
     para = (out / "report.md").read_text().split("## Reproducibility")[1]
-    assert f"seed {report.FIT_SEED}, budget 30 value sets, 2 workers" in para
-    assert "--fit --fit-budget 30 --workers 2" in para
+    assert f"seed {report.FIT_SEED}, budget {FIT_BUDGET} value sets, 2 workers" in para
+    assert f"--fit --fit-budget {FIT_BUDGET} --workers 2" in para
 
 
 def test_cli_reproduce(tmp_path):

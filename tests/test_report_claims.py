@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import onepedal
-from onepedal import report
+from onepedal import report, study
 from conftest import maneuver
 
 DT = 0.01
@@ -19,7 +19,7 @@ DT = 0.01
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     out = tmp_path_factory.mktemp("claims")
-    d = report._build(out, False, 1, report.MIN_FIT_BUDGET, True)
+    d = report._build(out, False, 1, study.MIN_FIT_BUDGET, True)  # no fit: the budget is not used
     md = report.write_markdown(d, out).read_text()
     return d, md
 
@@ -333,8 +333,8 @@ def test_reproducibility_section(built, tmp_path, monkeypatch):
     else:
         assert "not a git checkout" in para
     assert "No assumption study" in para
-    meta = report._reproducibility(True, 30, 2)
-    assert meta["fit"] == {"seed": report.FIT_SEED, "budget": 30, "workers": 2}
+    meta = report._reproducibility(True, study.MIN_FIT_BUDGET, 2)
+    assert meta["fit"] == {"seed": report.FIT_SEED, "budget": study.MIN_FIT_BUDGET, "workers": 2}
     monkeypatch.chdir(tmp_path)
     info = report._git_info()
     assert info["source"] == "package source" or info["commit"] == "not a git checkout"

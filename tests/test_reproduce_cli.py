@@ -5,12 +5,14 @@ import shutil
 
 import pytest
 
-from onepedal import report
+from onepedal import report, study
 from onepedal.cli import EXIT_BAD_INPUT, build_parser, main
 
-# the sensitivity table (defaults, then each open value at both ends of its range) plus the
-# smallest Latin-hypercube and local stages (4 sets each)
-MIN_BUDGET = 1 + 2 * len(report.OPEN_PARAMS) + 4 + 4
+# the sensitivity table (defaults, each continuous open value at both ends of its range, the other
+# J_w reading, Table 1's load split swapped), the 3 checks after the search (misprint, one hold-out
+# per direction) and, for each of the 2 J_w readings, the smallest Latin-hypercube and local
+# stages (4 sets each)
+MIN_BUDGET = (1 + 2 * len(study.OPEN_VALUES) + 1 + 1) + 3 + 2 * 2 * 4
 OLD = 1_000_000_000  # a fixed old mtime [s] put on the previous report's files, so any rewrite shows
 
 
@@ -57,7 +59,7 @@ def test_python_api_rejects_bad_workers(tmp_path, value):
         report.reproduce(out, fit=True, workers=value, fit_budget=MIN_BUDGET, quiet=True)
     assert not out.exists()
     with pytest.raises(ValueError, match=r"workers must be an integer >= 1"):
-        report.assumption_study(MIN_BUDGET, workers=value, quiet=True)
+        study.assumption_study(MIN_BUDGET, workers=value, quiet=True)
 
 
 # --------------------------------------------------------------------------- 2. --fit-budget
@@ -65,22 +67,27 @@ def test_python_api_rejects_bad_workers(tmp_path, value):
 @pytest.mark.parametrize("budget", [MIN_BUDGET, MIN_BUDGET + 1, MIN_BUDGET + 3])
 def test_budget_is_never_exceeded(monkeypatch, budget):
     evaluated = []
-    real = report._eval_sets
+    real = study._eval
 
     def counting(sets, *a, **k):
         evaluated.append(len(sets))
         return real(sets, *a, **k)
 
-    monkeypatch.setattr(report, "_eval_sets", counting)
-    r = report.assumption_study(budget, workers=2, quiet=True)
+    monkeypatch.setattr(study, "_eval", counting)
+    r = study.assumption_study(budget, workers=2, quiet=True)
     assert sum(evaluated) <= budget
     assert r["n_sets"] == sum(evaluated) and r["n_runs"] == 4 * r["n_sets"]
     assert r["n_sets"] == budget  # the whole budget is used, not more
-    assert len(r["sensitivity"]) == len(report.OPEN_PARAMS)  # the sensitivity table stays complete
+    # the sensitivity table stays complete: every open value, the J_w choice and the misprint check
+    assert [x["key"] for x in r["sensitivity"]] == list(study.OPEN_VALUES) + [study.JW_KEY, "load_split"]
 
 
 def test_minimum_budget_is_published():
-    assert report.MIN_FIT_BUDGET == MIN_BUDGET
+    assert study.MIN_FIT_BUDGET == MIN_BUDGET == 38
+    # one study, one check: the old study of report.py is gone
+    for old in ("MIN_FIT_BUDGET", "check_fit_budget", "OPEN_PARAMS", "assumption_study", "N_SENSITIVITY_SETS",
+                "MIN_STAGE_SETS", "_eval_sets", "_distance", "_defaults", "_params_for"):
+        assert not hasattr(report, old), old
 
 
 @pytest.mark.parametrize("value", ["5", str(MIN_BUDGET - 1), "0", "-1", "2.5"])
@@ -91,6 +98,9 @@ def test_cli_too_small_budget_exits_2_naming_the_minimum(tmp_path, capsys, no_re
     assert ei.value.code == EXIT_BAD_INPUT
     line = _one_error_line(capsys.readouterr().err)
     assert "--fit-budget" in line and f">= {MIN_BUDGET}" in line
+    with pytest.raises(ValueError) as refused:  # the CLI gives the study's own check and message
+        study.check_fit_budget(int(value) if value.lstrip("-").isdigit() else value, "value")
+    assert line.endswith(f"argument --fit-budget: {refused.value}")
     assert not out.exists()
 
 
@@ -100,7 +110,7 @@ def test_cli_minimum_budget_is_accepted():
 
 def test_python_api_rejects_too_small_budget(tmp_path):
     with pytest.raises(ValueError, match=rf"budget must be an integer >= {MIN_BUDGET}"):
-        report.assumption_study(5, workers=1, quiet=True)
+        study.assumption_study(5, workers=1, quiet=True)
     out = tmp_path / "o"
     with pytest.raises(ValueError, match=rf"fit_budget must be an integer >= {MIN_BUDGET}"):
         report.reproduce(out, fit=True, fit_budget=MIN_BUDGET - 1, quiet=True)

@@ -32,8 +32,7 @@ from .simulate import Result, simulate
 
 __all__ = ["reproduce", "PAPER", "PAPER_TEXT", "UNIT_CANDIDATES", "QUANTITIES", "infer_units", "choose_units",
            "physical_floors", "paper_floors", "verdict_lower", "numerical_accuracy", "trace_figures",
-           "ReportData", "OPEN_PARAMS", "MIN_FIT_BUDGET", "check_workers",
-           "check_fit_budget"]
+           "ReportData", "check_workers"]
 
 MANEUVERS = ("paper-speed", "paper-position")
 CONTROLLERS = ("fcts", "fc")
@@ -128,30 +127,6 @@ OSC_MIN_CHANGES = 2
 #: Seed of the assumption study (--fit).
 FIT_SEED = 1
 
-#: Values the paper leaves open (docs/paper-notes.md 5, 6, 9): key -> (label, plausible range, why the range).
-OPEN_PARAMS = {
-    "initial.v0": ("initial speed v0 [m/s]", (0.0, 25.0), "not stated; from standstill to 90 km/h"),
-    "powertrain.omega_n": ("powertrain omega_n [rad/s]", (5.0, 100.0), "not stated; 1-16 Hz torque bandwidth"),
-    "powertrain.zeta": ("powertrain zeta [-]", (0.3, 1.5), "not stated; underdamped to overdamped"),
-    "controller.r": ("FCTS ratio r [-]", (1.1, 10.0), "paper: only r > 1"),
-    "controller.K": ("FC speed gain K [m/s^2]", (0.5, 20.0), "not stated (docs/paper-notes.md 7)"),
-    "controller.K1": ("FC position gain K1 [m/s^2]", (0.2, 10.0), "not stated (docs/paper-notes.md 7)"),
-    "controller.K2": ("FC position gain K2 [m/s^2]", (0.5, 20.0), "not stated (docs/paper-notes.md 7)"),
-    "front_load": ("static front load share l_r/L [-]", (0.4, 0.6),
-                   "Table 1 gives 0.40, unusual for front drive (docs/paper-notes.md 9); the wheelbase 2.6 m is kept"),
-    "vehicle.wheel_inertia": ("front axle inertia J_w [kg m^2]", (1.632, 6.528),
-                              "per wheel or per axle not stated (docs/paper-notes.md 5): 3.264/2 to 2x3.264"),
-}
-
-WHEELBASE = 2.6  # lf + lr of Table 1 [m]
-
-#: Value sets of the one-at-a-time sensitivity: the defaults, then each open value at both ends of its range.
-N_SENSITIVITY_SETS = 1 + 2 * len(OPEN_PARAMS)
-#: Fewest sets of each search stage (Latin hypercube, local refinement) that still make it a search.
-MIN_STAGE_SETS = 4
-#: Smallest useful ``fit_budget``: the full sensitivity table plus both search stages at their minimum.
-MIN_FIT_BUDGET = N_SENSITIVITY_SETS + 2 * MIN_STAGE_SETS
-
 
 def _check_int(name: str, value: Any, minimum: int, why: str = "") -> int:
     """``value`` as an int >= ``minimum``, or ValueError naming ``name`` and the allowed range."""
@@ -167,12 +142,6 @@ def check_workers(workers: Any, name: str = "workers") -> int:
     if workers is None:
         return os.cpu_count() or 1
     return _check_int(name, workers, 1, " (omit it for all cores)")
-
-
-def check_fit_budget(budget: Any, name: str = "fit_budget") -> int:
-    """Value sets the study may evaluate: an integer >= :data:`MIN_FIT_BUDGET` (ValueError if not)."""
-    return _check_int(name, budget, MIN_FIT_BUDGET,
-                      f" ({N_SENSITIVITY_SETS} sensitivity sets + {MIN_STAGE_SETS} global + {MIN_STAGE_SETS} local)")
 
 
 # --------------------------------------------------------------------------- physics checks
@@ -429,165 +398,6 @@ def _margin(acc: dict | None, m: str, name: str) -> tuple[float, float]:
     """(margin, accuracy) of a quantity: max(MARGIN_MIN, MARGIN_FACTOR x the worse controller's accuracy)."""
     a = max((acc.get((m, c), {}).get(name, 0.0) for c in CONTROLLERS), default=0.0) if acc else 0.0
     return max(MARGIN_MIN, MARGIN_FACTOR * a), a
-
-
-# --------------------------------------------------------------------------- assumption study
-
-def _params_for(values: dict[str, float]) -> dict[str, float]:
-    """Turn study values into scenario keys (front_load -> lf, lr with the wheelbase kept)."""
-    out = {}
-    for k, v in values.items():
-        if k == "front_load":
-            out["vehicle.lr"] = v * WHEELBASE
-            out["vehicle.lf"] = (1.0 - v) * WHEELBASE
-        else:
-            out[k] = v
-    return out
-
-
-def _eval_sets(sets: list[dict[str, float]], workers: int, progress=None) -> list[dict[str, dict[str, dict]]]:
-    """Run every (maneuver, controller) for each value set; returns metrics per set."""
-    from .batch import simulate_batch
-
-    n = len(sets)
-    keys = sorted({k for s in sets for k in _params_for(s)})
-    cols = {k: np.array([_params_for(s).get(k, np.nan) for s in sets]) for k in keys}
-    out: list[dict] = [{m: {} for m in MANEUVERS} for _ in range(n)]
-    for m in MANEUVERS:
-        for c in CONTROLLERS:
-            # keys that do not apply to this pairing are still valid: pass them all
-            b = simulate_batch(m, cols, controller=c, workers=workers)
-            for i in range(n):
-                out[i][m][c] = {k: float(v[i]) for k, v in b.metrics.items()}
-                out[i][m][c]["status"] = str(b.status[i])
-            if progress is not None:
-                progress(n)
-    return out
-
-
-def _distance(res: dict[str, dict[str, dict]], units: dict | None = None) -> tuple[float, dict]:
-    """RMS log10 distance to the paper's Tables 2-3 and stated worst errors, and per-entry residuals.
-
-    Units of each table row are the candidate closest to the paper for that set (they are
-    unknown, docs/paper-notes.md 8) unless ``units`` fixes them.
-    """
-    resid = {}
-    for m in MANEUVERS:
-        if any(res[m][c]["status"] != "ok" for c in CONTROLLERS):
-            return math.inf, {}
-        for metric, _ in TABLE_ROWS:
-            if units is not None:
-                lab, fac = units[(m, metric)]
-            else:
-                lab, fac, _ = infer_units(res[m], m, metric)
-            for c in CONTROLLERS:
-                resid[(m, metric, c)] = math.log10(max(res[m][c][metric] * fac, 1e-300) / PAPER[m][metric][c])
-        for c in CONTROLLERS:
-            resid[(m, "max_abs_error", c)] = math.log10(res[m][c]["max_abs_error"] / PAPER[m]["max_abs_error"][c])
-    d = math.sqrt(sum(v * v for v in resid.values()) / len(resid))
-    return d, resid
-
-
-def _defaults() -> dict[str, float]:
-    sc = load_scenario("paper-speed")
-    d = {}
-    for k in OPEN_PARAMS:
-        if k == "front_load":
-            d[k] = sc.vehicle.lr / (sc.vehicle.lf + sc.vehicle.lr)
-        else:
-            a, b = k.split(".")
-            d[k] = float(getattr(getattr(sc, a), b))
-    return d
-
-
-def assumption_study(budget: int = 400, workers: int | None = None, seed: int = 1, quiet: bool = False) -> dict:
-    """Sensitivity table and a search for the open values that best match the paper.
-
-    ``budget`` counts value sets; each set costs 4 simulations (2 maneuvers x 2 controllers).
-    Exactly ``budget`` sets are evaluated: the sensitivity sets (defaults, and each open value at
-    both ends of its range), then 60% of the rest in a Latin hypercube and the remainder in a
-    local refinement. ``budget`` must be at least :data:`MIN_FIT_BUDGET` and ``workers`` (None:
-    all cores) at least 1; ValueError otherwise.
-    """
-    budget = check_fit_budget(budget, "budget")
-    workers = check_workers(workers)
-    names = list(OPEN_PARAMS)
-    lo = np.array([OPEN_PARAMS[k][1][0] for k in names])
-    hi = np.array([OPEN_PARAMS[k][1][1] for k in names])
-    base = _defaults()
-    n_sens = N_SENSITIVITY_SETS
-    rest = budget - n_sens  # >= 2 * MIN_STAGE_SETS
-    n_global = min(max(MIN_STAGE_SETS, int(0.6 * rest)), rest - MIN_STAGE_SETS)
-    n_local = rest - n_global
-    total = 4 * budget
-
-    from contextlib import nullcontext
-
-    if quiet:
-        bar_ctx = nullcontext(None)
-    else:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-        bar_ctx = Progress(TextColumn("assumption study"), BarColumn(), TextColumn("{task.completed}/{task.total} runs"),
-                           TimeElapsedColumn(), transient=True)
-    with bar_ctx as bar:
-        task = bar.add_task("fit", total=total) if bar is not None else None
-
-        def prog(k):
-            if bar is not None:
-                bar.advance(task, k)
-
-        t0 = time.perf_counter()
-        # one-at-a-time sensitivity from the defaults
-        sens_sets = [dict(base)]
-        for i, k in enumerate(names):
-            for v in (lo[i], hi[i]):
-                s = dict(base)
-                s[k] = float(v)
-                sens_sets.append(s)
-        sens_res = _eval_sets(sens_sets, workers, prog)
-        # global stage: Latin hypercube over the ranges
-        rng = np.random.default_rng(seed)
-        u = (rng.permuted(np.tile(np.arange(n_global), (len(names), 1)), axis=1).T + rng.random((n_global, len(names))))
-        u /= n_global
-        g_sets = [{k: float(lo[j] + u[i, j] * (hi[j] - lo[j])) for j, k in enumerate(names)} for i in range(n_global)]
-        g_res = _eval_sets(g_sets, workers, prog)
-        cand = [(_distance(r)[0], s, r) for s, r in zip(g_sets + sens_sets, g_res + sens_res)]
-        cand.sort(key=lambda x: x[0])
-        # local stage: shrinking Gaussian perturbations around the best sets
-        l_sets = []
-        top = [c[1] for c in cand[:4]]
-        for i in range(n_local):
-            centre = top[i % len(top)]
-            scale = 0.15 * (0.5 ** (i // max(1, n_local // 3)))
-            s = {k: float(np.clip(centre[k] + rng.normal() * scale * (hi[j] - lo[j]), lo[j], hi[j]))
-                 for j, k in enumerate(names)}
-            l_sets.append(s)
-        l_res = _eval_sets(l_sets, workers, prog)
-        cand += [(_distance(r)[0], s, r) for s, r in zip(l_sets, l_res)]
-        cand.sort(key=lambda x: x[0])
-        elapsed = time.perf_counter() - t0
-
-    base_res = sens_res[0]
-    sens_rows = []
-    cols = [(m, c, metric) for m in MANEUVERS for c in CONTROLLERS for metric in
-            ("tracking_error_integral", "torque_integral", "power_integral", "max_abs_error")]
-    for i, k in enumerate(names):
-        rl, rh = sens_res[1 + 2 * i], sens_res[2 + 2 * i]
-        eff = {}
-        for m, c, metric in cols:
-            a, b = rl[m][c].get(metric, np.nan), rh[m][c].get(metric, np.nan)
-            ref = base_res[m][c][metric]
-            ok = rl[m][c]["status"] == "ok" and rh[m][c]["status"] == "ok" and ref != 0
-            eff[f"{m.split('-')[1]}/{c}/{metric}"] = 100.0 * (b - a) / abs(ref) if ok else float("nan")
-        sens_rows.append({"key": k, "label": OPEN_PARAMS[k][0], "range": OPEN_PARAMS[k][1], "effects": eff})
-    best_d, best_set, best_res = cand[0]
-    _, resid = _distance(best_res)
-    base_d, base_resid = _distance(base_res)
-    return {"names": names, "defaults": base, "default_distance": base_d, "default_residuals": base_resid,
-            "best": best_set, "best_distance": best_d, "best_residuals": resid, "best_results": best_res,
-            "sensitivity": sens_rows, "n_sets": len(cand), "n_runs": 4 * len(cand), "elapsed_s": elapsed,
-            "workers": workers, "top": [(c[0], c[1]) for c in cand[:5]]}
 
 
 # --------------------------------------------------------------------------- report model
@@ -1023,11 +833,15 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
                                         (sc.powertrain.torque_max, sc.powertrain.torque_min))
     fit_res = None
     if fit:
-        fit_res = assumption_study(fit_budget, workers, seed=FIT_SEED, quiet=quiet)
-        cols = list(fit_res["sensitivity"][0]["effects"])
-        figures["fit_sensitivity"] = plots.fig_sensitivity(
-            fit_res["sensitivity"], cols, figs_dir / "fit_sensitivity.png",
-            "one-at-a-time sensitivity of the metrics to the open values")
+        from . import study  # study imports this module: imported here, not at the top
+
+        # the study scores every set in the units chosen above (from FCTS and the physical
+        # floors, one unit per quantity); they are fixed, never re-inferred inside the fit
+        src = ("chosen before the fit from our FCTS runs at the defaults and the physical floors, section "
+               "'Units of Tables 2-3'")
+        fit_res = study.assumption_study(fit_budget, workers, seed=FIT_SEED, quiet=quiet,
+                                         units={row: (u[0], u[1], src) for row, u in units.items()})
+        figures["fit_sensitivity"] = study.sensitivity_figure(fit_res, figs_dir / "fit_sensitivity.png")
     claims = _claims(runs, units, unav, acc, figs) + _paper_consistency()
     data = ReportData(runs, tables, extras, units, unav, claims, _assumption_rows(figs, variants, runs), figures,
                       variants, fit_res, unit_candidates=unit_cands, floors=floors, floors_2x=floors_2x,
@@ -1288,52 +1102,9 @@ def _blocks(d: ReportData) -> list[tuple]:
     B.append(("table", ["key", "value used", "unit", "why"],
               [[a["key"], str(a["value"]), a["unit"], a["why"]] for a in d.assumptions]))
     if d.fit is not None:
-        f = d.fit
-        B.append(("h", 2, "Assumption study (--fit)"))
-        B.append(("p", f"{f['n_sets']} value sets ({f['n_runs']} simulations, {f['workers']} workers, "
-                       f"{f['elapsed_s']:.1f} s): one-at-a-time sensitivity from the defaults, a Latin-hypercube "
-                       f"search over the plausible ranges and a local refinement around the best sets. The distance is "
-                       f"the RMS of log10(ours/paper) over Tables 2-3 (each row in its closest unit) and the four "
-                       f"stated worst-case errors. This is a study of the open values, reported as such: no physics "
-                       f"was changed to approach the paper."))
-        B.append(("table", ["open value", "plausible range", "why the range", "default", "best match"],
-                  [[OPEN_PARAMS[k][0], f"{OPEN_PARAMS[k][1][0]:g} .. {OPEN_PARAMS[k][1][1]:g}", OPEN_PARAMS[k][2],
-                    _fmt(f["defaults"][k]), _fmt(f["best"][k])] for k in f["names"]]))
-        B.append(("p", f"Distance to the paper: {f['default_distance']:.3f} decades with the defaults, "
-                       f"{f['best_distance']:.3f} with the best set (0 = exact match; 0.3 = a factor 2)."))
-        rows = []
-        for key, v in sorted(f["best_residuals"].items()):
-            m, metric, c = key
-            rows.append([m, metric, c, f"{f['default_residuals'].get(key, float('nan')):+.3f}", f"{v:+.3f}",
-                         f"{10 ** v:.3g}x"])
-        B.append(("table", ["maneuver", "index", "controller", "log10(ours/paper), defaults", "best set",
-                            "ours/paper, best set"], rows))
-        worst = sorted(f["best_residuals"].items(), key=lambda kv: -abs(kv[1]))[:4]
-        br = f["best_results"]
-        ratios = []
-        for m in MANEUVERS:
-            for metric in ("torque_integral", "power_integral"):
-                ours = br[m]["fc"][metric] / br[m]["fcts"][metric]
-                paper = PAPER[m][metric]["fc"] / PAPER[m][metric]["fcts"]
-                ratios.append(f"{m} {metric}: {ours:.3g} (paper {paper:.3g})")
-        B.append(("p", "What the fit cannot explain: " + "; ".join(
-            f"{m} {metric} ({c}) stays at {10 ** v:.2g}x the paper's" for (m, metric, c), v in worst)
-                  + ". FC/FCTS ratios at the best set: " + "; ".join(ratios) + ". Where our ratio stays well below "
-                    "the paper's, the paper's FC must have spent far longer at its torque limits than ours can: with "
-                    "these equations the torque of an FC whose tire saturates is bounded by what the slipping tire "
-                    "transmits (and by the motor's speed limit once the wheel spins up)."))
-        best_units = {(m, metric): infer_units(br[m], m, metric)[0] for m in MANEUVERS for metric, _ in TABLE_ROWS}
-        B.append(("p", "Units that bring the best set closest to the paper: " + "; ".join(
-            f"{m} {metric}: {u}" for (m, metric), u in best_units.items()) + "."))
-        rows = []
-        for r in f["sensitivity"]:
-            top = sorted(((k, v) for k, v in r["effects"].items() if math.isfinite(v)), key=lambda kv: -abs(kv[1]))[:3]
-            rows.append([r["label"], f"{r['range'][0]:g} .. {r['range'][1]:g}",
-                         "; ".join(f"{k} {v:+.0f}%" for k, v in top) if top and abs(top[0][1]) >= 0.5 else "none > 0.5%"])
-        B.append(("h", 3, "Sensitivity: which open value moves which metric"))
-        B.append(("table", ["open value", "range", "largest effects (low -> high end, others at defaults)"], rows))
-        B.append(("img", "fit_sensitivity", "Sensitivity: change of each metric [%] when one open value moves "
-                                            "from the low to the high end of its range (others at defaults)"))
+        from . import study
+
+        B += study.fit_blocks(d.fit)
     B.append(("h", 2, "Reproducibility"))
     meta = d.meta or _reproducibility(d.fit is not None, 0, None)
     g = meta["git"]
@@ -1404,6 +1175,25 @@ def write_html(d: ReportData, out: Path) -> Path:
     return p
 
 
+def _jsonable(x: Any) -> Any:
+    """``x`` with every tuple key joined into a "a/b/c" string (the study keys its units by
+    (maneuver, metric) and its residuals by (maneuver, metric, controller)), tuples as lists,
+    numpy scalars as Python numbers and non-finite floats as None (strict JSON)."""
+    if isinstance(x, dict):
+        return {("/".join(map(str, k)) if isinstance(k, tuple) else k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, set, frozenset)):
+        return [_jsonable(v) for v in (sorted(x) if isinstance(x, (set, frozenset)) else x)]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, numbers.Integral):
+        return int(x)
+    if isinstance(x, numbers.Real):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
 def write_data(d: ReportData, out: Path) -> dict[str, Path]:
     runs = {f"{m}/{c}": {"status": r.status, **r.metrics} for (m, c), r in d.runs.items()}
     obj = {"onepedal": __version__, "runs": runs,
@@ -1418,11 +1208,7 @@ def write_data(d: ReportData, out: Path) -> dict[str, Path]:
            "reproducibility": d.meta,
            "claims": d.claims, "variants": d.variants}
     if d.fit is not None:
-        f = d.fit
-        obj["fit"] = {"defaults": f["defaults"], "best": f["best"], "default_distance": f["default_distance"],
-                      "best_distance": f["best_distance"], "n_runs": f["n_runs"], "elapsed_s": f["elapsed_s"],
-                      "best_residuals": {"/".join(k): v for k, v in f["best_residuals"].items()},
-                      "sensitivity": f["sensitivity"]}
+        obj["fit"] = _jsonable(d.fit)
     pj = out / "metrics.json"
     pj.write_text(json.dumps(obj, indent=2, default=float) + "\n")
     pc = out / "metrics.csv"
@@ -1445,12 +1231,13 @@ def reproduce(out: str | Path = "out", *, fit: bool = False, workers: int | None
         Output directory. Files are written to a temporary folder next to it and moved in only
         when the report is complete; on failure or interruption ``out`` is left as it was.
     fit : bool
-        Also run the assumption study (sensitivity and best match to the paper).
+        Also run the assumption study (:func:`onepedal.study.assumption_study`): sensitivity,
+        constrained fit to the paper, spread, hold-out and misprint check.
     workers : int, optional
         Threads for the study, an integer >= 1 (default None: all cores).
     fit_budget : int
-        Value sets the study evaluates (4 simulations each), never more; at least
-        :data:`MIN_FIT_BUDGET` (the full sensitivity table plus a minimal search).
+        Value sets the study evaluates, exactly (4 simulations each); at least
+        :data:`onepedal.study.MIN_FIT_BUDGET` (checked by :func:`onepedal.study.check_fit_budget`).
     quiet : bool
         No progress output.
 
@@ -1466,9 +1253,11 @@ def reproduce(out: str | Path = "out", *, fit: bool = False, workers: int | None
     NotADirectoryError
         ``out`` exists and is not a directory.
     """
+    from .study import check_fit_budget  # study imports this module: imported here, not at the top
+
     out = Path(out)
     workers = check_workers(workers)
-    fit_budget = check_fit_budget(fit_budget)
+    fit_budget = check_fit_budget(fit_budget, "fit_budget")
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"out: {out} exists and is not a directory")
     # Everything is written into a temporary folder next to ``out`` (same filesystem) and moved
