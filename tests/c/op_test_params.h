@@ -106,4 +106,15 @@ static inline double op_test_rand(unsigned long long *st)
     return (double)(*st >> 11) * (1.0 / 9007199254740992.0);
 }
 
+/* A signal of knots (op_signal.h) over caller-owned arrays. */
+static inline op_signal op_test_signal(const op_real *s, const op_real *y, int32_t n, int32_t by)
+{
+    op_signal g;
+    g.s = s;
+    g.y = y;
+    g.n = n;
+    g.by = by;
+    return g;
+}
+
 #endif

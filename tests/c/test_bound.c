@@ -8,16 +8,7 @@
 
 #define NB 3001 /* 30 s at 10 ms */
 
-static op_env flat_env(void)
-{
-    op_env e;
-    e.grade_rad = 0.0;
-    e.v_wind_mps = 0.0;
-    e.aero_factor = 1.0;
-    e.mu_scale = 1.0;
-    op_env_update(&e);
-    return e;
-}
+static op_env flat_env(void) { return op_test_env(0.0, 0.0); }
 
 /* Eq. 1 with F_xf = mu F_zf(a) and a free rear wheel of inertia J, no aero, no rolling, flat */
 static op_real amax_closed(const op_vehicle_params *vp, op_real mu)

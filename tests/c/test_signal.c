@@ -6,16 +6,8 @@
 #include <math.h>
 
 #include "op_test.h"
+#include "op_test_params.h"
 
-static op_signal sig(const op_real *s, const op_real *y, int32_t n, int32_t by)
-{
-    op_signal g;
-    g.s = s;
-    g.y = y;
-    g.n = n;
-    g.by = by;
-    return g;
-}
 
 /* 0 up to 1, ramp 0 -> 2 over [1, 3), jump to 5 at 3, hold 5 to 4, then 5 held */
 static const op_real S1[] = {1.0, 3.0, 3.0, 4.0};
@@ -30,7 +22,7 @@ static op_real closed1(op_real s, int left)
 
 static void test_eval(void)
 {
-    const op_signal g = sig(S1, Y1, 4, OP_BY_TIME);
+    const op_signal g = op_test_signal(S1, Y1, 4, OP_BY_TIME);
     op_cursor c;
     int left, i;
     CHECK(op_signal_ok(&g));
@@ -78,22 +70,22 @@ static void test_refusals(void)
 {
     static const op_real dec[] = {0.0, 2.0, 1.0}, three[] = {1.0, 1.0, 1.0}, y3[] = {0.0, 1.0, 2.0};
     static const op_real nan_y[] = {0.0, NAN}, inf_s[] = {0.0, INFINITY};
-    op_signal g = sig(dec, y3, 3, OP_BY_TIME);
+    op_signal g = op_test_signal(dec, y3, 3, OP_BY_TIME);
     op_reference r;
     CHECK(!op_signal_ok(&g));                  /* decreasing abscissa */
-    g = sig(three, y3, 3, OP_BY_TIME);
+    g = op_test_signal(three, y3, 3, OP_BY_TIME);
     CHECK(!op_signal_ok(&g));                  /* a knot three times */
-    g = sig(S1, nan_y, 2, OP_BY_TIME);
+    g = op_test_signal(S1, nan_y, 2, OP_BY_TIME);
     CHECK(!op_signal_ok(&g));                  /* NaN value */
-    g = sig(inf_s, y3, 2, OP_BY_TIME);
+    g = op_test_signal(inf_s, y3, 2, OP_BY_TIME);
     CHECK(!op_signal_ok(&g));                  /* infinite knot */
-    g = sig(S1, Y1, 0, OP_BY_TIME);
+    g = op_test_signal(S1, Y1, 0, OP_BY_TIME);
     CHECK(!op_signal_ok(&g));                  /* no knot */
-    g = sig(S1, Y1, 4, 2);
+    g = op_test_signal(S1, Y1, 4, 2);
     CHECK(!op_signal_ok(&g));                  /* unknown abscissa */
-    g = sig(0, Y1, 4, OP_BY_TIME);
+    g = op_test_signal(0, Y1, 4, OP_BY_TIME);
     CHECK(!op_signal_ok(&g));
-    r.sig = sig(S1, Y1, 4, OP_BY_TIME);
+    r.sig = op_test_signal(S1, Y1, 4, OP_BY_TIME);
     r.x0_m = 0.0;
     r.v0_mps = 0.0;
     r.kind = 3;
@@ -144,7 +136,7 @@ static void test_reference_acceleration(void)
     const op_real dt = 0.003; /* knots fall between ticks */
     const int32_t n = 3500;
     r.kind = OP_REF_ACCELERATION;
-    r.sig = sig(SA, YA, 10, OP_BY_TIME);
+    r.sig = op_test_signal(SA, YA, 10, OP_BY_TIME);
     r.x0_m = -4.0;
     r.v0_mps = 1.5;
     CHECK(op_reference_ok(&r));
@@ -172,7 +164,7 @@ static void test_reference_speed_and_position(void)
     const op_real dt = 0.01;
     const int32_t n = 500; /* t_end = 5 s: the hold ends exactly there */
     r.kind = OP_REF_SPEED;
-    r.sig = sig(s, y, 4, OP_BY_TIME);
+    r.sig = op_test_signal(s, y, 4, OP_BY_TIME);
     r.x0_m = 100.0;
     r.v0_mps = 0.0;
     op_ref_reset(&r, &st);
@@ -194,7 +186,7 @@ static void test_reference_speed_and_position(void)
         static const op_real py[] = {0.0, 30.0};
         op_real x, v, a, sum_a = 0.0;
         r.kind = OP_REF_POSITION;
-        r.sig = sig(ps, py, 2, OP_BY_TIME);
+        r.sig = op_test_signal(ps, py, 2, OP_BY_TIME);
         op_ref_reset(&r, &st);
         for (k = 0; k <= 400; ++k) {
             const op_real t = (op_real)k * dt;

@@ -142,12 +142,7 @@ static const op_real mf_y[] = {1.0, 1.3, 1.3, 1.0};
 
 static op_signal knots(const op_real *s_, const op_real *y_, int32_t n)
 {
-    op_signal sg;
-    sg.s = s_;
-    sg.y = y_;
-    sg.n = n;
-    sg.by = OP_BY_TIME;
-    return sg;
+    return op_test_signal(s_, y_, n, OP_BY_TIME);
 }
 
 /* closed form of the manoeuvre's reference: a steps of 3 on [2, 6) and -2 on [12, 14) from v0 = 10 */
