@@ -139,3 +139,18 @@ def test_no_fc_gain_beats_the_speed_bound():
 def test_bound_refuses_position_profiles_it_cannot_cover():
     with pytest.raises(ValueError, match="by position"):
         bounds.unconditional_bound(load_scenario("friction-step"))
+
+
+@pytest.mark.parametrize("variant", range(3))
+def test_no_run_of_a_report_variant_beats_its_bound(variant):
+    """Every variant the report runs, both controllers: max |e| at least the bound of any controller on
+    that variant's road (speed maneuver: exact reachability; the position LP is covered above)."""
+    from onepedal import report
+
+    name = report.variant_names()[variant]
+    ov = report.variant_overrides(name, "paper-speed")
+    sc = load_scenario("paper-speed", ov)
+    bound = bounds.unconditional_bound(sc).value
+    for c in ("fcts", "fc"):
+        r = onepedal.simulate(sc, controller=c, trace=False)
+        assert r.ok and r.metrics["max_abs_error"] >= bound, (name, c, r.metrics["max_abs_error"], bound)

@@ -94,7 +94,11 @@ def test_claims_follow_the_runs(rep):
             what = cl["claim"][len("FCTS has a "):-len(" than FC")]
             key = metric_of[what]
             assert cl["metric"] == key and cl["margin"] >= report.MARGIN_MIN
-            assert cl["verdict"] == report.verdict_lower(a[key], b[key], cl["margin"])
+            # the rule, written out here (not the report's function): lower by more than the margin
+            # (a fraction of the larger value) holds, higher by more fails, anything between is a tie
+            rel = (b[key] - a[key]) / max(abs(a[key]), abs(b[key]))
+            want = "holds" if rel > cl["margin"] else "fails" if rel < -cl["margin"] else "tie"
+            assert cl["verdict"] == want, (m, key, rel, cl["margin"])
             assert cl["holds"] == (cl["verdict"] == "holds")
             n += 1
         elif cl["claim"].startswith("FCTS keeps |mu_f| <= 0.45"):

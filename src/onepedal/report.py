@@ -734,6 +734,25 @@ def _reproducibility(fit: bool, fit_budget: int, workers: int | None) -> dict[st
     return meta
 
 
+def variant_names() -> list[str]:
+    """The variants the report runs beside the paper's maneuvers (reviewer questions, not fits)."""
+    return ["front-heavy load split (lf, lr swapped: 60% front, docs/paper-notes.md 9)",
+            "real 30 km/h head wind in Eq. 2 (no aero factor, docs/paper-notes.md 6)", DERATE_VARIANT]
+
+
+def variant_overrides(name: str, maneuver: str) -> dict:
+    """Scenario overrides of a report variant for one maneuver."""
+    if name.startswith("front-heavy"):
+        return {"vehicle.lf": 1.04, "vehicle.lr": 1.56}
+    if name.startswith("real 30"):
+        win = (70.0, 80.0) if maneuver == "paper-speed" else (55.0, 65.0)
+        return {"wind.aero_factor.segments": [], "wind.speed.unit": "km/h",
+                "wind.speed.segments": [{"start": win[0], "end": win[1], "value": 30.0}]}
+    if name == DERATE_VARIANT:
+        return {"powertrain.omega_max": 400.0}
+    raise KeyError(f"unknown variant {name!r}; one of {variant_names()}")
+
+
 def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool) -> ReportData:
     t0 = time.perf_counter()
     runs = {(m, c): simulate(m, controller=c) for m in MANEUVERS for c in CONTROLLERS}
@@ -803,19 +822,9 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
     unav = {"rows": bound_rows(runs, MANEUVERS), "split": load_split_finding(PAPER["paper-speed"]["max_abs_error"]["fcts"] * KMH)}
     # variants that answer the obvious reviewer questions without a fit
     variants = {}
-    for name, ov in (("front-heavy load split (lf, lr swapped: 60% front, docs/paper-notes.md 9)",
-                      {"vehicle.lf": 1.04, "vehicle.lr": 1.56}),
-                     ("real 30 km/h head wind in Eq. 2 (no aero factor, docs/paper-notes.md 6)",
-                      {"wind.aero_factor.segments": [], "wind.speed.unit": "km/h"}),
-                     (DERATE_VARIANT, {"powertrain.omega_max": 400.0})):
-        res = {}
-        for m in MANEUVERS:
-            ov2 = dict(ov)
-            if "wind.speed.unit" in ov2:
-                win = (70.0, 80.0) if m == "paper-speed" else (55.0, 65.0)
-                ov2["wind.speed.segments"] = [{"start": win[0], "end": win[1], "value": 30.0}]
-            res[m] = {c: simulate(m, controller=c, overrides=ov2, trace=False).metrics for c in CONTROLLERS}
-        variants[name] = res
+    for name in variant_names():
+        variants[name] = {m: {c: simulate(m, controller=c, overrides=variant_overrides(name, m), trace=False).metrics
+                              for c in CONTROLLERS} for m in MANEUVERS}
     figs_dir = out / "figures"
     figures = {}
     for m, (fa, fb, fc_) in zip(MANEUVERS, (("fig08_speed_maneuver", "fig09_speed_tracking", "fig10_speed_inputs"),
