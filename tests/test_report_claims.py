@@ -264,7 +264,7 @@ def test_the_papers_own_inconsistencies_are_computed_from_its_numbers(built):
     c = [c for k, c in rows.items() if "80% lower" in k][0]
     assert c["value"] == pytest.approx(100 * (1 - 42.36 / 76.31)) and c["verdict"] == "inconsistent"
     assert "80.1% higher" in c["computed"]
-    for text, value in (("19 times", 27.17 / 1.41), ("86% greater", 100 * (92.18 / 49.54 - 1))):
+    for text, value in (("19 times", 27.17 / 1.41), ("86 % greater", 100 * (92.18 / 49.54 - 1))):
         c = [c for k, c in rows.items() if text in k][0]
         assert c["value"] == pytest.approx(value) and c["verdict"] == "consistent"
     for text in ("one-third", "one-fourth"):

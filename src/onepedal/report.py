@@ -464,7 +464,7 @@ def _assumption_rows(figs: dict | None = None, variants: dict | None = None,
     rows.append({"key": "wheel acceleration in the inverse dynamics (Eq. 3 solved for T)",
                  "value": "a_cmd / r_w, a_cmd = a_ref + (F_xf - F) / m", "unit": "rad/s^2",
                  "why": "Eq. 3 needs d omega_f/dt and the paper does not say which; onepedal uses the acceleration "
-                        "the commanded force produces (docs/paper-notes.md 5, docs/model.md, Controllers)"})
+                        "the commanded force produces (docs/paper-notes.md 5)"})
     pt = sc.powertrain
     why = (f"Sec. 4 gives the limits, not where they act (docs/paper-notes.md 5). For zeta >= 1 the lag's impulse "
            f"response is >= 0, so the hub torque is a weighted mean of past requests and stays inside the limits; "
@@ -627,10 +627,14 @@ def _claims(runs, units, unav, acc=None, figs=None) -> list[dict]:
                 continue
             for c in r["controllers"]:
                 e = r["errors"][c]
+                fb, ub = (KMH, "km/h") if r["unit"] == "m/s" else (1.0, "m")
                 out.append({"maneuver": m, "kind": "bound",
                             "claim": f"{c.upper()} max |e| is at least the {r['bound']} bound ({r['friction']})",
-                            "fcts": e if c == "fcts" else None, "fc": r["value"] if c == "fcts" else e,
-                            "unit": r["unit"], "rule": "a bound no run that it applies to may beat",
+                            "fcts": e if c == "fcts" else None, "fc": e if c == "fc" else None,
+                            "unit": r["unit"],
+                            "rule": f"max |e| >= the bound, {_fmt(r['value'])} {r['unit']}"
+                                    + (f" ({_fmt(r['value'] * fb)} {ub})" if fb != 1.0 else "")
+                                    + " (no run it applies to may beat it)",
                             "verdict": "holds" if e >= r["value"] else "fails", "holds": bool(e >= r["value"]),
                             "paper_says": None})
     return out
@@ -663,7 +667,7 @@ def _paper_consistency() -> list[dict]:
                 f"FCTS is {x:.1f}% lower (FC is {100 * (t_b / t_a - 1):.1f}% higher)", 80, "integer")
         else:
             x = 100 * (t_b / t_a - 1)
-            row(m, "Sec. 4.3: the FC control effort is 'approximately 86% greater' than FCTS's", num("torque_integral"),
+            row(m, "Sec. 4.3: the FC control effort is 'approximately 86 % greater' than FCTS's", num("torque_integral"),
                 x, f"FC is {x:.2f}% higher", 86, "integer")
         x = P["power_integral"]["fc"] / P["power_integral"]["fcts"]
         n = 19 if m == "paper-speed" else 26
@@ -693,6 +697,12 @@ def _fmt_u(x: float, unit: str, digits: int = 4) -> str:
     """A number with its unit ("163.6 m"); no unit for dimensionless values."""
     s = _fmt(x, digits)
     return f"{s} {unit}" if unit and unit != "-" and s != "n/a" else s
+
+
+def _variant_ratio(d: "ReportData", m: str, key: str) -> float:
+    """FC/FCTS ratio of a metric in the motor-speed variant."""
+    v = d.variants[DERATE_VARIANT][m]
+    return v["fc"][key] / v["fcts"][key]
 
 
 def _ratio(x: float) -> str:
@@ -726,6 +736,7 @@ def _git_info() -> dict[str, Any]:
 
 
 def _reproducibility(fit: bool, fit_budget: int, workers: int | None) -> dict[str, Any]:
+    # the command that reproduces these numbers (workers spelled out: the default is all cores of the machine)
     cmd = "onepedal reproduce" + (f" --fit --fit-budget {fit_budget} --workers {workers}" if fit else "")
     meta = {"onepedal": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "platform": platform.platform(), "machine": platform.machine(), "git": _git_info(), "command": cmd}
@@ -751,6 +762,41 @@ def variant_overrides(name: str, maneuver: str) -> dict:
     if name == DERATE_VARIANT:
         return {"powertrain.omega_max": 400.0}
     raise KeyError(f"unknown variant {name!r}; one of {variant_names()}")
+
+
+def power_ceiling(sc: Scenario) -> dict[str, float]:
+    """Most energy any controller can put through the front hub in ``sc``'s maneuver [J].
+
+    The hub torque stays within the request's limits for zeta >= 1 (the paper's scenarios), drive torque
+    is derated to zero over the last 10% below omega_max, and the wheel turns no faster than omega_max
+    while the car stays below omega_max * r_w; so |T omega_f| <= max(0.9 omega_max T_max,
+    omega_max |T_min|) at every instant, times the maneuver's duration.
+    """
+    pt = sc.powertrain
+    p_max = max(0.9 * pt.omega_max * pt.torque_max, pt.omega_max * abs(pt.torque_min))
+    return {"p_max_W": p_max, "energy_J": p_max * sc.sim.t_end, "t_end_s": sc.sim.t_end,
+            "omega_max": pt.omega_max, "torque_max": pt.torque_max}
+
+
+def _power_ceiling_text(units: dict) -> str:
+    """Whether the paper's FC power values fit under the hub ceiling in the chosen power unit."""
+    parts = []
+    for m in MANEUVERS:
+        sc = load_scenario(m)
+        ceil = power_ceiling(sc)
+        lab, fac = units[(m, "power_integral")][:2]
+        paper_fc_J = PAPER[m]["power_integral"]["fc"] / fac
+        need = paper_fc_J / sc.sim.t_end / (0.9 * ceil["torque_max"])
+        verdict = ("fits under it" if paper_fc_J <= ceil["energy_J"] else
+                   f"does not: it needs a motor-speed limit above {need:.0f} rad/s")
+        parts.append(f"{m}: at most {_fmt(ceil['energy_J'] * fac, 3)} {lab} (peak {_fmt(ceil['p_max_W'] / 1e3, 3)} kW "
+                     f"for {ceil['t_end_s']:g} s at omega_max = {ceil['omega_max']:g} rad/s); the paper's FC "
+                     f"{PAPER_TEXT[m]['power_integral']['fc']} "
+                     f"{lab} {verdict}")
+    return ("A ceiling that holds for any FC gains checks the chosen unit against FC's column: the actuator limits cap the energy through "
+            "the hub (onepedal.report.power_ceiling). " + "; ".join(parts) + ". So no candidate unit fits both "
+            "columns of the power row unless the motor-speed limit is far above the study's range (150-300 rad/s): "
+            "the unit is chosen from FCTS, and in it the paper's FC power values are not reachable by this powertrain.")
 
 
 def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool) -> ReportData:
@@ -911,7 +957,13 @@ def _discussion(d: ReportData) -> list[str]:
                 f"{_fmt(fb['torque_request_max'])} N*m, and its hub torque never exceeds "
                 f"{_fmt(fb['torque_max'])} N*m" + (
                     f"; with omega_max doubled FC's power integral changes by "
-                    f"{100 * (d.variants[DERATE_VARIANT][m]['fc']['power_integral'] / b['power_integral'] - 1):+.0f}%"
+                    f"{100 * (d.variants[DERATE_VARIANT][m]['fc']['power_integral'] / b['power_integral'] - 1):+.0f}%, "
+                    f"which moves the ratios only part of the way (power "
+                    f"{_fmt(rp['ratio_ours'], 3)} -> {_fmt(_variant_ratio(d, m, 'power_integral'), 3)}, "
+                    f"torque {_fmt(rt['ratio_ours'], 3)} -> "
+                    f"{_fmt(_variant_ratio(d, m, 'torque_integral'), 3)}, against the paper's "
+                    f"{_fmt(rp['ratio_paper'], 3)} and {_fmt(rt['ratio_paper'], 3)}): most of the gap to the paper "
+                    f"is not explained by our runs"
                     if DERATE_VARIANT in d.variants else "") + ". " if spins else ". ")
         else:
             txt += "At least one of them reaches the paper's. "
@@ -961,7 +1013,8 @@ def _discussion(d: ReportData) -> list[str]:
           "excluded where it would put the paper's FCTS number below a physical floor, a sure lower bound for any "
           "run that tracks the reference as well as the paper says its FCTS does; among the rest the one with the "
           "smallest RMS log10 distance between our FCTS values and the paper's is chosen (table 'Units of Tables "
-          "2-3'). This is an inference; the SI values are always shown beside it.")
+          "2-3'). This is an inference; the SI values are always shown beside it. "
+        + _power_ceiling_text({k: v for k, v in d.units.items()}))
     return out
 
 
@@ -984,6 +1037,27 @@ def _claim_cell(c: dict, who: str) -> str:
 def _verdict_text(c: dict) -> str:
     v = c.get("verdict") or ("holds" if c["holds"] else "fails")
     return {"fails": "FAILS", "inconsistent": "INCONSISTENT"}.get(v, v)
+
+
+def _floor_premise_text(d: ReportData) -> str:
+    """Whether any run can meet the floors' tracking premise here, decided by the speed bound."""
+    unc = [r for r in d.unavoidable["rows"] if r["maneuver"] == "paper-speed" and r["bound"] == "unconditional"
+           and "peak" in r["friction"]][0]
+    tol = FLOOR_TRACKING["paper-speed"]["speed_tol"]
+    if unc["value"] <= tol:
+        return ""
+    name = [k for k in d.variants if k.startswith("front-heavy")][0]
+    v = d.variants[name]["paper-speed"]["fcts"]
+    fl = d.floors["paper-speed"]
+    meets = v["max_abs_error"] <= tol
+    return (f"With Table 1 as printed no run meets that premise in the speed maneuver: no controller gets within "
+            f"{_fmt(unc['value'] * KMH, 4)} km/h there (section on the bounds). The floors do not depend on the load "
+            f"split; with l_f and l_r swapped FCTS " + (
+                f"meets it ({_fmt(v['max_abs_error'] * KMH, 4)} km/h) with a torque integral of "
+                f"{_fmt(v['torque_integral'] / 1e3, 4)} kN*m*s and a power integral of {_fmt(v['power_integral'] / 1e6, 4)} "
+                f"MJ, above the floors ({_fmt(fl['torque_integral'] / 1e3, 4)} kN*m*s, "
+                f"{_fmt(fl['power_integral'] / 1e6, 4)} MJ)." if meets else
+                f"still misses it ({_fmt(v['max_abs_error'] * KMH, 4)} km/h)."))
 
 
 def _blocks(d: ReportData) -> list[tuple]:
@@ -1020,7 +1094,7 @@ def _blocks(d: ReportData) -> list[tuple]:
                    "docs/paper-notes.md 5): the torque floor counts the "
                    "momentum gained, the grade impulse and the least aero impulse over the distance the reference "
                    "forces; the energy floor the kinetic energy gained, the work up the grade and the least aero work "
-                   "over that distance, less the wheels' initial energy."))
+                   "over that distance, less the wheels' initial energy. " + _floor_premise_text(d)))
     rows = []
     for c in d.unit_candidates:
         for x in c["rows"]:
@@ -1082,7 +1156,8 @@ def _blocks(d: ReportData) -> list[tuple]:
     for para in _discussion(d):
         B.append(("p", para))
     B.append(("h", 3, "Claims checked against the runs"))
-    B.append(("p", "Each statement of the paper with the numbers it rests on and the rule that decides it. "
+    B.append(("p", "Each statement of the paper with the numbers it rests on and the rule that decides it, and the "
+                   "bounds of the section above checked against every run they apply to. "
                    "Comparisons count only beyond their margin (previous section): inside it they are a tie, neither "
                    "held nor failed. 'FAILS' marks a statement of the paper that our runs do not reproduce."))
     B.append(("table", ["maneuver", "claim", "FCTS", "FC (or bound)", "rule", "verdict"],
@@ -1120,9 +1195,9 @@ def _blocks(d: ReportData) -> list[tuple]:
     if g["commit"] == "not a git checkout":
         src = "git commit: not a git checkout"
     else:
-        src = (f"git commit {g['commit']}{' (with uncommitted changes)' if g['dirty'] else ''} of the {g['source']} "
-               f"{g['where']}" + ("" if g["source"] == "package source" else
-                                  f"; the package ran from {g['package_path']}, an installed copy"))
+        # no machine paths in the report: the commit names the source
+        src = (f"git commit {g['commit']}{' (with uncommitted changes)' if g['dirty'] else ''} of the {g['source']}"
+               + ("" if g["source"] == "package source" else " (the package ran from an installed copy)"))
     fit_txt = (f" Assumption study: seed {meta['fit']['seed']}, budget {meta['fit']['budget']} value sets, "
                f"{meta['fit']['workers']} workers." if meta.get("fit") else " No assumption study (--fit not given).")
     B.append(("p", f"onepedal {meta['onepedal']}, {src}. Python {meta['python']}, numpy {meta['numpy']}, "

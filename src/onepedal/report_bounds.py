@@ -112,9 +112,9 @@ def bound_blocks(rows: list[dict], split: dict, paper_max: dict) -> list[tuple]:
         B.append(("p", f"**Unavoidable share, {m}.** Of the FCTS worst-case error ({_fmt(e * f)} {u}), {100 * share_u:.0f}% "
                        f"({_fmt(use['value'] * f)} {u}) is unavoidable for any controller within mu_usable even with "
                        f"the reference known in advance, and {100 * share_c:.0f}% ({_fmt(cond['value'] * f)} {u}) was "
-                       f"unavoidable from the state FCTS was in when the reference first outran the tire. So FCTS does "
-                       f"within {100 * (1 - share_c):.0f}% of the best possible from its own state; only a controller "
-                       f"that looks ahead (FCTS does not) could get closer to the unconditional bound."))
+                       f"unavoidable from the state FCTS was in when the reference first outran the tire. So FCTS ends "
+                       f"{100 * (e / cond['value'] - 1):.2g}% above the best possible from its own state; only a "
+                       f"controller that looks ahead (FCTS does not) could get closer to the unconditional bound."))
     pr, sw = split["printed"], split["swapped"]
     lim = split["paper_kmh"]
     grid = ", ".join(f"{k} in {{{', '.join(f'{v:g}' for v in vs)}}}" for k, vs in split["grid"].items())
