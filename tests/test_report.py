@@ -202,3 +202,19 @@ def test_cli_reproduce(tmp_path):
     # (its duration is measured in benchmarks/, not asserted here)
     assert main(["reproduce", "--out", str(tmp_path), "-q"]) == 0
     assert (tmp_path / "report.html").exists() and (tmp_path / "figures" / "fig10_speed_inputs.png").exists()
+
+
+def test_hub_energy_ceiling_is_never_passed():
+    """power_ceiling: 0.9 omega_max T_max (derate) times the duration; no run of either controller, on the
+    paper maneuvers or with omega_max doubled, puts more energy through the hub."""
+    for m in report.MANEUVERS:
+        for ov in ({}, {"powertrain.omega_max": 400.0}):
+            sc = onepedal.load_scenario(m, ov)
+            ceil = report.power_ceiling(sc)
+            assert ceil["energy_J"] == pytest.approx(max(0.9 * sc.powertrain.omega_max * sc.powertrain.torque_max,
+                                                         sc.powertrain.omega_max * abs(sc.powertrain.torque_min))
+                                                     * sc.sim.t_end)
+            for c in report.CONTROLLERS:
+                r = onepedal.simulate(sc, controller=c, trace=False)
+                assert r.metrics["power_integral"] <= ceil["energy_J"], (m, ov, c)
+                assert r.metrics["max_abs_torque"] <= sc.powertrain.torque_max  # zeta = 1: the hub stays inside
