@@ -293,7 +293,7 @@ def test_real_constraints_match_the_runs(real):
             assert (f"{s}/torque_limits" in r["violations"]) == over
             for x in (a, b):  # the signed extremes, read from a trace where the sign matters
                 assert max(x["hub_torque_max"], -x["hub_torque_min"]) == pytest.approx(x["max_abs_torque"])
-                if 0.98 * 2000 < x["max_abs_torque"] <= 2500 * 1.005:
+                if study.REACH_SHARE * 2000 < x["max_abs_torque"] <= 2500 * 1.005:
                     assert x["hub_torque_known"]
         assert r["feasible"] == (not r["violations"])
     if f["best"] is not None:
@@ -317,7 +317,9 @@ def test_near_best_spread_is_from_the_evaluated_sets(real):
         assert nb["spread"][k]["min"] == min(vals) and nb["spread"][k]["max"] == max(vals)
         share = u_of(k, max(vals)) - u_of(k, min(vals))
         assert nb["spread"][k]["share"] == pytest.approx(share)
-        assert nb["spread"][k]["identified"] == (len(sel) >= 3 and share < study.SPREAD_SHARE)
+        n_unsteered = sum(r["stage"] != "local" for r in sel)
+        assert nb["spread"][k]["identified"] == (len(sel) >= 3 and share < study.SPREAD_SHARE
+                                                 and n_unsteered >= study.MIN_UNSTEERED_NEAR_BEST)
     assert nb["spread"][study.JW_KEY]["readings"] == sorted({r["values"][study.JW_KEY] for r in sel})
     text = text_of(study.fit_blocks(f))
     assert "Spread of the near-best sets" in text and "min among near-best" in text
@@ -472,3 +474,77 @@ def real():
         mp.setattr(study, "simulate_batch", spy)
         f = study.assumption_study(BUDGET, workers=2, seed=1, quiet=True)
     return f, calls
+
+
+# --------------------------------------------------------------------------- audit findings
+
+def _near(stage, v0, jw=3.264):
+    return {"stage": stage, "values": {**{k: study.OPEN_VALUES[k][1][0] for k in study.OPEN_VALUES},
+                                        "initial.v0": v0, study.JW_KEY: jw}}
+
+
+def test_narrow_span_from_local_refinements_is_not_identified():
+    # 11 near-best sets, 8 from the local refinement: v0 spans 20% of its range, yet it is not shown identified
+    sel = [_near("global", 4.0), _near("global", 9.0), _near("sensitivity", 6.0)] + [_near("local", 5 + 0.1 * i)
+                                                                                      for i in range(8)]
+    nb = study.near_best_spread(sel, defaults={**study._defaults(), "initial.v0": 20.0})
+    s = nb["spread"]["initial.v0"]
+    assert s["share"] < study.SPREAD_SHARE and nb["n_local"] == 8 and nb["n_unsteered"] == 3
+    assert s["verdict"] == "thin" and not s["identified"] and s["default_inside"] is False
+    # the same span from enough unsteered sets is identified
+    sel = [_near("global", 4.0 + 0.5 * i) for i in range(study.MIN_UNSTEERED_NEAR_BEST)] + sel[3:]
+    assert study.near_best_spread(sel)["spread"]["initial.v0"]["identified"]
+
+
+def test_holdout_needs_material_gains_in_both_directions():
+    def h(train, test, d, d0, broken=()):
+        return {"train": train, "test": test, "test_distance": d, "test_distance_defaults": d0,
+                "test_violations": list(broken), "fallback": False}
+    small = [h("paper-speed", "paper-position", 0.794, 0.808, ["position/torque_integral"]),
+             h("paper-position", "paper-speed", 0.512, 0.509)]
+    ok, parts = study.holdout_verdict(small)
+    text = " ".join(parts)
+    assert not ok and "no material change" in text and "the fit does not carry over" in text.lower()
+    assert study.CONSTRAINTS_BY_ID["position/torque_integral"]["text"] in text
+    good = [h("paper-speed", "paper-position", 0.5, 0.8), h("paper-position", "paper-speed", 0.3, 0.5)]
+    assert study.holdout_verdict(good)[0]
+    assert not study.holdout_verdict([good[0], {**good[1], "test_violations": ["speed/fcts_mu"]}])[0]
+    assert not study.holdout_verdict([good[0], h("paper-position", "paper-speed", 0.46, 0.5)])[0]
+
+
+def test_constraint_inside_the_report_margin_is_marked_a_tie():
+    from onepedal import report
+
+    r = {"status": "ok", "torque_integral": 100.0}
+    res = {m: {"fcts": dict(r), "fc": dict(r)} for m in MANEUVERS}
+    res["paper-speed"]["fcts"]["torque_integral"] = 99.88
+    cell = study._con_cell(res, "speed/torque_integral", True)
+    assert cell.startswith("yes (0.12% apart, within the report's 1% margin: a tie there)")
+    assert report.verdict_lower(99.88, 100.0, report.MARGIN_MIN) == "tie"
+    res["paper-speed"]["fcts"]["torque_integral"] = 50.0
+    assert study._con_cell(res, "speed/torque_integral", True).startswith("yes: FCTS/FC")
+
+
+def test_reach_rule_is_the_reports():
+    from onepedal import report
+
+    assert study.REACH_SHARE == 1 - report.MARGIN_MIN
+
+    def res(tmax, tmin):
+        r = {"status": "ok", "hub_torque_known": True, "hub_torque_max": tmax, "hub_torque_min": tmin,
+             "max_abs_torque": max(tmax, -tmin)}
+        return {m: {"fc": r} for m in MANEUVERS}
+    assert study._fc_reaches_limits(res(2500 * 0.991, -2000.0), "paper-speed")
+    assert not study._fc_reaches_limits(res(2500 * 0.985, -2000.0), "paper-speed")  # within 2%, not within 1%
+
+
+def test_units_chosen_on_fcts_entries_are_counted(monkeypatch):
+    units = {f"{m}/{metric}": ("SI", 1.0, "chosen before the fit from our FCTS runs at the defaults")
+             for m in MANEUVERS for metric, _ in TABLE_ROWS}
+    f = run_fake(monkeypatch, lambda s: 0.3, units=units)
+    d = f["dof"]
+    assert d["units_on_targets"] and d["free_with_units"] == d["free"] + d["unit_choices"]
+    text = text_of(study.fit_blocks(f))
+    assert (f"They were chosen on the same tables' FCTS entries: {d['unit_choices']} more choice"
+            in text) and f"so {d['free_with_units']} free choices against {d['targets']} targets" in text
+    assert "if they were chosen" not in text

@@ -36,12 +36,13 @@ from typing import Any, Mapping
 import numpy as np
 
 from .batch import BATCH_KEYS, simulate_batch
-from .report import (CONTROLLERS, MANEUVERS, PAPER, QUANTITY_OF, TABLE_ROWS, UNIT_CANDIDATES, _fmt, _ratio,
-                     check_workers)
+from .report import (CONTROLLERS, MANEUVERS, MARGIN_MIN, PAPER, QUANTITY_OF, TABLE_ROWS, UNIT_CANDIDATES, _fmt,
+                     _ratio, check_workers, verdict_lower)
 from .scenario import load_scenario
 
 __all__ = ["OPEN_VALUES", "JW_KEY", "JW_READINGS", "LOAD_SPLITS", "CONSTRAINTS", "N_SENSITIVITY_SETS",
            "N_POST_SETS", "MIN_STAGE_SETS", "MIN_FIT_BUDGET", "EDGE_SHARE", "NEAR_BEST_FACTOR", "SPREAD_SHARE",
+           "MIN_UNSTEERED_NEAR_BEST", "HOLDOUT_MATERIAL", "REACH_SHARE", "near_best_spread", "holdout_verdict",
            "MU_TOL", "TORQUE_TOL", "check_fit_budget", "assumption_study", "fit_blocks", "sensitivity_columns",
            "sensitivity_figure", "edge_flags", "select_best"]
 
@@ -98,8 +99,9 @@ AFFECTS: dict[str, frozenset] = {
 MU_TOL = 0.005
 #: Tolerance on the hub torque limits +2500 / -2000 N m.
 TORQUE_TOL = 0.005
-#: "Reaches its torque limit": within 2% of it (a reported claim, not a constraint).
-REACH_SHARE = 0.98
+#: "Reaches its torque limit" as the report's claims table decides it: |T| >= |limit| x (1 - MARGIN_MIN)
+#: on the limit's side (the report's minimum margin; a reported claim here, not a constraint).
+REACH_SHARE = 1.0 - MARGIN_MIN
 #: The hub torque limits the paper says FC reaches (as the report's claims table checks them):
 #: maneuver -> (limits, where).
 FC_LIMITS_STATED = {"paper-speed": (("drive", "regeneration"), "Sec. 4.1, Fig. 10(a)"),
@@ -163,6 +165,13 @@ EDGE_SHARE = 0.10
 NEAR_BEST_FACTOR = 1.10
 #: A value whose near-best sets span at least this share of its range is "not identified".
 SPREAD_SHARE = 0.25
+#: A narrow span counts as "identified" only with at least this many near-best sets from the stages the
+#: distance did not steer (sensitivity, Latin hypercube): the local refinement samples around the best
+#: sets, so its sets narrow the span by construction.
+MIN_UNSTEERED_NEAR_BEST = 5
+#: A hold-out prediction changes the held-out distance materially only by at least this many decades
+#: (0.05 decades: a factor 10**0.05 = 1.12).
+HOLDOUT_MATERIAL = 0.05
 
 
 def check_fit_budget(budget: Any, name: str = "budget") -> int:
@@ -317,7 +326,7 @@ def _eval(sets: list[dict], workers: int, counter: dict, progress=None) -> list[
                 if i in signed:
                     rec["hub_torque_max"], rec["hub_torque_min"] = signed[i]
                     rec["hub_torque_known"] = True
-                else:  # |T| <= 0.98 of the smaller limit (both within), or past the larger one (one is broken)
+                else:  # |T| <= REACH_SHARE x the smaller limit (both within), or past the larger one (one broken)
                     rec["hub_torque_max"], rec["hub_torque_min"] = float(mabs[i]), -float(mabs[i])
                     rec["hub_torque_known"] = False
                 out[i][m][c] = rec
@@ -390,9 +399,25 @@ def _con_value(res: dict, cid: str) -> str:
     return f"FCTS/FC {a[metric] / b[metric]:.3g}"
 
 
+def _con_cell(res: dict, cid: str, holds: bool) -> str:
+    """A constraint's cell: yes/NO as decided here (no margin), its value, and for a comparison inside the
+    report's margin (:data:`report.MARGIN_MIN`) that it is a tie in the report's claims table."""
+    txt = ("yes" if holds else "NO")
+    kind = cid.split("/", 1)[1]
+    m = CONSTRAINTS_BY_ID[cid]["maneuver"]
+    metric = {"error_integral": "tracking_error_integral", "worst_error": "max_abs_error",
+              "torque_integral": "torque_integral", "power_integral": "power_integral"}.get(kind)
+    if metric is not None and all(res[m][c]["status"] == "ok" for c in CONTROLLERS):
+        a, b = res[m]["fcts"][metric], res[m]["fc"][metric]
+        if verdict_lower(a, b, MARGIN_MIN) == "tie":
+            gap = abs(b - a) / max(abs(a), abs(b), 1e-300)
+            txt += (f" ({100 * gap:.2g}% apart, within the report's {MARGIN_MIN:.0%} margin: a tie there)")
+    return txt + ": " + _con_value(res, cid)
+
+
 def _fc_reaches_limits(res: dict, m: str) -> bool | None:
     """FC's hub torque reaches the limits the paper states for ``m`` (:data:`FC_LIMITS_STATED`), each
-    within 2%; None where it cannot be told."""
+    within the report's margin (:data:`REACH_SHARE`); None where it cannot be told."""
     r = res[m]["fc"]
     if r["status"] != "ok":
         return None
@@ -461,6 +486,81 @@ def select_best(records: list[dict], maneuver: str | None = None, stages=None) -
             best = (d, r)
     return None if best is None else best[1]
 
+
+
+def near_best_spread(sel: list[dict], ranges: Mapping[str, tuple[float, float]] | None = None,
+                     defaults: Mapping[str, float] | None = None) -> dict:
+    """Spread of the near-best sets ``sel`` (records with ``values`` and ``stage``).
+
+    Per value: min, max, share of the range (sampling scale), and ``verdict``: ``"few"`` (fewer
+    than 3 sets), ``"spread"`` (span >= :data:`SPREAD_SHARE`: not identified), ``"thin"`` (narrow,
+    but fewer than :data:`MIN_UNSTEERED_NEAR_BEST` of the sets come from the stages the distance
+    did not steer: not shown to be identified) or ``"identified"``. ``identified`` is
+    ``verdict == "identified"``; ``default_inside`` whether the default lies in [min, max].
+    Returns {"spread", "n_local", "n_unsteered"}.
+    """
+    rng = {**{k: v[1] for k, v in OPEN_VALUES.items()}, **dict(ranges or {})}
+    n = len(sel)
+    n_local = sum(r["stage"] == "local" for r in sel)
+    n_unsteered = n - n_local
+    spread = {}
+
+    def verdict(narrow: bool) -> str:
+        return ("few" if n < 3 else "spread" if not narrow else
+                "thin" if n_unsteered < MIN_UNSTEERED_NEAR_BEST else "identified")
+
+    for k in OPEN_VALUES:
+        if not sel or k not in sel[0]["values"]:
+            continue
+        vals = [r["values"][k] for r in sel]
+        lo, hi = min(vals), max(vals)
+        share = _to_unit(k, hi, rng) - _to_unit(k, lo, rng)
+        v = verdict(share < SPREAD_SHARE)
+        spread[k] = {"min": lo, "max": hi, "share": share, "verdict": v, "identified": v == "identified",
+                     "default_inside": None if defaults is None else bool(lo <= defaults[k] <= hi)}
+    jws = sorted({r["values"][JW_KEY] for r in sel if JW_KEY in r["values"]})
+    v = verdict(len(jws) == 1)
+    spread[JW_KEY] = {"readings": jws, "verdict": v, "identified": v == "identified",
+                      "default_inside": None if defaults is None else defaults.get(JW_KEY) in jws}
+    return {"spread": spread, "n_local": n_local, "n_unsteered": n_unsteered}
+
+
+def holdout_verdict(holdout: list[dict], material: float = HOLDOUT_MATERIAL) -> tuple[bool, list[str]]:
+    """(whether the fit carries over, one sentence per direction).
+
+    A direction improves materially when the prediction is closer to the held-out maneuver than the
+    defaults by at least ``material`` decades and breaks none of its claims; the fit carries over
+    only when both directions do."""
+    parts, ok_all = [], bool(holdout)
+    fac = 10 ** material
+    for h in holdout:
+        head = f"{_m_short(h['train'])} -> {_m_short(h['test'])}: "
+        broken = h.get("test_violations") or []
+        if h["test_distance"] is None or h["test_distance_defaults"] is None:
+            parts.append(head + "a run did not complete, no distance.")
+            ok_all = False
+            continue
+        gain = h["test_distance_defaults"] - h["test_distance"]
+        f = 10 ** abs(gain)
+        if gain >= material:
+            txt = f"closer than the defaults by {gain:.3f} decades (a factor {f:.3g})"
+        elif gain > -material:
+            txt = (f"no material change ({'closer' if gain > 0 else 'farther'} by {abs(gain):.3f} decades, a factor "
+                   f"{f:.3g}; under {material:g} decades, a factor {fac:.3g}, is no material change)")
+        else:
+            txt = f"farther than the defaults by {-gain:.3f} decades (a factor {f:.3g})"
+        if broken:
+            txt += "; the predicted set breaks " + "; ".join(
+                CONSTRAINTS_BY_ID[c]["text"] if c in CONSTRAINTS_BY_ID else c for c in broken)
+        if h.get("fallback"):
+            txt += " (no set kept the fitted maneuver's claims; the least-violating set was used)"
+        parts.append(head + txt + ".")
+        ok_all = ok_all and gain >= material and not broken
+    parts.append("The fit carries over: both predictions come materially closer than the defaults and keep the "
+                 "held-out claims." if ok_all else
+                 f"The fit does not carry over: that needs both predictions at least {material:g} decades closer "
+                 f"than the defaults without breaking a held-out claim.")
+    return ok_all, parts
 
 
 def _rank_key(r: dict) -> tuple:
@@ -700,6 +800,8 @@ def assumption_study(budget: int = 1000, workers: int | None = None, seed: int =
                         "margin_best": None if best is None else best["margins"].get(cid),
                         "value_best": None if best is None else _con_value(best["results"], cid),
                         "value_defaults": _con_value(default_rec["results"], cid),
+                        "cell_defaults": _con_cell(default_rec["results"], cid, cid not in default_rec["violations"]),
+                        "cell_best": None if best is None else _con_cell(best["results"], cid, True),
                         "holds_defaults": cid not in default_rec["violations"]})
     # --- flags, spread
     flags = edge_flags(best["values"], rng_ranges) if best is not None else []
@@ -707,17 +809,8 @@ def assumption_study(budget: int = 1000, workers: int | None = None, seed: int =
     if best is not None:
         thr = NEAR_BEST_FACTOR * best["distance"]
         sel = [r for r in cands if r["feasible"] and r["distance"] <= thr]
-        spread = {}
-        for k in names:
-            vals = [r["values"][k] for r in sel]
-            lo, hi = min(vals), max(vals)
-            share = _to_unit(k, hi, rng_ranges) - _to_unit(k, lo, rng_ranges)
-            spread[k] = {"min": lo, "max": hi, "share": share,
-                         "identified": bool(len(sel) >= 3 and share < SPREAD_SHARE)}
-        jws = sorted({r["values"][JW_KEY] for r in sel})
-        spread[JW_KEY] = {"readings": jws, "identified": bool(len(sel) >= 3 and len(jws) == 1)}
         near = {"threshold": thr, "factor": NEAR_BEST_FACTOR, "n": len(sel), "indices": [r["index"] for r in sel],
-                "spread": spread}
+                **near_best_spread(sel, rng_ranges, base)}
     # --- per reading
     by_reading = {}
     for lab, jw in readings:
@@ -761,6 +854,10 @@ def assumption_study(budget: int = 1000, workers: int | None = None, seed: int =
            # independent unit choices among the fixed rows: rows of one quantity in one unit are one choice
            "unit_choices": len({(QUANTITY_OF[row], u["label"], u["factor"]) for row, u in unit_map.items()
                                 if u["source"] != _SI_SOURCE})}
+    # units whose source says they were chosen from our FCTS runs were chosen on the same tables' entries
+    dof["units_on_targets"] = any(u["source"] != _SI_SOURCE and "chosen" in u["source"].lower()
+                                  and "fcts" in u["source"].lower() for u in unit_map.values())
+    dof["free_with_units"] = dof["free"] + (dof["unit_choices"] if dof["units_on_targets"] else 0)
     reach = {m: {"best": None if best is None else _fc_reaches_limits(best["results"], m),
                  "defaults": _fc_reaches_limits(default_rec["results"], m),
                  "n_feasible_reaching": sum(bool(_fc_reaches_limits(r["results"], m)) for r in cands if r["feasible"]),
@@ -808,7 +905,8 @@ def sensitivity_figure(fit: dict, path: str | Path) -> Path:
     from . import plots
 
     return plots.fig_sensitivity(fit["sensitivity"], sensitivity_columns(), Path(path),
-                                 "one-at-a-time sensitivity of the metrics to the open values")
+                                 "one-at-a-time sensitivity: change from the low to the high end, in % of the value at the "
+                                 "defaults")
 
 
 # --------------------------------------------------------------------------- report section
@@ -873,9 +971,14 @@ def fit_blocks(fit: dict) -> list[tuple]:
                    f"independent (its torque and power integrals move together). "
                    + (f"The units of {dof['units_fixed']} rows were fixed before the fit: {dof['unit_choices']} unit "
                       f"choice{'s' if dof['unit_choices'] != 1 else ''}, since rows of one quantity in one unit are "
-                      f"one choice; if they were chosen by comparing with the same tables, they are "
-                      f"{dof['unit_choices']} more discrete choice{'s' if dof['unit_choices'] != 1 else ''} made on "
-                      f"these targets. " if dof["units_fixed"] else "")
+                      f"one choice. "
+                      + (f"They were chosen on the same tables' FCTS entries: {dof['unit_choices']} more "
+                         f"choice{'s' if dof['unit_choices'] != 1 else ''}, so {dof['free_with_units']} free choices "
+                         f"against {dof['targets']} targets. " if dof["units_on_targets"] else
+                         f"Their source does not say how they were chosen; if by comparing with the same tables, "
+                         f"they are {dof['unit_choices']} more discrete choice{'s' if dof['unit_choices'] != 1 else ''}"
+                         f" made on these targets. ")
+                      if dof["units_fixed"] else "")
                    + "A small distance therefore says that the open values can absorb the differences, not that "
                      "they have been measured: read the spread and the hold-out check below before any value."))
     # open values, best set, flags
@@ -925,14 +1028,15 @@ def fit_blocks(fit: dict) -> list[tuple]:
     B.append(("p", f"A set that breaks one of the paper's qualitative claims is infeasible (never the best, never a "
                    f"near-best set); a run that diverges makes its set infeasible. A claim is decided as stated: any "
                    f"difference counts, with the tolerances shown and without the margin of the report's claims "
-                   f"table. {fit['n_feasible']} of "
+                   f"table ({MARGIN_MIN:.0%} at least; a comparison inside it, a tie there, is marked). "
+                   f"{fit['n_feasible']} of "
                    f"{fit['n_candidates']} candidate sets are feasible (the other claims of a maneuver are not checked "
                    f"where one of its runs did not complete). A constraint binds where it rules out a set closer "
                    f"than the best (alone or together with other claims)."))
     rows = []
     for b in fit["binding"]:
-        rows.append([b["text"], b["source"], ("yes" if b["holds_defaults"] else "NO") + ": " + b["value_defaults"],
-                     "n/a" if b["value_best"] is None else "yes: " + b["value_best"], str(b["n_break"]),
+        rows.append([b["text"], b["source"], b["cell_defaults"],
+                     "n/a" if b["cell_best"] is None else b["cell_best"], str(b["n_break"]),
                      (f"yes: {b['n_break_better']} sets closer than the best break it; dropping only this claim, "
                       f"the best is at {_d(b['distance_without'])}") if b["binds"] else "no"])
     B.append(("table", ["claim (constraint)", "paper", "holds at defaults", "holds at the best set",
@@ -966,7 +1070,9 @@ def fit_blocks(fit: dict) -> list[tuple]:
         + ("" if br is None else f" (FC {_torque_text(br[m]['fc'])} N m)")
         + f", in {r['n_feasible_reaching']} of {r['n_feasible']} feasible sets." for m, r in reach.items())
     B.append(("p", f"Not imposed: the paper says FC's hub torque reaches its limits of +2500 (drive) and -2000 N m "
-                   f"(regeneration): {stated}; reached here means within {100 * (1 - REACH_SHARE):.0f}% of a limit. "
+                   f"(regeneration): {stated}; reached here means as in the report's claims table: FC's largest hub torque >= +2500 x (1 - "
+                   f"{1 - REACH_SHARE:.0%}), for regeneration its smallest <= -2000 x (1 - {1 - REACH_SHARE:.0%}) "
+                   f"(the report's minimum margin). "
                    f"{found}"))
     # residuals
     if best is not None:
@@ -993,39 +1099,53 @@ def fit_blocks(fit: dict) -> list[tuple]:
     if nb is None:
         B.append(("p", "No feasible set, so no spread."))
     else:
-        n_local = sum(fit["sets"][i]["stage"] == "local" for i in nb["indices"])
+        n_local = nb["n_local"]
         B.append(("p", f"{nb['n']} feasible sets lie within {100 * (nb['factor'] - 1):.0f}% of the best distance "
                        f"(<= {nb['threshold']:.3f}), "
                        + (f"all {n_local} from the local refinement" if n_local == nb["n"] and n_local > 1 else
                           f"{n_local} of them from the local refinement") +
                        f". A value whose near-best sets span {100 * SPREAD_SHARE:.0f}% of its range or more is not "
-                       f"identified by the fit. The local refinement samples near the best sets, so this spread "
+                       f"identified by the fit; a narrower span counts as identified only with at least "
+                       f"{MIN_UNSTEERED_NEAR_BEST} near-best sets from the sensitivity and Latin-hypercube stages (here "
+                       f"{nb['n_unsteered']}), otherwise the value is not shown to be identified. The local refinement samples near the best sets, so this spread "
                        f"understates the true one"
                        + (": here it shows the refinement's steps more than how closely the targets fix the values."
                           if n_local == nb["n"] and n_local > 1 else ".")
                   + (" With fewer than 3 near-best sets the spread cannot be judged." if nb["n"] < 3 else "")))
         rows = []
+        thin = (f"{nb['n']} sets, {nb['n_local']} of them local refinements: {nb['n_unsteered']} from the "
+                f"unsteered stages, fewer than {MIN_UNSTEERED_NEAR_BEST}")
+        out = lambda s: "" if s.get("default_inside") in (None, True) else "; the default lies outside it"
         for k in cont:
             s = nb["spread"][k]
-            verdict = ("cannot judge (fewer than 3 sets)" if nb["n"] < 3 else
-                       "narrow among these sets" if s["identified"] else "not identified by the fit")
+            verdict = {"few": "cannot judge (fewer than 3 sets)", "spread": "not identified by the fit",
+                       "thin": f"not shown to be identified (span {100 * s['share']:.0f}%, {thin}{out(s)})",
+                       "identified": f"narrow among these sets{out(s)}"}[s["verdict"]]
             rows.append([_label(fit, k), _range_text(fit, k), _fmt(s["min"]), _fmt(s["max"]),
                          f"{100 * s['share']:.0f}%", verdict])
         s = nb["spread"][JW_KEY]
         rows.append([_label(fit, JW_KEY), _range_text(fit, JW_KEY), ", ".join(f"{v:g}" for v in s["readings"]), "",
-                     "", "cannot judge (fewer than 3 sets)" if nb["n"] < 3 else
-                     "one reading" if s["identified"] else "both readings: not identified by the fit"])
+                     "", {"few": "cannot judge (fewer than 3 sets)",
+                          "spread": "both readings: not identified by the fit",
+                          "thin": f"one reading, not shown to be identified ({thin}{out(s)})",
+                          "identified": f"one reading{out(s)}"}[s["verdict"]]])
         B.append(("table", ["open value", "range", "min among near-best", "max", "share of the range", "verdict"],
                   rows))
-        unid = [_label(fit, k) for k in names if not nb["spread"][k]["identified"]]
+        unid = [_label(fit, k) for k in names if nb["spread"][k]["verdict"] == "spread"]
+        thin_l = [_label(fit, k) for k in names if nb["spread"][k]["verdict"] == "thin"]
         if nb["n"] >= 3 and unid:
             B.append(("p", "The fit does not identify: " + "; ".join(unid) + "."))
+        if nb["n"] >= 3 and thin_l:
+            B.append(("p", "Narrow among the near-best sets but not shown to be identified (" + thin + "): "
+                      + "; ".join(thin_l) + "."))
     # hold-out
     B.append(("h", 3, "Hold-out check: fit on one maneuver, predict the other"))
     B.append(("p", "The fit on one maneuver picks, among the sensitivity and Latin-hypercube sets (which the "
                    "distance did not steer), the one closest to that maneuver's 8 targets that keeps that maneuver's "
                    "claims. Its values, with the other maneuver's own controller gains at their defaults, are run on "
-                   "the other maneuver. The prediction is worth something only if it comes closer than the defaults."))
+                   "the other maneuver. The prediction is worth something only if it comes materially closer than "
+                   f"the defaults (by at least {HOLDOUT_MATERIAL:g} decades, a factor {10 ** HOLDOUT_MATERIAL:.3g}) and keeps the "
+                   f"held-out maneuver's claims."))
     rows = []
     for h in fit["holdout"]:
         rows.append([_m_short(h["train"]), _m_short(h["test"]), _d(h["train_distance"]), _d(h["test_distance"]),
@@ -1034,17 +1154,7 @@ def fit_blocks(fit: dict) -> list[tuple]:
     B.append(("table", ["fit on", "predict", "distance on the fitted maneuver", "held-out distance of the prediction",
                         "held-out distance at the defaults", "held-out distance of a fit on it (same sets)",
                         "held-out claims broken"], rows))
-    parts = []
-    for h in fit["holdout"]:
-        if h["test_distance"] is None or h["test_distance_defaults"] is None:
-            parts.append(f"{_m_short(h['train'])} -> {_m_short(h['test'])}: a run did not complete, no distance.")
-        else:
-            gain = h["test_distance_defaults"] - h["test_distance"]
-            parts.append(f"{_m_short(h['train'])} -> {_m_short(h['test'])}: "
-                         + (f"closer than the defaults by {gain:.3f} decades." if gain > 0 else
-                            f"no closer than the defaults ({-gain:.3f} decades farther): the fit does not carry over.")
-                         + (" (no set kept the fitted maneuver's claims; the least-violating set was used)"
-                            if h["fallback"] else ""))
+    _, parts = holdout_verdict(fit["holdout"])
     B.append(("p", " ".join(parts)))
     # misprint
     B.append(("h", 3, "Is Table 1 misprinted? (l_f and l_r swapped)"))
@@ -1083,8 +1193,11 @@ def fit_blocks(fit: dict) -> list[tuple]:
                f"{r['range'][0]:.2g} -> {r['range'][1]:.2g}" if r["kind"] == "check" else
                f"{r['range'][0]:g} .. {r['range'][1]:g}")
         rows.append([r["label"], rng, eff])
-    B.append(("table", ["open value", "range", "largest effects (low -> high end, others at defaults)"], rows))
-    B.append(("img", "fit_sensitivity", "Sensitivity: change of each metric [%] when one open value moves from the "
-                                        "low to the high end of its range (others at defaults); J_w between its two "
-                                        "readings; the last row is the misprint check, not an open value"))
+    B.append(("table", ["open value", "range", "largest effects: change from the low to the high end, in % of the "
+                                               "value at the defaults (others at defaults)"], rows))
+    B.append(("img", "fit_sensitivity", "Sensitivity: change of each metric from the low to the high end of one open "
+                                        "value's range (others at defaults), in % of the metric's value at the "
+                                        "defaults, (high - low) / defaults: a change can exceed -100% although each "
+                                        "metric is >= 0; J_w between its two readings; the last row is the misprint "
+                                        "check, not an open value"))
     return B
