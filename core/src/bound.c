@@ -53,21 +53,26 @@ static op_real amax_abs(const op_traction *t)
     return a > b ? a : b;
 }
 
-int32_t op_speed_tube_feasible(const op_vehicle_params *vp, const op_env *env, const op_real *mu,
-                               const op_real *v_ref, int32_t n, int32_t k0, op_real h_s, op_real v0_mps,
-                               op_real E_mps)
+int32_t op_speed_reach(const op_vehicle_params *vp, const op_env *env, const op_real *mu, const op_real *v_ref,
+                       int32_t n, int32_t k0, op_real h_s, op_real v0_mps, op_real E_mps, op_real *lo_mps,
+                       op_real *hi_mps)
 {
     op_real lo = v0_mps, hi = v0_mps;
     int32_t k;
     if (k0 < 0 || k0 >= n) return 0;
-    if (fabs(v0_mps - v_ref[k0]) > E_mps) return 0;
-    for (k = k0; k + 1 < n; ++k) {
+    if (v_ref && fabs(v0_mps - v_ref[k0]) > E_mps) return 0;
+    for (k = k0; k < n; ++k) {
         op_traction tl, th, tl2, th2;
         op_real A;
         /* the tube at tick k */
-        if (lo < v_ref[k] - E_mps) lo = v_ref[k] - E_mps;
-        if (hi > v_ref[k] + E_mps) hi = v_ref[k] + E_mps;
-        if (lo > hi) return 0;
+        if (v_ref) {
+            if (lo < v_ref[k] - E_mps) lo = v_ref[k] - E_mps;
+            if (hi > v_ref[k] + E_mps) hi = v_ref[k] + E_mps;
+            if (lo > hi) return 0;
+        }
+        if (lo_mps) lo_mps[k] = lo;
+        if (hi_mps) hi_mps[k] = hi;
+        if (k + 1 == n) break;
         /* within a tick the speed moves by at most h A: evaluate the limits where they are
          * largest over that excursion (a_max and a_min both fall as the speed grows) */
         op_traction_limits(vp, &env[k], lo, mu[k], &tl);
@@ -79,9 +84,14 @@ int32_t op_speed_tube_feasible(const op_vehicle_params *vp, const op_env *env, c
         lo = lo + h_s * tl2.a_min_mps2;
         hi = hi + h_s * th2.a_max_mps2;
     }
-    if (lo < v_ref[n - 1] - E_mps) lo = v_ref[n - 1] - E_mps;
-    if (hi > v_ref[n - 1] + E_mps) hi = v_ref[n - 1] + E_mps;
-    return lo <= hi;
+    return 1;
+}
+
+int32_t op_speed_tube_feasible(const op_vehicle_params *vp, const op_env *env, const op_real *mu,
+                               const op_real *v_ref, int32_t n, int32_t k0, op_real h_s, op_real v0_mps,
+                               op_real E_mps)
+{
+    return op_speed_reach(vp, env, mu, v_ref, n, k0, h_s, v0_mps, E_mps, 0, 0);
 }
 
 op_real op_speed_error_bound(const op_vehicle_params *vp, const op_env *env, const op_real *mu,

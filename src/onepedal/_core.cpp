@@ -372,6 +372,19 @@ double speed_error_bound(nb::dict vehicle, Arr v_ref, Arr grade, Arr wind, Arr a
     return out;
 }
 
+// Speeds reachable at each tick k0..n-1 from v0 at k0 (op_speed_reach without a tube); NaN before k0.
+nb::tuple speed_reach(nb::dict vehicle, Arr grade, Arr wind, Arr aero, Arr mu, double h_s, int k0, double v0) {
+    const op_vehicle_params vp = to_vehicle(vehicle);
+    const size_t n = mu.shape(0);
+    if (n < 1 || k0 < 0 || (size_t)k0 >= n || !(h_s > 0.0))
+        throw nb::value_error("speed_reach: need n >= 1, 0 <= k0 < n, h > 0");
+    std::vector<op_env> env = env_list(grade, wind, aero, n);
+    auto lo = owned_array({n}), hi = owned_array({n});
+    for (size_t k = 0; k < (size_t)k0; ++k) lo.data()[k] = hi.data()[k] = NAN;
+    op_speed_reach(&vp, env.data(), mu.data(), nullptr, (int32_t)n, k0, h_s, v0, 0.0, lo.data(), hi.data());
+    return nb::make_tuple(lo, hi);
+}
+
 std::vector<std::tuple<std::string, std::string, std::string>> trace_columns() {
     std::vector<std::tuple<std::string, std::string, std::string>> v;
     for (int32_t i = 0; i < OP_N_TRACE; ++i) v.emplace_back(op_trace_name(i), op_trace_unit(i), op_trace_desc(i));
@@ -405,6 +418,9 @@ NB_MODULE(_core, m) {
     m.def("speed_error_bound", &speed_error_bound, nb::arg("vehicle"), nb::arg("v_ref"), nb::arg("grade"),
           nb::arg("wind"), nb::arg("aero"), nb::arg("mu"), nb::arg("h"), nb::arg("k0"), nb::arg("v0"), nb::arg("tol"),
           "Smallest worst-case speed error any controller can reach from v0 at tick k0 (op_speed_error_bound).");
+    m.def("speed_reach", &speed_reach, nb::arg("vehicle"), nb::arg("grade"), nb::arg("wind"), nb::arg("aero"),
+          nb::arg("mu"), nb::arg("h"), nb::arg("k0"), nb::arg("v0"),
+          "Interval of speeds reachable at each tick from v0 at tick k0 (op_speed_reach, no tube).");
     m.def("trace_columns", &trace_columns);
     m.def("metric_list", &metric_list);
     m.def("vehicle_fields", &vehicle_fields);

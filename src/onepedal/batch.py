@@ -327,8 +327,7 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     names = _status_names(status)
     if np.any(names == "bad_input"):  # everything the core checks is validated above: a bug, never a result
         raise RuntimeError("the core refused a run of the batch (bad_input): please report this")
-    mets = {name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else metrics[:, i].copy())
-            for i, (name, _, _) in enumerate(METRICS)}
+    mets = _metric_columns(metrics)
     mu_u = np.broadcast_to(np.asarray(view.controller.mu_usable, dtype=float), (n,))
     # varied keys the run never reads are named like a --set key (overrides included)
     warn = [w for w in scenario_warnings(sc, kind, overrides=list(sc._overrides or []) + list(arrays))
@@ -342,6 +341,12 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
         warn.append(f"{int(past.sum())} of {n} runs had the front wheel past the tire's peak slip (metric "
                     f"time_past_peak_slip > 0): it spun up or locked")
     return BatchResult(mets, names, t_end, {k: v.copy() for k, v in arrays.items()}, traces, warn)
+
+
+def _metric_columns(metrics: np.ndarray) -> dict[str, np.ndarray]:
+    """Metric name -> column of an (N, M) metric matrix; counts as integers."""
+    return {name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else metrics[:, i].copy())
+            for i, (name, _, _) in enumerate(METRICS)}
 
 
 def _status_names(status: np.ndarray) -> np.ndarray:
@@ -409,6 +414,4 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
                     bar.advance(task, done)
         else:
             list(ex.map(work, range(n)))
-    return BatchResult({name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else metrics[:, i].copy())
-                        for i, (name, _, _) in enumerate(METRICS)},
-                       _status_names(status), t_end, {"index": np.arange(n)}, traces)
+    return BatchResult(_metric_columns(metrics), _status_names(status), t_end, {"index": np.arange(n)}, traces)

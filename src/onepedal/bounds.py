@@ -108,22 +108,11 @@ def _speed_bound(sc, c, mu_arr, k0: int, v0: float) -> float:
 
 
 def _reachable_speeds(sc, c, mu_arr, k0: int, v0: float, k1: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Interval of speeds reachable at each tick k0..k1 from v0 at k0 (no tube), as the C bound propagates it."""
+    """Interval of speeds reachable at each tick k0..k1 from v0 at k0 (no tube): the C bound's propagation."""
     s = _env(c)
-    n, h = (len(mu_arr) if k1 is None else k1 + 1), c.config["dt_s"]
-    lo = np.full(n, np.nan)
-    hi = np.full(n, np.nan)
-    lo[k0] = hi[k0] = v0
-    vec = lambda x: np.full(1, float(x))
-    for k in range(k0, n - 1):
-        def lim(v):
-            return _core.traction_limits(c.vehicle, vec(v), s["grade_rad"][k:k + 1], s["wind_mps"][k:k + 1],
-                                         s["aero_factor"][k:k + 1], mu_arr[k:k + 1])
-        tl, th = lim(lo[k]), lim(hi[k])
-        A = 1.05 * max(abs(tl["a_max"][0]), abs(tl["a_min"][0]), abs(th["a_max"][0]), abs(th["a_min"][0])) + 1e-3
-        lo[k + 1] = lo[k] + h * lim(lo[k] + h * A)["a_min"][0]
-        hi[k + 1] = hi[k] + h * lim(hi[k] - h * A)["a_max"][0]
-    return lo, hi
+    n = len(mu_arr) if k1 is None else k1 + 1
+    return _core.speed_reach(c.vehicle, *(np.ascontiguousarray(s[k][:n]) for k in ("grade_rad", "wind_mps", "aero_factor")),
+                             np.ascontiguousarray(mu_arr[:n]), c.config["dt_s"], int(k0), float(v0))
 
 
 #: Least speed of the position bound's scope [m/s] (above it, and with v + wind >= 0, the traction

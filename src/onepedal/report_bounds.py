@@ -9,19 +9,15 @@ from __future__ import annotations
 from typing import Any
 
 from . import bounds
+from .report import KMH, _fmt  # the report's number format (report imports this module lazily)
 from .scenario import load_scenario
 
 __all__ = ["bound_rows", "bound_blocks", "load_split_finding", "ROBUST_GRID"]
 
-KMH = 3.6
 
 #: Open values the speed bound depends on, over their plausible readings (docs/paper-notes.md 5):
 #: the initial speed (aero) and the reading of J_w (the free rear wheel's inertia).
 ROBUST_GRID = {"initial.v0": (0.0, 10.0, 25.0), "vehicle.wheel_inertia": (1.632, 3.264, 6.528)}
-
-
-def _fmt(x: float, d: int = 4) -> str:
-    return f"{x:.{d}g}"
 
 
 def bound_rows(runs: dict, maneuvers=("paper-speed", "paper-position")) -> list[dict]:

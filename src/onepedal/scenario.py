@@ -391,12 +391,19 @@ class Compiled:
 
         Keys ``x_ref_m``, ``v_ref_mps``, ``a_ref_mps2``, ``grade_rad`` (offset included),
         ``wind_mps``, ``aero_factor``, ``mu_scale``; a channel placed against position is NaN.
-        O(ticks) memory: for plots, reports and tests, not needed by a run.
+        O(ticks) memory: for plots, reports and tests, not needed by a run. Evaluated once and
+        cached; the arrays are read-only.
         """
         from . import _core
 
-        arr = _core.sample_profiles(self.config, self.profiles)
-        return {k: arr[:, i].copy() for i, k in enumerate(SAMPLED_COLUMNS)}
+        cached = self.__dict__.get("_sampled")
+        if cached is None:  # evaluated once per compiled scenario (the arrays are read-only)
+            arr = _core.sample_profiles(self.config, self.profiles)
+            cached = {k: arr[:, i].copy() for i, k in enumerate(SAMPLED_COLUMNS)}
+            for v in cached.values():
+                v.setflags(write=False)
+            self.__dict__["_sampled"] = cached
+        return dict(cached)
 
 
 def _csv_path(csv: str, base_dir: Path | None) -> Path:

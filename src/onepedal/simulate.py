@@ -104,7 +104,7 @@ class Result:
 
 
 #: Metrics that count something (written as integers).
-INTEGER_METRICS = frozenset(name for name, unit, _ in METRICS if "an integer" in _ or name == "plant_steps")
+INTEGER_METRICS = frozenset(name for name, _, desc in METRICS if "an integer" in desc)
 #: Metrics that are a number of ticks times dt [s] (written without float noise).
 TIME_METRICS = frozenset(name for name, unit, _ in METRICS if unit == "s")
 

@@ -61,6 +61,17 @@ int32_t op_speed_tube_feasible(const op_vehicle_params *vp, const op_env *env, c
                                op_real E_mps);
 
 /**
+ * @brief The reachability of op_speed_tube_feasible, with the intervals it propagates.
+ * @param v_ref  reference speeds, or NULL: no tube (every reachable speed)
+ * @param lo_mps, hi_mps optional outputs (n entries, or NULL): the interval of speeds at each tick
+ *               k0..n-1 (within the tube when v_ref is given; written until the tube empties)
+ * @return 1 when the interval stays non-empty to the last tick, 0 otherwise
+ */
+int32_t op_speed_reach(const op_vehicle_params *vp, const op_env *env, const op_real *mu, const op_real *v_ref,
+                       int32_t n, int32_t k0, op_real h_s, op_real v0_mps, op_real E_mps, op_real *lo_mps,
+                       op_real *hi_mps);
+
+/**
  * @brief Smallest E for which op_speed_tube_feasible holds (bisection to tol_mps).
  * @return the bound [m/s]: no controller keeps max_k |v_k - v_ref,k| (k >= k0) below it
  */
