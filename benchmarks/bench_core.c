@@ -124,20 +124,37 @@ int main(int argc, char **argv)
     double grade_y[4];
     op_vehicle_params vp = {1346, 1.56, 1.04, 0.5, 1.39, 0.335, 2.0, 1.225, 9.81, 0.282, 3.264,
                             0.015, 0.1, 0.1, 25, 1.5, 0.5, 25, 1.5, 0.5};
-    op_powertrain_params pt = {30.0, 1.0, 2500.0, -2000.0, 200.0};
-    op_ctrl_params cp;
-    op_sim_config cfg = {dt, NSTEP, sub, argc > 5 ? atof(argv[5]) : 1e-4, getenv("OP_JAC_EVERY") ? atoi(getenv("OP_JAC_EVERY")) : 4, 0, 1, 200.0};
+    op_powertrain_params pt = {30.0, 1.0};
+    op_loop loop;
+    op_sim_config cfg = {dt, NSTEP, sub, argc > 5 ? atof(argv[5]) : 1e-4, getenv("OP_JAC_EVERY") ? atoi(getenv("OP_JAC_EVERY")) : 4, 0, 1, 200.0, 0.45};
     op_profiles pr;
     op_sim_result res;
     double y0[OP_NX] = {0, v0, 0, 0, 0, 0};
     double *owned = NULL;
     int i;
-    memset(&cp, 0, sizeof cp);
-    cp.kind = kind; cp.mode = mode; cp.fz_source = OP_FZ_IDEAL;
-    cp.mu_usable = 0.45; cp.r_ratio = 2.0; cp.K_mps2 = 3.0; cp.K1_mps2 = 1.0; cp.K2_mps2 = 3.0;
-    cp.e_scale = 1.0; cp.edot_scale_mps = 1.0; cp.m_kg = vp.m_kg; cp.r_w_m = vp.r_w_m;
-    cp.J_w_kgm2 = vp.J_w_kgm2; cp.f_roll = vp.f_roll; cp.v_roll_eps_mps = vp.v_roll_eps_mps;
-    cp.g_mps2 = vp.g_mps2; cp.lf_m = vp.lf_m; cp.lr_m = vp.lr_m; cp.h_cg_m = vp.h_cg_m;
+    /* the loop by name, as any caller builds it (op_loop.h) */
+    op_loop_init(&loop);
+    if (op_loop_set_stage(&loop, OP_ROLE_SENSOR, "ideal") || op_loop_set_stage(&loop, OP_ROLE_ESTIMATOR, "ideal") ||
+        op_loop_set_stage(&loop, OP_ROLE_CONTROLLER, kind == 0 ? "fcts" : "fc") ||
+        op_loop_set_stage(&loop, OP_ROLE_ACTUATOR, "torque-limit"))
+        return 2;
+    {
+        const char *names[] = {"mode", "fz_source", "mu_usable", "r_ratio", "K_mps2", "K1_mps2", "K2_mps2", "e_scale",
+                               "edot_scale_mps", "m_kg", "r_w_m", "J_w_kgm2", "f_roll", "v_roll_eps_mps", "g_mps2",
+                               "lf_m", "lr_m", "h_cg_m"};
+        const double vals[] = {mode, OP_FZ_IDEAL, 0.45, 2.0, 3.0, 1.0, 3.0, 1.0, 1.0, vp.m_kg, vp.r_w_m, vp.J_w_kgm2,
+                               vp.f_roll, vp.v_roll_eps_mps, vp.g_mps2, vp.lf_m, vp.lr_m, vp.h_cg_m};
+        for (i = 0; i < (int)(sizeof vals / sizeof vals[0]); ++i) {
+            /* each controller takes the fields it has (fcts: mu_usable, r; fc: the K's) */
+            if (op_stage_field(loop.stage[OP_ROLE_CONTROLLER], names[i]) &&
+                op_loop_set(&loop, OP_ROLE_CONTROLLER, names[i], vals[i]))
+                return 2;
+        }
+        if (op_loop_set(&loop, OP_ROLE_ACTUATOR, "T_max_Nm", 2500.0) ||
+            op_loop_set(&loop, OP_ROLE_ACTUATOR, "T_min_Nm", -2000.0) ||
+            op_loop_set(&loop, OP_ROLE_ACTUATOR, "omega_max_radps", 200.0) || op_loop_check(&loop))
+            return 2;
+    }
     /* the paper maneuver as knots: acceleration reference from v0 at x = 0 */
     grade_y[0] = grade_y[3] = 0.0;
     grade_y[1] = grade_y[2] = grade_deg * (OP_PI / 180.0); /* as math.radians */
@@ -167,7 +184,7 @@ int main(int argc, char **argv)
         int r, a_, b_;
         for (r = 0; r < reps; ++r) {
             double a = now_s();
-            op_sim_run(&vp, &pt, &cp, &cfg, &pr, y0, NULL, 0, &res);
+            op_sim_run(&vp, &pt, &loop, &cfg, &pr, y0, NULL, 0, &res);
             a = now_s() - a;
             ts[r] = a;
             if (a < best) best = a;

@@ -19,9 +19,12 @@ function(op_c99_target tgt)
   endif()
 endfunction()
 
-add_library(onepedal_core STATIC src/tire.c src/plant.c src/control.c src/signal.c src/sim.c src/bound.c)
+# The loop's stages (registry, ECU part): one C file per stage kind, listed once here.
+set(OP_STAGE_SOURCES src/loop.c src/control.c src/fcts.c src/fc.c src/ideal.c src/actuator.c)
+
+add_library(onepedal_core STATIC src/tire.c src/plant.c src/signal.c src/sim.c src/bound.c ${OP_STAGE_SOURCES})
 op_c99_target(onepedal_core)
 
-# The controller alone, as it would be built for an ECU (no plant, no runner).
-add_library(onepedal_ctrl STATIC src/control.c)
+# The loop's stages alone, as they would be built for an ECU (no plant, no runner).
+add_library(onepedal_ctrl STATIC ${OP_STAGE_SOURCES})
 op_c99_target(onepedal_ctrl)

@@ -34,6 +34,7 @@ import pytest
 import tomli_w
 
 import onepedal
+from onepedal import _core
 from onepedal import ScenarioError
 from onepedal.batch import BATCH_KEYS, _profile_keys
 from onepedal.cli import main as cli_main
@@ -431,12 +432,15 @@ def test_profile_keys_list_every_key_the_signals_depend_on(scenario):
         except ScenarioError:
             continue  # an invalid combination (checked above)
         tested += 1
-        # passed per run by the batch: the grade offset, and the reference's integration constants
-        # (scenario.reference_constants, the same rule for single runs and batches)
-        unread = {"grade_offset_rad", "ref_v0_mps", "ref_x0_m"}
+        # passed per run by the batch (_core.batch_run_columns): the grade offset, the reference's
+        # integration constants (scenario.reference_constants, the same rule for single runs and
+        # batches) and the metric's mu_usable
+        unread = set(_core.batch_run_columns())
+        assert unread == {"grade_offset_rad", "ref_v0_mps", "ref_x0_m", "mu_usable"}
         changed = [k for k in set(base.profiles) | set(c.profiles)
                    if k not in unread and not _same(base.profiles.get(k), c.profiles.get(k))]
-        changed += [f"config.{k}" for k in set(base.config) | set(c.config) if base.config.get(k) != c.config.get(k)]
+        changed += [f"config.{k}" for k in set(base.config) | set(c.config)
+                    if k not in unread and base.config.get(k) != c.config.get(k)]
         if changed:
             assert key in listed, f"{scenario}: {key} changes {changed} but is not in _profile_keys {sorted(listed)}"
     assert tested > 25

@@ -96,14 +96,23 @@ def test_unknown_controller_is_refused_not_run_as_fc(kind):
 
 
 def test_core_refuses_unknown_kind_and_mode():
-    """The core returns bad_input for kind 7 or mode 5 (it ran FC / the position law before)."""
+    """An unknown stage name, mode 5 or load source 3 is refused by the registry and the field ranges
+    (before the registry, kind 7 ran FC and mode 5 the position law)."""
     c = compile_scenario(load_scenario("paper-speed"), trace=False)
-    for field, value in (("kind", 7), ("mode", 5), ("fz_source", 3), ("kind", -1)):
-        ctrl = dict(c.controller, **{field: value})
-        out = _core.run(c.vehicle, c.powertrain, ctrl, c.config, c.profiles, c.x0)
-        assert out["status"] == 4, (field, value)  # OP_ERR_BAD_INPUT
-    with pytest.raises(ValueError, match="integer"):
-        _core.run(c.vehicle, c.powertrain, dict(c.controller, kind=0.5), c.config, c.profiles, c.x0)
+
+    def run_with(role, **kw):
+        loop = {r: dict(d) for r, d in c.loop.items()}
+        loop[role].update(kw)
+        return _core.run(c.vehicle, c.powertrain, loop, c.config, c.profiles, c.x0)
+
+    for role, kind in (("controller", "pid"), ("controller", "FCTS"), ("sensor", "noisy"), ("actuator", "fcts")):
+        with pytest.raises(ValueError, match=f"unknown {role} '{kind}'"):
+            run_with(role, kind=kind)
+    for field, value in (("mode", 5), ("fz_source", 3), ("mode", -1), ("mode", 0.5), ("mu_usable", 0.0)):
+        with pytest.raises(ValueError, match=f"'{field}' = .* outside the allowed range"):
+            run_with("controller", **{field: value})
+    with pytest.raises(KeyError, match="unknown key 'K_mps2'"):  # an FC gain given to FCTS is refused, not ignored
+        run_with("controller", K_mps2=3.0)
 
 
 # --------------------------------------------------------------------------- wheel spin

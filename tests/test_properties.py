@@ -14,7 +14,10 @@ from hypothesis import strategies as st
 from onepedal import _core
 from conftest import compiled_dicts
 
-CTRL = compiled_dicts().controller
+#: The controller stages' dicts as a scenario fills them (field tables of op_fcts.h / op_fc.h)
+_CTRL = {k: compiled_dicts(controller=k).loop["controller"] for k in ("fcts", "fc")}
+#: Fields the tests read (model, FCTS and FC fields together)
+CTRL = {**_CTRL["fc"], **_CTRL["fcts"]}
 
 speeds = st.floats(-40.0, 60.0)
 state = st.fixed_dictionaries({
@@ -25,8 +28,8 @@ state = st.fixed_dictionaries({
 
 
 def ctrl(kind, mode, **kw):
-    c = dict(CTRL)
-    c.update(kind=0 if kind == "fcts" else 1, mode=0 if mode == "speed" else 1, **kw)
+    c = dict(_CTRL[kind])
+    c.update(mode=0 if mode == "speed" else 1, **kw)
     return c
 
 

@@ -565,7 +565,9 @@ def check_saturation_flags(d: dict, r) -> None:
     bits = tr["saturated"].astype(int)
     assert np.array_equal(bits, tr["saturated"]) and np.all((bits >= 0) & (bits <= 7))
     fz = np.maximum(tr["Fz_f"], 0.0)
-    if sc.controller.fz_source == "ideal":
+    if kind == "fc":  # FC has no friction bound: the column says so rather than show one it ignores
+        assert np.all(np.isnan(tr["Fx_max"])), "Fx_max is NaN for FC"
+    elif sc.controller.fz_source == "ideal":
         assert np.array_equal(tr["Fx_max"], sc.controller.mu_usable * fz), "Fx_max = mu_usable Fz_f"
     want1 = np.abs(tr["F_net"]) > tr["Fx_max"] if kind == "fcts" else np.zeros(len(bits), bool)
     assert np.array_equal((bits & 1) != 0, want1), "bit 1: |F| > Fx_max (FCTS only)"

@@ -26,22 +26,6 @@ void op_env_update(op_env *env)
     env->cos_grade = cos(env->grade_rad);
 }
 
-op_real op_powertrain_limit(const op_powertrain_params *pt, op_real T_req_Nm, op_real omega_f_radps)
-{
-    op_real hi = pt->T_max_Nm, lo = pt->T_min_Nm;
-    const op_real w = fabs(omega_f_radps);
-    const op_real band = 0.1 * pt->omega_max_radps;
-    if (w > pt->omega_max_radps - band) {
-        op_real f = (pt->omega_max_radps - w) / band;
-        if (f < 0.0) f = 0.0;
-        /* only the torque that speeds the wheel up further is derated */
-        if (omega_f_radps > 0.0) hi *= f; else lo *= f;
-    }
-    if (T_req_Nm > hi) return hi;
-    if (T_req_Nm < lo) return lo;
-    return T_req_Nm;
-}
-
 void op_static_loads(const op_vehicle_params *vp, op_real grade_rad, op_real Fa_N,
                      op_real *Fz_f_N, op_real *Fz_r_N)
 {
@@ -131,11 +115,11 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
 
     /* Slip (Eqs 8-9) and friction (Eq. 7) */
     op_real dsf_dvrw, dsf_dv, dsr_dvrw, dsr_dv, dmuf = 0.0, dmur = 0.0;
-    const op_real sf = op_tire_slip(r * wf, v, vp->v_slip_eps_mps, &dsf_dvrw, &dsf_dv);
-    const op_real sr = op_tire_slip(r * wr, v, vp->v_slip_eps_mps, &dsr_dvrw, &dsr_dv);
+    const op_real sf = op_tire_slip_i(r * wf, v, vp->v_slip_eps_mps, &dsf_dvrw, &dsf_dv);
+    const op_real sr = op_tire_slip_i(r * wr, v, vp->v_slip_eps_mps, &dsr_dvrw, &dsr_dv);
     /* d mu / d sigma costs a cos: only when the Jacobian is asked for */
-    const op_real muf = op_tire_mu(&tf, env->mu_scale, sf, jac ? &dmuf : 0);
-    const op_real mur = op_tire_mu(&tr, env->mu_scale, sr, jac ? &dmur : 0);
+    const op_real muf = op_tire_mu_i(&tf, env->mu_scale, sf, jac ? &dmuf : 0);
+    const op_real mur = op_tire_mu_i(&tr, env->mu_scale, sr, jac ? &dmur : 0);
 
     /* Aero (Eq. 2) */
     const op_real va = v + env->v_wind_mps;

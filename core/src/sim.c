@@ -34,6 +34,16 @@ static const char *const k_metric_descs[] = {
 #undef X
 };
 
+#define OP_PARAMS_TYPE op_sim_config
+static const op_field k_config_fields[] = {OP_SIM_CONFIG_FIELDS(OP_STAGE_FIELD)};
+#undef OP_PARAMS_TYPE
+
+const op_field *op_sim_config_fields(int32_t *n)
+{
+    if (n) *n = OP_COUNT(k_config_fields);
+    return k_config_fields;
+}
+
 const char *op_trace_name(int32_t i) { return (i >= 0 && i < OP_N_TRACE) ? k_trace_names[i] : 0; }
 const char *op_trace_unit(int32_t i) { return (i >= 0 && i < OP_N_TRACE) ? k_trace_units[i] : 0; }
 const char *op_trace_desc(int32_t i) { return (i >= 0 && i < OP_N_TRACE) ? k_trace_descs[i] : 0; }
@@ -116,8 +126,7 @@ typedef struct {
 } op_acc;
 
 static void record_metrics(op_real *M, op_acc *acc, int32_t k, op_real dt, op_real e,
-                           op_real ev, const op_real y[OP_NX], const op_plant_out *o,
-                           const op_ctrl_output *c, op_real mu_usable)
+                           op_real ev, const op_real y[OP_NX], const op_plant_out *o)
 {
     const op_real P = y[OP_T] * y[OP_WF];
     const op_real cur[5] = {fabs(e), fabs(y[OP_T]), fabs(P), P > 0.0 ? P : 0.0, P < 0.0 ? -P : 0.0};
@@ -138,8 +147,6 @@ static void record_metrics(op_real *M, op_acc *acc, int32_t k, op_real dt, op_re
     if (fabs(o->slip_f) > M[OP_M_max_abs_slip_front]) M[OP_M_max_abs_slip_front] = fabs(o->slip_f);
     M[OP_M_final_error] = e;
     M[OP_M_final_speed] = y[OP_V];
-    (void)c;
-    (void)mu_usable;
 }
 
 static void finish_metrics(op_real *M, const op_acc *acc, op_real t_s, op_real x0, op_real x)
@@ -200,15 +207,40 @@ static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_
     row[OP_TR_mu_scale] = env->mu_scale;
 }
 
+static int32_t config_ok(const op_sim_config *cfg)
+{
+    int32_t i;
+    for (i = 0; i < OP_COUNT(k_config_fields); ++i) {
+        if (!op_field_ok(&k_config_fields[i], op_field_get(&k_config_fields[i], cfg))) return 0;
+    }
+    return 1;
+}
+
+/* The true plant outputs at a tick: what a sensor stage looks at. */
+static void fill_truth(op_truth *tr, const op_vehicle_params *vp, const op_real y[OP_NX], const op_plant_out *o,
+                       const op_env *env)
+{
+    tr->x_m = y[OP_X];
+    tr->v_mps = y[OP_V];
+    tr->omega_f_radps = y[OP_WF];
+    tr->omega_r_radps = y[OP_WR];
+    tr->a_mps2 = o->a_mps2;
+    tr->T_hub_Nm = y[OP_T];
+    tr->grade_rad = env->grade_rad;
+    tr->Fa_N = o->Fa_N;
+    tr->Fx_r_N = o->Fx_r_N;
+    tr->Fz_f_N = o->Fz_f_N;
+    tr->mu_peak = vp->D_f * env->mu_scale;
+}
+
 op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt,
-                     const op_ctrl_params *cp, const op_sim_config *cfg,
+                     op_loop *loop, const op_sim_config *cfg,
                      const op_profiles *prof, const op_real x0[OP_NX],
                      op_real *trace, int32_t trace_rows, op_sim_result *res)
 {
     op_real y[OP_NX], f[OP_NX], jac[9];
     op_real *M = res->metrics;
     op_acc acc = {{0}, 0, 0, {0}, 0, 0};
-    op_ctrl_state cs;
     op_plant_model pm;
     op_env env;
     op_env_cursors cur;
@@ -223,6 +255,8 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     op_real T_req = 0.0, t = 0.0, x_last = x0[OP_X], slip_peak, road_mu_min = INFINITY;
     op_env env_jac;            /* environment the cached Jacobian was evaluated in */
     int32_t jac_age = 0, last_steps = 1;
+    const op_stage *sen, *est, *ctl, *act;
+    void *sp, *ss, *ep, *es, *cp, *cs, *ap, *as;
 
     res->status = OP_OK;
     res->k_end = 0;
@@ -231,14 +265,11 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     for (i = 0; i < OP_N_METRICS; ++i) M[i] = 0.0;
 
     /* Preconditions: the Python edge validates; this guards other callers. An
-     * unknown controller kind, mode or load source is refused, never mapped
-     * onto a known one. */
-    if (!(dt > 0.0) || cfg->n_steps < 1 || cfg->substeps < 1 || cfg->trace_every < 0 || cfg->jac_every < 1 ||
-        !(vp->m_kg > 0.0) || !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) || !(vp->v_slip_eps_mps > 0.0) ||
-        !(vp->v_roll_eps_mps > 0.0) || !(cfg->v_max_mps > 0.0) || !(vp->D_f > 0.0) || !(vp->B_f > 0.0) ||
-        (cp->kind != OP_CTRL_FCTS && cp->kind != OP_CTRL_FC) ||
-        (cp->mode != OP_MODE_SPEED && cp->mode != OP_MODE_POSITION) ||
-        (cp->fz_source != OP_FZ_IDEAL && cp->fz_source != OP_FZ_STATIC) || !profiles_ok(prof)) {
+     * unknown stage, or a field out of its range (an unknown mode, load
+     * source), is refused, never mapped onto a known one. */
+    if (!loop || !config_ok(cfg) || !(vp->m_kg > 0.0) || !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) ||
+        !(vp->v_slip_eps_mps > 0.0) || !(vp->v_roll_eps_mps > 0.0) || !(vp->D_f > 0.0) || !(vp->B_f > 0.0) ||
+        op_loop_check(loop) != OP_OK || !profiles_ok(prof)) {
         res->status = OP_ERR_BAD_INPUT;
         return OP_ERR_BAD_INPUT;
     }
@@ -246,6 +277,18 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         res->status = OP_ERR_BUFFER;
         return OP_ERR_BUFFER;
     }
+    sen = loop->stage[OP_ROLE_SENSOR];
+    est = loop->stage[OP_ROLE_ESTIMATOR];
+    ctl = loop->stage[OP_ROLE_CONTROLLER];
+    act = loop->stage[OP_ROLE_ACTUATOR];
+    sp = &loop->params[OP_ROLE_SENSOR];
+    ss = &loop->state[OP_ROLE_SENSOR];
+    ep = &loop->params[OP_ROLE_ESTIMATOR];
+    es = &loop->state[OP_ROLE_ESTIMATOR];
+    cp = &loop->params[OP_ROLE_CONTROLLER];
+    cs = &loop->state[OP_ROLE_CONTROLLER];
+    ap = &loop->params[OP_ROLE_ACTUATOR];
+    as = &loop->state[OP_ROLE_ACTUATOR];
 
     op_plant_init(&pm, vp, pt, dt / (op_real)cfg->substeps);
     tire_f.B = vp->B_f;
@@ -256,7 +299,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     /* wheels start rolling with zero slip */
     y[OP_WF] = y[OP_V] / vp->r_w_m;
     y[OP_WR] = y[OP_V] / vp->r_w_m;
-    op_ctrl_reset(cp, &cs);
+    op_loop_reset(loop);
     op_ref_reset(&prof->ref, &rs);
     op_cursor_reset(&cur.grade);
     op_cursor_reset(&cur.wind);
@@ -268,8 +311,12 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     env.cos_grade = 1.0;
     for (k = 0; k <= cfg->n_steps; ++k) {
         op_plant_out o;
+        op_truth truth;
+        op_meas meas;
         op_ctrl_input in;
         op_ctrl_output c;
+        op_act_input ai;
+        op_act_output ao;
         int32_t limited;
         const int32_t last = k == cfg->n_steps;
         t = (op_real)k * dt; /* t = k h (ARCHITECTURE principle 4) */
@@ -297,21 +344,19 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         if (o.Fz_f_N < 0.0 || o.Fz_r_N < 0.0) { st = OP_ERR_WHEEL_LIFT; break; }
         x_last = y[OP_X];
 
-        /* Sensors: "ideal" estimator, the plant's true values at the tick */
-        in.x_m = y[OP_X];
-        in.v_mps = y[OP_V];
-        in.omega_f_radps = y[OP_WF];
-        in.a_mps2 = o.a_mps2;
-        in.grade_rad = env.grade_rad;
-        in.Fa_N = o.Fa_N;
-        in.Fx_r_N = o.Fx_r_N;
-        in.Fz_f_N = o.Fz_f_N;
+        /* the loop's stages (Fig. 7): sensor -> estimator -> controller -> actuator */
+        fill_truth(&truth, vp, y, &o, &env);
+        sen->sensor(sp, ss, &truth, &meas);
+        est->estimator(ep, es, &meas, &in.k);
         op_ref_eval(&prof->ref, &rs, t, (op_real)(k + 1) * dt, last, k + 1 == cfg->n_steps, &in.x_ref_m,
                     &in.v_ref_mps, &in.a_ref_mps2);
-        op_ctrl_step(cp, &cs, &in, &c);
-
-        /* actuator limits of the powertrain */
-        T_req = op_powertrain_limit(pt, c.T_req_Nm, y[OP_WF]);
+        in.T_applied_Nm = T_req; /* the request applied over the previous tick (0 before the first) */
+        in.dt_s = dt;
+        ctl->controller(cp, cs, &in, &c);
+        ai.T_req_Nm = c.T_req_Nm;
+        ai.omega_f_radps = y[OP_WF];
+        act->actuator(ap, as, &ai, &ao);
+        T_req = ao.T_Nm;
         if (k == 0 && cfg->torque_steady_init) {
             y[OP_T] = T_req;
             y[OP_DT] = 0.0;
@@ -324,15 +369,15 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         {
             /* what limited the command at this tick (trace column `saturated`) */
             const op_real road_mu = vp->D_f * env.mu_scale;
-            limited = (c.saturated ? 1 : 0) + (T_req != c.T_req_Nm ? 2 : 0) +
+            limited = (c.saturated ? 1 : 0) + (ao.clipped ? 2 : 0) +
                       (fabs(c.Fxf_cmd_N) > road_mu * (o.Fz_f_N > 0.0 ? o.Fz_f_N : 0.0) ? 4 : 0);
             if (road_mu < road_mu_min) road_mu_min = road_mu;
         }
-        record_metrics(M, &acc, k, dt, c.error, y[OP_V] - in.v_ref_mps, y, &o, &c, cp->mu_usable);
+        record_metrics(M, &acc, k, dt, c.error, y[OP_V] - in.v_ref_mps, y, &o);
         if (!last) {
             /* time metrics count the ticks over which a state was held */
             const int32_t past_peak = fabs(o.slip_f) > slip_peak;
-            if (fabs(o.mu_f) > cp->mu_usable || past_peak) ++n_above;
+            if (fabs(o.mu_f) > cfg->mu_usable || past_peak) ++n_above;
             if (past_peak) ++n_past_peak;
             if (limited) ++n_sat;
         }
@@ -356,4 +401,3 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     res->status = st;
     return st;
 }
-

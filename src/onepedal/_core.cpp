@@ -1,6 +1,8 @@
 // Python bindings of the C core (nanobind). Bindings only, no maths: every
 // number is computed by core/. Structs are filled from dicts keyed by the C
-// field names listed by the X-macros in the headers (one source of truth).
+// field names: the plant's from the X-macros in the headers, the loop's stages
+// and the run config from their field tables (op_stage.h) read at run time, so
+// a stage added to the registry needs nothing here (docs/extending.md).
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/string.h>
@@ -8,6 +10,7 @@
 #include <nanobind/stl/tuple.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -61,14 +64,6 @@ std::vector<std::string> powertrain_fields() {
 #undef X
     };
 }
-std::vector<std::string> controller_fields() {
-    std::vector<std::string> v = {"kind", "mode", "fz_source"};
-#define X(name, unit) v.push_back(#name);
-    OP_CTRL_FIELDS(X)
-#undef X
-    return v;
-}
-
 op_vehicle_params to_vehicle(const nb::dict &d) {
     check_keys(d, vehicle_fields(), "vehicle");
     op_vehicle_params p;
@@ -85,18 +80,118 @@ op_powertrain_params to_powertrain(const nb::dict &d) {
 #undef X
     return p;
 }
-op_ctrl_params to_controller(const nb::dict &d) {
-    check_keys(d, controller_fields(), "controller");
-    op_ctrl_params p;
-    std::memset(&p, 0, sizeof p);
-    p.kind = get_int(d, "kind", "controller");
-    p.mode = get_int(d, "mode", "controller");
-    p.fz_source = get_int(d, "fz_source", "controller");
-#define X(name, unit) p.name = get_num(d, #name, "controller");
-    OP_CTRL_FIELDS(X)
-#undef X
-    return p;
+std::string range_text(const op_field &f) {
+    auto num = [](double v) {
+        char b[32];
+        std::snprintf(b, sizeof b, "%g", v);
+        return std::string(b);
+    };
+    std::string t = std::string((f.open & OP_OPEN_LO) ? "(" : "[") + num(f.lo) + ", " + num(f.hi) +
+                    ((f.open & OP_OPEN_HI) ? ")" : "]");
+    if (f.type == OP_FIELD_INT) t += std::string(" (a whole number") + (f.choices[0] ? std::string(": ") + f.choices : "") + ")";
+    return t;
 }
+
+// Fill a struct described by a field table from a dict: every field required,
+// unknown keys and out-of-range values refused (the message names the key).
+void fill_fields(void *params, const op_field *fields, int32_t n, const nb::dict &d, const std::string &what,
+                 const char *skip = nullptr) {
+    for (auto item : d) {
+        const std::string k = nb::cast<std::string>(item.first);
+        if (skip && k == skip) continue;
+        bool ok = false;
+        for (int32_t i = 0; i < n && !ok; ++i) ok = k == fields[i].name;
+        if (!ok) {
+            std::string allowed;
+            for (int32_t i = 0; i < n; ++i) allowed += (i ? ", " : "") + std::string(fields[i].name);
+            throw nb::key_error((what + ": unknown key '" + k + "' (allowed: " + (n ? allowed : "none") + ")").c_str());
+        }
+    }
+    for (int32_t i = 0; i < n; ++i) {
+        const op_field &f = fields[i];
+        const double v = get_num(d, f.name, what.c_str());
+        if (!op_field_ok(&f, v))
+            throw nb::value_error((what + ": '" + f.name + "' = " + std::to_string(v) + " is outside the allowed range " +
+                                   range_text(f)).c_str());
+        op_field_set(&f, params, v);
+    }
+}
+
+const char *const k_role_keys[OP_N_ROLES] = {"sensor", "estimator", "controller", "actuator"};
+
+// The loop from {"sensor": {"kind": "ideal"}, ..., "controller": {"kind": "fcts", "mode": 0, ...}}.
+void to_loop(op_loop &L, const nb::dict &d) {
+    op_loop_init(&L);
+    for (auto item : d) {
+        const std::string k = nb::cast<std::string>(item.first);
+        bool ok = false;
+        for (int r = 0; r < OP_N_ROLES; ++r) ok = ok || k == k_role_keys[r];
+        if (!ok) throw nb::key_error(("loop: unknown role '" + k + "' (sensor, estimator, controller, actuator)").c_str());
+    }
+    for (int r = 0; r < OP_N_ROLES; ++r) {
+        const std::string role = k_role_keys[r];
+        if (!d.contains(role.c_str())) throw nb::key_error(("loop: missing role '" + role + "'").c_str());
+        nb::dict sd = nb::cast<nb::dict>(d[role.c_str()]);
+        if (!sd.contains("kind")) throw nb::key_error(("loop." + role + ": missing key 'kind'").c_str());
+        const std::string kind = nb::cast<std::string>(sd["kind"]);
+        if (op_loop_set_stage(&L, r, kind.c_str()) != OP_OK) {
+            std::string names;
+            for (int32_t i = 0; i < op_stage_count(); ++i)
+                if (op_stage_at(i)->role == r) names += (names.empty() ? "" : ", ") + std::string(op_stage_at(i)->name);
+            throw nb::value_error(("loop." + role + ": unknown " + role + " '" + kind + "' (registered: " + names + ")").c_str());
+        }
+        const op_stage *st = L.stage[r];
+        fill_fields(&L.params[r], st->fields, st->n_fields, sd, "loop." + role + " (" + kind + ")", "kind");
+    }
+    if (op_loop_check(&L) != OP_OK)
+        throw nb::value_error("loop: the stages' own checks failed (e.g. actuator T_min_Nm must be below T_max_Nm)");
+}
+
+nb::dict field_dict(const op_field &f) {
+    nb::dict d;
+    d["name"] = f.name; d["key"] = f.key; d["unit"] = f.unit;
+    d["type"] = f.type == OP_FIELD_INT ? "int" : "real";
+    d["lo"] = f.lo; d["hi"] = f.hi;
+    d["lo_open"] = (f.open & OP_OPEN_LO) != 0; d["hi_open"] = (f.open & OP_OPEN_HI) != 0;
+    nb::list ch;
+    std::string c = f.choices;
+    size_t a = 0;
+    while (!c.empty() && a <= c.size()) {
+        size_t b = c.find(',', a);
+        if (b == std::string::npos) b = c.size();
+        ch.append(c.substr(a, b - a));
+        a = b + 1;
+    }
+    d["choices"] = ch;
+    d["desc"] = f.desc;
+    return d;
+}
+
+// The registry, for the Python layer, docs and tests.
+nb::list stages() {
+    nb::list out;
+    for (int32_t i = 0; i < op_stage_count(); ++i) {
+        const op_stage *st = op_stage_at(i);
+        nb::dict d;
+        d["name"] = st->name;
+        d["role"] = op_role_name(st->role);
+        d["summary"] = st->summary;
+        nb::list fl;
+        for (int32_t j = 0; j < st->n_fields; ++j) fl.append(field_dict(st->fields[j]));
+        d["fields"] = fl;
+        out.append(d);
+    }
+    return out;
+}
+
+nb::list config_fields() {
+    int32_t n = 0;
+    const op_field *f = op_sim_config_fields(&n);
+    nb::list out;
+    for (int32_t i = 0; i < n; ++i) out.append(field_dict(f[i]));
+    return out;
+}
+
 op_env to_env(const nb::dict &d) {
     op_env e;
     e.grade_rad = get_num(d, "grade_rad", "env");
@@ -138,7 +233,7 @@ const std::vector<std::string> &profile_keys() {
 struct RunArgs {
     op_vehicle_params vp;
     op_powertrain_params pt;
-    op_ctrl_params cp;
+    op_loop loop;
     op_sim_config cfg;
     op_profiles pr;
     double x0[OP_NX];
@@ -186,25 +281,18 @@ void fill_profiles(op_profiles &pr, const nb::dict &profiles, std::vector<nb::ob
 }
 
 void fill_config(op_sim_config &cfg, const nb::dict &config) {
-    check_keys(config, {"dt_s", "n_steps", "substeps", "tol_mps", "jac_every", "trace_every", "torque_steady_init", "v_max_mps"},
-               "config");
-    cfg.dt_s = get_num(config, "dt_s", "config");
-    cfg.n_steps = get_int(config, "n_steps", "config");
-    cfg.substeps = get_int(config, "substeps", "config");
-    cfg.tol_mps = get_num(config, "tol_mps", "config");
-    cfg.jac_every = get_int(config, "jac_every", "config");
-    cfg.trace_every = get_int(config, "trace_every", "config");
-    cfg.torque_steady_init = get_int(config, "torque_steady_init", "config");
-    cfg.v_max_mps = get_num(config, "v_max_mps", "config");
-    if (cfg.n_steps < 1) throw nb::value_error("config: n_steps must be >= 1");
+    int32_t n = 0;
+    const op_field *f = op_sim_config_fields(&n);
+    std::memset(&cfg, 0, sizeof cfg);
+    fill_fields(&cfg, f, n, config, "config");
 }
 
 void fill_run(RunArgs &a, const nb::dict &vehicle, const nb::dict &powertrain,
-              const nb::dict &controller, const nb::dict &config, const nb::dict &profiles,
+              const nb::dict &loop, const nb::dict &config, const nb::dict &profiles,
               Arr x0) {
     a.vp = to_vehicle(vehicle);
     a.pt = to_powertrain(powertrain);
-    a.cp = to_controller(controller);
+    to_loop(a.loop, loop);
     fill_config(a.cfg, config);
     fill_profiles(a.pr, profiles, a.keep);
     if (x0.shape(0) != OP_NX) throw nb::value_error("x0 must have 6 entries [x, v, omega_f, omega_r, T, dT]");
@@ -223,16 +311,16 @@ nb::ndarray<nb::numpy, double> sample_profiles(nb::dict config, nb::dict profile
     return out;
 }
 
-nb::dict run(nb::dict vehicle, nb::dict powertrain, nb::dict controller, nb::dict config,
+nb::dict run(nb::dict vehicle, nb::dict powertrain, nb::dict loop, nb::dict config,
              nb::dict profiles, Arr x0) {
     RunArgs a;
-    fill_run(a, vehicle, powertrain, controller, config, profiles, x0);
+    fill_run(a, vehicle, powertrain, loop, config, profiles, x0);
     const int32_t rows = op_sim_trace_rows(&a.cfg);
     auto trace = owned_array({(size_t)rows, (size_t)OP_N_TRACE});
     op_sim_result res;
     {
         nb::gil_scoped_release release;  // the core is reentrant: threads may run in parallel
-        op_sim_run(&a.vp, &a.pt, &a.cp, &a.cfg, &a.pr, a.x0, rows > 0 ? trace.data() : nullptr, rows, &res);
+        op_sim_run(&a.vp, &a.pt, &a.loop, &a.cfg, &a.pr, a.x0, rows > 0 ? trace.data() : nullptr, rows, &res);
     }
     nb::dict out;
     out["status"] = res.status;
@@ -248,33 +336,64 @@ nb::dict run(nb::dict vehicle, nb::dict powertrain, nb::dict controller, nb::dic
 
 using Mat = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
-// Run a chunk of runs that share the profiles; parameters vary per row.
-// Columns follow the X-macro order of each struct (controller: kind, mode,
-// fz_source, then OP_CTRL_FIELDS). The GIL is released: Python threads run
-// chunks in parallel (the core is reentrant, no globals).
-nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config, nb::dict profiles,
-                   Mat x0, Arr grade_offset, Mat ref0) {
+// Columns of a batch's loop matrix: (role, field) of every stage of the loop, in role then table order.
+std::vector<std::tuple<std::string, std::string>> loop_columns(nb::dict loop) {
+    op_loop L;
+    op_loop_init(&L);
+    std::vector<std::tuple<std::string, std::string>> v;
+    for (int r = 0; r < OP_N_ROLES; ++r) {
+        if (!loop.contains(k_role_keys[r])) throw nb::key_error((std::string("loop: missing role '") + k_role_keys[r] + "'").c_str());
+        nb::dict sd = nb::cast<nb::dict>(loop[k_role_keys[r]]);
+        const std::string kind = nb::cast<std::string>(sd["kind"]);
+        const op_stage *st = op_stage_find(r, kind.c_str());
+        if (!st) throw nb::value_error(("loop." + std::string(k_role_keys[r]) + ": unknown kind '" + kind + "'").c_str());
+        for (int32_t j = 0; j < st->n_fields; ++j) v.emplace_back(k_role_keys[r], st->fields[j].name);
+    }
+    return v;
+}
+
+//: Per-run columns of a batch besides the parameter structs.
+const std::vector<std::string> &batch_run_columns() {
+    static const std::vector<std::string> c = {"grade_offset_rad", "ref_x0_m", "ref_v0_mps", "mu_usable"};
+    return c;
+}
+
+// Run a chunk of runs that share the profiles and the stage kinds; parameters vary
+// per row. Vehicle/powertrain columns follow their X-macros, loop columns follow
+// loop_columns(loop), run columns batch_run_columns(). Every row is range-checked
+// like a single run. The GIL is released: Python threads run chunks in parallel
+// (the core is reentrant, no globals).
+nb::dict run_batch(Mat vehicle, Mat powertrain, nb::dict loop, Mat loop_values, nb::dict config, nb::dict profiles,
+                   Mat x0, Mat runs) {
     const size_t n = vehicle.shape(0);
-    const size_t nv = vehicle_fields().size(), np_ = powertrain_fields().size(), nc = controller_fields().size();
+    const size_t nv = vehicle_fields().size(), np_ = powertrain_fields().size();
+    const size_t nl = loop_columns(loop).size(), nr = batch_run_columns().size();
     if (vehicle.shape(1) != nv || powertrain.shape(0) != n || powertrain.shape(1) != np_ ||
-        controller.shape(0) != n || controller.shape(1) != nc || x0.shape(0) != n || x0.shape(1) != OP_NX ||
-        grade_offset.shape(0) != n || ref0.shape(0) != n || ref0.shape(1) != 2)
+        loop_values.shape(0) != n || loop_values.shape(1) != nl || x0.shape(0) != n || x0.shape(1) != OP_NX ||
+        runs.shape(0) != n || runs.shape(1) != nr)
         throw nb::value_error("run_batch: parameter matrices must be (N, fields) with the same N");
     RunArgs a;
-    nb::dict v0, p0, c0;
+    nb::dict v0, p0;  // placeholders: each row sets every vehicle and powertrain field
     for (const auto &k : vehicle_fields()) v0[k.c_str()] = 0.0;
     for (const auto &k : powertrain_fields()) p0[k.c_str()] = 0.0;
-    for (const auto &k : controller_fields()) c0[k.c_str()] = 0.0;
     double x00[OP_NX] = {0, 0, 0, 0, 0, 0};
     size_t shape1[1] = {OP_NX};
-    fill_run(a, v0, p0, c0, config, profiles, Arr(x00, 1, shape1));
+    fill_run(a, v0, p0, loop, config, profiles, Arr(x00, 1, shape1));
     a.cfg.trace_every = 0;
-    for (size_t i = 0; i < n; ++i)
-        for (size_t c = 0; c < 3; ++c) {
-            const double v = controller.data()[i * nc + c];
-            if (!(v == std::floor(v) && std::fabs(v) < 1e9))
-                throw nb::value_error("run_batch: controller kind, mode and fz_source must be whole numbers");
+    // every loop value in its field's range (the core would refuse the run; say which)
+    std::vector<const op_field *> lf;
+    std::vector<int> lrole;
+    for (int r = 0; r < OP_N_ROLES; ++r)
+        for (int32_t j = 0; j < a.loop.stage[r]->n_fields; ++j) {
+            lf.push_back(&a.loop.stage[r]->fields[j]);
+            lrole.push_back(r);
         }
+    for (size_t i = 0; i < n; ++i)
+        for (size_t c = 0; c < nl; ++c)
+            if (!op_field_ok(lf[c], loop_values.data()[i * nl + c]))
+                throw nb::value_error(("run_batch: run " + std::to_string(i) + ": loop." + k_role_keys[lrole[c]] + " '" +
+                                       lf[c]->name + "' = " + std::to_string(loop_values.data()[i * nl + c]) +
+                                       " is outside the allowed range " + range_text(*lf[c])).c_str());
     auto metrics = owned_array({n, (size_t)OP_N_METRICS});
     auto status = owned_array({n});
     auto t_end = owned_array({n});
@@ -283,11 +402,11 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
         for (size_t i = 0; i < n; ++i) {
             op_vehicle_params vp;
             op_powertrain_params pt;
-            op_ctrl_params cp;
+            op_loop L = a.loop;
+            op_sim_config cfg = a.cfg;
             op_profiles pr = a.pr;
-            std::memset(&cp, 0, sizeof cp);
             const double *rv = vehicle.data() + i * nv, *rp = powertrain.data() + i * np_,
-                         *rc = controller.data() + i * nc;
+                         *rl = loop_values.data() + i * nl, *rr = runs.data() + i * nr;
             size_t j = 0;
 #define X(name, unit) vp.name = rv[j++];
             OP_VEHICLE_FIELDS(X)
@@ -296,18 +415,13 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, Mat controller, nb::dict config,
 #define X(name, unit) pt.name = rp[j++];
             OP_POWERTRAIN_FIELDS(X)
 #undef X
-            cp.kind = (int32_t)rc[0];  // whole numbers by construction (c_params); the core refuses unknown ones
-            cp.mode = (int32_t)rc[1];
-            cp.fz_source = (int32_t)rc[2];
-            j = 3;
-#define X(name, unit) cp.name = rc[j++];
-            OP_CTRL_FIELDS(X)
-#undef X
-            pr.grade_offset_rad = grade_offset.data()[i];
-            pr.ref.x0_m = ref0.data()[2 * i];      // integration constants of the run's reference
-            pr.ref.v0_mps = ref0.data()[2 * i + 1];
+            for (size_t c = 0; c < nl; ++c) op_field_set(lf[c], &L.params[lrole[c]], rl[c]);
+            pr.grade_offset_rad = rr[0];
+            pr.ref.x0_m = rr[1];      // integration constants of the run's reference
+            pr.ref.v0_mps = rr[2];
+            cfg.mu_usable = rr[3];
             op_sim_result res;
-            op_sim_run(&vp, &pt, &cp, &a.cfg, &pr, x0.data() + i * OP_NX, nullptr, 0, &res);
+            op_sim_run(&vp, &pt, &L, &cfg, &pr, x0.data() + i * OP_NX, nullptr, 0, &res);
             std::memcpy(metrics.data() + i * OP_N_METRICS, res.metrics, sizeof(double) * OP_N_METRICS);
             status.data()[i] = res.status;
             t_end.data()[i] = res.t_end_s;
@@ -400,12 +514,16 @@ std::vector<std::tuple<std::string, std::string, std::string>> metric_list() {
 
 NB_MODULE(_core, m) {
     m.doc() = "onepedal C core bindings (bulk run; per-step functions are for tests and debugging)";
-    m.def("run", &run, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("controller"),
+    m.def("run", &run, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("loop"),
           nb::arg("config"), nb::arg("profiles"), nb::arg("x0"),
           "Run one closed-loop simulation in C; returns status, metrics and the trace array.");
-    m.def("run_batch", &run_batch, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("controller"),
-          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("grade_offset"), nb::arg("ref0"),
-          "Run N simulations that share profiles; returns metrics (N, M), status and t_end.");
+    m.def("run_batch", &run_batch, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("loop"), nb::arg("loop_values"),
+          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("runs"),
+          "Run N simulations that share profiles and stage kinds; returns metrics (N, M), status and t_end.");
+    m.def("loop_columns", &loop_columns, nb::arg("loop"), "(role, field) of the loop matrix of run_batch.");
+    m.def("batch_run_columns", &batch_run_columns, "Per-run columns of run_batch's `runs` matrix.");
+    m.def("stages", &stages, "The registry: name, role, summary and field table of every stage kind.");
+    m.def("config_fields", &config_fields, "Field table of the run configuration (op_sim_config).");
     m.def("sample_profiles", &sample_profiles, nb::arg("config"), nb::arg("profiles"),
           "The time signals on the tick grid (n_steps+1, 7): x_ref, v_ref, a_ref, grade, wind, aero, mu_scale.");
     m.def("profile_keys", &profile_keys);
@@ -425,7 +543,6 @@ NB_MODULE(_core, m) {
     m.def("metric_list", &metric_list);
     m.def("vehicle_fields", &vehicle_fields);
     m.def("powertrain_fields", &powertrain_fields);
-    m.def("controller_fields", &controller_fields);
     m.attr("NX") = OP_NX;
 
     // ---- per-step functions (debugging and tests only) ----
@@ -468,28 +585,57 @@ NB_MODULE(_core, m) {
         op_plant_step(&pm, &e, T_req, h, substeps, tol, out.data(), nullptr, nullptr);
         return out;
     });
-    m.def("powertrain_limit", [](nb::dict powertrain, double T, double w) {
-        op_powertrain_params pt = to_powertrain(powertrain);
-        return op_powertrain_limit(&pt, T, w);
+    m.def("torque_limit", [](nb::dict actuator, double T, double w) {
+        op_loop L;
+        op_loop_init(&L);
+        if (op_loop_set_stage(&L, OP_ROLE_ACTUATOR, "torque-limit") != OP_OK) throw nb::value_error("no torque-limit stage");
+        fill_fields(&L.params[OP_ROLE_ACTUATOR], L.stage[OP_ROLE_ACTUATOR]->fields, L.stage[OP_ROLE_ACTUATOR]->n_fields,
+                    actuator, "actuator", "kind");
+        return op_torque_limit(&L.params[OP_ROLE_ACTUATOR].op_torque_limit, T, w);
     });
+    // One controller tick of any registered controller: {"kind": ..., fields} and the input.
+    // Required input keys: the knowledge the paper's laws read and the reference; the
+    // other knowledge channels, T_applied_Nm and dt_s may be given (default NaN, 0, 0.01).
     m.def("ctrl_step", [](nb::dict controller, nb::dict inp) {
-        op_ctrl_params p = to_controller(controller);
+        op_loop L;
+        op_loop_init(&L);
+        if (!controller.contains("kind")) throw nb::key_error("controller: missing key 'kind'");
+        const std::string kind = nb::cast<std::string>(controller["kind"]);
+        if (op_loop_set_stage(&L, OP_ROLE_CONTROLLER, kind.c_str()) != OP_OK)
+            throw nb::value_error(("controller: unknown kind '" + kind + "'").c_str());
+        const op_stage *st = L.stage[OP_ROLE_CONTROLLER];
+        fill_fields(&L.params[OP_ROLE_CONTROLLER], st->fields, st->n_fields, controller, "controller", "kind");
         op_ctrl_input in;
-        in.x_m = get_num(inp, "x_m", "input");
-        in.v_mps = get_num(inp, "v_mps", "input");
-        in.omega_f_radps = get_num(inp, "omega_f_radps", "input");
-        in.a_mps2 = get_num(inp, "a_mps2", "input");
-        in.grade_rad = get_num(inp, "grade_rad", "input");
-        in.Fa_N = get_num(inp, "Fa_N", "input");
-        in.Fx_r_N = get_num(inp, "Fx_r_N", "input");
-        in.Fz_f_N = get_num(inp, "Fz_f_N", "input");
+        const char *required[] = {"x_m", "v_mps", "omega_f_radps", "a_mps2", "grade_rad", "Fa_N", "Fx_r_N", "Fz_f_N",
+                                  "x_ref_m", "v_ref_mps", "a_ref_mps2"};
+        const char *optional[] = {"omega_r_radps", "T_hub_Nm", "mu_peak", "T_applied_Nm", "dt_s"};
+        for (auto item : inp) {
+            const std::string k = nb::cast<std::string>(item.first);
+            bool ok = false;
+            for (auto q : required) ok = ok || k == q;
+            for (auto q : optional) ok = ok || k == q;
+            if (!ok) throw nb::key_error(("input: unknown key '" + k + "'").c_str());
+        }
+        auto opt = [&](const char *k, double dflt) { return inp.contains(k) ? get_num(inp, k, "input") : dflt; };
+        in.k.x_m = get_num(inp, "x_m", "input");
+        in.k.v_mps = get_num(inp, "v_mps", "input");
+        in.k.omega_f_radps = get_num(inp, "omega_f_radps", "input");
+        in.k.omega_r_radps = opt("omega_r_radps", NAN);
+        in.k.a_mps2 = get_num(inp, "a_mps2", "input");
+        in.k.T_hub_Nm = opt("T_hub_Nm", NAN);
+        in.k.grade_rad = get_num(inp, "grade_rad", "input");
+        in.k.Fa_N = get_num(inp, "Fa_N", "input");
+        in.k.Fx_r_N = get_num(inp, "Fx_r_N", "input");
+        in.k.Fz_f_N = get_num(inp, "Fz_f_N", "input");
+        in.k.mu_peak = opt("mu_peak", NAN);
         in.x_ref_m = get_num(inp, "x_ref_m", "input");
         in.v_ref_mps = get_num(inp, "v_ref_mps", "input");
         in.a_ref_mps2 = get_num(inp, "a_ref_mps2", "input");
-        op_ctrl_state s;
+        in.T_applied_Nm = opt("T_applied_Nm", 0.0);
+        in.dt_s = opt("dt_s", 0.01);
         op_ctrl_output o;
-        op_ctrl_reset(&p, &s);
-        op_ctrl_step(&p, &s, &in, &o);
+        op_loop_reset(&L);
+        st->controller(&L.params[OP_ROLE_CONTROLLER], &L.state[OP_ROLE_CONTROLLER], &in, &o);
         nb::dict d;
         d["T_req_Nm"] = o.T_req_Nm; d["Fxf_cmd_N"] = o.Fxf_cmd_N; d["Fmax_N"] = o.Fmax_N;
         d["F_N"] = o.F_N; d["gain_N"] = o.gain_N; d["error"] = o.error; d["saturated"] = o.saturated;

@@ -266,19 +266,26 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     else:
         groups = [(base, np.arange(n))]
 
-    vdict, pdict, cdict = c_params(view, kind)
+    vdict, pdict, ldict = c_params(view, kind)
+
+    def col(v: Any) -> np.ndarray:
+        return np.broadcast_to(np.asarray(v, dtype=float), (n,))
 
     def mat(d: dict, fields: list[str]) -> np.ndarray:
-        return np.ascontiguousarray(np.column_stack([np.broadcast_to(np.asarray(d[f], dtype=float), (n,))
-                                                     for f in fields]))
+        return np.ascontiguousarray(np.column_stack([col(d[f]) for f in fields]))
 
-    vf, pf, cf = _core.vehicle_fields(), _core.powertrain_fields(), _core.controller_fields()
-    V, Pm, Cm = mat(vdict, vf), mat(pdict, pf), mat(cdict, cf)
+    vf, pf = _core.vehicle_fields(), _core.powertrain_fields()
+    V, Pm = mat(vdict, vf), mat(pdict, pf)
+    # the loop's template (stage kinds, scalar fields) and one matrix column per stage field
+    loop_cols = _core.loop_columns(base.loop)
+    L = np.ascontiguousarray(np.column_stack([col(ldict[r][f]) for r, f in loop_cols])) if loop_cols else np.zeros((n, 0))
     X0 = np.zeros((n, 6))
-    X0[:, 0] = np.broadcast_to(np.asarray(view.initial.x0, dtype=float), (n,))
-    X0[:, 1] = np.broadcast_to(np.asarray(view.initial.v0, dtype=float), (n,))
+    X0[:, 0] = col(view.initial.x0)
+    X0[:, 1] = col(view.initial.v0)
     rx0, rv0 = reference_constants(sc.reference.kind, X0[:, 0].copy(), X0[:, 1].copy())
-    REF0 = np.ascontiguousarray(np.column_stack([rx0, rv0]), dtype=float)
+    run_cols = {"grade_offset_rad": g_off, "ref_x0_m": rx0, "ref_v0_mps": rv0,
+                "mu_usable": view.controller.mu_usable}  # the batch_run_columns of the binding
+    R = np.ascontiguousarray(np.column_stack([col(run_cols[k]) for k in _core.batch_run_columns()]))
     workers = int(workers or os.cpu_count() or 1)
     metrics = np.empty((n, len(METRICS)))
     status = np.empty(n)
@@ -292,18 +299,22 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
         c_g, rows = item
         if not trace:
             sel = np.ascontiguousarray
-            out = _core.run_batch(sel(V[rows]), sel(Pm[rows]), sel(Cm[rows]), c_g.config, c_g.profiles,
-                                  sel(X0[rows]), sel(g_off[rows]), sel(REF0[rows]))
+            out = _core.run_batch(sel(V[rows]), sel(Pm[rows]), c_g.loop, sel(L[rows]), c_g.config, c_g.profiles,
+                                  sel(X0[rows]), sel(R[rows]))
             metrics[rows] = out["metrics"]
             status[rows] = out["status"]
             t_end[rows] = tick_times(out["t_end_s"], c_g.config["dt_s"])  # as simulate() reports it
             return len(rows)
-        cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1)
         for i in rows:  # one C call per run: the trace buffer is per run
-            prof_i = dict(c_g.profiles, grade_offset_rad=float(g_off[i]), ref_x0_m=float(REF0[i, 0]),
-                          ref_v0_mps=float(REF0[i, 1]))
-            out = _core.run(dict(zip(vf, V[i].tolist())), dict(zip(pf, Pm[i].tolist())),
-                            dict(zip(cf, Cm[i].tolist())), cfg_traced, prof_i, X0[i])
+            runs_i = dict(zip(_core.batch_run_columns(), R[i].tolist()))
+            cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1, mu_usable=runs_i["mu_usable"])
+            prof_i = dict(c_g.profiles, grade_offset_rad=runs_i["grade_offset_rad"], ref_x0_m=runs_i["ref_x0_m"],
+                          ref_v0_mps=runs_i["ref_v0_mps"])
+            loop_i = {r: dict(d) for r, d in c_g.loop.items()}
+            for (r, f), v in zip(loop_cols, L[i].tolist()):
+                loop_i[r][f] = v
+            out = _core.run(dict(zip(vf, V[i].tolist())), dict(zip(pf, Pm[i].tolist())), loop_i, cfg_traced,
+                            prof_i, X0[i])
             metrics[i] = out["metrics"]
             status[i] = out["status"]
             t_end[i] = tick_time(int(out["k_end"]), c_g.config["dt_s"])
@@ -394,7 +405,7 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
 
     def work(i):
         c = compiled[i]
-        out = _core.run(c.vehicle, c.powertrain, c.controller, c.config, c.profiles, c.x0)
+        out = _core.run(c.vehicle, c.powertrain, c.loop, c.config, c.profiles, c.x0)
         metrics[i] = out["metrics"]
         status[i] = out["status"]
         t_end[i] = tick_time(int(out["k_end"]), c.config["dt_s"])

@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from . import profiles as prof
+from . import stages as stg
 from .schema import MAX_TRACE_ROWS, PROFILE_MODELS, Scenario
 
 if sys.version_info >= (3, 11):
@@ -30,7 +31,7 @@ else:  # pragma: no cover
 
 __all__ = ["ScenarioError", "load_scenario", "list_scenarios", "compile_scenario", "Compiled",
            "apply_overrides", "parse_value", "scenario_to_toml", "c_params", "env_arrays", "MAX_SCENARIO_BYTES",
-           "CONTROLLER_KINDS", "MODES", "REF_KINDS", "SAMPLED_COLUMNS", "reference_constants"]
+           "CONTROLLER_KINDS", "REF_KINDS", "SAMPLED_COLUMNS", "reference_constants"]
 
 #: Largest scenario file accepted.
 MAX_SCENARIO_BYTES = 1024 * 1024
@@ -376,7 +377,7 @@ class Compiled:
 
     vehicle: dict
     powertrain: dict
-    controller: dict
+    loop: dict
     config: dict
     profiles: dict
     x0: np.ndarray
@@ -514,38 +515,32 @@ def reference_constants(kind: str, x0: Any, v0: Any) -> tuple[Any, Any]:
     return x_ref0, v_ref0
 
 
-#: Codes of the C core's enums (op_ctrl_kind, op_mode, op_fz_source); an unknown name is refused.
-CONTROLLER_KINDS = {"fcts": 0, "fc": 1}
-MODES = {"speed": 0, "position": 1}
-FZ_SOURCES = {"ideal": 0, "static": 1}
+#: Registered controllers (the core's registry, op_loop.h); an unknown name is refused.
+CONTROLLER_KINDS = stg.names("controller")
 
 
 def c_params(sc: Any, kind: str) -> tuple[dict, dict, dict]:
-    """C-level parameter dicts (field names of op_vehicle_params, op_powertrain_params,
-    op_ctrl_params) from a scenario. Works on anything with the scenario's attributes,
-    so the batch API evaluates it once with numpy arrays in place of varied values."""
-    veh, tire, pt, ct = sc.vehicle, sc.tire, sc.powertrain, sc.controller
+    """C-level parameter dicts from a scenario: the plant's (op_vehicle_params, op_powertrain_params)
+    and the loop's (each stage with the fields of its table, filled from their scenario keys).
+
+    ``kind`` names the controller (it overrides ``controller.kind``). Works on anything with the
+    scenario's attributes, so the batch API evaluates it once with numpy arrays in place of varied
+    values. An unknown stage or choice raises ScenarioError naming the key; nothing maps onto a known one.
+    """
+    veh, tire, pt = sc.vehicle, sc.tire, sc.powertrain
     vehicle = dict(m_kg=veh.mass, lf_m=veh.lf, lr_m=veh.lr, h_cg_m=veh.h_cg, h_a_m=veh.h_a, cd=veh.cd,
                    area_m2=veh.area, rho_kgpm3=veh.rho, g_mps2=veh.g, r_w_m=veh.wheel_radius,
                    J_w_kgm2=veh.wheel_inertia, f_roll=veh.f_roll, v_roll_eps_mps=veh.v_roll_eps,
                    v_slip_eps_mps=tire.v_slip_eps, B_f=tire.B, C_f=tire.C, D_f=tire.D,
                    B_r=tire.B, C_r=tire.C, D_r=tire.D)
-    powertrain = dict(omega_n_radps=pt.omega_n, zeta=pt.zeta, T_max_Nm=pt.torque_max, T_min_Nm=pt.torque_min,
-                      omega_max_radps=pt.omega_max)
+    powertrain = dict(omega_n_radps=pt.omega_n, zeta=pt.zeta)
     if kind not in CONTROLLER_KINDS:
         raise ScenarioError([f"unknown controller '{kind}' (one of {', '.join(CONTROLLER_KINDS)})"], "controller.kind")
-    if sc.mode not in MODES:
-        raise ScenarioError([f"unknown mode '{sc.mode}' (one of {', '.join(MODES)})"], "mode")
-    if ct.fz_source not in FZ_SOURCES:
-        raise ScenarioError([f"unknown load source '{ct.fz_source}' (one of {', '.join(FZ_SOURCES)})"],
-                            "controller.fz_source")
-    control = dict(kind=CONTROLLER_KINDS[kind], mode=MODES[sc.mode],
-                   fz_source=FZ_SOURCES[ct.fz_source], mu_usable=ct.mu_usable, r_ratio=ct.r,
-                   K_mps2=ct.K, K1_mps2=ct.K1, K2_mps2=ct.K2, e_scale=ct.e_scale, edot_scale_mps=ct.edot_scale,
-                   m_kg=veh.mass * ct.model_mass_factor, r_w_m=veh.wheel_radius, J_w_kgm2=veh.wheel_inertia,
-                   f_roll=veh.f_roll, v_roll_eps_mps=veh.v_roll_eps, g_mps2=veh.g, lf_m=veh.lf, lr_m=veh.lr,
-                   h_cg_m=veh.h_cg)
-    return vehicle, powertrain, control
+    try:
+        loop = stg.loop_params(sc, {"controller": kind})
+    except stg.UnknownStage as exc:
+        raise ScenarioError([str(exc)], "loop") from None
+    return vehicle, powertrain, loop
 
 
 #: Columns of ``_core.sample_profiles`` (op_profiles_sample).
@@ -599,8 +594,8 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
     source = sc._source or sc.name
     tire, ct = sc.tire, sc.controller
     kind = controller if controller is not None else ct.kind
-    if kind not in ("fcts", "fc"):
-        raise ScenarioError([f"unknown controller '{kind}' (fcts, fc)"], source)
+    if kind not in CONTROLLER_KINDS:
+        raise ScenarioError([f"unknown controller '{kind}' (one of {', '.join(CONTROLLER_KINDS)})"], source)
     dt = ct.sample_time
     n = int(round(sc.sim.t_end / dt))
 
@@ -609,10 +604,11 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
         raise ScenarioError([f"sim.trace_every: the trace would have {n // sc.sim.trace_every + 1:d} rows (limit "
                              f"{MAX_TRACE_ROWS:d}): raise sim.trace_every, set it to 0, or run without a trace"],
                             source)
-    vehicle, powertrain, control = c_params(sc, kind)
+    vehicle, powertrain, loop = c_params(sc, kind)
     config = dict(dt_s=dt, n_steps=n, substeps=sc.sim.substeps, tol_mps=sc.sim.tol, jac_every=sc.sim.jac_every,
                   trace_every=sc.sim.trace_every if trace else 0,
-                  torque_steady_init=1 if sc.sim.torque_steady_init else 0, v_max_mps=sc.sim.v_max)
+                  torque_steady_init=1 if sc.sim.torque_steady_init else 0, v_max_mps=sc.sim.v_max,
+                  mu_usable=ct.mu_usable)
 
     profiles: dict[str, Any] = _reference(sc, base_dir, source)
     profiles["ref_s"] = np.ascontiguousarray(_snap_to_ticks(profiles["ref_s"], dt))
@@ -640,7 +636,7 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
         if (isinstance(v, np.ndarray) and not np.all(np.isfinite(v))) or (isinstance(v, float) and not math.isfinite(v)):
             raise ScenarioError([f"profile {k}: non-finite values"], source)
     x0 = np.array([sc.initial.x0, sc.initial.v0, 0.0, 0.0, 0.0, 0.0])
-    return Compiled(vehicle, powertrain, control, config, profiles, x0)
+    return Compiled(vehicle, powertrain, loop, config, profiles, x0)
 
 
 def _check_total_grade(grade_rad: np.ndarray, offset_rad: np.ndarray, source: str) -> None:

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationInfo, 
 from pydantic_core import PydanticCustomError
 
 from .cycles import CYCLES
+from .stages import names as _stage_names
 
 __all__ = [
     "Scenario",
@@ -22,6 +23,9 @@ __all__ = [
     "Tire",
     "Powertrain",
     "Controller",
+    "Sensor",
+    "Estimator",
+    "Actuator",
     "Initial",
     "Sim",
     "Reference",
@@ -195,11 +199,41 @@ class Powertrain(_Base):
                          "wheel speed above which drive torque is derated to zero (last 10%)")
 
 
+# Stage choices come from the core's registry (op_loop.h, onepedal.stages): one list, in C.
+SensorKind = Literal[_stage_names("sensor")]  # type: ignore[valid-type]
+EstimatorKind = Literal[_stage_names("estimator")]  # type: ignore[valid-type]
+ControllerKind = Literal[_stage_names("controller")]  # type: ignore[valid-type]
+ActuatorKind = Literal[_stage_names("actuator")]  # type: ignore[valid-type]
+
+
+class Sensor(_Base):
+    """Sensor stage: what the car measures of the plant (docs/extending.md)."""
+
+    kind: SensorKind = Key("ideal", "paper (the controller reads the plant's true values)",
+                           "registered sensor (onepedal list --stages); ideal: every channel exact, no noise or delay")
+
+
+class Estimator(_Base):
+    """Estimator stage: what the controller knows, from the measurements."""
+
+    kind: EstimatorKind = Key("ideal", "paper (no estimation)",
+                              "registered estimator (onepedal list --stages); ideal: the measurements unchanged")
+
+
+class Actuator(_Base):
+    """Actuator stage: what becomes of the controller's torque request."""
+
+    kind: ActuatorKind = Key("torque-limit", "paper Sec. 4 (torque limits) and the omega_max assumption",
+                             "registered actuator (onepedal list --stages); torque-limit: powertrain.torque_min..torque_max, "
+                             "drive torque derated over the last 10% below powertrain.omega_max")
+
+
 class Controller(_Base):
     """Longitudinal controller (FCTS of the paper or the FC baseline)."""
 
-    kind: Literal["fcts", "fc"] = Key("fcts", "paper (the proposed controller)",
-                                    "fcts: Eqs 29/38 (gains from the friction left); fc: Eqs 12/31 with fixed gains")
+    kind: ControllerKind = Key("fcts", "paper (the proposed controller)",
+                               "registered controller (onepedal list --stages); fcts: Eqs 29/38 (gains from the friction "
+                               "left); fc: Eqs 12/31 with fixed gains")
     mu_usable: float = P(0.45, "-", 0.0, 1.5, "paper Sec. 4 (90% of D = 0.5)", "usable friction of F_max = mu_usable F_zf",
                          lo_open=True)
     r: float = P(2.0, "-", 1.0, 100.0, "assumption: the paper only requires r > 1 (Eq. 36); 2 weights position twice speed",
@@ -475,6 +509,9 @@ class Scenario(_Base):
     tire: Tire = T(Tire, "Magic Formula tire")
     powertrain: Powertrain = T(Powertrain, "powertrain lag and limits")
     controller: Controller = T(Controller, "controller")
+    sensor: Sensor = T(Sensor, "sensor stage")
+    estimator: Estimator = T(Estimator, "estimator stage")
+    actuator: Actuator = T(Actuator, "actuator stage")
     initial: Initial = T(Initial, "initial conditions")
     sim: Sim = T(Sim, "run settings")
     reference: Reference = T(Reference, "reference trajectory")

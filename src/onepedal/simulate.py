@@ -136,7 +136,7 @@ def metrics_for_json(metrics: dict[str, float]) -> dict[str, Any]:
 
 def run_compiled(c: Compiled) -> dict:
     """Call the core on a compiled scenario (one bulk call)."""
-    return _core.run(c.vehicle, c.powertrain, c.controller, c.config, c.profiles, c.x0)
+    return _core.run(c.vehicle, c.powertrain, c.loop, c.config, c.profiles, c.x0)
 
 
 def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping[str, Any] | None = None,

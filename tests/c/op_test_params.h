@@ -40,10 +40,17 @@ static inline op_powertrain_params op_test_powertrain(void)
     op_powertrain_params pt;
     pt.omega_n_radps = 30.0;
     pt.zeta = 1.0;
-    pt.T_max_Nm = 2500.0;
-    pt.T_min_Nm = -2000.0;
-    pt.omega_max_radps = 200.0;
     return pt;
+}
+
+/* The paper's torque limits (actuator stage `torque-limit`). */
+static inline op_torque_limit_params op_test_torque_limit(void)
+{
+    op_torque_limit_params p;
+    p.T_max_Nm = 2500.0;
+    p.T_min_Nm = -2000.0;
+    p.omega_max_radps = 200.0;
+    return p;
 }
 
 static inline op_env op_test_env(double grade_rad, double wind_mps)
@@ -59,31 +66,37 @@ static inline op_env op_test_env(double grade_rad, double wind_mps)
     return env;
 }
 
-/* Controller nominal model equal to the plant (ideal), FCTS speed mode. */
-static inline op_ctrl_params op_test_ctrl(const op_vehicle_params *vp)
+/* Set a field of the loop; a failure (unknown field, out of range) is returned to the caller's CHECK. */
+static inline int op_test_set(op_loop *L, int32_t role, const char *field, double v)
 {
-    op_ctrl_params cp;
-    memset(&cp, 0, sizeof cp);
-    cp.kind = OP_CTRL_FCTS;
-    cp.mode = OP_MODE_SPEED;
-    cp.fz_source = OP_FZ_IDEAL;
-    cp.mu_usable = 0.45;
-    cp.r_ratio = 2.0;
-    cp.K_mps2 = 3.0;
-    cp.K1_mps2 = 1.0;
-    cp.K2_mps2 = 3.0;
-    cp.e_scale = 1.0;
-    cp.edot_scale_mps = 1.0;
-    cp.m_kg = vp->m_kg;
-    cp.r_w_m = vp->r_w_m;
-    cp.J_w_kgm2 = vp->J_w_kgm2;
-    cp.f_roll = vp->f_roll;
-    cp.v_roll_eps_mps = vp->v_roll_eps_mps;
-    cp.g_mps2 = vp->g_mps2;
-    cp.lf_m = vp->lf_m;
-    cp.lr_m = vp->lr_m;
-    cp.h_cg_m = vp->h_cg_m;
-    return cp;
+    return op_loop_set(L, role, field, v) == OP_OK;
+}
+
+/* The paper's loop built by name through the registry (op_loop.h): ideal sensor and estimator,
+ * the named controller ("fcts" or "fc") with the nominal model equal to the plant, speed mode,
+ * the torque-limit actuator. Returns 0 if any stage or field was refused. */
+static inline int op_test_loop(op_loop *L, const op_vehicle_params *vp, const char *controller)
+{
+    const char *names[] = {"mode", "fz_source", "mu_usable", "r_ratio", "K_mps2", "K1_mps2", "K2_mps2",
+                           "e_scale", "edot_scale_mps", "m_kg", "r_w_m", "J_w_kgm2", "f_roll",
+                           "v_roll_eps_mps", "g_mps2", "lf_m", "lr_m", "h_cg_m"};
+    const double vals[] = {OP_MODE_SPEED, OP_FZ_IDEAL, 0.45, 2.0, 3.0, 1.0, 3.0, 1.0, 1.0, vp->m_kg, vp->r_w_m,
+                           vp->J_w_kgm2, vp->f_roll, vp->v_roll_eps_mps, vp->g_mps2, vp->lf_m, vp->lr_m, vp->h_cg_m};
+    const op_torque_limit_params tl = op_test_torque_limit();
+    size_t i;
+    int n_set = 0;
+    op_loop_init(L);
+    if (op_loop_set_stage(L, OP_ROLE_SENSOR, "ideal") || op_loop_set_stage(L, OP_ROLE_ESTIMATOR, "ideal") ||
+        op_loop_set_stage(L, OP_ROLE_CONTROLLER, controller) || op_loop_set_stage(L, OP_ROLE_ACTUATOR, "torque-limit"))
+        return 0;
+    for (i = 0; i < sizeof vals / sizeof vals[0]; ++i) {
+        if (!op_stage_field(L->stage[OP_ROLE_CONTROLLER], names[i])) continue; /* the other law's gains */
+        if (!op_test_set(L, OP_ROLE_CONTROLLER, names[i], vals[i])) return 0;
+        ++n_set;
+    }
+    if (n_set != L->stage[OP_ROLE_CONTROLLER]->n_fields) return 0; /* every field of the table was given */
+    L->params[OP_ROLE_ACTUATOR].op_torque_limit = tl;
+    return op_loop_check(L) == OP_OK;
 }
 
 /* Wheel circumferential speed that gives slip s at vehicle speed v > 0 for the

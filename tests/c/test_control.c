@@ -1,9 +1,10 @@
-/* Controllers: FCTS speed (Eq. 29, stable sign, docs/paper-notes.md 1) and position (Eq. 38)
- * laws, FC baseline (Eqs 12, 31), wheel inverse dynamics (Eq. 3) and one
- * controller tick. Linked against onepedal_ctrl ONLY: it includes nothing but
- * op_control.h, so a successful link proves the ECU part builds without the
- * plant, the tire model or the runner. */
-#include "onepedal/op_control.h"
+/* The loop's stages: FCTS speed (Eq. 29, stable sign, docs/paper-notes.md 1) and position (Eq. 38)
+ * laws, FC baseline (Eqs 12, 31), wheel inverse dynamics (Eq. 3), one
+ * controller tick of each controller stage, the torque-limit actuator, the ideal
+ * sensor and estimator, and the registry. Linked against onepedal_ctrl ONLY: it
+ * includes nothing but op_loop.h, so a successful link proves the ECU part (every
+ * stage and the registry) builds without the plant, the tire model or the runner. */
+#include "onepedal/op_loop.h"
 
 #include <string.h>
 
@@ -11,20 +12,11 @@
 
 static double sgn(double a) { return (a > 0.0) - (a < 0.0); }
 
-static op_ctrl_params table1_ctrl(void)
+static op_ctrl_model table1_model(void)
 {
-    op_ctrl_params p;
+    op_ctrl_model p;
     memset(&p, 0, sizeof p);
-    p.kind = OP_CTRL_FCTS;
-    p.mode = OP_MODE_SPEED;
     p.fz_source = OP_FZ_IDEAL;
-    p.mu_usable = 0.45;
-    p.r_ratio = 2.0;
-    p.K_mps2 = 3.0;
-    p.K1_mps2 = 1.0;
-    p.K2_mps2 = 3.0;
-    p.e_scale = 1.0;
-    p.edot_scale_mps = 1.0;
     p.m_kg = 1346.0;
     p.r_w_m = 0.282;
     p.J_w_kgm2 = 3.264;
@@ -34,6 +26,33 @@ static op_ctrl_params table1_ctrl(void)
     p.lf_m = 1.56;
     p.lr_m = 1.04;
     p.h_cg_m = 0.5;
+    return p;
+}
+
+static op_fcts_params table1_fcts(void)
+{
+    op_fcts_params p;
+    memset(&p, 0, sizeof p);
+    p.model = table1_model();
+    p.mode = OP_MODE_SPEED;
+    p.mu_usable = 0.45;
+    p.r_ratio = 2.0;
+    p.e_scale = 1.0;
+    p.edot_scale_mps = 1.0;
+    return p;
+}
+
+static op_fc_params table1_fc(void)
+{
+    op_fc_params p;
+    memset(&p, 0, sizeof p);
+    p.model = table1_model();
+    p.mode = OP_MODE_SPEED;
+    p.K_mps2 = 3.0;
+    p.K1_mps2 = 1.0;
+    p.K2_mps2 = 3.0;
+    p.e_scale = 1.0;
+    p.edot_scale_mps = 1.0;
     return p;
 }
 
@@ -149,7 +168,7 @@ static void test_fc(void)
 
 static void test_inverse_torque(void)
 {
-    op_ctrl_params p = table1_ctrl();
+    op_ctrl_model p = table1_model();
     const double r = p.r_w_m, J = p.J_w_kgm2, f = p.f_roll, ve = p.v_roll_eps_mps;
     int i;
     for (i = -50; i <= 50; ++i) {
@@ -177,43 +196,47 @@ static op_ctrl_input cruise_input(void)
 {
     op_ctrl_input in;
     memset(&in, 0, sizeof in);
-    in.x_m = 100.0;
-    in.v_mps = 20.0;
-    in.omega_f_radps = 20.0 / 0.282;
-    in.a_mps2 = 0.0;
-    in.grade_rad = 0.0;
-    in.Fa_N = 330.0;
-    in.Fx_r_N = -80.0;
-    in.Fz_f_N = 5000.0;
+    in.k.x_m = 100.0;
+    in.k.v_mps = 20.0;
+    in.k.omega_f_radps = 20.0 / 0.282;
+    in.k.a_mps2 = 0.0;
+    in.k.grade_rad = 0.0;
+    in.k.Fa_N = 330.0;
+    in.k.Fx_r_N = -80.0;
+    in.k.Fz_f_N = 5000.0;
     in.x_ref_m = 100.0;
     in.v_ref_mps = 20.0;
     in.a_ref_mps2 = 0.0;
+    in.dt_s = 0.01;
     return in;
 }
 
 static void test_ctrl_step(void)
 {
-    op_ctrl_params p = table1_ctrl();
-    op_ctrl_state st;
+    op_fcts_params p = table1_fcts();
+    op_fc_params q = table1_fc();
+    op_fcts_state st;
+    op_fc_state sq;
     op_ctrl_output out;
-    const double m = p.m_kg, g = p.g_mps2, L = p.lf_m + p.lr_m;
+    const double m = p.model.m_kg, g = p.model.g_mps2, L = p.model.lf_m + p.model.lr_m;
     int i;
-    op_ctrl_reset(&p, &st);
+    op_fcts_reset(&p, &st);
+    op_fc_reset(&q, &sq);
     /* speed mode, static F_z: F_zf = m g (lr cos - h sin)/L whatever the input load */
-    p.fz_source = OP_FZ_STATIC;
+    p.model.fz_source = OP_FZ_STATIC;
     for (i = -10; i <= 10; ++i) {
         op_ctrl_input in = cruise_input();
         const double th = 0.02 * i;
-        const double Fz = m * g * (p.lr_m * cos(th) - p.h_cg_m * sin(th)) / L;
-        in.grade_rad = th;
-        in.Fz_f_N = 1e7; /* must be ignored */
-        in.v_mps = 20.0 + 0.3 * i;
+        const double Fz = m * g * (p.model.lr_m * cos(th) - p.model.h_cg_m * sin(th)) / L;
+        in.k.grade_rad = th;
+        in.k.Fz_f_N = 1e7; /* must be ignored */
+        in.k.v_mps = 20.0 + 0.3 * i;
         in.a_ref_mps2 = 0.1 * i;
-        op_ctrl_step(&p, &st, &in, &out);
+        op_fcts_step(&p, &st, &in, &out);
         CHECK_NEAR(out.Fmax_N, p.mu_usable * Fz, 1e-9 * m * g);
         /* F of Eq. 17 */
-        CHECK_NEAR(out.F_N, -in.Fx_r_N + in.Fa_N + m * g * sin(th) + m * in.a_ref_mps2, 1e-9 * m * g);
-        CHECK_NEAR(out.error, in.v_mps - in.v_ref_mps, 1e-12);
+        CHECK_NEAR(out.F_N, -in.k.Fx_r_N + in.k.Fa_N + m * g * sin(th) + m * in.a_ref_mps2, 1e-9 * m * g);
+        CHECK_NEAR(out.error, in.k.v_mps - in.v_ref_mps, 1e-12);
         /* the law and the inverse dynamics chained with that load */
         {
             double gain;
@@ -223,7 +246,7 @@ static void test_ctrl_step(void)
             CHECK_NEAR(out.gain_N, gain, 1e-9);
             CHECK_EQ_INT(out.saturated, sat);
             CHECK_NEAR(out.T_req_Nm,
-                       op_inverse_torque(&p, Fx, Fz, th, in.omega_f_radps, in.a_ref_mps2 + (Fx - out.F_N) / m),
+                       op_inverse_torque(&p.model, Fx, Fz, th, in.k.omega_f_radps, in.a_ref_mps2 + (Fx - out.F_N) / m),
                        1e-9 * (1.0 + fabs(out.T_req_Nm)));
             CHECK_LE(fabs(out.Fxf_cmd_N), out.Fmax_N, 1e-9);
         }
@@ -231,52 +254,194 @@ static void test_ctrl_step(void)
     /* flat ground: m g lr / L */
     {
         op_ctrl_input in = cruise_input();
-        op_ctrl_step(&p, &st, &in, &out);
-        CHECK_NEAR(out.Fmax_N, p.mu_usable * m * g * p.lr_m / L, 1e-9);
+        op_fcts_step(&p, &st, &in, &out);
+        CHECK_NEAR(out.Fmax_N, p.mu_usable * m * g * p.model.lr_m / L, 1e-9);
     }
     /* ideal source uses the input load */
-    p.fz_source = OP_FZ_IDEAL;
+    p.model.fz_source = OP_FZ_IDEAL;
     {
         op_ctrl_input in = cruise_input();
-        op_ctrl_step(&p, &st, &in, &out);
+        op_fcts_step(&p, &st, &in, &out);
         CHECK_NEAR(out.Fmax_N, p.mu_usable * 5000.0, 1e-9);
         /* on the reference, the command is the net force: steady cruise torque */
         CHECK_NEAR(out.Fxf_cmd_N, out.F_N, 1e-12);
         CHECK_NEAR(out.F_N, 330.0 + 80.0, 1e-12);
-        in.Fz_f_N = -100.0; /* a lifted wheel gives no capacity, not a negative one */
-        op_ctrl_step(&p, &st, &in, &out);
+        in.k.Fz_f_N = -100.0; /* a lifted wheel gives no capacity, not a negative one */
+        op_fcts_step(&p, &st, &in, &out);
         CHECK(out.Fmax_N == 0.0);
         CHECK(out.saturated == 1);
     }
-    /* FC speed mode: gain m K, no bound */
-    p.kind = OP_CTRL_FC;
+    /* FC speed mode: gain m K, no bound (Fmax NaN: it has none) */
     {
         op_ctrl_input in = cruise_input();
-        in.v_mps = 10.0; /* 10 m/s too slow */
-        op_ctrl_step(&p, &st, &in, &out);
-        CHECK_NEAR(out.gain_N, m * p.K_mps2, 1e-9);
-        CHECK_NEAR(out.Fxf_cmd_N, out.F_N + m * p.K_mps2 * tanh(10.0), 1e-9);
-        CHECK(out.Fxf_cmd_N > out.Fmax_N);
+        in.k.v_mps = 10.0; /* 10 m/s too slow */
+        op_fc_step(&q, &sq, &in, &out);
+        CHECK_NEAR(out.gain_N, m * q.K_mps2, 1e-9);
+        CHECK_NEAR(out.Fxf_cmd_N, out.F_N + m * q.K_mps2 * tanh(10.0), 1e-9);
+        CHECK(out.Fxf_cmd_N > 0.45 * 5000.0);
+        CHECK(isnan(out.Fmax_N));
         CHECK(out.saturated == 0);
     }
     /* position mode (FCTS and FC): e = x - x_ref, edot = v - v_ref */
     p.mode = OP_MODE_POSITION;
-    p.kind = OP_CTRL_FCTS;
     p.e_scale = 2.0;
     p.edot_scale_mps = 0.5;
+    q.mode = OP_MODE_POSITION;
+    q.e_scale = 2.0;
+    q.edot_scale_mps = 0.5;
     {
         op_ctrl_input in = cruise_input();
-        in.x_m = 103.0;
-        in.v_mps = 20.4;
-        op_ctrl_step(&p, &st, &in, &out);
+        in.k.x_m = 103.0;
+        in.k.v_mps = 20.4;
+        op_fcts_step(&p, &st, &in, &out);
         CHECK_NEAR(out.error, 3.0, 1e-12);
         CHECK_NEAR(out.Fxf_cmd_N, op_fcts_position_force(out.F_N, out.Fmax_N, p.r_ratio, 1.5, 0.8, NULL, NULL), 1e-9);
         CHECK(out.Fxf_cmd_N < out.F_N); /* ahead and faster: less force */
-        p.kind = OP_CTRL_FC;
-        op_ctrl_step(&p, &st, &in, &out);
-        CHECK_NEAR(out.Fxf_cmd_N, out.F_N - m * p.K1_mps2 * tanh(1.5) - m * p.K2_mps2 * tanh(0.8), 1e-9);
-        CHECK_NEAR(out.gain_N, m * p.K2_mps2, 1e-9);
+        op_fc_step(&q, &sq, &in, &out);
+        CHECK_NEAR(out.Fxf_cmd_N, out.F_N - m * q.K1_mps2 * tanh(1.5) - m * q.K2_mps2 * tanh(0.8), 1e-9);
+        CHECK_NEAR(out.gain_N, m * q.K2_mps2, 1e-9);
     }
+}
+
+/* Stage `torque-limit`: clamp, and derating over the last 10 % below omega_max. */
+static void test_torque_limit(void)
+{
+    op_torque_limit_params pt;
+    double wm;
+    int i, j;
+    pt.T_max_Nm = 2500.0;
+    pt.T_min_Nm = -2000.0;
+    pt.omega_max_radps = 200.0;
+    wm = pt.omega_max_radps;
+    /* clamp to [T_min, T_max] below the derating band */
+    CHECK(op_torque_limit(&pt, 3000.0, 50.0) == 2500.0);
+    CHECK(op_torque_limit(&pt, -3000.0, 50.0) == -2000.0);
+    CHECK(op_torque_limit(&pt, 1234.5, 50.0) == 1234.5);
+    CHECK(op_torque_limit(&pt, -1234.5, -50.0) == -1234.5);
+    CHECK(op_torque_limit(&pt, 2500.0, 0.0) == 2500.0);
+    CHECK(op_torque_limit(&pt, 1e9, 0.9 * wm) == 2500.0); /* band starts at 0.9 omega_max */
+    for (i = -60; i <= 60; ++i) {
+        for (j = -30; j <= 30; ++j) {
+            const double T = 100.0 * i, w = 10.0 * j;
+            const double Tl = op_torque_limit(&pt, T, w);
+            if (!(Tl <= pt.T_max_Nm && Tl >= pt.T_min_Nm)) CHECK_MSG(0, T, w);
+            if (T <= pt.T_max_Nm && T >= pt.T_min_Nm && fabs(w) <= 0.9 * wm && Tl != T) CHECK_MSG(0, T, w);
+        }
+    }
+    /* linear derating over the last 10 % to 0 at omega_max */
+    CHECK_NEAR(op_torque_limit(&pt, 1e9, 0.95 * wm), 0.5 * pt.T_max_Nm, 1e-9);
+    CHECK_NEAR(op_torque_limit(&pt, 1e9, 0.99 * wm), 0.1 * pt.T_max_Nm, 1e-9);
+    CHECK(op_torque_limit(&pt, 1e9, wm) == 0.0);
+    CHECK(op_torque_limit(&pt, 1e9, 2.0 * wm) == 0.0);
+    /* regen is not derated when spinning forward (it slows the wheel down) */
+    CHECK(op_torque_limit(&pt, -1e9, wm) == pt.T_min_Nm);
+    CHECK(op_torque_limit(&pt, -1e9, 2.0 * wm) == pt.T_min_Nm);
+    /* reverse: mirror image */
+    CHECK_NEAR(op_torque_limit(&pt, -1e9, -0.95 * wm), 0.5 * pt.T_min_Nm, 1e-9);
+    CHECK(op_torque_limit(&pt, 1e9, -wm) == pt.T_max_Nm);
+}
+
+/* The registry: every stage well formed; unknown names, wrong roles and values out of range refused. */
+static void test_registry(void)
+{
+    int32_t i, j, k, r;
+    int32_t per_role[OP_N_ROLES] = {0, 0, 0, 0};
+    op_loop L;
+    CHECK(op_stage_count() == 5);
+    CHECK(op_stage_at(-1) == NULL && op_stage_at(op_stage_count()) == NULL);
+    for (i = 0; i < op_stage_count(); ++i) {
+        const op_stage *st = op_stage_at(i);
+        CHECK(st->role >= 0 && st->role < OP_N_ROLES);
+        ++per_role[st->role];
+        CHECK(st->name && st->name[0] && st->summary && st->summary[0] && st->reset);
+        /* exactly the step of its role */
+        CHECK_EQ_INT((st->sensor != 0) + (st->estimator != 0) + (st->controller != 0) + (st->actuator != 0), 1);
+        CHECK((st->role == OP_ROLE_SENSOR) == (st->sensor != 0));
+        CHECK((st->role == OP_ROLE_CONTROLLER) == (st->controller != 0));
+        CHECK(st->params_size <= sizeof(op_stage_params) && st->state_size <= sizeof(op_stage_state));
+        CHECK(op_stage_find(st->role, st->name) == st);
+        CHECK(op_stage_find((st->role + 1) % OP_N_ROLES, st->name) != st);
+        for (j = 0; j < st->n_fields; ++j) {
+            const op_field *f = &st->fields[j];
+            const size_t sz = f->type == OP_FIELD_INT ? sizeof(int32_t) : sizeof(op_real);
+            CHECK(f->offset + sz <= st->params_size); /* inside the struct */
+            CHECK(f->lo < f->hi && f->unit[0] && f->key[0] && f->desc[0]);
+            CHECK(op_stage_field(st, f->name) == f);
+            for (k = 0; k < j; ++k) {
+                CHECK(strcmp(st->fields[k].name, f->name) != 0); /* unique names */
+                CHECK(st->fields[k].offset != f->offset);          /* distinct members */
+            }
+            /* set/get round trip and the range: the ends, just outside, NaN, a fraction for an int */
+            {
+                op_stage_params buf;
+                const double mid = f->type == OP_FIELD_INT ? floor(0.5 * (f->lo + f->hi)) : 0.5 * (f->lo + f->hi);
+                memset(&buf, 0, sizeof buf);
+                CHECK(op_field_ok(f, mid));
+                op_field_set(f, &buf, mid);
+                CHECK(op_field_get(f, &buf) == mid);
+                CHECK(op_field_ok(f, f->lo) == !(f->open & OP_OPEN_LO));
+                CHECK(op_field_ok(f, f->hi) == !(f->open & OP_OPEN_HI));
+                CHECK(!op_field_ok(f, f->lo - 1.0) && !op_field_ok(f, f->hi + 1.0) && !op_field_ok(f, NAN));
+                if (f->type == OP_FIELD_INT) CHECK(!op_field_ok(f, f->lo + 0.5));
+            }
+        }
+    }
+    for (r = 0; r < OP_N_ROLES; ++r) CHECK(per_role[r] >= 1);
+    CHECK(op_role_name(OP_ROLE_ACTUATOR) && strcmp(op_role_name(OP_ROLE_ACTUATOR), "actuator") == 0);
+    CHECK(op_role_name(OP_N_ROLES) == NULL);
+    /* unknown names are refused, never mapped onto a known one */
+    op_loop_init(&L);
+    CHECK_EQ_INT(op_loop_check(&L), OP_ERR_BAD_INPUT); /* nothing set */
+    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "pid") == OP_ERR_BAD_INPUT);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "FCTS") == OP_ERR_BAD_INPUT);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "torque-limit") == OP_ERR_BAD_INPUT); /* wrong role */
+    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, NULL) == OP_ERR_BAD_INPUT);
+    CHECK(L.stage[OP_ROLE_CONTROLLER] == NULL);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_SENSOR, "ideal") == OP_OK);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_ESTIMATOR, "ideal") == OP_OK);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_ACTUATOR, "torque-limit") == OP_OK);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "fcts") == OP_OK);
+    CHECK_EQ_INT(op_loop_check(&L), OP_ERR_BAD_INPUT); /* zeroed fields: m_kg = 0 is out of range */
+    CHECK(op_loop_set(&L, OP_ROLE_CONTROLLER, "K_mps2", 3.0) == OP_ERR_BAD_INPUT); /* FC's field */
+    CHECK(op_loop_set(&L, OP_ROLE_CONTROLLER, "mu_usable", 0.0) == OP_ERR_BAD_INPUT); /* (0, 1.5] */
+    CHECK(op_loop_set(&L, OP_ROLE_CONTROLLER, "mode", 2.0) == OP_ERR_BAD_INPUT);
+    CHECK(op_loop_set(&L, OP_ROLE_CONTROLLER, "mode", 0.5) == OP_ERR_BAD_INPUT);
+    {
+        op_fcts_params p = table1_fcts();
+        L.params[OP_ROLE_CONTROLLER].op_fcts = p;
+    }
+    L.params[OP_ROLE_ACTUATOR].op_torque_limit.T_max_Nm = 2500.0;
+    L.params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = -2000.0;
+    L.params[OP_ROLE_ACTUATOR].op_torque_limit.omega_max_radps = 200.0;
+    CHECK_EQ_INT(op_loop_check(&L), OP_OK);
+    CHECK(op_loop_set(&L, OP_ROLE_ACTUATOR, "T_min_Nm", -3000.0) == OP_OK);
+    CHECK(op_loop_set(&L, OP_ROLE_ACTUATOR, "T_max_Nm", 20001.0) == OP_ERR_BAD_INPUT);
+    L.params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = 3000.0; /* the stage's own check: T_min < T_max */
+    CHECK_EQ_INT(op_loop_check(&L), OP_ERR_BAD_INPUT);
+}
+
+/* Stages `ideal`: every channel passed on exactly. */
+static void test_ideal(void)
+{
+    const op_stage *sen = op_stage_find(OP_ROLE_SENSOR, "ideal"), *est = op_stage_find(OP_ROLE_ESTIMATOR, "ideal");
+    op_truth tr;
+    op_meas me;
+    op_knowledge kn;
+    op_stage_params p;
+    op_stage_state s;
+    double v = 1.0;
+    CHECK(sen && est);
+    if (!sen || !est) return;
+#define FILL(name, unit, desc) tr.name = (v *= -1.7);
+    OP_VEHICLE_SIGNALS(FILL)
+#undef FILL
+    sen->reset(&p, &s);
+    sen->sensor(&p, &s, &tr, &me);
+    est->reset(&p, &s);
+    est->estimator(&p, &s, &me, &kn);
+#define SAME(name, unit, desc) CHECK(kn.name == tr.name && me.name == tr.name);
+    OP_VEHICLE_SIGNALS(SAME)
+#undef SAME
 }
 
 int main(void)
@@ -286,5 +451,8 @@ int main(void)
     test_fc();
     test_inverse_torque();
     test_ctrl_step();
+    test_torque_limit();
+    test_registry();
+    test_ideal();
     OP_TEST_DONE();
 }

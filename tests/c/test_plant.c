@@ -269,47 +269,6 @@ static void test_powertrain_rows(void)
 }
 
 /* (f) actuator limits and speed derating. */
-static void test_powertrain_limit(void)
-{
-    const op_powertrain_params pt = op_test_powertrain();
-    const double wm = pt.omega_max_radps;
-    int i;
-    /* clamp to [T_min, T_max] below the derating band */
-    CHECK(op_powertrain_limit(&pt, 3000.0, 50.0) == 2500.0);
-    CHECK(op_powertrain_limit(&pt, -3000.0, 50.0) == -2000.0);
-    CHECK(op_powertrain_limit(&pt, 1234.5, 50.0) == 1234.5);
-    CHECK(op_powertrain_limit(&pt, -1234.5, -50.0) == -1234.5);
-    CHECK(op_powertrain_limit(&pt, 2500.0, 0.0) == 2500.0);
-    CHECK(op_powertrain_limit(&pt, 1e9, 0.9 * wm) == 2500.0); /* band starts at 0.9 omega_max */
-    /* sweep: output always inside the limits */
-    for (i = -2000; i <= 2000; ++i) {
-        const double T = 5.0 * i, w = 0.13 * i;
-        const double Tl = op_powertrain_limit(&pt, T, w);
-        if (!(Tl <= pt.T_max_Nm && Tl >= pt.T_min_Nm)) CHECK_MSG(0, T, w);
-        if (T <= pt.T_max_Nm && T >= pt.T_min_Nm && fabs(w) <= 0.9 * wm && Tl != T) CHECK_MSG(0, T, w);
-    }
-    /* linear derating over the last 10 % to 0 at omega_max */
-    CHECK_NEAR(op_powertrain_limit(&pt, 1e9, 0.95 * wm), 0.5 * pt.T_max_Nm, 1e-9);
-    CHECK_NEAR(op_powertrain_limit(&pt, 1e9, 0.99 * wm), 0.1 * pt.T_max_Nm, 1e-9);
-    CHECK_NEAR(op_powertrain_limit(&pt, 1e9, wm), 0.0, 1e-12);
-    CHECK_NEAR(op_powertrain_limit(&pt, 1e9, 1.5 * wm), 0.0, 0.0);
-    /* regen (slows the wheel) is not derated at high forward speed */
-    CHECK(op_powertrain_limit(&pt, -1e9, wm) == pt.T_min_Nm);
-    CHECK(op_powertrain_limit(&pt, -1e9, 2.0 * wm) == pt.T_min_Nm);
-    /* in reverse, the negative torque is the one that is derated */
-    CHECK_NEAR(op_powertrain_limit(&pt, -1e9, -0.95 * wm), 0.5 * pt.T_min_Nm, 1e-9);
-    CHECK_NEAR(op_powertrain_limit(&pt, -1e9, -wm), 0.0, 1e-12);
-    CHECK(op_powertrain_limit(&pt, 1e9, -wm) == pt.T_max_Nm);
-    /* monotone non-increasing drive limit with speed */
-    {
-        double prev = 1e300;
-        for (i = 0; i <= 1000; ++i) {
-            const double lim = op_powertrain_limit(&pt, 1e9, 0.25 * i);
-            if (lim > prev) CHECK_MSG(lim <= prev, lim, prev);
-            prev = lim;
-        }
-    }
-}
 
 int main(void)
 {
@@ -318,6 +277,5 @@ int main(void)
     test_aero();
     test_jacobian();
     test_powertrain_rows();
-    test_powertrain_limit();
     OP_TEST_DONE();
 }

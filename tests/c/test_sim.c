@@ -27,6 +27,7 @@ static op_sim_config base_config(int32_t n, int32_t trace_every)
     cfg.trace_every = trace_every;
     cfg.torque_steady_init = 1;
     cfg.v_max_mps = 200.0;
+    cfg.mu_usable = 0.45;
     return cfg;
 }
 
@@ -70,13 +71,14 @@ static void test_cruise(void)
 {
     const op_vehicle_params vp = op_test_vehicle();
     const op_powertrain_params pt = op_test_powertrain();
-    const op_ctrl_params cp = op_test_ctrl(&vp);
+    op_loop cp;
     const double v0 = 20.0;
     const double u = v0 / vp.v_roll_eps_mps, ss = u / sqrt(1.0 + u * u);
     const double T_cf = vp.r_w_m * (0.5 * vp.rho_kgpm3 * vp.cd * vp.area_m2 * v0 * v0
                                     + vp.f_roll * vp.m_kg * vp.g_mps2 * ss);
     const double tols[2] = {0.0, 1e-4};
     int it;
+    CHECK(op_test_loop(&cp, &vp, "fcts"));
     for (it = 0; it < 2; ++it) {
         op_sim_config cfg = base_config(N_CRUISE, 1);
         const op_profiles pr = cruise_profiles(v0, N_CRUISE);
@@ -185,11 +187,11 @@ static void test_trace_and_metrics(void)
     const int32_t everys[] = {1, 7, 1600, 2000};
     int kind, ie;
     for (kind = 0; kind < 2; ++kind) {
-        op_ctrl_params cp = op_test_ctrl(&vp);
+        op_loop cp;
         const op_profiles pr = manoeuvre(n);
         op_sim_config cfg0 = base_config(n, 0);
         op_sim_result r0;
-        cp.kind = kind == 0 ? OP_CTRL_FCTS : OP_CTRL_FC;
+        CHECK(op_test_loop(&cp, &vp, kind == 0 ? "fcts" : "fc"));
         cfg0.tol_mps = 1e-4;
         /* metrics only: trace NULL, trace_every 0 */
         CHECK_EQ_INT(op_sim_run(&vp, &pt, &cp, &cfg0, &pr, x0, NULL, 0, &r0), OP_OK);
@@ -254,17 +256,18 @@ static void test_bad_input(void)
 {
     const op_vehicle_params vp = op_test_vehicle();
     const op_powertrain_params pt = op_test_powertrain();
-    const op_ctrl_params cp0 = op_test_ctrl(&vp);
-    const op_ctrl_params cp = cp0;
+    op_loop cp0, cp;
     const op_real x0c[OP_NX] = {1.0, 20.0, 3.0, 4.0, 5.0, 6.0};
     static const op_real bad_s[] = {0.0, 2.0, 1.0}, bad3_s[] = {1.0, 1.0, 1.0}, nan_s[] = {0.0, NAN};
     static const op_real bad_y[] = {1.0, 1.0, 1.0};
     op_real tr[4 * OP_N_TRACE];
     int c, i;
-    for (c = 0; c < 20; ++c) {
+    CHECK(op_test_loop(&cp0, &vp, "fcts"));
+    cp = cp0;
+    for (c = 0; c < 26; ++c) {
         op_sim_config cfg = base_config(3, 1);
         op_profiles pr = cruise_profiles(20.0, 3);
-        op_ctrl_params cpc = cp0;
+        op_loop cpc = cp0;
         op_real x0[OP_NX];
         op_sim_result res;
         for (i = 0; i < OP_NX; ++i) x0[i] = x0c[i];
@@ -279,17 +282,24 @@ static void test_bad_input(void)
         case 6: cfg.substeps = 0; break;
         case 7: cfg.dt_s = NAN; break;
         case 8: cfg.n_steps = -5; break;
-        case 9: cpc.kind = 7; break;                 /* unknown controller: refused, never run as FC */
-        case 10: cpc.kind = -1; break;
-        case 11: cpc.mode = 5; break;                /* unknown mode: refused, never run as position */
-        case 12: cpc.fz_source = 2; break;
+        case 9: cpc.stage[OP_ROLE_CONTROLLER] = 0; break; /* no controller: refused, never a default */
+        case 10: cpc.stage[OP_ROLE_CONTROLLER] = &op_torque_limit_stage; break; /* a stage in the wrong role */
+        case 11: cpc.params[OP_ROLE_CONTROLLER].op_fcts.mode = 5; break; /* unknown mode: never run as position */
+        case 12: cpc.params[OP_ROLE_CONTROLLER].op_fcts.model.fz_source = 2; break;
+        case 20: cpc.params[OP_ROLE_CONTROLLER].op_fcts.mu_usable = 0.0; break; /* out of its field's range */
+        case 21: cpc.params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = 3000.0; break; /* the stage's own check */
+        case 22: cfg.mu_usable = NAN; break;
+        case 23: cfg.jac_every = 0; break;
+        case 24: cfg.torque_steady_init = 2; break;
+        case 25: cpc.stage[OP_ROLE_SENSOR] = 0; break;
         case 13: pr.mu_scale.s = bad_s; pr.mu_scale.y = bad_y; pr.mu_scale.n = 3; break; /* decreasing knots */
         case 14: pr.grade_rad.s = bad3_s; pr.grade_rad.y = bad_y; pr.grade_rad.n = 3; break; /* 3 equal knots */
         case 15: pr.wind_mps.s = nan_s; pr.wind_mps.y = bad_y; pr.wind_mps.n = 2; break;
         case 16: pr.aero_factor.by = 2; break;       /* unknown abscissa */
         case 17: pr.ref.sig.by = OP_BY_POSITION; break; /* a reference is a trajectory in time */
         case 18: pr.ref.x0_m = NAN; break;
-        default: pr.grade_offset_rad = INFINITY; break;
+        case 19: pr.grade_offset_rad = INFINITY; break;
+        default: break;
         }
         res.status = -1;
         res.k_end = -1;
@@ -327,7 +337,7 @@ static void test_divergence(void)
     for (c = 0; c < 2; ++c) {
         op_vehicle_params vp = vp0;
         op_powertrain_params pt = op_test_powertrain();
-        op_ctrl_params cp = op_test_ctrl(&vp);
+        op_loop cp;
         op_sim_config cfg = base_config(n, 1);
         op_profiles pr = cruise_profiles(20.0, n);
         const op_real x0[OP_NX] = {0.0, 10.0, 0.0, 0.0, 0.0, 0.0};
@@ -337,17 +347,19 @@ static void test_divergence(void)
         op_status st;
         int32_t i;
         if (!tr) { CHECK(tr != NULL); return; }
+        (void)pt;
         if (c == 0) {
             /* FC ignoring saturation, far below the reference, on ice, with a
              * powertrain that has no torque or speed limit: the wheel spins up */
-            cp.kind = OP_CTRL_FC;
-            cp.K_mps2 = 200.0;
+            CHECK(op_test_loop(&cp, &vp, "fc"));
+            CHECK(op_test_set(&cp, OP_ROLE_CONTROLLER, "K_mps2", 100.0));
             vp.D_f = vp.D_r = 0.02;
-            pt.T_max_Nm = 1e7;
-            pt.T_min_Nm = -1e7;
-            pt.omega_max_radps = 1e9;
+            CHECK(op_test_set(&cp, OP_ROLE_ACTUATOR, "T_max_Nm", 19999.0));
+            CHECK(op_test_set(&cp, OP_ROLE_ACTUATOR, "T_min_Nm", -19999.0));
+            CHECK(op_test_set(&cp, OP_ROLE_ACTUATOR, "omega_max_radps", 2000.0));
         } else {
             /* speed limit below the initial speed */
+            CHECK(op_test_loop(&cp, &vp, "fcts"));
             cfg.v_max_mps = 1.0;
         }
         st = op_sim_run(&vp, &pt, &cp, &cfg, &pr, x0, tr, rows, &res);
@@ -359,11 +371,61 @@ static void test_divergence(void)
         CHECK(metrics_finite(&res));
         CHECK(res.n_trace_rows <= res.k_end + 1);
         for (i = 0; i < res.n_trace_rows * OP_N_TRACE; ++i) {
+            /* FC has no friction bound: its Fx_max column is NaN by design */
+            if (c == 0 && i % OP_N_TRACE == OP_TR_Fx_max) continue;
             if (!isfinite(tr[i])) { CHECK_MSG(isfinite(tr[i]), i, tr[i]); break; }
         }
         if (c == 0) CHECK(res.k_end > 0);
         free(tr);
     }
+}
+
+/* A test-only controller stage (not in the registry): FCTS whose gain diagnostic reports the
+ * T_applied_Nm the loop passed in, so the trace shows what an anti-windup law would read. */
+static void spy_step(const void *p, void *s, const op_ctrl_input *in, op_ctrl_output *out)
+{
+    op_fcts_state st;
+    (void)s;
+    op_fcts_reset((const op_fcts_params *)p, &st);
+    op_fcts_step((const op_fcts_params *)p, &st, in, out);
+    out->gain_N = in->T_applied_Nm;
+    out->error = in->dt_s;
+}
+static void spy_reset(const void *p, void *s) { (void)p; (void)s; }
+
+static void test_controller_sees_the_applied_torque(void)
+{
+    const op_vehicle_params vp = op_test_vehicle();
+    const op_powertrain_params pt = op_test_powertrain();
+    op_stage spy;
+    op_loop L;
+    const int32_t n = 1600;
+    op_sim_config cfg = base_config(n, 1);
+    const op_profiles pr = manoeuvre(n);
+    const op_real x0[OP_NX] = {0.0, 10.0, 0.0, 0.0, 0.0, 0.0};
+    const int32_t rows = op_sim_trace_rows(&cfg);
+    op_real *tr = (op_real *)malloc(sizeof(op_real) * (size_t)rows * OP_N_TRACE);
+    op_sim_result res;
+    int32_t k, clipped = 0;
+    if (!tr) { CHECK(tr != NULL); return; }
+    CHECK(op_test_loop(&L, &vp, "fcts"));
+    spy = *L.stage[OP_ROLE_CONTROLLER];
+    spy.reset = spy_reset;
+    spy.controller = spy_step;
+    L.stage[OP_ROLE_CONTROLLER] = &spy;
+    /* a low torque limit, so the actuator clips and applied != requested */
+    CHECK(op_test_set(&L, OP_ROLE_ACTUATOR, "T_max_Nm", 400.0));
+    CHECK_EQ_INT(op_sim_run(&vp, &pt, &L, &cfg, &pr, x0, tr, rows, &res), OP_OK);
+    CHECK(tr[OP_TR_gain] == 0.0); /* nothing applied before the first tick */
+    for (k = 1; k <= n; ++k) {
+        const op_real *row = tr + (size_t)k * OP_N_TRACE, *prev = row - OP_N_TRACE;
+        /* what the controller read at tick k is what the actuator applied at tick k-1 */
+        if (row[OP_TR_gain] != prev[OP_TR_torque_request]) { CHECK_MSG(0, k, row[OP_TR_gain]); break; }
+        if (row[OP_TR_error] != cfg.dt_s) { CHECK_MSG(0, k, row[OP_TR_error]); break; }
+        clipped += prev[OP_TR_torque_request] != prev[OP_TR_torque_request_raw];
+    }
+    CHECK(clipped > 10); /* the check saw applied torques that differ from the requests */
+    free(tr);
 }
 
 int main(void)
@@ -372,5 +434,6 @@ int main(void)
     test_trace_and_metrics();
     test_bad_input();
     test_divergence();
+    test_controller_sees_the_applied_torque();
     OP_TEST_DONE();
 }

@@ -1,6 +1,10 @@
 /* Tire block: Magic Formula (Eq. 7) and regularised slip (Eq. 8, docs/paper-notes.md 3). */
 #include "onepedal/op_tire.h"
 
+#include <float.h>
+#include <stdio.h>
+#include <stdlib.h>
+
 #include "op_test.h"
 
 static void test_mu_formula(void)
@@ -215,8 +219,57 @@ static void test_slip_derivative(void)
     }
 }
 
+/* The closed forms of sin(C atan x) and cos(C atan x) (C = 1, 3/2, 2) against the composition in
+ * long double (64-bit mantissa: its own error is ~1e-19 absolute), over the whole real line: within
+ * 3 ulp of the value plus that reference error for sin, 4 ulp of 1 for cos (the double composition itself is no reference where
+ * C atan x nears a multiple of pi and the value is tiny: sin(2 atan 1e12) = 2e-12 comes out of
+ * sin(pi - 2e-12) with an absolute rounding of 1e-16). Odd/even symmetry exact; the general C and
+ * |x| > 1e150 take the libm path and equal the double composition bit for bit. */
+static void test_sin_c_atan_closed_form(void)
+{
+    const double Cs[] = {1.0, 1.5, 2.0};
+    const double ref_err = LDBL_MANT_DIG >= 64 ? 2e-18 : 4e-16; /* long double = double on some platforms */
+    double worst_s = 0.0, worst_c = 0.0;
+    long n = 0;
+    int ic, i;
+    for (ic = 0; ic < 3; ++ic) {
+        const double C = Cs[ic];
+        for (i = -3000; i <= 3000; ++i) {
+            /* x from 1e-12 to 1e12 on a log grid, both signs, and 0 */
+            const double x = i == 0 ? 0.0 : (i > 0 ? 1.0 : -1.0) * pow(10.0, -12.0 + 24.0 * (abs(i) - 1) / 2999.0);
+            double c, cm;
+            const double sn = op_sin_c_atan(C, x, &c);
+            const double snm = op_sin_c_atan(C, -x, &cm);
+            const long double phi = (long double)C * atanl((long double)x);
+            const double want_s = (double)sinl(phi), want_c = (double)cosl(phi);
+            /* error in units of the allowed 3 ulp + reference error */
+            const double es = fabs(sn - want_s) / (3.0 * DBL_EPSILON * fabs(want_s) + ref_err);
+            /* cos only enters the Jacobian, and passes through 0 (C = 3/2 at x = sqrt 3, C = 2 at x = 1)
+             * where (2 - s) and (1 - x^2) cancel: 4 ulp of 1, absolute */
+            const double ec = fabs(c - want_c) / (4.0 * DBL_EPSILON + ref_err);
+            if (!(snm == -sn && cm == c)) CHECK_MSG(0, C, x); /* odd sine, even cosine, bit for bit */
+            if (op_sin_c_atan(C, x, NULL) != sn) CHECK_MSG(0, C, x);
+            if (es > worst_s) worst_s = es;
+            if (ec > worst_c) worst_c = ec;
+            ++n;
+        }
+        CHECK_NEAR(op_sin_c_atan(C, 1.0, NULL), sin(C * OP_PI / 4.0), 4e-16); /* atan 1 = pi/4 */
+    }
+    printf("closed form vs long double over %ld points: worst sin %.2f, cos %.2f of the tolerance\n", n,
+           worst_s, worst_c);
+    CHECK(worst_s <= 1.0);
+    CHECK(worst_c <= 1.0);
+    /* a shape factor without a closed form, and a huge argument, are the libm composition itself */
+    {
+        double c;
+        CHECK(op_sin_c_atan(1.9, 0.37, &c) == sin(1.9 * atan(0.37)) && c == cos(1.9 * atan(0.37)));
+        CHECK(op_sin_c_atan(1.5, 1e200, &c) == sin(1.5 * atan(1e200)) && c == cos(1.5 * atan(1e200)));
+    }
+}
+
 int main(void)
 {
+    test_sin_c_atan_closed_form();
     test_mu_formula();
     test_peak();
     test_mu_derivative();

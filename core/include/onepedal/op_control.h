@@ -1,103 +1,79 @@
 /**
  * @file op_control.h
- * @brief Longitudinal controllers: FCTS speed (Eq. 29, stable sign), FCTS
- *        position (Eq. 38), FC baseline (Eqs 12 and 31 with fixed gains), and
- *        the wheel inverse dynamics (Eq. 3 solved for the torque request).
+ * @brief The pieces every longitudinal controller shares: the control laws of
+ *        the paper (FCTS speed Eq. 29 with the stable sign, FCTS position
+ *        Eq. 38, FC Eqs 12 and 31), the controller's nominal vehicle model, the
+ *        net force F of Eqs 17 / 34 and the wheel inverse dynamics (Eq. 3
+ *        solved for the torque request).
  *
- * Compiles without the plant (only op_types.h): it is the ECU part.
- * Every law has the same shape: params + state + input -> output. The laws
- * themselves are static (no integrator, no filter); the state only caches
- * sin/cos of the last grade, and it is where laws with memory keep theirs.
+ * The controller stages themselves (op_fcts.h, op_fc.h) are thin: a field
+ * table, a params struct generated from it, and a step that chains these
+ * pieces. ECU part: needs only op_types.h and op_stage.h.
  */
 #ifndef ONEPEDAL_OP_CONTROL_H
 #define ONEPEDAL_OP_CONTROL_H
 
-#include "op_types.h"
+#include "op_stage.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
 
 typedef enum { OP_MODE_SPEED = 0, OP_MODE_POSITION = 1 } op_mode;
-typedef enum { OP_CTRL_FCTS = 0, OP_CTRL_FC = 1 } op_ctrl_kind;
 /** Which front load sets F_max = mu_usable * F_zf inside the controller (docs/paper-notes.md 5). */
 typedef enum { OP_FZ_IDEAL = 0, OP_FZ_STATIC = 1 } op_fz_source;
 
-#define OP_CTRL_FIELDS(X)                                                      \
-    X(mu_usable, "-")                                                          \
-    X(r_ratio, "-")                                                            \
-    X(K_mps2, "m/s^2")                                                         \
-    X(K1_mps2, "m/s^2")                                                        \
-    X(K2_mps2, "m/s^2")                                                        \
-    X(e_scale, "m/s or m")                                                     \
-    X(edot_scale_mps, "m/s")                                                   \
-    X(m_kg, "kg")                                                              \
-    X(r_w_m, "m")                                                              \
-    X(J_w_kgm2, "kg*m^2")                                                      \
-    X(f_roll, "-")                                                             \
-    X(v_roll_eps_mps, "m/s")                                                   \
-    X(g_mps2, "m/s^2")                                                         \
-    X(lf_m, "m")                                                               \
-    X(lr_m, "m")                                                               \
-    X(h_cg_m, "m")
+/** The controller's own nominal vehicle model (it may differ from the plant's):
+ *  rows shared by every controller that uses the inverse dynamics. */
+#define OP_CTRL_MODEL_FIELDS(X)                                                                         \
+    X(int, fz_source, "controller.fz_source", "-", 0, 1, 0, "ideal,static",                           \
+      "front load of F_max and of the inverse dynamics: ideal = the estimator's F_zf, static = load on the grade without transfer") \
+    X(real, m_kg, "vehicle.mass*controller.model_mass_factor", "kg", 0.0, 5e5, OP_OPEN_LO, "", "model mass") \
+    X(real, r_w_m, "vehicle.wheel_radius", "m", 0.05, 2.0, 0, "", "model wheel radius")                 \
+    X(real, J_w_kgm2, "vehicle.wheel_inertia", "kg*m^2", 0.0, 100.0, OP_OPEN_LO, "", "model front axle inertia") \
+    X(real, f_roll, "vehicle.f_roll", "-", 0.0, 0.1, 0, "", "model rolling resistance coefficient")    \
+    X(real, v_roll_eps_mps, "vehicle.v_roll_eps", "m/s", 0.0, 5.0, OP_OPEN_LO, "", "model rolling-resistance fade speed") \
+    X(real, g_mps2, "vehicle.g", "m/s^2", 0.0, 30.0, OP_OPEN_LO, "", "gravity")                          \
+    X(real, lf_m, "vehicle.lf", "m", 0.0, 10.0, OP_OPEN_LO, "", "model CG to front axle (static load)") \
+    X(real, lr_m, "vehicle.lr", "m", 0.0, 10.0, OP_OPEN_LO, "", "model CG to rear axle (static load)")  \
+    X(real, h_cg_m, "vehicle.h_cg", "m", 0.0, 5.0, 0, "", "model CG height (static load)")
 
-/** Controller parameters. The model values (m, r_w, ...) are the controller's
- *  own nominal model, which may differ from the plant's. */
-typedef struct {
-    int32_t kind;          /**< ::op_ctrl_kind */
-    int32_t mode;          /**< ::op_mode */
-    int32_t fz_source;     /**< ::op_fz_source */
-    op_real mu_usable;     /**< usable friction for F_max (FCTS) [-] */
-    op_real r_ratio;       /**< K1 = r K2 (Eq. 36), r > 1 [-] */
-    op_real K_mps2;        /**< FC speed gain K of Eq. 12 [m/s^2] */
-    op_real K1_mps2;       /**< FC position gain K1 of Eq. 31 [m/s^2] */
-    op_real K2_mps2;       /**< FC position gain K2 of Eq. 31 [m/s^2] */
-    op_real e_scale;       /**< error scale inside tanh: tanh(e/e_scale); 1 = paper [m/s or m] */
-    op_real edot_scale_mps;/**< scale inside tanh(edot/edot_scale) (position) [m/s] */
-    op_real m_kg;          /**< model mass [kg] */
-    op_real r_w_m;         /**< model wheel radius [m] */
-    op_real J_w_kgm2;      /**< model front axle inertia [kg m^2] */
-    op_real f_roll;        /**< model rolling resistance coefficient [-] */
-    op_real v_roll_eps_mps;/**< model rolling-resistance fade speed [m/s] */
-    op_real g_mps2;        /**< gravity [m/s^2] */
-    op_real lf_m, lr_m, h_cg_m; /**< model geometry, for OP_FZ_STATIC [m] */
-} op_ctrl_params;
+/** Nominal model of the controller (generated from ::OP_CTRL_MODEL_FIELDS). */
+typedef struct { OP_CTRL_MODEL_FIELDS(OP_STAGE_MEMBER) } op_ctrl_model;
 
-/** What the vehicle knows at a tick (today filled with the plant's true values: "ideal"). */
-typedef struct {
-    op_real x_m;           /**< position [m] */
-    op_real v_mps;         /**< speed [m/s] */
-    op_real omega_f_radps; /**< front wheel speed [rad/s] */
-    op_real a_mps2;        /**< acceleration [m/s^2] */
-    op_real grade_rad;     /**< road slope [rad] */
-    op_real Fa_N;          /**< aero force [N] */
-    op_real Fx_r_N;        /**< rear axle force [N] */
-    op_real Fz_f_N;        /**< front axle load [N] */
-    op_real x_ref_m, v_ref_mps, a_ref_mps2; /**< reference */
-} op_ctrl_input;
+/** ::op_field initializer of a model row inside a controller's params struct
+ *  (member `model`); OP_PARAMS_TYPE names that struct. */
+#define OP_STAGE_MODEL_FIELD(type, name, key, unit, lo, hi, open, choices, desc) \
+    {#name, key, unit, OP_FTYPE_##type, lo, hi, open, choices, desc, offsetof(OP_PARAMS_TYPE, model.name)},
 
-typedef struct {
-    op_real T_req_Nm;   /**< torque request from the inverse dynamics (before actuator limits) [N m] */
-    op_real Fxf_cmd_N;  /**< front force the law asks for [N] */
-    op_real Fmax_N;     /**< mu_usable * F_zf used by the law [N] */
-    op_real F_N;        /**< net force F = -F_xr + F_a + m g sin(theta) + m a_ref [N] */
-    op_real gain_N;     /**< m K (speed) or m K2 (position) actually used [N] */
-    op_real error;      /**< e of the law: v - v_r [m/s] or x - x_r [m] */
-    int32_t saturated;  /**< 1 when |F| > F_max and the law returns F_max sign(F) */
-} op_ctrl_output;
-
-/** Controller state. The laws are static; the state caches sin/cos of the last grade. */
+/** sin/cos of the last grade a controller saw (the grade is piecewise constant in most maneuvers). */
 typedef struct {
     op_real grade_rad;  /**< grade of the cached sin/cos [rad] */
     op_real sin_grade;  /**< sin(grade_rad) [-] */
     op_real cos_grade;  /**< cos(grade_rad) [-] */
-} op_ctrl_state;
+} op_grade_cache;
 
-void op_ctrl_reset(const op_ctrl_params *p, op_ctrl_state *s);
+void op_grade_cache_reset(op_grade_cache *g);
+/** Refresh sin/cos when the grade changed. */
+void op_grade_cache_update(op_grade_cache *g, op_real grade_rad);
 
-/** One controller tick: law + inverse dynamics. */
-void op_ctrl_step(const op_ctrl_params *p, op_ctrl_state *s, const op_ctrl_input *in,
-                  op_ctrl_output *out);
+/** Forces a law starts from (what the nominal model says the tick needs). */
+typedef struct {
+    op_real F_N;     /**< net force F = -F_xr + F_a + m g sin(theta) + m a_ref (Eq. 17 / Eq. 34) [N] */
+    op_real Fz_f_N;  /**< front load the law uses (::op_fz_source) [N] */
+} op_ctrl_demand;
+
+/** F of Eq. 17 / Eq. 34 and the front load, from the knowledge and the reference.
+ *  @param g grade cache, already updated to in->k.grade_rad */
+op_ctrl_demand op_ctrl_net_force(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in);
+
+/**
+ * @brief Wheel inverse dynamics and diagnostics of a law's force.
+ * Fills out->T_req_Nm from Fxf_cmd (the wheel follows the acceleration that the
+ * commanded force produces, a_ref + (F_xf - F)/m), and out->F_N, Fxf_cmd_N.
+ */
+void op_ctrl_finish(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in,
+                    const op_ctrl_demand *d, op_real Fxf_cmd_N, op_ctrl_output *out);
 
 /**
  * @brief FCTS speed law (Eq. 29 with the stable sign, docs/paper-notes.md 1).
@@ -126,11 +102,11 @@ op_real op_fc_position_force(op_real F_N, op_real mK1_N, op_real mK2_N, op_real 
  * domega/dt = a_cmd / r_w.
  * @param a_cmd_mps2 vehicle acceleration expected from the commanded force [m/s^2]
  */
-op_real op_inverse_torque(const op_ctrl_params *p, op_real Fxf_cmd_N, op_real Fz_f_N,
+op_real op_inverse_torque(const op_ctrl_model *m, op_real Fxf_cmd_N, op_real Fz_f_N,
                           op_real grade_rad, op_real omega_f_radps, op_real a_cmd_mps2);
 
 /** Same as op_inverse_torque with cos(grade) already known. */
-op_real op_inverse_torque_c(const op_ctrl_params *p, op_real Fxf_cmd_N, op_real Fz_f_N,
+op_real op_inverse_torque_c(const op_ctrl_model *m, op_real Fxf_cmd_N, op_real Fz_f_N,
                             op_real cos_grade, op_real omega_f_radps, op_real a_cmd_mps2);
 
 #ifdef __cplusplus

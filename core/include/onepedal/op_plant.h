@@ -65,20 +65,15 @@ typedef struct {
     op_real B_r, C_r, D_r; /**< rear Magic Formula */
 } op_vehicle_params;
 
-/** Powertrain (Eq. 10) and actuator limits. */
+/** Powertrain lag (Eq. 10). Its torque limits belong to the actuator stage
+ *  (`torque-limit`, op_actuator.h), which shapes the request the lag follows. */
 #define OP_POWERTRAIN_FIELDS(X)                                                \
     X(omega_n_radps, "rad/s")                                                  \
-    X(zeta, "-")                                                               \
-    X(T_max_Nm, "N*m")                                                         \
-    X(T_min_Nm, "N*m")                                                         \
-    X(omega_max_radps, "rad/s")
+    X(zeta, "-")
 
 typedef struct {
     op_real omega_n_radps; /**< natural frequency of Eq. 10 [rad/s] */
     op_real zeta;          /**< damping ratio of Eq. 10 [-] */
-    op_real T_max_Nm;      /**< largest drive torque request [N m] */
-    op_real T_min_Nm;      /**< most negative (regen) torque request [N m] */
-    op_real omega_max_radps; /**< wheel-side motor speed limit [rad/s] */
 } op_powertrain_params;
 
 /** Environment held over one controller tick. */
@@ -94,15 +89,6 @@ typedef struct {
 /** Refresh the cached sin/cos of the grade after grade_rad changed. */
 void op_env_update(op_env *env);
 
-/**
- * @brief Torque request after the actuator limits.
- * Clamps to [T_min, T_max] and derates linearly to zero, over the last 10% below
- * omega_max, the torque that would spin the wheel further beyond the motor's
- * speed limit (wheel side). The paper states only the torque limits; the speed
- * limit is what bounds a wheel spin of a controller that ignores saturation.
- * @param omega_f_radps front wheel speed at the tick [rad/s]
- */
-op_real op_powertrain_limit(const op_powertrain_params *pt, op_real T_req_Nm, op_real omega_f_radps);
 
 /** Everything the plant computes besides the derivative (for sensors and trace). */
 typedef struct {

@@ -4,15 +4,15 @@
  *        accumulated in C (a run without trace uses constant memory).
  *
  * Per controller tick k (t = k*dt, never t += dt):
- *   environment and reference (signals, op_signal.h) -> sensors (ideal: plant's
- *   true values) -> control law ->
- *   wheel inverse dynamics -> torque limits -> plant over the tick
- *   (powertrain lag + vehicle, ZOH input, Rosenbrock substeps) -> trace, metrics.
+ *   environment and reference (signals, op_signal.h) -> the loop's stages
+ *   (op_loop.h): sensor -> estimator -> controller -> actuator -> plant over
+ *   the tick (powertrain lag + vehicle, ZOH input, Rosenbrock substeps) ->
+ *   trace, metrics.
  */
 #ifndef ONEPEDAL_OP_SIM_H
 #define ONEPEDAL_OP_SIM_H
 
-#include "op_control.h"
+#include "op_loop.h"
 #include "op_plant.h"
 #include "op_signal.h"
 
@@ -45,10 +45,10 @@ extern "C" {
     X(slip_f, "-", "front longitudinal slip")                                          \
     X(slip_r, "-", "rear longitudinal slip")                                           \
     X(Fx_f_cmd, "N", "front force asked for by the control law")                       \
-    X(Fx_max, "N", "mu_usable*Fz_f used by the law (FCTS bound)")                      \
+    X(Fx_max, "N", "force bound the law used: mu_usable*Fz_f for FCTS, NaN for a law without one (FC)")                      \
     X(F_net, "N", "net force F of Eq. 17 / Eq. 34")                                    \
     X(gain, "N", "m*K (speed) or m*K2 (position) used by the law")                     \
-    X(saturated, "-", "what limited the command, a sum of flags: 1 the FCTS law saturated (|F| > Fx_max), 2 the actuator clipped the torque request, 4 the commanded front force exceeded the road's peak (D*mu_scale*Fz_f)") \
+    X(saturated, "-", "what limited the command, a sum of flags: 1 the control law saturated (FCTS: |F| > Fx_max), 2 the actuator clipped the torque request, 4 the commanded front force exceeded the road's peak (D*mu_scale*Fz_f)") \
     X(grade, "rad", "road slope")                                                      \
     X(wind, "m/s", "wind speed, positive = head wind")                                 \
     X(aero_factor, "-", "aero force multiplier")                                       \
@@ -92,19 +92,28 @@ enum {
     OP_N_METRICS
 };
 
-/** Run configuration. */
-typedef struct {
-    op_real dt_s;          /**< controller sample time [s] */
-    int32_t n_steps;       /**< controller ticks; t_end = n_steps*dt */
-    int32_t substeps;      /**< plant Rosenbrock base steps per tick (>= 1) */
-    op_real tol_mps;       /**< step-halving tolerance on body/rim speeds [m/s]; <= 0: fixed steps */
-    int32_t jac_every;     /**< evaluate the plant Jacobian every N ticks (1 = every tick); it is
-                                also refreshed when the environment changes, after a tick that
-                                needed more than one step, and on any rejected step */
-    int32_t trace_every;   /**< keep one trace row every N ticks; 0 = no trace */
-    int32_t torque_steady_init; /**< 1: start the powertrain at the first request (no start-up transient) */
-    op_real v_max_mps;     /**< |v| beyond this stops the run as diverged [m/s] */
-} op_sim_config;
+/** Run configuration: X(type, name, key, unit, lo, hi, open, choices, desc)
+ *  as in op_stage.h (the ranges are the core's preconditions; the scenario
+ *  schema's are narrower). Generates ::op_sim_config and the binding's keys. */
+#define OP_SIM_CONFIG_FIELDS(X)                                                                            \
+    X(real, dt_s, "controller.sample_time", "s", 0.0, 1e3, OP_OPEN_LO, "", "controller sample time")         \
+    X(int, n_steps, "sim.t_end/controller.sample_time", "-", 1, 2147483647.0, 0, "", "controller ticks; t_end = n_steps*dt") \
+    X(int, substeps, "sim.substeps", "-", 1, 1e6, 0, "", "plant Rosenbrock base steps per tick")              \
+    X(real, tol_mps, "sim.tol", "m/s", 0.0, 1e3, 0, "", "step-halving tolerance on body/rim speeds; 0 = fixed steps") \
+    X(int, jac_every, "sim.jac_every", "-", 1, 1e6, 0, "",                                                    \
+      "evaluate the plant Jacobian every N ticks (also refreshed when the environment changes, after a tick that needed more than one step, and on any rejected step)") \
+    X(int, trace_every, "sim.trace_every", "-", 0, 2147483647.0, 0, "", "keep one trace row every N ticks; 0 = no trace") \
+    X(int, torque_steady_init, "sim.torque_steady_init", "-", 0, 1, 0, "false,true",                         \
+      "start the powertrain at the first request (no start-up transient)")                                   \
+    X(real, v_max_mps, "sim.v_max", "m/s", 0.0, 1e6, OP_OPEN_LO, "", "|v| beyond this stops the run as diverged") \
+    X(real, mu_usable, "controller.mu_usable", "-", 0.0, 1e3, OP_OPEN_LO, "",                                \
+      "usable friction the metric time_above_mu_usable compares |mu_f| with")
+
+/** Run configuration (generated from ::OP_SIM_CONFIG_FIELDS). */
+typedef struct { OP_SIM_CONFIG_FIELDS(OP_STAGE_MEMBER) } op_sim_config;
+
+/** The config's field table (for bindings and tools); n receives its length. */
+const op_field *op_sim_config_fields(int32_t *n);
 
 /** The maneuver as signals (knots, evaluated in C every tick; ::op_signal).
  *  Time signals take their left limit at the last tick, so a piece that ends at
@@ -146,6 +155,8 @@ int32_t op_sim_trace_rows(const op_sim_config *cfg);
 
 /**
  * @brief Run one closed-loop simulation.
+ * @param loop    the stages (op_loop.h); their states are reset at the start and
+ *                hold the stages' memory at the end (params are not changed)
  * @param x0      initial state; omega and T are overwritten when the runner
  *                initialises them (zero slip, steady torque)
  * @param trace   row-major buffer [rows][OP_N_TRACE] or NULL
@@ -153,7 +164,7 @@ int32_t op_sim_trace_rows(const op_sim_config *cfg);
  * @return status (also in res->status)
  */
 op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt,
-                     const op_ctrl_params *cp, const op_sim_config *cfg,
+                     op_loop *loop, const op_sim_config *cfg,
                      const op_profiles *prof, const op_real x0[OP_NX],
                      op_real *trace, int32_t trace_rows, op_sim_result *res);
 

@@ -1,0 +1,38 @@
+/**
+ * @file op_actuator.h
+ * @brief Stage `torque-limit` (actuator): the powertrain's torque limits.
+ *
+ * Clamps the request to [T_min, T_max] and derates linearly to zero, over the
+ * last 10% below omega_max, the torque that would spin the wheel further beyond
+ * the motor's speed limit. The derating is what keeps a run finite when a law
+ * that ignores saturation spins the wheel (docs/model.md).
+ */
+#ifndef ONEPEDAL_OP_ACTUATOR_H
+#define ONEPEDAL_OP_ACTUATOR_H
+
+#include "op_stage.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define OP_TORQUE_LIMIT_FIELDS(X)                                                                         \
+    X(real, T_max_Nm, "powertrain.torque_max", "N*m", 0.0, 2e4, OP_OPEN_LO, "", "largest drive torque request") \
+    X(real, T_min_Nm, "powertrain.torque_min", "N*m", -2e4, 0.0, OP_OPEN_HI, "", "most negative (regenerative) torque request") \
+    X(real, omega_max_radps, "powertrain.omega_max", "rad/s", 1.0, 2000.0, 0, "",                         \
+      "wheel speed above which drive torque is derated to zero (last 10%)")
+
+typedef struct { OP_TORQUE_LIMIT_FIELDS(OP_STAGE_MEMBER) } op_torque_limit_params;
+
+/** No memory (a struct must have a member). */
+typedef struct { int32_t unused; } op_torque_limit_state;
+
+extern const op_stage op_torque_limit_stage;
+
+/** The limited request at wheel speed omega_f [rad/s]. */
+op_real op_torque_limit(const op_torque_limit_params *p, op_real T_req_Nm, op_real omega_f_radps);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,41 @@
+/**
+ * @file op_fc.h
+ * @brief Stage `fc` (controller): the paper's baseline, the same laws with
+ *        fixed gains, speed (Eq. 12) and position (Eq. 31); no friction bound.
+ */
+#ifndef ONEPEDAL_OP_FC_H
+#define ONEPEDAL_OP_FC_H
+
+#include "op_control.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Field table of `fc` (after the shared model rows, ::OP_CTRL_MODEL_FIELDS). */
+#define OP_FC_FIELDS(X)                                                                                \
+    X(int, mode, "mode", "-", 0, 1, 0, "speed,position", "speed (Eq. 12) or position (Eq. 31) tracking") \
+    X(real, K_mps2, "controller.K", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC speed gain K of Eq. 12")    \
+    X(real, K1_mps2, "controller.K1", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K1 of Eq. 31") \
+    X(real, K2_mps2, "controller.K2", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K2 of Eq. 31") \
+    X(real, e_scale, "controller.e_scale", "m/s or m", 0.0, 1e3, OP_OPEN_LO, "", "error scale inside tanh: tanh(e/e_scale)") \
+    X(real, edot_scale_mps, "controller.edot_scale", "m/s", 0.0, 1e3, OP_OPEN_LO, "", "error-rate scale of the position law")
+
+typedef struct {
+    op_ctrl_model model;
+    OP_FC_FIELDS(OP_STAGE_MEMBER)
+} op_fc_params;
+
+typedef struct {
+    op_grade_cache grade;
+} op_fc_state;
+
+extern const op_stage op_fc_stage;
+
+void op_fc_reset(const op_fc_params *p, op_fc_state *s);
+void op_fc_step(const op_fc_params *p, op_fc_state *s, const op_ctrl_input *in, op_ctrl_output *out);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

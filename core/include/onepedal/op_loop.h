@@ -1,0 +1,80 @@
+/**
+ * @file op_loop.h
+ * @brief The registry of stage kinds and the loop object: one stage per role
+ *        (sensor, estimator, controller, actuator) with its params and state.
+ *
+ * Adding a stage kind: its header and C file (a field table, params/state
+ * structs, reset and step), and one line in ::OP_STAGE_LIST. Nothing else in
+ * the core or the bindings lists stages or fields (docs/extending.md).
+ */
+#ifndef ONEPEDAL_OP_LOOP_H
+#define ONEPEDAL_OP_LOOP_H
+
+#include "op_actuator.h"
+#include "op_fc.h"
+#include "op_fcts.h"
+#include "op_ideal.h"
+#include "op_stage.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** The registry: X(prefix) per stage kind, with types prefix_params,
+ *  prefix_state and descriptor prefix_stage. Order = listing order. */
+#define OP_STAGE_LIST(X)   \
+    X(op_ideal_sensor)     \
+    X(op_ideal_estimator)  \
+    X(op_fcts)             \
+    X(op_fc)               \
+    X(op_torque_limit)
+
+#define OP_PARAMS_UNION_MEMBER(prefix) prefix##_params prefix;
+#define OP_STATE_UNION_MEMBER(prefix) prefix##_state prefix;
+/** Storage for the params of any registered stage (no heap). */
+typedef union { op_real align_; OP_STAGE_LIST(OP_PARAMS_UNION_MEMBER) } op_stage_params;
+/** Storage for the state of any registered stage. */
+typedef union { op_real align_; OP_STAGE_LIST(OP_STATE_UNION_MEMBER) } op_stage_state;
+#undef OP_PARAMS_UNION_MEMBER
+#undef OP_STATE_UNION_MEMBER
+
+/** The loop: a stage per role, its params and its state. Plain data: copy it freely. */
+typedef struct {
+    const op_stage *stage[OP_N_ROLES];  /**< NULL until set */
+    op_stage_params params[OP_N_ROLES];
+    op_stage_state state[OP_N_ROLES];
+} op_loop;
+
+/** Registered stage kinds (all roles). */
+int32_t op_stage_count(void);
+/** Stage i of the registry, NULL out of range. */
+const op_stage *op_stage_at(int32_t i);
+/** The stage of a role by name; NULL when the registry has none (the caller refuses it). */
+const op_stage *op_stage_find(int32_t role, const char *name);
+/** "sensor", "estimator", "controller", "actuator" (NULL out of range). */
+const char *op_role_name(int32_t role);
+/** Field of a stage by name, NULL when it has none. */
+const op_field *op_stage_field(const op_stage *st, const char *name);
+
+/** 1 when v is a valid value of the field: finite, whole for int fields, in range. */
+int32_t op_field_ok(const op_field *f, op_real v);
+/** Write v into the params (int fields: the whole number v). No check: see op_field_ok. */
+void op_field_set(const op_field *f, void *params, op_real v);
+/** Read a field of the params as a real. */
+op_real op_field_get(const op_field *f, const void *params);
+
+/** An empty loop (no stage set). */
+void op_loop_init(op_loop *L);
+/** Put the named stage in its role, params zeroed; OP_ERR_BAD_INPUT for a name the registry lacks. */
+int32_t op_loop_set_stage(op_loop *L, int32_t role, const char *name);
+/** Set a field of the stage of a role; OP_ERR_BAD_INPUT for an unknown field or a value out of range. */
+int32_t op_loop_set(op_loop *L, int32_t role, const char *field, op_real v);
+/** Every role has a stage of that role, every field is in range and each stage's own check passes. */
+int32_t op_loop_check(const op_loop *L);
+/** Reset the state of every stage (start of a run). */
+void op_loop_reset(op_loop *L);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,174 @@
+/**
+ * @file op_stage.h
+ * @brief Stages of the control loop (the paper's Fig. 7): one interface per
+ *        role, one descriptor per stage kind, one field table per stage.
+ *
+ *     plant truth --sensor--> measurements --estimator--> knowledge
+ *     knowledge + reference --controller--> torque request (+ diagnostics)
+ *     torque request --actuator--> applied torque (held over the tick)
+ *
+ * A stage kind is a descriptor (::op_stage): its name, its role, its field
+ * table (name, scenario key, unit, valid range), the size of its params and
+ * state, and its reset and step functions. The registry (op_loop.h) lists
+ * them; a name it does not list is refused.
+ *
+ * A field table is an X-macro with one row per parameter:
+ *
+ *     X(type, name, key, unit, lo, hi, open, choices, desc)
+ *
+ * - type: `real` (::op_real) or `int` (int32_t, a whole number; with choices
+ *   an index into them);
+ * - name: the C member, with its unit in the name where it has one;
+ * - key: the scenario key the Python layer fills it from ("controller.K",
+ *   "vehicle.mass*controller.model_mass_factor" for a product);
+ * - lo, hi, open: valid range, open = OP_OPEN_LO | OP_OPEN_HI for excluded ends;
+ * - choices: "" or the comma-separated names of an int field's values;
+ * - desc: one line.
+ *
+ * The same table generates the params struct (::OP_STAGE_MEMBER), the
+ * descriptor's ::op_field array (::OP_STAGE_FIELD), hence the binding's key
+ * list, the range check of the core, and the Python fill (tests assert the
+ * schema's keys, units and ranges agree with it). See docs/extending.md.
+ *
+ * ECU part: needs only op_types.h.
+ */
+#ifndef ONEPEDAL_OP_STAGE_H
+#define ONEPEDAL_OP_STAGE_H
+
+#include <math.h>
+#include <stddef.h>
+
+#include "op_types.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Roles of the loop, in the order a tick runs them. */
+typedef enum {
+    OP_ROLE_SENSOR = 0,
+    OP_ROLE_ESTIMATOR = 1,
+    OP_ROLE_CONTROLLER = 2,
+    OP_ROLE_ACTUATOR = 3,
+    OP_N_ROLES = 4
+} op_role;
+
+/** Type of a field. */
+typedef enum { OP_FIELD_REAL = 0, OP_FIELD_INT = 1 } op_field_type;
+
+/** Open ends of a field's range. */
+enum { OP_OPEN_LO = 1, OP_OPEN_HI = 2 };
+
+/** One parameter of a stage (a row of its field table). */
+typedef struct {
+    const char *name;    /**< C member name */
+    const char *key;     /**< scenario key it is filled from */
+    const char *unit;    /**< SI unit ("-" dimensionless) */
+    int32_t type;        /**< ::op_field_type */
+    op_real lo, hi;      /**< valid range */
+    int32_t open;        /**< OP_OPEN_LO | OP_OPEN_HI */
+    const char *choices; /**< "" or comma-separated names of an int field's values */
+    const char *desc;    /**< one line */
+    size_t offset;       /**< offset of the member in the params struct */
+} op_field;
+
+/* ---- generators for field tables (see the file comment) ---- */
+#define OP_CTYPE_real op_real
+#define OP_CTYPE_int int32_t
+#define OP_FTYPE_real OP_FIELD_REAL
+#define OP_FTYPE_int OP_FIELD_INT
+/** Struct member of a field row. */
+#define OP_STAGE_MEMBER(type, name, key, unit, lo, hi, open, choices, desc) OP_CTYPE_##type name;
+/** ::op_field initializer of a row; OP_PARAMS_TYPE names the params struct. */
+#define OP_STAGE_FIELD(type, name, key, unit, lo, hi, open, choices, desc) \
+    {#name, key, unit, OP_FTYPE_##type, lo, hi, open, choices, desc, offsetof(OP_PARAMS_TYPE, name)},
+
+/** Vehicle signals a sensor sees, reports and an estimator passes on:
+ *  X(name, unit, desc). One list for the three structs below. */
+#define OP_VEHICLE_SIGNALS(X)                                                        \
+    X(x_m, "m", "position")                                                          \
+    X(v_mps, "m/s", "vehicle speed")                                                 \
+    X(omega_f_radps, "rad/s", "front axle wheel speed")                              \
+    X(omega_r_radps, "rad/s", "rear axle wheel speed")                               \
+    X(a_mps2, "m/s^2", "vehicle acceleration")                                       \
+    X(T_hub_Nm, "N*m", "torque at the front hub")                                    \
+    X(grade_rad, "rad", "road slope, positive uphill")                               \
+    X(Fa_N, "N", "aero force (not measurable: ideal sensing only)")                  \
+    X(Fx_r_N, "N", "rear axle longitudinal force (not measurable: ideal sensing only)") \
+    X(Fz_f_N, "N", "front axle load (not measurable: ideal sensing only)")           \
+    X(mu_peak, "-", "peak friction the road offers the front tire, D*mu_scale (not measurable: ideal sensing only)")
+
+#define OP_SIGNAL_MEMBER(name, unit, desc) op_real name;
+/** True plant outputs at a tick (the sensor's input). */
+typedef struct { OP_VEHICLE_SIGNALS(OP_SIGNAL_MEMBER) } op_truth;
+/** What the sensors report (the estimator's input). */
+typedef struct { OP_VEHICLE_SIGNALS(OP_SIGNAL_MEMBER) } op_meas;
+/** What the controller knows (the estimator's output). */
+typedef struct { OP_VEHICLE_SIGNALS(OP_SIGNAL_MEMBER) } op_knowledge;
+#undef OP_SIGNAL_MEMBER
+
+/** Controller input: knowledge, reference, and the loop's own history. */
+typedef struct {
+    op_knowledge k;        /**< what the vehicle knows at the tick */
+    op_real x_ref_m;       /**< reference position [m] */
+    op_real v_ref_mps;     /**< reference speed [m/s] */
+    op_real a_ref_mps2;    /**< reference acceleration [m/s^2] */
+    op_real T_applied_Nm;  /**< torque request the actuator applied at the previous tick (0 at the first) [N m]: what an anti-windup law needs */
+    op_real dt_s;          /**< controller sample time [s] */
+} op_ctrl_input;
+
+/** Controller output: the request and named diagnostics (trace columns).
+ *  A law fills the diagnostics that apply to it and NaN the others. */
+typedef struct {
+    op_real T_req_Nm;   /**< torque request (before the actuator's limits) [N m] */
+    op_real Fxf_cmd_N;  /**< front force the law asks for [N] */
+    op_real Fmax_N;     /**< force bound the law used (FCTS: mu_usable F_zf) [N] */
+    op_real F_N;        /**< net force F = -F_xr + F_a + m g sin(theta) + m a_ref [N] */
+    op_real gain_N;     /**< gain actually used: m K (speed) or m K2 (position) [N] */
+    op_real error;      /**< tracking error of the mode: v - v_r [m/s] or x - x_r [m] */
+    int32_t saturated;  /**< 1 when the law itself saturated */
+} op_ctrl_output;
+
+/** Actuator input. */
+typedef struct {
+    op_real T_req_Nm;       /**< controller's request [N m] */
+    op_real omega_f_radps;  /**< motor-side wheel speed, the inverter's own measurement [rad/s] */
+} op_act_input;
+
+/** Actuator output. */
+typedef struct {
+    op_real T_Nm;     /**< torque request applied to the powertrain, held over the tick [N m] */
+    int32_t clipped;  /**< 1 when the actuator changed the request */
+} op_act_output;
+
+/** Step functions, one signature per role (params and state are the stage's own structs). */
+typedef void (*op_sensor_step_fn)(const void *params, void *state, const op_truth *in, op_meas *out);
+typedef void (*op_estimator_step_fn)(const void *params, void *state, const op_meas *in, op_knowledge *out);
+typedef void (*op_controller_step_fn)(const void *params, void *state, const op_ctrl_input *in, op_ctrl_output *out);
+typedef void (*op_actuator_step_fn)(const void *params, void *state, const op_act_input *in, op_act_output *out);
+
+/** Descriptor of a stage kind. Exactly the step of its role is set. */
+typedef struct {
+    const char *name;      /**< registry name ("fcts", "torque-limit") */
+    int32_t role;          /**< ::op_role */
+    const char *summary;   /**< one line for docs and listings */
+    const op_field *fields;/**< field table (NULL when n_fields = 0) */
+    int32_t n_fields;
+    size_t params_size;    /**< sizeof the params struct */
+    size_t state_size;     /**< sizeof the state struct */
+    /** Cross-field check beyond the ranges (NULL: none); OP_OK or OP_ERR_BAD_INPUT. */
+    int32_t (*check)(const void *params);
+    void (*reset)(const void *params, void *state);
+    op_sensor_step_fn sensor;
+    op_estimator_step_fn estimator;
+    op_controller_step_fn controller;
+    op_actuator_step_fn actuator;
+} op_stage;
+
+/** Number of rows of a field table array. */
+#define OP_COUNT(a) ((int32_t)(sizeof(a) / sizeof((a)[0])))
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,47 @@
+/* Stage `torque-limit`: clamp to the powertrain's torque range, derate near omega_max. */
+#include "onepedal/op_actuator.h"
+
+#include <math.h>
+
+#define OP_PARAMS_TYPE op_torque_limit_params
+static const op_field k_fields[] = {OP_TORQUE_LIMIT_FIELDS(OP_STAGE_FIELD)};
+#undef OP_PARAMS_TYPE
+
+op_real op_torque_limit(const op_torque_limit_params *p, op_real T_req_Nm, op_real omega_f_radps)
+{
+    op_real hi = p->T_max_Nm, lo = p->T_min_Nm;
+    const op_real w = fabs(omega_f_radps);
+    const op_real band = 0.1 * p->omega_max_radps;
+    if (w > p->omega_max_radps - band) {
+        op_real f = (p->omega_max_radps - w) / band;
+        if (f < 0.0) f = 0.0;
+        /* only the torque that speeds the wheel up further is derated */
+        if (omega_f_radps > 0.0) hi *= f; else lo *= f;
+    }
+    if (T_req_Nm > hi) return hi;
+    if (T_req_Nm < lo) return lo;
+    return T_req_Nm;
+}
+
+static int32_t check_(const void *pv)
+{
+    const op_torque_limit_params *p = (const op_torque_limit_params *)pv;
+    return p->T_min_Nm < p->T_max_Nm ? OP_OK : OP_ERR_BAD_INPUT;
+}
+static void reset_(const void *p, void *s)
+{
+    (void)p;
+    ((op_torque_limit_state *)s)->unused = 0;
+}
+static void step_(const void *p, void *s, const op_act_input *in, op_act_output *out)
+{
+    (void)s;
+    out->T_Nm = op_torque_limit((const op_torque_limit_params *)p, in->T_req_Nm, in->omega_f_radps);
+    out->clipped = out->T_Nm != in->T_req_Nm;
+}
+
+const op_stage op_torque_limit_stage = {
+    "torque-limit", OP_ROLE_ACTUATOR,
+    "powertrain torque range, drive torque derated to zero over the last 10% below omega_max",
+    k_fields, OP_COUNT(k_fields), sizeof(op_torque_limit_params), sizeof(op_torque_limit_state),
+    check_, reset_, 0, 0, 0, step_};

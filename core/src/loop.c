@@ -1,0 +1,119 @@
+/* Registry of stage kinds and the loop object (op_loop.h). Read-only tables only. */
+#include "onepedal/op_loop.h"
+
+#include <math.h>
+#include <string.h>
+
+#define OP_STAGE_PTR(prefix) &prefix##_stage,
+static const op_stage *const k_stages[] = {OP_STAGE_LIST(OP_STAGE_PTR)};
+#undef OP_STAGE_PTR
+
+static const char *const k_roles[OP_N_ROLES] = {"sensor", "estimator", "controller", "actuator"};
+
+int32_t op_stage_count(void) { return OP_COUNT(k_stages); }
+
+const op_stage *op_stage_at(int32_t i) { return (i >= 0 && i < OP_COUNT(k_stages)) ? k_stages[i] : 0; }
+
+const char *op_role_name(int32_t role) { return (role >= 0 && role < OP_N_ROLES) ? k_roles[role] : 0; }
+
+const op_stage *op_stage_find(int32_t role, const char *name)
+{
+    int32_t i;
+    if (!name) return 0;
+    for (i = 0; i < OP_COUNT(k_stages); ++i) {
+        if (k_stages[i]->role == role && strcmp(k_stages[i]->name, name) == 0) return k_stages[i];
+    }
+    return 0;
+}
+
+const op_field *op_stage_field(const op_stage *st, const char *name)
+{
+    int32_t i;
+    if (!st || !name) return 0;
+    for (i = 0; i < st->n_fields; ++i) {
+        if (strcmp(st->fields[i].name, name) == 0) return &st->fields[i];
+    }
+    return 0;
+}
+
+int32_t op_field_ok(const op_field *f, op_real v)
+{
+    if (!isfinite(v)) return 0;
+    if (f->type == OP_FIELD_INT && (v != floor(v) || fabs(v) > 2147483647.0)) return 0;
+    if ((f->open & OP_OPEN_LO) ? !(v > f->lo) : !(v >= f->lo)) return 0;
+    if ((f->open & OP_OPEN_HI) ? !(v < f->hi) : !(v <= f->hi)) return 0;
+    return 1;
+}
+
+void op_field_set(const op_field *f, void *params, op_real v)
+{
+    unsigned char *at = (unsigned char *)params + f->offset;
+    if (f->type == OP_FIELD_INT) {
+        const int32_t i = (int32_t)v;
+        memcpy(at, &i, sizeof i);
+    } else {
+        memcpy(at, &v, sizeof v);
+    }
+}
+
+op_real op_field_get(const op_field *f, const void *params)
+{
+    const unsigned char *at = (const unsigned char *)params + f->offset;
+    if (f->type == OP_FIELD_INT) {
+        int32_t i;
+        memcpy(&i, at, sizeof i);
+        return (op_real)i;
+    } else {
+        op_real v;
+        memcpy(&v, at, sizeof v);
+        return v;
+    }
+}
+
+void op_loop_init(op_loop *L) { memset(L, 0, sizeof *L); }
+
+int32_t op_loop_set_stage(op_loop *L, int32_t role, const char *name)
+{
+    const op_stage *st = op_stage_find(role, name);
+    if (!st) return OP_ERR_BAD_INPUT;
+    L->stage[role] = st;
+    memset(&L->params[role], 0, sizeof L->params[role]);
+    memset(&L->state[role], 0, sizeof L->state[role]);
+    return OP_OK;
+}
+
+int32_t op_loop_set(op_loop *L, int32_t role, const char *field, op_real v)
+{
+    const op_field *f;
+    if (role < 0 || role >= OP_N_ROLES || !L->stage[role]) return OP_ERR_BAD_INPUT;
+    f = op_stage_field(L->stage[role], field);
+    if (!f || !op_field_ok(f, v)) return OP_ERR_BAD_INPUT;
+    op_field_set(f, &L->params[role], v);
+    return OP_OK;
+}
+
+int32_t op_loop_check(const op_loop *L)
+{
+    int32_t r, i;
+    for (r = 0; r < OP_N_ROLES; ++r) {
+        const op_stage *st = L->stage[r];
+        if (!st || st->role != r || !st->reset) return OP_ERR_BAD_INPUT;
+        if ((r == OP_ROLE_SENSOR && !st->sensor) || (r == OP_ROLE_ESTIMATOR && !st->estimator) ||
+            (r == OP_ROLE_CONTROLLER && !st->controller) || (r == OP_ROLE_ACTUATOR && !st->actuator))
+            return OP_ERR_BAD_INPUT;
+        if (st->params_size > sizeof L->params[r] || st->state_size > sizeof L->state[r]) return OP_ERR_BAD_INPUT;
+        for (i = 0; i < st->n_fields; ++i) {
+            if (!op_field_ok(&st->fields[i], op_field_get(&st->fields[i], &L->params[r]))) return OP_ERR_BAD_INPUT;
+        }
+        if (st->check && st->check(&L->params[r]) != OP_OK) return OP_ERR_BAD_INPUT;
+    }
+    return OP_OK;
+}
+
+void op_loop_reset(op_loop *L)
+{
+    int32_t r;
+    for (r = 0; r < OP_N_ROLES; ++r) {
+        if (L->stage[r]) L->stage[r]->reset(&L->params[r], &L->state[r]);
+    }
+}

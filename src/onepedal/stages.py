@@ -1,0 +1,173 @@
+"""The loop's stages, as the C core registers them (``core/include/onepedal/op_loop.h``).
+
+The core is the one source of truth: every stage kind (its name, role, summary
+and field table with unit, range and the scenario key each field is filled from)
+is read from ``_core.stages()`` at import. The scenario schema takes its choices
+of ``sensor.kind``, ``estimator.kind``, ``controller.kind`` and ``actuator.kind``
+from here, :func:`loop_params` fills any registered stage from a scenario
+generically, and ``tests/test_stages.py`` asserts that each field's unit and
+range agree with the schema key it is filled from. Adding a stage therefore
+needs no line in this module (docs/extending.md).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import _core
+
+__all__ = ["ROLES", "Field", "Stage", "REGISTRY", "CONFIG_FIELDS", "DEFAULT_KINDS", "names", "stage",
+           "loop_params", "resolve_key", "UnknownStage"]
+
+#: Roles of the loop, in the order a tick runs them.
+ROLES = ("sensor", "estimator", "controller", "actuator")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One row of a stage's field table (op_stage.h)."""
+
+    name: str
+    key: str
+    unit: str
+    type: str
+    lo: float
+    hi: float
+    lo_open: bool
+    hi_open: bool
+    choices: tuple
+    desc: str
+
+    def range_text(self) -> str:
+        left = "(" if self.lo_open else "["
+        right = ")" if self.hi_open else "]"
+        return f"{left}{self.lo:g}, {self.hi:g}{right}" + (f" {self.unit}" if self.unit not in ("", "-") else "")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A registered stage kind."""
+
+    name: str
+    role: str
+    summary: str
+    fields: tuple
+
+    def field(self, name: str) -> Field:
+        for f in self.fields:
+            if f.name == name:
+                return f
+        raise KeyError(f"{self.role} '{self.name}' has no field '{name}'")
+
+
+def _field(d: Mapping) -> Field:
+    return Field(d["name"], d["key"], d["unit"], d["type"], float(d["lo"]), float(d["hi"]), bool(d["lo_open"]),
+                 bool(d["hi_open"]), tuple(d["choices"]), d["desc"])
+
+
+def _registry() -> dict[str, dict[str, Stage]]:
+    reg: dict[str, dict[str, Stage]] = {r: {} for r in ROLES}
+    for d in _core.stages():
+        reg[d["role"]][d["name"]] = Stage(d["name"], d["role"], d["summary"], tuple(_field(f) for f in d["fields"]))
+    return reg
+
+
+#: role -> name -> Stage, in registry order.
+REGISTRY: dict[str, dict[str, Stage]] = _registry()
+#: Field table of the run configuration (op_sim_config).
+CONFIG_FIELDS: tuple = tuple(_field(f) for f in _core.config_fields())
+#: The paper's loop: the stage of each role a scenario gets unless it names another.
+DEFAULT_KINDS = {"sensor": "ideal", "estimator": "ideal", "controller": "fcts", "actuator": "torque-limit"}
+
+
+class UnknownStage(ValueError):
+    """A stage name the registry does not list."""
+
+
+def names(role: str) -> tuple:
+    """Registered stage names of a role, in registry order."""
+    return tuple(REGISTRY[role])
+
+
+def stage(role: str, name: str) -> Stage:
+    """The registered stage of a role by name.
+
+    Raises
+    ------
+    UnknownStage
+        Naming the role and the registered names (never mapped onto a known one).
+    """
+    if role not in REGISTRY:
+        raise UnknownStage(f"unknown role '{role}' (one of {', '.join(ROLES)})")
+    if name not in REGISTRY[role]:
+        raise UnknownStage(f"unknown {role} '{name}' (one of {', '.join(REGISTRY[role])})")
+    return REGISTRY[role][name]
+
+
+def resolve_key(sc: Any, key: str) -> Any:
+    """The value of a field's scenario key: a dotted path, or a product ``a.b*c.d`` or quotient ``a/b``.
+
+    Works on a Scenario or on the batch's attribute view (varied leaves are arrays).
+    """
+    if "*" in key:
+        out: Any = 1.0
+        for part in key.split("*"):
+            out = out * resolve_key(sc, part)
+        return out
+    if "/" in key:
+        num, den = key.split("/", 1)
+        return resolve_key(sc, num) / resolve_key(sc, den)
+    obj = sc
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _value(sc: Any, f: Field) -> Any:
+    v = resolve_key(sc, f.key)
+    if f.choices:
+        if isinstance(v, str):
+            if v not in f.choices:
+                raise UnknownStage(f"{f.key}: unknown value '{v}' (one of {', '.join(f.choices)})")
+            return f.choices.index(v)
+        if isinstance(v, (bool, np.bool_)):
+            return int(v)
+        raise UnknownStage(f"{f.key}: expected one of {', '.join(f.choices)}, got {v!r}")
+    if isinstance(v, (bool, np.bool_)):
+        return int(v)
+    return v
+
+
+def stage_params(sc: Any, role: str, kind: str) -> dict:
+    """``{"kind": kind, field: value, ...}`` of one stage, every field filled from its scenario key."""
+    st = stage(role, kind)
+    out: dict[str, Any] = {"kind": kind}
+    for f in st.fields:
+        out[f.name] = _value(sc, f)
+    return out
+
+
+def loop_params(sc: Any, kinds: Mapping[str, str] | None = None) -> dict:
+    """The loop dict of ``_core.run``: each role's stage (``kinds``, else the scenario's) with its fields."""
+    kinds = dict(kinds or {})
+    out = {}
+    for role in ROLES:
+        kind = kinds.get(role) or getattr(getattr(sc, role), "kind")
+        out[role] = stage_params(sc, role, kind)
+    return out
+
+
+def field_ok(f: Field, v: float) -> bool:
+    """Whether a value is in a field's range (the core's op_field_ok)."""
+    if not math.isfinite(v):
+        return False
+    if f.type == "int" and v != math.floor(v):
+        return False
+    if (v <= f.lo) if f.lo_open else (v < f.lo):
+        return False
+    if (v >= f.hi) if f.hi_open else (v > f.hi):
+        return False
+    return True
