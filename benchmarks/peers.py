@@ -44,7 +44,7 @@ P_NAMES = [
     "inv_L", "c_lt", "ka", "inv_J", "inv_vroll", "wn2", "two_zw",
     # powertrain limits
     "T_max", "T_min", "w_max",
-    # controller (op_ctrl_params)
+    # controller (stages `fcts` = kind 0, `fc` = kind 1: op_fcts.h, op_fc.h)
     "kind", "mode", "fz_source", "mu_usable", "K", "e_scale", "m_c", "r_c", "J_c", "froll_c", "vroll_c", "g_c",
     "lf_c", "lr_c", "h_c",
     # run
@@ -86,9 +86,11 @@ class Problem:
         return tuple(float(v) for v in self.p)
 
 
-def param_vector(vehicle: dict, powertrain: dict, controller: dict, config: dict) -> np.ndarray:
+def param_vector(vehicle: dict, powertrain: dict, loop: dict, config: dict) -> np.ndarray:
     """Flat parameter vector from the C-level dicts of a compiled scenario (derived terms as op_plant_init)."""
-    v, pt, c = vehicle, powertrain, controller
+    v, pt, c, act = vehicle, powertrain, loop["controller"], loop["actuator"]
+    if c["kind"] not in ("fcts", "fc") or loop["sensor"]["kind"] != "ideal" or loop["estimator"]["kind"] != "ideal":
+        raise NotImplementedError("peers implement the paper's loop (ideal sensing, FCTS or FC) only")
     if c["mode"] != 0:
         raise NotImplementedError("peers implement the speed mode (paper-speed) only")
     L = v["lf_m"] + v["lr_m"]
@@ -100,8 +102,9 @@ def param_vector(vehicle: dict, powertrain: dict, controller: dict, config: dict
         inv_L=1.0 / L, c_lt=v["m_kg"] * v["h_cg_m"] / L, ka=0.5 * v["rho_kgpm3"] * v["cd"] * v["area_m2"],
         inv_J=1.0 / v["J_w_kgm2"], inv_vroll=1.0 / v["v_roll_eps_mps"], wn2=pt["omega_n_radps"] ** 2,
         two_zw=2.0 * pt["zeta"] * pt["omega_n_radps"],
-        T_max=pt["T_max_Nm"], T_min=pt["T_min_Nm"], w_max=pt["omega_max_radps"],
-        kind=c["kind"], mode=c["mode"], fz_source=c["fz_source"], mu_usable=c["mu_usable"], K=c["K_mps2"],
+        T_max=act["T_max_Nm"], T_min=act["T_min_Nm"], w_max=act["omega_max_radps"],
+        kind=0 if c["kind"] == "fcts" else 1, mode=c["mode"], fz_source=c["fz_source"],
+        mu_usable=c.get("mu_usable", config["mu_usable"]), K=c.get("K_mps2", 0.0),
         e_scale=c["e_scale"], m_c=c["m_kg"], r_c=c["r_w_m"], J_c=c["J_w_kgm2"], froll_c=c["f_roll"],
         vroll_c=c["v_roll_eps_mps"], g_c=c["g_mps2"], lf_c=c["lf_m"], lr_c=c["lr_m"], h_c=c["h_cg_m"],
         dt=config["dt_s"], steady_init=config["torque_steady_init"],
@@ -123,7 +126,7 @@ def sampled_rows(c) -> np.ndarray:
 def problem_from_compiled(c) -> Problem:
     """Build a :class:`Problem` from ``onepedal.scenario.compile_scenario(...)`` (the exact C inputs)."""
     prof = sampled_rows(c)
-    return Problem(param_vector(c.vehicle, c.powertrain, c.controller, c.config), prof, 0.0,
+    return Problem(param_vector(c.vehicle, c.powertrain, c.loop, c.config), prof, 0.0,
                    np.asarray(c.x0, dtype=float).copy(), int(c.config["n_steps"]),
                    extra={"scenario_grade_offset_rad": float(c.profiles["grade_offset_rad"])})
 

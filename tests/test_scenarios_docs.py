@@ -85,6 +85,18 @@ def test_scenarios_md_is_not_stale():
     assert page == docs.scenario_reference(), "docs/scenarios.md is stale: run `python -m onepedal.docs`"
 
 
+def test_stages_md_is_not_stale():
+    page = (ROOT / "docs" / "stages.md").read_text(encoding="utf-8")
+    assert page == docs.stage_reference(), "docs/stages.md is stale: run `python -m onepedal.docs`"
+    from onepedal.stages import REGISTRY
+
+    for role, names in REGISTRY.items():
+        for name, st in names.items():
+            assert f"### `{name}`" in page
+            for f in st.fields:
+                assert f"`{f.name}` | `{f.key}`" in page
+
+
 def test_scenarios_md_lists_every_key():
     page = docs.scenario_reference()
     for key, *_ in ALL_KEYS:

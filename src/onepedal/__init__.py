@@ -7,14 +7,12 @@ from .scenario import ScenarioError, list_scenarios, load_scenario
 from .schema import Scenario
 from .simulate import METRICS, TRACE_COLUMNS, Result, simulate
 from .batch import BatchResult, simulate_batch, simulate_many
+from .stages import REGISTRY as STAGES
 
 __version__ = "0.1.0"
 
-#: Controllers: name -> description.
-CONTROLLERS = {
-    "fcts": "FCTS: feedback with tire saturation, gain = friction capacity left (Eq. 29 speed, Eq. 38 position)",
-    "fc": "FC baseline: the same laws with fixed gains, only actuator torque limits (Eqs 12, 31)",
-}
+#: Registered controllers: name -> one-line summary (from the core's registry, op_loop.h).
+CONTROLLERS = {name: st.summary for name, st in STAGES["controller"].items()}
 
 __all__ = ["simulate", "simulate_batch", "simulate_many", "BatchResult", "Result", "Scenario", "ScenarioError", "load_scenario", "list_scenarios",
-           "CONTROLLERS", "METRICS", "TRACE_COLUMNS", "__version__"]
+           "CONTROLLERS", "STAGES", "METRICS", "TRACE_COLUMNS", "__version__"]

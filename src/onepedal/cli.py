@@ -95,14 +95,25 @@ def _parse_sets(items: Sequence[str] | None) -> dict:
     return out
 
 
+def _controller_names() -> tuple:
+    from .stages import names
+
+    return names("controller")
+
+
 def _cmd_list(args) -> int:
     from . import CONTROLLERS
     from .cycles import CYCLES
     from .scenario import list_scenarios
+    from .stages import REGISTRY, ROLES
 
     sc = list_scenarios()
     if args.json:
-        print(json.dumps({"scenarios": sc, "controllers": CONTROLLERS, "cycles": CYCLES}, indent=2))
+        stages = {role: {name: {"summary": st.summary,
+                                "fields": [{"name": f.name, "key": f.key, "unit": f.unit, "range": f.range_text(),
+                                            **({"choices": list(f.choices)} if f.choices else {})} for f in st.fields]}
+                         for name, st in REGISTRY[role].items()} for role in ROLES}
+        print(json.dumps({"scenarios": sc, "controllers": CONTROLLERS, "stages": stages, "cycles": CYCLES}, indent=2))
         return EXIT_OK
     if args.quiet:
         for n in sc:
@@ -112,9 +123,10 @@ def _cmd_list(args) -> int:
     w = max(len(n) for n in sc)
     for n, d in sc.items():
         print(f"  {n:<{w}}  {d}")
-    print("controllers:")
-    for n, d in CONTROLLERS.items():
-        print(f"  {n:<{w}}  {d}")
+    print("stages (scenario keys sensor.kind, estimator.kind, controller.kind, actuator.kind):")
+    for role in ROLES:
+        for n, st in REGISTRY[role].items():
+            print(f"  {role + ' ' + n:<{w}}  {st.summary}")
     print("drive cycles (reference.kind = \"cycle\"):")
     for n, d in CYCLES.items():
         print(f"  {n:<{w}}  {d}")
@@ -277,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("run", help="simulate a scenario, write metrics.json and trace.csv", epilog=EPILOG_RUN,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("scenario", help="built-in name (onepedal list) or TOML file")
-    s.add_argument("--controller", choices=["fcts", "fc"], help="override controller.kind")
+    s.add_argument("--controller", choices=list(_controller_names()), help="override controller.kind")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key (repeatable)")
     s.add_argument("--out", default=None,
                    help="output directory (default: out/run; with --json nothing is written unless --out is given)")

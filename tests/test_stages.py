@@ -1,0 +1,162 @@
+"""The loop's stages (core/include/onepedal/op_loop.h): the registry, its field tables, and their
+agreement with the scenario schema (one source of truth in C; the schema's keys, units and ranges
+must say the same, the way the docs' staleness test keeps the docs honest)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import onepedal
+from onepedal import _core
+from onepedal.scenario import ScenarioError, compile_scenario, load_scenario
+from onepedal.schema import Scenario
+from onepedal.stages import CONFIG_FIELDS, REGISTRY, ROLES, UnknownStage, loop_params, resolve_key, stage
+
+ALL = [(role, name) for role in ROLES for name in REGISTRY[role]]
+
+
+def _schema_meta(key: str) -> tuple[object, dict]:
+    """(annotation, metadata) of a dotted scenario key."""
+    model, parts = Scenario, key.split(".")
+    for p in parts[:-1]:
+        model = model.model_fields[p].annotation
+    f = model.model_fields[parts[-1]]
+    return f.annotation, dict(f.json_schema_extra or {})
+
+
+def test_registry_lists_the_papers_loop():
+    assert {r: tuple(REGISTRY[r]) for r in ROLES} == {
+        "sensor": ("ideal",), "estimator": ("ideal",), "controller": ("fcts", "fc"), "actuator": ("torque-limit",)}
+    assert onepedal.CONTROLLERS == {n: s.summary for n, s in REGISTRY["controller"].items()}
+
+
+@pytest.mark.parametrize("role,name", ALL)
+def test_every_field_agrees_with_the_schema_key_it_is_filled_from(role, name):
+    """Each field's key exists in the schema; a plain key has the field's unit and exactly its range; a
+    choice field lists the schema's choices in the order of the C enum; product keys name real keys."""
+    st = stage(role, name)
+    for f in st.fields:
+        for part in f.key.replace("/", "*").split("*"):
+            ann, meta = _schema_meta(part)  # raises KeyError for a key the schema lacks
+        if "*" in f.key or "/" in f.key:
+            continue  # a derived value: the parts' ranges apply (model mass = mass * model_mass_factor)
+        ann, meta = _schema_meta(f.key)
+        if f.choices:
+            assert tuple(ann.__args__) == f.choices, (f.name, ann, f.choices)
+            continue
+        assert meta["unit"] == f.unit, (f.name, meta["unit"], f.unit)
+        got = (f.lo, f.hi, f.lo_open, f.hi_open)
+        want = (meta["lo"], meta["hi"], bool(meta.get("lo_open")), bool(meta.get("hi_open")))
+        assert got == want, (f.name, f.key, got, want)
+
+
+def test_derived_field_ranges_contain_every_valid_product():
+    """m_kg = vehicle.mass * controller.model_mass_factor: the C range holds every product of valid values."""
+    f = stage("controller", "fcts").field("m_kg")
+    _, m = _schema_meta("vehicle.mass")
+    _, k = _schema_meta("controller.model_mass_factor")
+    assert f.lo <= m["lo"] * k["lo"] and m["hi"] * k["hi"] <= f.hi
+
+
+def test_every_controller_key_of_the_schema_is_read_by_a_stage_or_the_run():
+    """No schema key of [controller] is left unread: each is a stage's field key, a product part, the
+    run configuration's, or the stage choice itself."""
+    read = set()
+    for role, name in ALL:
+        for f in stage(role, name).fields:
+            read |= set(f.key.replace("/", "*").split("*"))
+    read |= {part for f in CONFIG_FIELDS for part in f.key.replace("/", "*").split("*")}
+    for table in ("controller", "powertrain", "sensor", "estimator", "actuator"):
+        model = Scenario.model_fields[table].annotation
+        for key in model.model_fields:
+            dotted = f"{table}.{key}"
+            if key == "kind":
+                continue
+            if table == "powertrain" and key in ("omega_n", "zeta"):
+                continue  # the plant's lag (op_powertrain_params), not a stage
+            assert dotted in read, f"{dotted} is in the schema but no stage or config field reads it"
+
+
+def test_schema_choices_of_the_stages_are_the_registry():
+    for role in ROLES:
+        ann, _ = _schema_meta(f"{role}.kind")
+        assert tuple(ann.__args__) == tuple(REGISTRY[role]), role
+
+
+@pytest.mark.parametrize("role,bad", [("controller", "pid"), ("controller", "FCTS"), ("sensor", "gps"),
+                                      ("estimator", "kalman"), ("actuator", "fcts")])
+def test_unknown_stage_names_are_refused_at_every_layer(role, bad):
+    # the schema (a scenario file)
+    with pytest.raises(ScenarioError, match=f"{role}.kind"):
+        load_scenario("paper-speed", {f"{role}.kind": bad})
+    # the Python registry
+    with pytest.raises(UnknownStage, match=f"unknown {role} '{bad}'"):
+        stage(role, bad)
+    # the core (through the binding), never mapped onto a known stage
+    c = compile_scenario(load_scenario("paper-speed"), trace=False)
+    loop = {r: dict(d) for r, d in c.loop.items()}
+    loop[role]["kind"] = bad
+    with pytest.raises(ValueError, match=f"unknown {role} '{bad}'"):
+        _core.run(c.vehicle, c.powertrain, loop, c.config, c.profiles, c.x0)
+
+
+def test_binding_refuses_missing_and_unknown_fields_naming_them():
+    c = compile_scenario(load_scenario("paper-speed"), trace=False)
+    for role in ROLES:
+        for f in stage(role, c.loop[role]["kind"]).fields:
+            loop = {r: dict(d) for r, d in c.loop.items()}
+            del loop[role][f.name]
+            with pytest.raises(KeyError, match=f"missing key '{f.name}'"):
+                _core.run(c.vehicle, c.powertrain, loop, c.config, c.profiles, c.x0)
+            loop[role][f.name] = f.hi + 1.0
+            with pytest.raises(ValueError, match=f"'{f.name}' = .* outside the allowed range"):
+                _core.run(c.vehicle, c.powertrain, loop, c.config, c.profiles, c.x0)
+    loop = {r: dict(d) for r, d in c.loop.items()}
+    loop["sensor"]["noise"] = 0.1
+    with pytest.raises(KeyError, match="unknown key 'noise'"):
+        _core.run(c.vehicle, c.powertrain, loop, c.config, c.profiles, c.x0)
+    with pytest.raises(KeyError, match="unknown role 'brakes'"):
+        _core.run(c.vehicle, c.powertrain, {**c.loop, "brakes": {"kind": "x"}}, c.config, c.profiles, c.x0)
+    with pytest.raises(KeyError, match="missing role 'actuator'"):
+        _core.run(c.vehicle, c.powertrain, {r: d for r, d in c.loop.items() if r != "actuator"}, c.config,
+                  c.profiles, c.x0)
+    cfg = dict(c.config)
+    del cfg["mu_usable"]
+    with pytest.raises(KeyError, match="missing key 'mu_usable'"):
+        _core.run(c.vehicle, c.powertrain, c.loop, cfg, c.profiles, c.x0)
+
+
+def test_loop_params_fill_every_field_from_its_key():
+    sc = load_scenario("paper-position", {"controller.fz_source": "static", "controller.model_mass_factor": 1.25,
+                                          "powertrain.torque_max": 1800.0})
+    lp = loop_params(sc)
+    ct = lp["controller"]
+    assert ct["kind"] == "fcts" and ct["mode"] == 1 and ct["fz_source"] == 1
+    assert ct["m_kg"] == sc.vehicle.mass * 1.25
+    assert ct["mu_usable"] == sc.controller.mu_usable and ct["r_ratio"] == sc.controller.r
+    assert lp["actuator"] == {"kind": "torque-limit", "T_max_Nm": 1800.0, "T_min_Nm": sc.powertrain.torque_min,
+                              "omega_max_radps": sc.powertrain.omega_max}
+    assert lp["sensor"] == {"kind": "ideal"} and lp["estimator"] == {"kind": "ideal"}
+    fc = loop_params(sc, {"controller": "fc"})["controller"]
+    assert fc["K1_mps2"] == sc.controller.K1 and "mu_usable" not in fc
+    assert resolve_key(sc, "sim.t_end/controller.sample_time") == pytest.approx(12000.0)
+
+
+def test_batch_loop_columns_follow_the_field_tables():
+    c = compile_scenario(load_scenario("paper-speed"), trace=False)
+    cols = _core.loop_columns(c.loop)
+    want = [(r, f.name) for r in ROLES for f in stage(r, c.loop[r]["kind"]).fields]
+    assert [tuple(x) for x in cols] == want
+
+
+def test_batch_refuses_loop_values_out_of_range_naming_the_run():
+    c = compile_scenario(load_scenario("paper-speed"), trace=False)
+    cols = [tuple(x) for x in _core.loop_columns(c.loop)]
+    L = np.array([[float(c.loop[r][f]) for r, f in cols]] * 3)
+    L[2, cols.index(("controller", "mu_usable"))] = 2.0
+    V = np.array([[c.vehicle[k] for k in _core.vehicle_fields()]] * 3)
+    P = np.array([[c.powertrain[k] for k in _core.powertrain_fields()]] * 3)
+    R = np.array([[0.0, 0.0, 10.0, 0.45]] * 3)
+    X0 = np.tile(c.x0, (3, 1))
+    with pytest.raises(ValueError, match="run 2: loop.controller 'mu_usable' = 2.* outside the allowed range"):
+        _core.run_batch(V, P, c.loop, L, c.config, c.profiles, X0, R)
