@@ -194,8 +194,12 @@ def test_help_has_examples(capsys, cmd):
 def test_list_json_and_quiet(capsys):
     assert main(["list", "--json"]) == EXIT_OK
     data = json.loads(capsys.readouterr().out)
-    assert set(data) == {"scenarios", "controllers", "cycles"}
+    assert set(data) == {"scenarios", "controllers", "stages", "cycles"}
     assert "friction-step" in data["scenarios"] and "wltc3b" in data["cycles"]
+    assert set(data["stages"]) == {"sensor", "estimator", "controller", "actuator"}
+    assert [f["key"] for f in data["stages"]["actuator"]["torque-limit"]["fields"]] == [
+        "powertrain.torque_max", "powertrain.torque_min", "powertrain.omega_max"]
+    assert list(data["controllers"]) == list(data["stages"]["controller"]) == ["fcts", "fc"]
     assert main(["list", "-q"]) == EXIT_OK
     names = capsys.readouterr().out.split()
     assert names == list(data["scenarios"])
