@@ -82,14 +82,26 @@ def _toml_error(exc: Exception, text: str) -> str:
     return f"malformed TOML: {msg}"
 
 
+#: Parsed TOML files by (path, mtime, size): a file is parsed again as soon as it changes.
+_TOML_CACHE: dict = {}
+_TOML_CACHE_MAX = 64
+
+
 def _read_toml(path: Path) -> dict:
+    """The parsed file, cached per (path, mtime, size): the dict is shared, so callers copy it before
+    changing it (load_scenario does when it applies overrides)."""
     try:
         if not path.is_file():
             raise ScenarioError(["file not found" if not path.exists() else "not a file"], str(path))
-        size = path.stat().st_size
+        st = path.stat()
+        size = st.st_size
         if size > MAX_SCENARIO_BYTES:
             raise ScenarioError([f"file is {size} bytes, larger than the limit of {MAX_SCENARIO_BYTES} bytes (1 MiB)"],
                                 str(path))
+        key = (str(path.resolve()), st.st_mtime_ns, size)
+        hit = _TOML_CACHE.get(key)
+        if hit is not None:
+            return hit
         raw = path.read_bytes()
     except OSError as exc:
         raise ScenarioError([f"cannot read the file: {exc.strerror or exc}"], str(path)) from None
@@ -100,11 +112,15 @@ def _read_toml(path: Path) -> dict:
     except UnicodeDecodeError as exc:
         raise ScenarioError([f"not UTF-8 text ({exc.reason} at byte {exc.start})"], str(path)) from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([_toml_error(exc, text)], str(path)) from None
     except RecursionError:
         raise ScenarioError(["malformed TOML: arrays or inline tables nested too deeply"], str(path)) from None
+    if len(_TOML_CACHE) >= _TOML_CACHE_MAX:
+        _TOML_CACHE.pop(next(iter(_TOML_CACHE)))
+    _TOML_CACHE[key] = data
+    return data
 
 
 def _builtin_path(name: str) -> Path | None:
@@ -127,6 +143,9 @@ def _raw_from(source: Any) -> tuple[dict, str, Path | None]:
         s = str(source)
         builtin = _builtin_dir() / f"{s}.toml"
         if not s.endswith(".toml") and "/" not in s and s and builtin.is_file():
+            bp = Path(str(builtin))
+            if bp.is_file():  # installed as files: parsed once per change of the file
+                return _read_toml(bp), s, bp.parent
             return tomllib.loads(builtin.read_text(encoding="utf-8")), s, _builtin_path(f"{s}.toml")
         p = Path(s)
         if p.suffix == ".toml" or p.exists():
@@ -335,7 +354,8 @@ def load_scenario(source: Any, overrides: Mapping[str, Any] | None = None) -> Sc
     raw, label, base_dir = _raw_from(source)
     if not isinstance(raw, dict):
         raise ScenarioError(["a scenario must be a table of keys"], label)
-    raw = apply_overrides(raw, overrides, label)
+    if overrides:  # the parsed file may be shared (_read_toml's cache): set keys on a copy
+        raw = apply_overrides(copy.deepcopy(raw), overrides, label)
     try:
         sc = Scenario.model_validate(raw)
     except ValidationError as exc:

@@ -134,6 +134,44 @@ def metrics_for_json(metrics: dict[str, float]) -> dict[str, Any]:
     return out
 
 
+#: Compiled scenarios and their warnings, by the scenario's content: simulate() of the same scenario
+#: again (a sweep, a benchmark, a notebook cell) skips compiling. Only scenarios that read no file
+#: (CSV profiles can change on disk) are kept; the cached arrays are read-only.
+_COMPILED: dict = {}
+_COMPILED_MAX = 32
+
+
+def _reads_files(sc: Any) -> bool:
+    from .schema import PROFILE_MODELS
+
+    for key in PROFILE_MODELS:
+        table, name = key.split(".")
+        if getattr(getattr(getattr(sc, table), name), "csv", None):
+            return True
+    return False
+
+
+def _compiled(sc: Any, kind: str, trace: bool) -> tuple[Compiled, tuple]:
+    """compile_scenario + scenario_warnings, cached by the scenario's content (see _COMPILED)."""
+    from .checks import scenario_warnings
+
+    if _reads_files(sc):
+        return compile_scenario(sc, controller=kind, trace=trace), tuple(scenario_warnings(sc, kind))
+    key = (sc.model_dump_json(), str(sc._base_dir), tuple(sc._overrides or ()), kind, bool(trace))
+    hit = _COMPILED.get(key)
+    if hit is None:
+        c = compile_scenario(sc, controller=kind, trace=trace)
+        for v in c.profiles.values():
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+        c.x0.setflags(write=False)
+        hit = (c, tuple(scenario_warnings(sc, kind)))
+        if len(_COMPILED) >= _COMPILED_MAX:
+            _COMPILED.pop(next(iter(_COMPILED)))
+        _COMPILED[key] = hit
+    return hit
+
+
 def run_compiled(c: Compiled) -> dict:
     """Call the core on a compiled scenario (one bulk call)."""
     return _core.run(c.vehicle, c.powertrain, c.loop, c.config, c.profiles, c.x0)
@@ -166,12 +204,11 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     >>> r.ok
     True
     """
-    from .checks import run_warnings, scenario_warnings
+    from .checks import run_warnings
 
     sc = load_scenario(scenario, overrides)
     kind = (controller if controller is not None else sc.controller.kind)
-    c = compile_scenario(sc, controller=kind, trace=trace)
-    warn = scenario_warnings(sc, kind)
+    c, warn = _compiled(sc, kind, trace)
     raw = run_compiled(c)
     metrics = {name: (int(v) if name in INTEGER_METRICS else float(v)) for (name, _, _), v in zip(METRICS, raw["metrics"])}
     tr: dict[str, np.ndarray] = {}
@@ -182,4 +219,4 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     if status == "bad_input":  # the Python edge validates everything the core checks: a bug, never a result
         raise RuntimeError(f"the core refused the compiled scenario {sc.name!r} (bad_input): please report this")
     return Result(sc, kind, status, tick_time(int(raw["k_end"]), c.config["dt_s"]), metrics, tr,
-                  warn + run_warnings(metrics, sc))
+                  list(warn) + run_warnings(metrics, sc))
