@@ -15,8 +15,8 @@ purpose ODE solver. Every peer reproduces, line by line:
   held over the tick (the signals sampled on the tick grid by the core itself,
   ``Compiled.sampled()``, so every peer sees the values the core's runner
   evaluates from the knots); the plant outputs at the tick feed the FCTS speed law and
-  the wheel inverse dynamics (op_ctrl_step), the request is clamped/derated by
-  op_powertrain_limit and held (ZOH) while the plant is integrated over the tick;
+  the wheel inverse dynamics (op_fcts_step / op_fc_step), the request is clamped/derated by
+  op_torque_limit (the torque-limit actuator stage) and held (ZOH) while the plant is integrated over the tick;
   the first tick sets T to the first request (torque_steady_init), the wheels
   start at zero slip;
 * the metrics: trapezoid rule on the tick grid for int |v - v_ref| dt,
@@ -218,7 +218,7 @@ def _make(jit):
 
     @jit
     def control(p, x, v, wf, grade, Fa, Fxr, Fzf, xr, vr, ar):
-        """op_ctrl_step (speed mode) + op_powertrain_limit: returns (T_req limited, e = v - v_ref)."""
+        """op_fcts_step / op_fc_step (speed mode) + op_torque_limit: returns (T_req limited, e = v - v_ref)."""
         m = p[I_MC]
         Fz = Fzf
         if p[I_FZS] == 1.0:
@@ -241,7 +241,7 @@ def _make(jit):
         s = u / math.sqrt(1.0 + u * u)
         T = (p[I_JC] * a_cmd / p[I_RC] + p[I_RC] * Fxf
              + p[I_RC] * p[I_FROLLC] * Fz * math.cos(grade) * s)          # wheel inverse dynamics
-        # op_powertrain_limit
+        # op_torque_limit (actuator stage torque-limit)
         hi = p[I_TMAX]
         lo = p[I_TMIN]
         w = abs(wf)
