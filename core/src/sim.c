@@ -68,11 +68,14 @@ static op_real env_value(const op_signal *sg, op_cursor *c, op_real t, op_real x
     return sg->by == OP_BY_POSITION ? op_signal_eval(sg, c, x_m, 0) : op_signal_eval(sg, c, t, last);
 }
 
+/* The road slope of a run: the grade signal plus the constant offset (the one place they combine). */
+static op_real road_grade(const op_profiles *p, op_real grade_signal_rad) { return grade_signal_rad + p->grade_offset_rad; }
+
 static void sample_env(const op_profiles *p, op_env_cursors *cur, int32_t k, op_real t, int32_t last,
                        op_real x_m, op_env *env)
 {
     const op_real grade_prev = env->grade_rad;
-    env->grade_rad = env_value(&p->grade_rad, &cur->grade, t, x_m, last) + p->grade_offset_rad;
+    env->grade_rad = road_grade(p, env_value(&p->grade_rad, &cur->grade, t, x_m, last));
     env->v_wind_mps = env_value(&p->wind_mps, &cur->wind, t, x_m, last);
     env->aero_factor = env_value(&p->aero_factor, &cur->aero, t, x_m, last);
     env->mu_scale = env_value(&p->mu_scale, &cur->mu, t, x_m, last);
@@ -112,7 +115,7 @@ int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op
             /* a position signal has no value on the time grid before the run */
             row[3 + j] = ch[j]->by == OP_BY_TIME ? op_signal_eval(ch[j], cc[j], t, last) : NAN;
         }
-        row[3] += prof->grade_offset_rad;
+        row[3] = road_grade(prof, row[3]);
     }
     return OP_OK;
 }
