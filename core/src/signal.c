@@ -25,7 +25,13 @@ op_signal op_signal_const(const op_real *knot_s, const op_real *value)
     return sg;
 }
 
-void op_cursor_reset(op_cursor *c) { c->i = -1; }
+void op_cursor_reset(op_cursor *c)
+{
+    c->i = -1;
+    c->lo = INFINITY; /* no hold */
+    c->hi = -INFINITY;
+    c->y = 0.0;
+}
 
 /* Move the cursor to the piece that holds s: s_i <= s < s_{i+1} (right) or
  * s_i < s <= s_{i+1} (left). */
@@ -50,10 +56,28 @@ op_real op_signal_eval(const op_signal *sg, op_cursor *c, op_real s, int32_t lef
 {
     int32_t i;
     if (sg->n == 1) return sg->y[0];
+    /* a flat piece (a step's plateau, the hold past the ends) gives its value exactly: no search.
+     * Right-continuous values only; the left limit (the last tick) always searches. */
+    if (!left && s >= c->lo && s < c->hi) return c->y;
     locate(sg, c, s, left);
     i = c->i;
-    if (i < 0) return sg->y[0];
-    if (i >= sg->n - 1) return sg->y[sg->n - 1];
+    c->lo = INFINITY;
+    c->hi = -INFINITY;
+    if (i < 0) {
+        if (!left) { c->lo = -INFINITY; c->hi = sg->s[0]; c->y = sg->y[0]; }
+        return sg->y[0];
+    }
+    if (i >= sg->n - 1) {
+        if (!left) { c->lo = sg->s[sg->n - 1]; c->hi = INFINITY; c->y = sg->y[sg->n - 1]; }
+        return sg->y[sg->n - 1];
+    }
+    if (!left && sg->y[i + 1] == sg->y[i]) {
+        /* s_i <= s < s_{i+1} on a flat piece (the interpolation below would return y_i exactly) */
+        c->lo = sg->s[i];
+        c->hi = sg->s[i + 1];
+        c->y = sg->y[i];
+        return sg->y[i];
+    }
     /* the piece has positive length by the choice of i */
     return sg->y[i] + (sg->y[i + 1] - sg->y[i]) * ((s - sg->s[i]) / (sg->s[i + 1] - sg->s[i]));
 }

@@ -199,8 +199,54 @@ static void test_reference_speed_and_position(void)
     }
 }
 
+/* The flat-piece hold of a cursor (op_cursor lo/hi/y) returns exactly what a fresh search returns:
+ * steps (repeated knots), plateaus, ramps, both ends, s moving forward, backward (a position signal
+ * when the car reverses) and jumping, right values and left limits interleaved. */
+static void test_hold_equals_search(void)
+{
+    static const op_real s[] = {0.0, 1.0, 1.0, 2.0, 3.0, 3.0, 4.0, 6.0, 6.0, 7.0};
+    static const op_real y[] = {1.0, 1.0, 2.0, 2.0, 2.0, -1.0, 0.5, 0.5, 0.5, 3.0};
+    const op_signal sg = op_test_signal(s, y, 10, OP_BY_POSITION);
+    op_cursor c;
+    unsigned long long st = 7;
+    int k, held = 0;
+    op_cursor_reset(&c);
+    for (k = 0; k < 20000; ++k) {
+        op_cursor fresh;
+        const int mode = (k / 1000) % 3; /* runs of 1000 evaluations of each kind */
+        /* a walk forward, a walk back, and random jumps over [-1, 8] */
+        const op_real x = mode == 0 ? -1.0 + 9.0 * (k % 997) / 996.0
+                        : mode == 1 ? 8.0 - 9.0 * (k % 991) / 990.0 : -1.0 + 9.0 * op_test_rand(&st);
+        const int32_t left = (k % 7) == 0;
+        const op_real lo = c.lo, hi = c.hi;
+        const op_real got = op_signal_eval(&sg, &c, x, left);
+        op_real want;
+        op_cursor_reset(&fresh);
+        want = op_signal_eval(&sg, &fresh, x, left);
+        held += !left && x >= lo && x < hi;
+        if (got != want) { CHECK_MSG(got == want, x, got); break; }
+        /* the knots themselves, where steps make the right value differ from the left limit */
+        if (k < 10) {
+            op_cursor_reset(&fresh);
+            CHECK(op_signal_eval(&sg, &c, s[k], 0) == op_signal_eval(&sg, &fresh, s[k], 0));
+            op_cursor_reset(&fresh);
+            CHECK(op_signal_eval(&sg, &c, s[k], 1) == op_signal_eval(&sg, &fresh, s[k], 1));
+        }
+    }
+    printf("hold used on %d of 20000 evaluations\n", held);
+    CHECK(held > 5000); /* the hold was exercised */
+    /* at a step: the right value jumps, the left limit does not */
+    op_cursor_reset(&c);
+    CHECK(op_signal_eval(&sg, &c, 0.5, 0) == 1.0);
+    CHECK(op_signal_eval(&sg, &c, 1.0, 0) == 2.0);
+    CHECK(op_signal_eval(&sg, &c, 1.0, 1) == 1.0);
+    CHECK(op_signal_eval(&sg, &c, 2.5, 0) == 2.0);
+    CHECK(op_signal_eval(&sg, &c, 3.0, 0) == -1.0);
+}
+
 int main(void)
 {
+    test_hold_equals_search();
     test_eval();
     test_refusals();
     test_reference_acceleration();

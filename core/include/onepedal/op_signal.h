@@ -39,7 +39,10 @@ typedef struct {
 /** Where the last evaluation was: piece i lies between knots i and i+1
  *  (i = -1 before the first knot, i = n-1 after the last). */
 typedef struct {
-    int32_t i;
+    int32_t i;    /**< piece of the last evaluation (-1 before the first knot) */
+    op_real lo;   /**< the last value holds for lo <= s < hi: a flat piece (steps, constants) */
+    op_real hi;   /**< needs no search or interpolation until s leaves it; lo > hi: no hold */
+    op_real y;    /**< the held value */
 } op_cursor;
 
 /** 1 when the signal is well formed (n >= 1, finite knots and values,
