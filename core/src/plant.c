@@ -92,6 +92,10 @@ void op_plant_init(op_plant_model *pm, const op_vehicle_params *vp, const op_pow
     pm->ka = 0.5 * vp->rho_kgpm3 * vp->cd * vp->area_m2;
     pm->inv_J = 1.0 / vp->J_w_kgm2;
     pm->inv_vroll = 1.0 / vp->v_roll_eps_mps;
+    pm->mg = vp->m_kg * vp->g_mps2;
+    pm->mhg = vp->m_kg * vp->h_cg_m * vp->g_mps2;
+    pm->mglr = vp->m_kg * vp->g_mps2 * vp->lr_m;
+    pm->mglf = vp->m_kg * vp->g_mps2 * vp->lf_m;
     pm->wn2 = pt->omega_n_radps * pt->omega_n_radps;
     pm->two_zw = 2.0 * pt->zeta * pt->omega_n_radps;
     pm->h_base = h_base_s;
@@ -105,7 +109,7 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
                     op_real T_req, op_real dy[OP_NX], op_plant_out *out, op_real jac[9])
 {
     const op_vehicle_params *vp = &pm->vp;
-    const op_real m = vp->m_kg, g = vp->g_mps2, r = vp->r_w_m, inv_J = pm->inv_J;
+    const op_real m = vp->m_kg, r = vp->r_w_m, inv_J = pm->inv_J;
     const op_real inv_L = pm->inv_L;
     const op_real c_lt = pm->c_lt; /* load transfer per unit dv/dt [kg] */
     const op_real sth = env->sin_grade, cth = env->cos_grade;
@@ -128,9 +132,9 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
     const op_real dFa_dv = 2.0 * ka * fabs(va);
 
     /* Eqs 4-5: F_z = A -/+ c_lt dv/dt; Eq. 1 then has dv/dt in closed form (docs/paper-notes.md 2) */
-    const op_real Af = (-m * vp->h_cg_m * g * sth - Fa * vp->h_a_m + m * g * vp->lr_m * cth) * inv_L;
-    const op_real Ar = (m * vp->h_cg_m * g * sth + Fa * vp->h_a_m + m * g * vp->lf_m * cth) * inv_L;
-    const op_real W = m * g * sth + Fa;
+    const op_real Af = (-(pm->mhg * sth) - Fa * vp->h_a_m + pm->mglr * cth) * inv_L;
+    const op_real Ar = (pm->mhg * sth + Fa * vp->h_a_m + pm->mglf * cth) * inv_L;
+    const op_real W = pm->mg * sth + Fa;
     const op_real N = muf * Af + mur * Ar - W;
     const op_real Dn = m + (muf - mur) * c_lt;
     const op_real a = N / Dn;

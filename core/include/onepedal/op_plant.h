@@ -116,6 +116,10 @@ typedef struct {
     op_real ka;         /**< 0.5 rho Cd A [kg/m] */
     op_real inv_J;      /**< 1/J_w [1/(kg m^2)] */
     op_real inv_vroll;  /**< 1/v_roll_eps [s/m] */
+    op_real mg;         /**< m g [N] */
+    op_real mhg;        /**< (m h_cg) g [N m] (the products in the order Eqs 4-5 are written: bit-identical) */
+    op_real mglr;       /**< (m g) lr [N m] */
+    op_real mglf;       /**< (m g) lf [N m] */
     op_real wn2;        /**< omega_n^2 [1/s^2] */
     op_real two_zw;     /**< 2 zeta omega_n [1/s] */
     op_real h_base;     /**< base step the powertrain table was built for [s] (0: none) */
