@@ -78,7 +78,7 @@ def test_show_round_trips(tmp_path, capsys):
     (["run", "paper-speed", "--set", "vehicle.mass=-3"], "vehicle.mass"),
     (["run", "paper-speed", "--set", "tire.D=nan"], "tire.D"),
     (["run", "paper-speed", "--set", "controller.sample_time=500"], "sample_time"),
-    (["run", "paper-speed", "--set", "controller.kind=pid"], "controller.kind"),
+    (["run", "paper-speed", "--set", "controller.kind=no-such-controller"], "controller.kind"),
     (["run", "paper-speed", "--set", "novalue"], "KEY=VALUE"),
 ])
 def test_bad_input_exits_2_and_names_the_key(tmp_path, capsys, args, needle):
@@ -90,7 +90,7 @@ def test_bad_input_exits_2_and_names_the_key(tmp_path, capsys, args, needle):
 
 def test_unknown_controller_is_usage_error(capsys):
     with pytest.raises(SystemExit) as ei:
-        main(["run", "paper-speed", "--controller", "pid"])
+        main(["run", "paper-speed", "--controller", "no-such-controller"])
     assert ei.value.code == EXIT_BAD_INPUT
 
 

@@ -87,7 +87,7 @@ def test_batch_over_tire_D_with_a_friction_profile_in_mu_equals_single_runs():
 
 # --------------------------------------------------------------------------- unknown names
 
-@pytest.mark.parametrize("kind", ["pid", "FCTS", "", "fc "])
+@pytest.mark.parametrize("kind", ["no-such-controller", "FCTS", "", "fc "])
 def test_unknown_controller_is_refused_not_run_as_fc(kind):
     with pytest.raises(ScenarioError, match="unknown controller"):
         onepedal.simulate("paper-speed", controller=kind, trace=False)
@@ -105,7 +105,8 @@ def test_core_refuses_unknown_kind_and_mode():
         loop[role].update(kw)
         return _core.run(c.vehicle, c.powertrain, loop, c.config, c.profiles, c.x0)
 
-    for role, kind in (("controller", "pid"), ("controller", "FCTS"), ("sensor", "noisy"), ("actuator", "fcts")):
+    for role, kind in (("controller", "no-such-controller"), ("controller", "FCTS"), ("sensor", "no-such-sensor"),
+                       ("actuator", "fcts")):
         with pytest.raises(ValueError, match=f"unknown {role} '{kind}'"):
             run_with(role, kind=kind)
     for field, value in (("mode", 5), ("fz_source", 3), ("mode", -1), ("mode", 0.5), ("mu_usable", 0.0)):

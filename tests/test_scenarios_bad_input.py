@@ -17,6 +17,7 @@ from conftest import no_hang
 from onepedal.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from onepedal.profiles import MAX_CSV_BYTES
 from onepedal.scenario import MAX_SCENARIO_BYTES, ScenarioError, compile_scenario, load_scenario
+from onepedal.stages import REGISTRY
 
 BASE = "[sim]\nt_end = 5.0\n"  # a valid scenario: a short run of the defaults
 
@@ -112,7 +113,8 @@ CASES = {
     "table-for-segments": ("[road.grade]\nsegments = { start = 0.0, end = 1.0, value = 1.0 }\n", {},
                            ["road.grade.segments", "expected an array"]),
     "number-for-segment": ("[road.grade]\nsegments = [1.0]\n", {}, ["road.grade.segments.0", "expected a table"]),
-    "wrong-choice": ("[controller]\nkind = \"pid\"\n", {}, ["controller.kind", "'fcts' or 'fc'", "'pid'"]),
+    "wrong-choice": ("[controller]\nkind = \"no-such-controller\"\n", {},
+                     ["controller.kind", " or ".join(f"'{n}'" for n in REGISTRY["controller"]), "'no-such-controller'"]),
     "number-for-choice": ("mode = 1\n", {}, ["mode", "'speed' or 'position'"]),
     "wrong-unit": ("[wind.speed]\nunit = \"mph\"\n", {}, ["wind.speed.unit", "'m/s' or 'km/h'"]),
     "unknown-by": ("[wind.speed]\nby = \"distance\"\n", {}, ["wind.speed.by", "'time'", "'position'"]),

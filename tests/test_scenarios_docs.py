@@ -199,7 +199,10 @@ def test_list_json_and_quiet(capsys):
     assert set(data["stages"]) == {"sensor", "estimator", "controller", "actuator"}
     assert [f["key"] for f in data["stages"]["actuator"]["torque-limit"]["fields"]] == [
         "powertrain.torque_max", "powertrain.torque_min", "powertrain.omega_max"]
-    assert list(data["controllers"]) == list(data["stages"]["controller"]) == ["fcts", "fc"]
+    from onepedal.stages import REGISTRY
+
+    assert list(data["controllers"]) == list(data["stages"]["controller"]) == list(REGISTRY["controller"])
+    assert {"fcts", "fc"} <= set(data["controllers"])
     assert main(["list", "-q"]) == EXIT_OK
     names = capsys.readouterr().out.split()
     assert names == list(data["scenarios"])

@@ -24,9 +24,11 @@ def _schema_meta(key: str) -> tuple[object, dict]:
     return f.annotation, dict(f.json_schema_extra or {})
 
 
-def test_registry_lists_the_papers_loop():
-    assert {r: tuple(REGISTRY[r]) for r in ROLES} == {
-        "sensor": ("ideal",), "estimator": ("ideal",), "controller": ("fcts", "fc"), "actuator": ("torque-limit",)}
+def test_registry_holds_the_papers_loop():
+    """The paper's stages are registered (others may be added: docs/extending.md)."""
+    papers = {"sensor": {"ideal"}, "estimator": {"ideal"}, "controller": {"fcts", "fc"}, "actuator": {"torque-limit"}}
+    for r in ROLES:
+        assert papers[r] <= set(REGISTRY[r]), r
     assert onepedal.CONTROLLERS == {n: s.summary for n, s in REGISTRY["controller"].items()}
 
 
@@ -83,8 +85,9 @@ def test_schema_choices_of_the_stages_are_the_registry():
         assert tuple(ann.__args__) == tuple(REGISTRY[role]), role
 
 
-@pytest.mark.parametrize("role,bad", [("controller", "pid"), ("controller", "FCTS"), ("sensor", "gps"),
-                                      ("estimator", "kalman"), ("actuator", "fcts")])
+@pytest.mark.parametrize("role,bad", [("controller", "no-such-controller"), ("controller", "FCTS"),
+                                      ("sensor", "no-such-sensor"), ("estimator", "no-such-estimator"),
+                                      ("actuator", "fcts")])
 def test_unknown_stage_names_are_refused_at_every_layer(role, bad):
     # the schema (a scenario file)
     with pytest.raises(ScenarioError, match=f"{role}.kind"):

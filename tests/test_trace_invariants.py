@@ -524,8 +524,10 @@ def check_metrics(d: dict, r) -> None:
     dt = sc.controller.sample_time
     e, v = tr["error"], tr["v"]
     mode = get(d, "mode", "speed")
-    # the tracking error of the mode
+    # the tracking error of the mode, of the plant; with ideal sensing the controller knew exactly that
     assert np.array_equal(e, v - tr["v_ref"] if mode == "speed" else tr["x"] - tr["x_ref"])
+    if sc.sensor.kind == "ideal" and sc.estimator.kind == "ideal":
+        assert np.array_equal(tr["error_known"], e)
     # extremes and final values: the same doubles
     assert M["max_abs_error"] == np.max(np.abs(e))
     assert M["max_abs_speed_error"] == np.max(np.abs(v - tr["v_ref"]))
@@ -567,10 +569,11 @@ def check_saturation_flags(d: dict, r) -> None:
     fz = np.maximum(tr["Fz_f"], 0.0)
     if kind == "fc":  # FC has no friction bound: the column says so rather than show one it ignores
         assert np.all(np.isnan(tr["Fx_max"])), "Fx_max is NaN for FC"
-    elif sc.controller.fz_source == "ideal":
+    elif kind == "fcts" and sc.controller.fz_source == "ideal" and sc.sensor.kind == sc.estimator.kind == "ideal":
         assert np.array_equal(tr["Fx_max"], sc.controller.mu_usable * fz), "Fx_max = mu_usable Fz_f"
-    want1 = np.abs(tr["F_net"]) > tr["Fx_max"] if kind == "fcts" else np.zeros(len(bits), bool)
-    assert np.array_equal((bits & 1) != 0, want1), "bit 1: |F| > Fx_max (FCTS only)"
+    if kind in ("fcts", "fc"):  # the paper's laws: FCTS saturates when |F| > F_max, FC never
+        want1 = np.abs(tr["F_net"]) > tr["Fx_max"] if kind == "fcts" else np.zeros(len(bits), bool)
+        assert np.array_equal((bits & 1) != 0, want1), "bit 1: |F| > Fx_max (FCTS only)"
     assert np.array_equal((bits & 2) != 0, tr["torque_request"] != tr["torque_request_raw"]), "bit 2: clipped"
     want4 = np.abs(tr["Fx_f_cmd"]) > (sc.tire.D * tr["mu_scale"]) * fz
     assert np.array_equal((bits & 4) != 0, want4), "bit 4: |Fx_f_cmd| > D mu_scale Fz_f"

@@ -173,7 +173,7 @@ static int finite_state(const op_real y[OP_NX])
 
 static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_plant_out *o,
                       const op_ctrl_output *c, const op_ctrl_input *in, const op_env *env, op_real T_req,
-                      int32_t limited)
+                      int32_t limited, op_real e)
 {
     row[OP_TR_t] = t;
     row[OP_TR_x] = y[OP_X];
@@ -181,7 +181,8 @@ static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_
     row[OP_TR_x_ref] = in->x_ref_m;
     row[OP_TR_v_ref] = in->v_ref_mps;
     row[OP_TR_a_ref] = in->a_ref_mps2;
-    row[OP_TR_error] = c->error;
+    row[OP_TR_error] = e;
+    row[OP_TR_error_known] = c->error;
     row[OP_TR_a] = o->a_mps2;
     row[OP_TR_omega_f] = y[OP_WF];
     row[OP_TR_omega_r] = y[OP_WR];
@@ -318,6 +319,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         op_ctrl_output c;
         op_act_input ai;
         op_act_output ao;
+        op_real e, ev;
         int32_t limited;
         const int32_t last = k == cfg->n_steps;
         t = (op_real)k * dt; /* t = k h (ARCHITECTURE principle 4) */
@@ -374,7 +376,10 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
                       (fabs(c.Fxf_cmd_N) > road_mu * (o.Fz_f_N > 0.0 ? o.Fz_f_N : 0.0) ? 4 : 0);
             if (road_mu < road_mu_min) road_mu_min = road_mu;
         }
-        record_metrics(M, &acc, k, dt, c.error, y[OP_V] - in.v_ref_mps, y, &o);
+        /* the metrics measure the plant's error, not what a sensor made the controller believe */
+        ev = y[OP_V] - in.v_ref_mps;
+        e = cfg->mode == OP_MODE_SPEED ? ev : y[OP_X] - in.x_ref_m;
+        record_metrics(M, &acc, k, dt, e, ev, y, &o);
         if (!last) {
             /* time metrics count the ticks over which a state was held */
             const int32_t past_peak = fabs(o.slip_f) > slip_peak;
@@ -383,7 +388,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
             if (limited) ++n_sat;
         }
         if (cfg->trace_every > 0 && k % cfg->trace_every == 0) {
-            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, &in, &env, T_req, limited);
+            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, &in, &env, T_req, limited, e);
             ++rows;
         }
         res->k_end = k;

@@ -53,15 +53,46 @@ def road_mu_range(sc: Any) -> tuple[float, float, str]:
 _REF_TABLES = ("acceleration", "speed", "position")
 
 
+#: Keys of the paper's laws that only one mode reads (the field tables list a stage's keys for both
+#: modes): the FCTS and FC speed laws (Eqs 29, 12) have no K1, K2, r or error-rate scale, the
+#: position laws (Eqs 38, 31) no K.
+_MODE_ONLY = {"controller.r": "position", "controller.K1": "position", "controller.K2": "position",
+              "controller.edot_scale": "position", "controller.K": "speed"}
+#: Tables whose keys the loop's stages read (besides the plant's tables, read by every run).
+_STAGE_TABLES = ("controller", "sensor", "estimator", "actuator", "powertrain")
+
+
+def _keys_read(loop_kinds: dict) -> set:
+    """Scenario keys the selected stages and the run configuration read (from the field tables)."""
+    from .stages import CONFIG_FIELDS, stage
+
+    read = set()
+    for role, kind in loop_kinds.items():
+        for f in stage(role, kind).fields:
+            read |= set(f.key.replace("/", "*").split("*"))
+    for f in CONFIG_FIELDS:
+        read |= set(f.key.replace("/", "*").split("*"))
+    return read
+
+
 def unused_keys(sc: Any, controller: str | None = None) -> list[str]:
-    """Dotted key prefixes that this scenario, with this controller, never reads."""
+    """Dotted key prefixes that this scenario, with this controller and these stages, never reads."""
+    from .schema import Scenario
+    from .stages import ROLES
+
     kind = (controller if controller is not None else sc.controller.kind)
     out = [f"reference.{t}" for t in _REF_TABLES if t != sc.reference.kind]
     if sc.reference.kind != "cycle":
         out.append("reference.cycle")
-    used = {"fcts": {"speed": set(), "position": {"r", "edot_scale"}},
-            "fc": {"speed": {"K"}, "position": {"K1", "K2", "edot_scale"}}}.get(kind, {}).get(sc.mode, set())
-    out += [f"controller.{k}" for k in ("r", "K", "K1", "K2", "edot_scale") if k not in used]
+    kinds = {role: (kind if role == "controller" else getattr(sc, role).kind) for role in ROLES}
+    read = _keys_read(kinds)
+    for table in _STAGE_TABLES:
+        for key in Scenario.model_fields[table].annotation.model_fields:
+            dotted = f"{table}.{key}"
+            if key == "kind" or (table == "powertrain" and key in ("omega_n", "zeta")):
+                continue  # the stage choice itself; the plant's powertrain lag
+            if dotted not in read or (dotted in _MODE_ONLY and _MODE_ONLY[dotted] != sc.mode):
+                out.append(dotted)
     return out
 
 
@@ -110,8 +141,10 @@ def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterabl
     for key in keys:
         for u in unused:
             if key == u or key.startswith(u + "."):
+                kind = controller if controller is not None else sc.controller.kind
                 why = (f"reference.kind = '{sc.reference.kind}'" if u.startswith("reference.")
-                       else f"controller '{(controller if controller is not None else sc.controller.kind)}' in {sc.mode} mode")
+                       else f"controller '{kind}' in {sc.mode} mode" if u.startswith("controller.")
+                       else f"{u.split('.')[0]} '{getattr(sc, u.split('.')[0]).kind}'")
                 out.append(f"{key} is set but has no effect: {why} does not read it")
                 seen.add(u)
     for t in _changed_reference_tables(sc):

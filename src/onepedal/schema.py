@@ -210,29 +210,29 @@ class Sensor(_Base):
     """Sensor stage: what the car measures of the plant (docs/extending.md)."""
 
     kind: SensorKind = Key("ideal", "paper (the controller reads the plant's true values)",
-                           "registered sensor (onepedal list --stages); ideal: every channel exact, no noise or delay")
+                           "registered sensor (onepedal list, docs/stages.md); ideal: every channel exact, no noise or delay")
 
 
 class Estimator(_Base):
     """Estimator stage: what the controller knows, from the measurements."""
 
     kind: EstimatorKind = Key("ideal", "paper (no estimation)",
-                              "registered estimator (onepedal list --stages); ideal: the measurements unchanged")
+                              "registered estimator (onepedal list, docs/stages.md); ideal: the measurements unchanged")
 
 
 class Actuator(_Base):
     """Actuator stage: what becomes of the controller's torque request."""
 
     kind: ActuatorKind = Key("torque-limit", "paper Sec. 4 (torque limits) and the omega_max assumption",
-                             "registered actuator (onepedal list --stages); torque-limit: powertrain.torque_min..torque_max, "
+                             "registered actuator (onepedal list, docs/stages.md); torque-limit: powertrain.torque_min..torque_max, "
                              "drive torque derated over the last 10% below powertrain.omega_max")
 
 
 class Controller(_Base):
-    """Longitudinal controller (FCTS of the paper or the FC baseline)."""
+    """Longitudinal controller: a registered controller stage (FCTS and FC of the paper, docs/stages.md)."""
 
     kind: ControllerKind = Key("fcts", "paper (the proposed controller)",
-                               "registered controller (onepedal list --stages); fcts: Eqs 29/38 (gains from the friction "
+                               "registered controller (onepedal list, docs/stages.md); fcts: Eqs 29/38 (gains from the friction "
                                "left); fc: Eqs 12/31 with fixed gains")
     mu_usable: float = P(0.45, "-", 0.0, 1.5, "paper Sec. 4 (90% of D = 0.5)", "usable friction of F_max = mu_usable F_zf",
                          lo_open=True)

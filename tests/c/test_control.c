@@ -347,7 +347,9 @@ static void test_registry(void)
     int32_t i, j, k, r;
     int32_t per_role[OP_N_ROLES] = {0, 0, 0, 0};
     op_loop L;
-    CHECK(op_stage_count() == 5);
+#define OP_COUNT_ONE(prefix) +1
+    CHECK(op_stage_count() == 0 OP_STAGE_LIST(OP_COUNT_ONE)); /* the registry holds every listed stage */
+#undef OP_COUNT_ONE
     CHECK(op_stage_at(-1) == NULL && op_stage_at(op_stage_count()) == NULL);
     for (i = 0; i < op_stage_count(); ++i) {
         const op_stage *st = op_stage_at(i);
@@ -392,7 +394,7 @@ static void test_registry(void)
     /* unknown names are refused, never mapped onto a known one */
     op_loop_init(&L);
     CHECK_EQ_INT(op_loop_check(&L), OP_ERR_BAD_INPUT); /* nothing set */
-    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "pid") == OP_ERR_BAD_INPUT);
+    CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "no-such-controller") == OP_ERR_BAD_INPUT);
     CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "FCTS") == OP_ERR_BAD_INPUT);
     CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, "torque-limit") == OP_ERR_BAD_INPUT); /* wrong role */
     CHECK(op_loop_set_stage(&L, OP_ROLE_CONTROLLER, NULL) == OP_ERR_BAD_INPUT);

@@ -421,7 +421,7 @@ static void test_controller_sees_the_applied_torque(void)
         const op_real *row = tr + (size_t)k * OP_N_TRACE, *prev = row - OP_N_TRACE;
         /* what the controller read at tick k is what the actuator applied at tick k-1 */
         if (row[OP_TR_gain] != prev[OP_TR_torque_request]) { CHECK_MSG(0, k, row[OP_TR_gain]); break; }
-        if (row[OP_TR_error] != cfg.dt_s) { CHECK_MSG(0, k, row[OP_TR_error]); break; }
+        if (row[OP_TR_error_known] != cfg.dt_s) { CHECK_MSG(0, k, row[OP_TR_error_known]); break; }
         clipped += prev[OP_TR_torque_request] != prev[OP_TR_torque_request_raw];
     }
     CHECK(clipped > 10); /* the check saw applied torques that differ from the requests */

@@ -29,7 +29,7 @@ extern "C" {
     X(x_ref, "m", "reference position")                                                \
     X(v_ref, "m/s", "reference speed")                                                 \
     X(a_ref, "m/s^2", "reference acceleration")                                        \
-    X(error, "m/s or m", "tracking error of the mode: v - v_ref (speed) or x - x_ref (position)") \
+    X(error, "m/s or m", "tracking error of the mode, of the plant: v - v_ref (speed) or x - x_ref (position)") \
     X(a, "m/s^2", "vehicle acceleration dv/dt")                                        \
     X(omega_f, "rad/s", "front axle wheel speed")                                      \
     X(omega_r, "rad/s", "rear axle wheel speed")                                       \
@@ -53,7 +53,8 @@ extern "C" {
     X(wind, "m/s", "wind speed, positive = head wind")                                 \
     X(aero_factor, "-", "aero force multiplier")                                       \
     X(Fa, "N", "aero force")                                                           \
-    X(mu_scale, "-", "road friction scale on tire D")
+    X(mu_scale, "-", "road friction scale on tire D")                                  \
+    X(error_known, "m/s or m", "tracking error as the controller knew it (from the estimator's values; equals error with ideal sensing)")
 
 enum {
 #define OP_TRACE_ENUM(name, unit, desc) OP_TR_##name,
@@ -107,7 +108,9 @@ enum {
       "start the powertrain at the first request (no start-up transient)")                                   \
     X(real, v_max_mps, "sim.v_max", "m/s", 0.0, 1e6, OP_OPEN_LO, "", "|v| beyond this stops the run as diverged") \
     X(real, mu_usable, "controller.mu_usable", "-", 0.0, 1e3, OP_OPEN_LO, "",                                \
-      "usable friction the metric time_above_mu_usable compares |mu_f| with")
+      "usable friction the metric time_above_mu_usable compares |mu_f| with")                                \
+    X(int, mode, "mode", "-", 0, 1, 0, "speed,position",                                                    \
+      "which tracking error the metrics and the trace column error measure, from the plant's state")
 
 /** Run configuration (generated from ::OP_SIM_CONFIG_FIELDS). */
 typedef struct { OP_SIM_CONFIG_FIELDS(OP_STAGE_MEMBER) } op_sim_config;

@@ -125,7 +125,8 @@ typedef struct {
     op_real Fmax_N;     /**< force bound the law used (FCTS: mu_usable F_zf) [N] */
     op_real F_N;        /**< net force F = -F_xr + F_a + m g sin(theta) + m a_ref [N] */
     op_real gain_N;     /**< gain actually used: m K (speed) or m K2 (position) [N] */
-    op_real error;      /**< tracking error of the mode: v - v_r [m/s] or x - x_r [m] */
+    op_real error;      /**< tracking error the law acted on, from what it knows: v - v_r [m/s] or x - x_r [m]
+                             (trace column error_known; the metrics use the plant's own error) */
     int32_t saturated;  /**< 1 when the law itself saturated */
 } op_ctrl_output;
 
