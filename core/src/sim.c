@@ -166,9 +166,14 @@ static void finish_metrics(op_real *M, const op_acc *acc, op_real t_s, op_real x
 
 static int finite_state(const op_real y[OP_NX])
 {
-    /* one test: a NaN or an inf anywhere makes the sum non-finite (a sum of finite states cannot
-     * overflow: |v|, |omega| are bounded by the divergence check, x and T far below 1e300) */
-    return isfinite(y[0] + y[1] + y[2] + y[3] + y[4] + y[5]);
+    /* each state on its own: isfinite is a bit test, while a sum of the states would do arithmetic
+     * on the subnormal numbers a settled powertrain rate dT/dt decays into (a microcode assist per
+     * add on x86: this "one test" version cost 10% of the whole run) */
+    int i;
+    for (i = 0; i < OP_NX; ++i) {
+        if (!isfinite(y[i])) return 0;
+    }
+    return 1;
 }
 
 static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_plant_out *o,
