@@ -38,6 +38,13 @@ typedef enum { OP_FZ_IDEAL = 0, OP_FZ_STATIC = 1 } op_fz_source;
     X(real, lr_m, "vehicle.lr", "m", 0.0, 10.0, OP_OPEN_LO, "", "model CG to rear axle (static load)")  \
     X(real, h_cg_m, "vehicle.h_cg", "m", 0.0, 5.0, 0, "", "model CG height (static load)")
 
+/** Rows of the paper's tracking laws (FCTS and FC): the mode and the scales inside tanh. Each law puts
+ *  them into its own field table with its gains (the C members sit in the law's params struct). */
+#define OP_CTRL_TRACKING_FIELDS(X, eq_speed, eq_position)                                                  \
+    X(int, mode, "mode", "-", 0, 1, 0, "speed,position", "speed (Eq. " eq_speed ") or position (Eq. " eq_position ") tracking") \
+    X(real, e_scale, "controller.e_scale", "m/s or m", 0.0, 1e3, OP_OPEN_LO, "", "error scale inside tanh: tanh(e/e_scale)") \
+    X(real, edot_scale_mps, "controller.edot_scale", "m/s", 0.0, 1e3, OP_OPEN_LO, "", "error-rate scale of the position law")
+
 /** Nominal model of the controller (generated from ::OP_CTRL_MODEL_FIELDS). */
 typedef struct { OP_CTRL_MODEL_FIELDS(OP_STAGE_MEMBER) } op_ctrl_model;
 

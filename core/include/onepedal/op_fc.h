@@ -14,12 +14,10 @@ extern "C" {
 
 /** Field table of `fc` (after the shared model rows, ::OP_CTRL_MODEL_FIELDS). */
 #define OP_FC_FIELDS(X)                                                                                \
-    X(int, mode, "mode", "-", 0, 1, 0, "speed,position", "speed (Eq. 12) or position (Eq. 31) tracking") \
+    OP_CTRL_TRACKING_FIELDS(X, "12", "31")                                                             \
     X(real, K_mps2, "controller.K", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC speed gain K of Eq. 12")    \
     X(real, K1_mps2, "controller.K1", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K1 of Eq. 31") \
-    X(real, K2_mps2, "controller.K2", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K2 of Eq. 31") \
-    X(real, e_scale, "controller.e_scale", "m/s or m", 0.0, 1e3, OP_OPEN_LO, "", "error scale inside tanh: tanh(e/e_scale)") \
-    X(real, edot_scale_mps, "controller.edot_scale", "m/s", 0.0, 1e3, OP_OPEN_LO, "", "error-rate scale of the position law")
+    X(real, K2_mps2, "controller.K2", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K2 of Eq. 31")
 
 typedef struct {
     op_ctrl_model model;

@@ -15,11 +15,9 @@ extern "C" {
 
 /** Field table of `fcts` (after the shared model rows, ::OP_CTRL_MODEL_FIELDS). */
 #define OP_FCTS_FIELDS(X)                                                                              \
-    X(int, mode, "mode", "-", 0, 1, 0, "speed,position", "speed (Eq. 29) or position (Eq. 38) tracking") \
+    OP_CTRL_TRACKING_FIELDS(X, "29", "38")                                                             \
     X(real, mu_usable, "controller.mu_usable", "-", 0.0, 1.5, OP_OPEN_LO, "", "usable friction of F_max = mu_usable F_zf") \
-    X(real, r_ratio, "controller.r", "-", 1.0, 100.0, OP_OPEN_LO, "", "ratio K1 = r K2 of the position law (Eq. 36)") \
-    X(real, e_scale, "controller.e_scale", "m/s or m", 0.0, 1e3, OP_OPEN_LO, "", "error scale inside tanh: tanh(e/e_scale)") \
-    X(real, edot_scale_mps, "controller.edot_scale", "m/s", 0.0, 1e3, OP_OPEN_LO, "", "error-rate scale of the position law")
+    X(real, r_ratio, "controller.r", "-", 1.0, 100.0, OP_OPEN_LO, "", "ratio K1 = r K2 of the position law (Eq. 36)")
 
 typedef struct {
     op_ctrl_model model;
