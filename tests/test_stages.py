@@ -52,12 +52,18 @@ def test_every_field_agrees_with_the_schema_key_it_is_filled_from(role, name):
         assert got == want, (f.name, f.key, got, want)
 
 
-def test_derived_field_ranges_contain_every_valid_product():
-    """m_kg = vehicle.mass * controller.model_mass_factor: the C range holds every product of valid values."""
-    f = stage("controller", "fcts").field("m_kg")
-    _, m = _schema_meta("vehicle.mass")
-    _, k = _schema_meta("controller.model_mass_factor")
-    assert f.lo <= m["lo"] * k["lo"] and m["hi"] * k["hi"] <= f.hi
+@pytest.mark.parametrize("role,name", ALL)
+def test_derived_field_ranges_contain_every_valid_product(role, name):
+    """A field filled from a product (m_kg = vehicle.mass * controller.model_mass_factor, the model tire's
+    B and C): the C range holds every product of valid values, so no valid scenario is refused by the core."""
+    for f in stage(role, name).fields:
+        if "*" not in f.key:
+            continue
+        lo, hi = 1.0, 1.0
+        for part in f.key.split("*"):
+            _, m = _schema_meta(part)
+            lo, hi = lo * m["lo"], hi * m["hi"]
+        assert f.lo <= lo and hi <= f.hi, (f.name, f.key, (lo, hi), (f.lo, f.hi))
 
 
 def test_every_controller_key_of_the_schema_is_read_by_a_stage_or_the_run():

@@ -1,14 +1,34 @@
 /* Stage `fcts`: FCTS speed (Eq. 29, stable sign) and position (Eq. 38) + inverse dynamics. */
 #include "onepedal/op_fcts.h"
 
+#include <math.h>
+
 #define OP_PARAMS_TYPE op_fcts_params
 static const op_field k_fields[] = {OP_CTRL_MODEL_FIELDS(OP_STAGE_MODEL_FIELD) OP_FCTS_FIELDS(OP_STAGE_FIELD)};
 #undef OP_PARAMS_TYPE
 
 void op_fcts_reset(const op_fcts_params *p, op_fcts_state *s)
 {
-    (void)p;
     op_grade_cache_reset(&s->grade);
+    /* C atan(B s) = pi/2; a curve with C <= 1 rises for ever: no peak to keep the wheel from */
+    s->slip_peak = p->C_model > 1.0 ? tan(0.5 * OP_PI / p->C_model) / p->B_model : INFINITY;
+    s->slip_prev = NAN;
+    s->share = 1.0;
+}
+
+op_real op_fcts_known_slip(const op_fcts_params *p, const op_knowledge *k)
+{
+    const op_real vrw = p->model.r_w_m * k->omega_f_radps, v = k->v_mps;
+    const op_real a2 = vrw * vrw, b2 = v * v;
+    return (vrw - v) / sqrt((a2 >= b2 ? a2 : b2) + p->v_slip_eps_mps * p->v_slip_eps_mps);
+}
+
+op_real op_fcts_capacity_share(op_real abs_slip, op_real slip_start_share, op_real slip_peak)
+{
+    const op_real s1 = slip_start_share * slip_peak;
+    if (abs_slip <= s1) return 1.0;
+    if (abs_slip >= slip_peak) return 0.0;
+    return (slip_peak - abs_slip) / (slip_peak - s1);
 }
 
 void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input *in, op_ctrl_output *out)
@@ -17,9 +37,30 @@ void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input
     op_real Fmax, Fxf, gain = 0.0;
     const op_real ev = in->k.v_mps - in->v_ref_mps;
     int32_t sat = 0;
+    op_real mu = p->mu_usable, slip = 0.0;
     op_grade_cache_update(&s->grade, in->k.grade_rad);
     d = op_ctrl_net_force(&p->model, &s->grade, in);
-    Fmax = p->mu_usable * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0); /* a lifted wheel gives no capacity */
+    /* the friction F_max trusts: constant (the paper), the road's (oracle) or the estimate; an
+     * estimate not there yet (NaN) leaves mu_usable, the prior */
+    if (p->mu_source == 1 && isfinite(in->k.mu_peak)) mu = p->mu_margin * in->k.mu_peak;
+    if (p->mu_source == 2 && isfinite(in->k.mu_hat)) mu = p->mu_margin * in->k.mu_hat;
+    if (p->slip_feedback != 0) slip = op_fcts_known_slip(p, &in->k);
+    if (p->slip_feedback == 1) {
+        /* slip feedback inside the law: the capacity itself falls as the tire nears its peak, so the
+         * bounded command of Eqs 29/38 cannot keep the wheel past it (docs/model.md, slip feedback).
+         * It acts on the slip predicted slip_lead ahead (the torque lags the request), and comes back
+         * at most at 1/slip_recovery per second, so a weak road is not tried again at every tick. */
+        const op_real rate = isfinite(s->slip_prev) ? (slip - s->slip_prev) / in->dt_s : 0.0;
+        const op_real away = slip >= 0.0 ? rate : -rate; /* growth of |slip| */
+        const op_real pred = fabs(slip) + (away > 0.0 ? away * p->slip_lead_s : 0.0);
+        op_real share = op_fcts_capacity_share(pred, p->slip_start, s->slip_peak);
+        const op_real back = s->share + in->dt_s / p->slip_recovery_s;
+        if (share > back) share = back;
+        s->share = share;
+        mu *= share;
+    }
+    s->slip_prev = slip;
+    Fmax = mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0); /* a lifted wheel gives no capacity */
     if (p->mode == OP_MODE_SPEED) {
         out->error = ev;
         Fxf = op_fcts_speed_force(d.F_N, Fmax, ev / p->e_scale, &gain, &sat);
@@ -27,6 +68,11 @@ void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input
         const op_real ex = in->k.x_m - in->x_ref_m;
         out->error = ex;
         Fxf = op_fcts_position_force(d.F_N, Fmax, p->r_ratio, ex / p->e_scale, ev / p->edot_scale_mps, &gain, &sat);
+    }
+    if (p->slip_feedback == 2 && fabs(slip) > p->release_slip) {
+        /* the crude rule: no force while the wheel slips beyond release_slip */
+        Fxf = 0.0;
+        sat = 1;
     }
     out->Fmax_N = Fmax;
     out->gain_N = gain;

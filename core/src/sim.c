@@ -238,6 +238,8 @@ static void fill_truth(op_truth *tr, const op_vehicle_params *vp, const op_real 
     tr->Fx_r_N = o->Fx_r_N;
     tr->Fz_f_N = o->Fz_f_N;
     tr->mu_peak = vp->D_f * env->mu_scale;
+    tr->mu_hat = NAN; /* estimates come from an estimator stage */
+    tr->mu_conf = NAN;
 }
 
 op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt,

@@ -608,7 +608,7 @@ NB_MODULE(_core, m) {
         op_ctrl_input in;
         const char *required[] = {"x_m", "v_mps", "omega_f_radps", "a_mps2", "grade_rad", "Fa_N", "Fx_r_N", "Fz_f_N",
                                   "x_ref_m", "v_ref_mps", "a_ref_mps2"};
-        const char *optional[] = {"omega_r_radps", "T_hub_Nm", "mu_peak", "T_applied_Nm", "dt_s"};
+        const char *optional[] = {"omega_r_radps", "T_hub_Nm", "mu_peak", "mu_hat", "mu_conf", "T_applied_Nm", "dt_s"};
         for (auto item : inp) {
             const std::string k = nb::cast<std::string>(item.first);
             bool ok = false;
@@ -617,17 +617,11 @@ NB_MODULE(_core, m) {
             if (!ok) throw nb::key_error(("input: unknown key '" + k + "'").c_str());
         }
         auto opt = [&](const char *k, double dflt) { return inp.contains(k) ? get_num(inp, k, "input") : dflt; };
-        in.k.x_m = get_num(inp, "x_m", "input");
-        in.k.v_mps = get_num(inp, "v_mps", "input");
-        in.k.omega_f_radps = get_num(inp, "omega_f_radps", "input");
-        in.k.omega_r_radps = opt("omega_r_radps", NAN);
-        in.k.a_mps2 = get_num(inp, "a_mps2", "input");
-        in.k.T_hub_Nm = opt("T_hub_Nm", NAN);
-        in.k.grade_rad = get_num(inp, "grade_rad", "input");
-        in.k.Fa_N = get_num(inp, "Fa_N", "input");
-        in.k.Fx_r_N = get_num(inp, "Fx_r_N", "input");
-        in.k.Fz_f_N = get_num(inp, "Fz_f_N", "input");
-        in.k.mu_peak = opt("mu_peak", NAN);
+        for (auto q : required) (void)get_num(inp, q, "input");  // the required keys are there
+        // every knowledge channel: given, or NaN (a law must not read what it was not given)
+#define K(name, unit, desc) in.k.name = opt(#name, NAN);
+        OP_VEHICLE_SIGNALS(K)
+#undef K
         in.x_ref_m = get_num(inp, "x_ref_m", "input");
         in.v_ref_mps = get_num(inp, "v_ref_mps", "input");
         in.a_ref_mps2 = get_num(inp, "a_ref_mps2", "input");

@@ -257,6 +257,35 @@ class Controller(_Base):
         "(both controllers): ideal = plant's true F_zf at the tick; static = load on the grade without transfer")
     model_mass_factor: float = P(1.0, "-", 0.2, 5.0, "assumption: the controller knows the mass (paper)",
                                  "controller's model mass / true mass")
+    mu_source: Literal["constant", "known", "estimated"] = Key(
+        "constant", "paper (a constant mu_usable)",
+        "friction of FCTS's F_max: constant = mu_usable; known = mu_margin times the road's true peak friction "
+        "(an oracle: the upper bound of what estimation can give); estimated = mu_margin times the estimator's mu_hat "
+        "(estimator.kind = \"friction\")")
+    mu_margin: float = P(0.9, "-", 0.0, 1.0, "paper Sec. 4 (mu_usable 0.45 is 0.9 of D = 0.5)",
+                         "share of the known or estimated peak friction that F_max uses", lo_open=True)
+    slip_feedback: Literal["off", "capacity", "release"] = Key(
+        "off", "paper (no slip feedback)",
+        "FCTS slip feedback: off = the paper's law; capacity = F_max falls linearly from slip_start times the "
+        "model's peak slip to 0 at the peak, so the bounded command cannot hold the wheel past it (docs/model.md); "
+        "release = no force while |slip| > release_slip (a crude rule, for comparison)")
+    slip_start: float = P(0.6, "-", 0.0, 1.0,
+                          "assumption: the paper's maneuvers use 0.54 of the peak slip (slip 0.037 of 0.069 at mu 0.9 D), "
+                          "so the capacity feedback leaves them untouched",
+                          "share of the model's peak slip where the capacity starts to fall", lo_open=True, hi_open=True)
+    release_slip: float = P(0.08, "-", 0.0, 1.0, "assumption: just past the peak slip 0.069 (B 25, C 1.5)",
+                            "|slip| above which the release rule asks for no force", lo_open=True)
+    slip_lead: float = P(0.067, "s", 0.0, 1.0,
+                         "assumption: 2 zeta / omega_n of the default powertrain lag (Eq. 10), the time a torque change takes",
+                         "the capacity feedback acts on the slip predicted this far ahead")
+    slip_recovery: float = P(1.0, "s", 0.0, 100.0,
+                             "assumption: slow against the wheel's slip dynamics (ms) and the torque lag (67 ms), so a weak "
+                             "road is not tried again at every tick; fast enough to use a dry road again within a second",
+                             "time the capacity takes to come back from 0 to 1 once the slip is low", lo_open=True)
+    model_B_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the controller knows the tire's shape (B)",
+                              "controller's model B / true tire.B (peak slip of the capacity feedback)")
+    model_C_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the controller knows the tire's shape (C)",
+                              "controller's model C / true tire.C")
 
 
 class Initial(_Base):

@@ -39,6 +39,14 @@ static op_fcts_params table1_fcts(void)
     p.r_ratio = 2.0;
     p.e_scale = 1.0;
     p.edot_scale_mps = 1.0;
+    p.mu_margin = 0.9;
+    p.slip_start = 0.6;
+    p.release_slip = 0.08;
+    p.slip_lead_s = 0.067;
+    p.slip_recovery_s = 1.0;
+    p.B_model = 25.0;
+    p.C_model = 1.5;
+    p.v_slip_eps_mps = 0.1;
     return p;
 }
 

@@ -96,7 +96,9 @@ typedef struct {
     X(Fa_N, "N", "aero force (not measurable: ideal sensing only)")                  \
     X(Fx_r_N, "N", "rear axle longitudinal force (not measurable: ideal sensing only)") \
     X(Fz_f_N, "N", "front axle load (not measurable: ideal sensing only)")           \
-    X(mu_peak, "-", "peak friction the road offers the front tire, D*mu_scale (not measurable: ideal sensing only)")
+    X(mu_peak, "-", "peak friction the road offers the front tire, D*mu_scale (not measurable: ideal sensing only)") \
+    X(mu_hat, "-", "estimated peak friction of the front axle (an estimator's output; NaN without one)") \
+    X(mu_conf, "-", "confidence of mu_hat in [0, 1] (an estimator's output; NaN without one)")
 
 #define OP_SIGNAL_MEMBER(name, unit, desc) op_real name;
 /** True plant outputs at a tick (the sensor's input). */
