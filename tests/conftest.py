@@ -51,3 +51,22 @@ def no_hang(seconds):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
+
+
+#: Trace columns that are NaN by design in some loops: Fx_max for a law without a friction bound (FC),
+#: mu_hat and mu_conf without a friction estimator.
+NAN_BY_DESIGN = frozenset({"Fx_max", "mu_hat", "mu_conf"})
+
+
+def trace_finite(tr) -> bool:
+    """Every trace column finite, except the NaN-by-design ones, which are all NaN or all finite."""
+    import numpy as np
+
+    for k, v in tr.items():
+        v = np.asarray(v)
+        if k in NAN_BY_DESIGN:
+            if not (np.all(np.isnan(v)) or np.all(np.isfinite(v))):
+                return False
+        elif not np.all(np.isfinite(v)):
+            return False
+    return True

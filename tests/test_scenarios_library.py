@@ -81,7 +81,29 @@ def _gusts(sc, ctrl, m):
     _fcts_within_mu_usable(sc, ctrl, m)
 
 
+def _ice_step(sc, ctrl, m):
+    """Dry -> ice with the friction estimator (issue 11): FCTS with capacity slip feedback keeps peak
+    |slip_f| <= 0.25 and is past the tire's peak slip for at most 0.5 s, and mu_hat finds the ice
+    within 0.1 s; FC (no bound, no slip feedback) spins or locks the wheel for seconds."""
+    if ctrl == "fcts":
+        assert m["peak_slip_after_drop"] <= 0.25
+        assert m["time_past_peak_slip"] <= 0.5
+        assert m["friction_drop_detect_time"] <= 0.1
+    else:
+        assert m["time_past_peak_slip"] > 2.0
+
+
+def _ice_to_dry(sc, ctrl, m):
+    """Ice -> dry: FCTS never leaves the stable side, and is back on the reference by the end."""
+    if ctrl == "fcts":
+        assert m["time_past_peak_slip"] == 0.0
+        assert abs(m["final_error"]) < 0.05
+
+
 CHECKS = {
+    "ice-step-drive": _ice_step,
+    "ice-step-regen": _ice_step,
+    "ice-to-dry": _ice_to_dry,
     "paper-speed": _paper,
     "paper-position": _paper,
     "paper-speed-wind": _paper,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import onepedal
-from conftest import maneuver
+from conftest import maneuver, trace_finite
 from onepedal.scenario import compile_scenario, load_scenario
 
 HOLD_FROM = 5.0  # v_ref reaches 0 at 5 s (10 m/s at -2 m/s^2)
@@ -27,7 +27,7 @@ def test_speed_mode_stop_and_hold(grade):
     r, vp = _stop_and_hold("speed", grade)
     assert r.ok
     tr = r.trace
-    assert all(np.all(np.isfinite(v)) for v in tr.values())
+    assert trace_finite(tr)
     hold = tr["t"] >= HOLD_FROM + 5.0  # 20 s of hold after the stop has settled
     assert tr["t"][hold][-1] - tr["t"][hold][0] >= 20.0 - 1e-9
     x = tr["x"][hold]
@@ -66,7 +66,7 @@ def test_position_mode_stop_and_hold(grade):
     r, _ = _stop_and_hold("position", grade)
     assert r.ok
     tr = r.trace
-    assert all(np.all(np.isfinite(v)) for v in tr.values())
+    assert trace_finite(tr)
     end = tr["t"] >= tr["t"][-1] - 5.0
     assert np.max(np.abs(tr["error"][end])) < 0.01  # within 1 cm of the held reference
     assert np.max(np.abs(tr["v"][end])) < 0.01
@@ -83,7 +83,7 @@ def test_reverse_motion_is_well_posed():
     assert r.ok
     tr = r.trace
     assert tr["v"][-1] < -5.0  # rolls back
-    assert all(np.all(np.isfinite(v)) for v in tr.values())
+    assert trace_finite(tr)
     assert np.all(np.abs(tr["slip_f"]) <= 2.0)
     assert np.all(np.abs(tr["slip_r"]) <= 2.0)
     back = tr["v"] < -0.5

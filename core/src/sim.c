@@ -178,7 +178,7 @@ static int finite_state(const op_real y[OP_NX])
 
 static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_plant_out *o,
                       const op_ctrl_output *c, const op_ctrl_input *in, const op_env *env, op_real T_req,
-                      int32_t limited, op_real e)
+                      int32_t limited, op_real e, op_real road_mu)
 {
     row[OP_TR_t] = t;
     row[OP_TR_x] = y[OP_X];
@@ -188,6 +188,9 @@ static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_
     row[OP_TR_a_ref] = in->a_ref_mps2;
     row[OP_TR_error] = e;
     row[OP_TR_error_known] = c->error;
+    row[OP_TR_mu_road] = road_mu;
+    row[OP_TR_mu_hat] = in->k.mu_hat;
+    row[OP_TR_mu_conf] = in->k.mu_conf;
     row[OP_TR_a] = o->a_mps2;
     row[OP_TR_omega_f] = y[OP_WF];
     row[OP_TR_omega_r] = y[OP_WR];
@@ -225,8 +228,9 @@ static int32_t config_ok(const op_sim_config *cfg)
 
 /* The true plant outputs at a tick: what a sensor stage looks at. */
 static void fill_truth(op_truth *tr, const op_vehicle_params *vp, const op_real y[OP_NX], const op_plant_out *o,
-                       const op_env *env)
+                       const op_env *env, op_real t)
 {
+    tr->t_s = t;
     tr->x_m = y[OP_X];
     tr->v_mps = y[OP_V];
     tr->omega_f_radps = y[OP_WF];
@@ -262,6 +266,9 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     /* tick counts of the time metrics (times are count * dt: no rounding drift) */
     int64_t n_sat = 0, n_above = 0, n_past_peak = 0;
     op_real T_req = 0.0, t = 0.0, x_last = x0[OP_X], slip_peak, road_mu_min = INFINITY;
+    /* friction estimation: the last drop of the road's friction and how long mu_hat took to find it */
+    op_real road_mu_prev = NAN, mu_err_max = 0.0, slip_after = 0.0;
+    int32_t dropped = 0, detected = 0, estimating = 0, k_drop = 0, k_detect = 0;
     op_env env_jac;            /* environment the cached Jacobian was evaluated in */
     int32_t jac_age = 0, last_steps = 1;
     const op_stage *sen, *est, *ctl, *act;
@@ -355,7 +362,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
         x_last = y[OP_X];
 
         /* the loop's stages (Fig. 7): sensor -> estimator -> controller -> actuator */
-        fill_truth(&truth, vp, y, &o, &env);
+        fill_truth(&truth, vp, y, &o, &env, t);
         sen->sensor(sp, ss, &truth, &meas);
         est->estimator(ep, es, &meas, &in.k);
         op_ref_eval(&prof->ref, &rs, t, (op_real)(k + 1) * dt, last, k + 1 == cfg->n_steps, &in.x_ref_m,
@@ -382,6 +389,24 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
             limited = (c.saturated ? 1 : 0) + (ao.clipped ? 2 : 0) +
                       (fabs(c.Fxf_cmd_N) > road_mu * (o.Fz_f_N > 0.0 ? o.Fz_f_N : 0.0) ? 4 : 0);
             if (road_mu < road_mu_min) road_mu_min = road_mu;
+            if (isfinite(road_mu_prev) && road_mu < 0.8 * road_mu_prev) {
+                dropped = 1; /* a new drop: the clock starts again */
+                detected = 0;
+                k_drop = k;
+                slip_after = 0.0;
+            }
+            road_mu_prev = road_mu;
+            if (dropped) {
+                if (fabs(o.slip_f) > slip_after) slip_after = fabs(o.slip_f);
+                if (!detected && isfinite(in.k.mu_hat) && fabs(in.k.mu_hat - road_mu) <= 0.2 * road_mu) {
+                    detected = 1;
+                    k_detect = k;
+                }
+            }
+            if (isfinite(in.k.mu_hat)) {
+                estimating = 1;
+                if (fabs(in.k.mu_hat - road_mu) > mu_err_max) mu_err_max = fabs(in.k.mu_hat - road_mu);
+            }
         }
         /* the metrics measure the plant's error, not what a sensor made the controller believe */
         ev = y[OP_V] - in.v_ref_mps;
@@ -395,7 +420,8 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
             if (limited) ++n_sat;
         }
         if (cfg->trace_every > 0 && k % cfg->trace_every == 0) {
-            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, &in, &env, T_req, limited, e);
+            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, &in, &env, T_req, limited, e,
+                      vp->D_f * env.mu_scale);
             ++rows;
         }
         res->k_end = k;
@@ -410,6 +436,11 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     M[OP_M_time_saturated] = (op_real)n_sat * dt;
     M[OP_M_time_past_peak_slip] = (op_real)n_past_peak * dt;
     M[OP_M_min_road_mu] = isfinite(road_mu_min) ? road_mu_min : vp->D_f;
+    M[OP_M_mu_hat_max_abs_error] = mu_err_max;
+    /* a time metric is a tick count times dt, as the others */
+    M[OP_M_friction_drop_detect_time] =
+        !dropped || !estimating ? 0.0 : (op_real)((detected ? k_detect : res->k_end) - k_drop) * dt;
+    M[OP_M_peak_slip_after_drop] = dropped ? slip_after : 0.0;
     res->n_trace_rows = rows;
     res->status = st;
     return st;

@@ -130,7 +130,8 @@ def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterabl
     out: list[str] = []
     mu_min, _, where = road_mu_range(sc)
     mu_u = sc.controller.mu_usable
-    if mu_u > mu_min * (1 + 1e-12):
+    # with mu_source known or estimated F_max follows the road's friction or its estimate, not mu_usable
+    if mu_u > mu_min * (1 + 1e-12) and sc.controller.mu_source == "constant":
         out.append(f"controller.mu_usable = {mu_u:g} is above the peak friction the road offers ({mu_min:g} at "
                    f"{where}: tire.D = {sc.tire.D:g} times road.friction): the controller may ask the front tire for "
                    f"more than it can carry, and the wheel can spin or lock; set controller.mu_usable below "
@@ -159,7 +160,10 @@ def run_warnings(metrics: dict, sc: Any) -> list[str]:
     t_past = float(metrics.get("time_past_peak_slip", 0.0))
     if t_past > 0.0:
         sp = peak_slip(sc.tire.B, sc.tire.C)
+        ct = sc.controller
+        fmax = (f"controller.mu_usable {ct.mu_usable:g}" if ct.mu_source == "constant"
+                else f"F_max from the {ct.mu_source} friction, slip feedback {ct.slip_feedback}")
         out.append(f"the front wheel was past the tire's peak slip ({sp:.3g}) for {t_past:g} s, peak |slip_f| "
                    f"{metrics['max_abs_slip_front']:.3g}: it spun up or locked (least road friction "
-                   f"{metrics['min_road_mu']:.3g}, controller.mu_usable {sc.controller.mu_usable:g})")
+                   f"{metrics['min_road_mu']:.3g}, {fmax})")
     return out

@@ -217,7 +217,34 @@ class Estimator(_Base):
     """Estimator stage: what the controller knows, from the measurements."""
 
     kind: EstimatorKind = Key("ideal", "paper (no estimation)",
-                              "registered estimator (onepedal list, docs/stages.md); ideal: the measurements unchanged")
+                              "registered estimator (onepedal list, docs/stages.md); ideal: the measurements unchanged; "
+                              "friction: they too, plus mu_hat, an RLS fit of the front axle's peak friction")
+    mu_prior: float = P(0.5, "-", 0.0, 1.5, "assumption: the paper's low-friction road (D = 0.5); the capacity slip "
+                        "feedback guards the ticks before the first update", "friction estimator: mu_hat before the first update",
+                        lo_open=True)
+    mu_prior_std: float = P(0.5, "-", 0.0, 10.0, "assumption: the prior says little (roads range 0.1-1.2)",
+                            "friction estimator: standard deviation of the prior", lo_open=True)
+    mu_noise: float = P(0.05, "-", 0.0, 10.0,
+                        "assumption: the torque-implied friction of one tick, from a torque estimate and a differentiated "
+                        "wheel speed, is good to about 0.05",
+                        "friction estimator: standard deviation of one tick's torque-implied friction", lo_open=True)
+    memory: float = P(0.3, "s", 0.0, 1e3, "assumption: a friction drop must show within a few tenths of a second",
+                      "friction estimator: forgetting time constant of the fit", lo_open=True)
+    min_excitation: float = P(0.2, "-", 0.0, 1.0,
+                              "assumption: below a fifth of the peak's regressor the slip tells the friction too weakly",
+                              "friction estimator: least |sin(C atan(B slip))| that updates the fit")
+    min_speed: float = P(1.0, "m/s", 0.0, 100.0, "assumption: slip is ill defined near standstill (tire.v_slip_eps 0.1 m/s)",
+                         "friction estimator: least speed that updates the fit")
+    jump: float = P(0.2, "-", 0.0, 10.0, "assumption: four mu_noise, far beyond one tick's noise, below a dry-to-wet step",
+                    "friction estimator: a residual above this restarts the fit from the prior variance", lo_open=True)
+    mu_lo: float = P(0.05, "-", 0.0, 1.5, "assumption: no road carries less than ice on ice (about 0.05)",
+                     "friction estimator: least mu_hat reported", lo_open=True)
+    mu_hi: float = P(1.5, "-", 0.0, 3.0, "assumption: the tire's D is at most 1.5 (tire.D range)",
+                     "friction estimator: largest mu_hat reported", lo_open=True)
+    model_B_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the estimator knows the tire's shape (B)",
+                              "friction estimator: model B / true tire.B")
+    model_C_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the estimator knows the tire's shape (C)",
+                              "friction estimator: model C / true tire.C")
 
 
 class Actuator(_Base):
@@ -571,6 +598,13 @@ class Scenario(_Base):
         if self.reference.kind == "cycle" and not self.reference.cycle:
             problems.append(("reference.cycle", "must name a drive cycle (" + ", ".join(_cycle_names())
                              + ") when reference.kind = 'cycle'"))
+        if self.controller.mu_source == "estimated" and self.estimator.kind not in ESTIMATORS_WITH_MU_HAT:
+            problems.append(("controller.mu_source", f"'estimated' needs an estimator that estimates the friction "
+                             f"(estimator.kind one of {', '.join(sorted(ESTIMATORS_WITH_MU_HAT))}), got "
+                             f"estimator.kind = '{self.estimator.kind}'"))
+        if self.estimator.mu_lo >= self.estimator.mu_hi:
+            problems.append(("estimator.mu_lo", f"{self.estimator.mu_lo:g} must be below estimator.mu_hi "
+                             f"({self.estimator.mu_hi:g})"))
         if self.powertrain.torque_min >= self.powertrain.torque_max:
             problems.append(("powertrain.torque_min", f"{self.powertrain.torque_min:g} N*m must be below "
                              f"powertrain.torque_max ({self.powertrain.torque_max:g} N*m)"))
@@ -587,6 +621,9 @@ class Scenario(_Base):
             raise _problems(problems)
         return self
 
+
+#: Estimators that write mu_hat (what controller.mu_source = "estimated" reads).
+ESTIMATORS_WITH_MU_HAT = frozenset({"friction"})
 
 #: Largest number of controller ticks of one run (guards absurd durations and the memory of the
 #: sampled profiles: about 8 arrays of 8 bytes per tick, 640 MB at the limit).

@@ -454,6 +454,73 @@ static void test_ideal(void)
 #undef SAME
 }
 
+/* FCTS capacity slip feedback: the share of F_max, closed form. */
+static void test_capacity_share(void)
+{
+    const double pk = 0.0693, st = 0.6;
+    CHECK(op_fcts_capacity_share(0.0, st, pk) == 1.0);
+    CHECK(op_fcts_capacity_share(st * pk, st, pk) == 1.0);
+    CHECK_NEAR(op_fcts_capacity_share(0.8 * pk, st, pk), 0.5, 1e-12); /* half way from 0.6 to 1 */
+    CHECK(op_fcts_capacity_share(pk, st, pk) == 0.0);
+    CHECK(op_fcts_capacity_share(2.0, st, pk) == 0.0);
+    CHECK(op_fcts_capacity_share(5.0, st, INFINITY) == 1.0); /* C <= 1: no peak, no feedback */
+}
+
+/* A synthetic tire on a wheel at constant speed: the friction estimator fits the road's D. */
+static void feed(const op_friction_params *p, op_friction_state *s, double D, double slip, double t0, int n,
+                 op_knowledge *kn)
+{
+    int i;
+    const double v = 20.0, Fz = 5000.0;
+    const double w = (v / (1.0 - slip)) / p->r_w_m; /* slip = (r w - v)/(r w) for r w > v */
+    s->have_prev = 0; /* each phase starts a new record: no wheel acceleration across the jump in slip */
+    for (i = 0; i < n; ++i) {
+        op_meas m;
+        const double f = sin(p->C_model * atan(p->B_model * slip));
+        const double u = p->r_w_m * w / p->v_roll_eps_mps;
+        memset(&m, 0, sizeof m);
+        m.t_s = t0 + 0.01 * i;
+        m.v_mps = v;
+        m.omega_f_radps = w;
+        m.Fz_f_N = Fz;
+        m.T_hub_Nm = p->r_w_m * D * f * Fz + p->r_w_m * p->f_roll * Fz * (u / sqrt(1.0 + u * u));
+        op_friction_step(p, s, &m, kn);
+    }
+}
+
+static void test_friction_estimator(void)
+{
+    op_friction_params p;
+    op_friction_state s;
+    op_knowledge kn;
+    memset(&p, 0, sizeof p);
+    p.r_w_m = 0.282; p.J_w_kgm2 = 3.264; p.f_roll = 0.015; p.v_roll_eps_mps = 0.1; p.v_slip_eps_mps = 0.1;
+    p.B_model = 25.0; p.C_model = 1.5; p.mu_prior = 0.5; p.mu_prior_std = 0.5; p.mu_noise = 0.05;
+    p.memory_s = 0.3; p.min_excitation = 0.2; p.min_speed_mps = 1.0; p.jump = 0.2; p.mu_lo = 0.05; p.mu_hi = 1.5;
+    op_friction_reset(&p, &s);
+    /* a loaded tire (slip 0.03: f = 0.90) on D = 1.0: the estimate is D */
+    feed(&p, &s, 1.0, 0.03, 0.0, 200, &kn);
+    CHECK_NEAR(kn.mu_hat, 1.0, 1e-4);
+    CHECK(kn.mu_conf > 0.9 && kn.mu_conf <= 1.0);
+    /* too little excitation (slip 0.004: f = 0.15 < 0.2): no update, the confidence falls */
+    {
+        const double conf = kn.mu_conf;
+        feed(&p, &s, 0.15, 0.004, 2.0, 100, &kn);
+        CHECK_NEAR(kn.mu_hat, 1.0, 1e-4);
+        CHECK(kn.mu_conf < conf && kn.mu_conf >= 0.0);
+    }
+    /* a step to ice seen by a loaded tire: the jump restarts the fit, the ice is found in a few ticks */
+    feed(&p, &s, 0.15, 0.05, 3.0, 5, &kn);
+    CHECK_NEAR(kn.mu_hat, 0.15, 0.2 * 0.15);
+    feed(&p, &s, 0.15, 0.05, 3.05, 100, &kn);
+    CHECK_NEAR(kn.mu_hat, 0.15, 1e-4);
+    /* past the peak (slip 0.2, the falling side) the fit still gives D */
+    feed(&p, &s, 0.6, 0.2, 5.0, 200, &kn);
+    CHECK_NEAR(kn.mu_hat, 0.6, 1e-4);
+    /* the channels pass through unchanged */
+    CHECK(kn.v_mps == 20.0 && kn.Fz_f_N == 5000.0);
+}
+
 int main(void)
 {
     test_fcts_speed();
@@ -464,5 +531,7 @@ int main(void)
     test_torque_limit();
     test_registry();
     test_ideal();
+    test_capacity_share();
+    test_friction_estimator();
     OP_TEST_DONE();
 }

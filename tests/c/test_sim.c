@@ -371,8 +371,9 @@ static void test_divergence(void)
         CHECK(metrics_finite(&res));
         CHECK(res.n_trace_rows <= res.k_end + 1);
         for (i = 0; i < res.n_trace_rows * OP_N_TRACE; ++i) {
-            /* FC has no friction bound: its Fx_max column is NaN by design */
+            /* NaN by design: FC has no friction bound (Fx_max), the ideal estimator no friction estimate */
             if (c == 0 && i % OP_N_TRACE == OP_TR_Fx_max) continue;
+            if (i % OP_N_TRACE == OP_TR_mu_hat || i % OP_N_TRACE == OP_TR_mu_conf) continue;
             if (!isfinite(tr[i])) { CHECK_MSG(isfinite(tr[i]), i, tr[i]); break; }
         }
         if (c == 0) CHECK(res.k_end > 0);

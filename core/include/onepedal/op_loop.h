@@ -13,6 +13,7 @@
 #include "op_actuator.h"
 #include "op_fc.h"
 #include "op_fcts.h"
+#include "op_friction.h"
 #include "op_ideal.h"
 #include "op_stage.h"
 
@@ -25,6 +26,7 @@ extern "C" {
 #define OP_STAGE_LIST(X)   \
     X(op_ideal_sensor)     \
     X(op_ideal_estimator)  \
+    X(op_friction)         \
     X(op_fcts)             \
     X(op_fc)               \
     X(op_torque_limit)

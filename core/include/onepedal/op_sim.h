@@ -54,7 +54,10 @@ extern "C" {
     X(aero_factor, "-", "aero force multiplier")                                       \
     X(Fa, "N", "aero force")                                                           \
     X(mu_scale, "-", "road friction scale on tire D")                                  \
-    X(error_known, "m/s or m", "tracking error as the controller knew it (from the estimator's values; equals error with ideal sensing)")
+    X(error_known, "m/s or m", "tracking error as the controller knew it (from the estimator's values; equals error with ideal sensing)") \
+    X(mu_road, "-", "peak friction the road offers the front tire, D*mu_scale (the truth mu_hat estimates)") \
+    X(mu_hat, "-", "the estimator's peak friction of the front axle (NaN without a friction estimator)") \
+    X(mu_conf, "-", "confidence of mu_hat in [0, 1] (NaN without a friction estimator)")
 
 enum {
 #define OP_TRACE_ENUM(name, unit, desc) OP_TR_##name,
@@ -81,6 +84,9 @@ enum {
     X(time_saturated, "s", "time the command was limited: the FCTS law saturated (|F| > F_max), the actuator clipped the torque, or the commanded front force exceeded the road's peak") \
     X(time_past_peak_slip, "s", "time with |slip_f| beyond the Magic Formula's peak slip tan(pi/(2C))/B (wheel spinning up or locking)") \
     X(min_road_mu, "-", "least peak friction the road offered the front tire over the run, D*mu_scale")     \
+    X(mu_hat_max_abs_error, "-", "max |mu_hat - mu_road| over the ticks with an estimate (0 without a friction estimator)") \
+    X(friction_drop_detect_time, "s", "time from the last drop of the road's peak friction by more than 20% within a tick to mu_hat within 20% of the new value (the rest of the run if never; 0 without a drop or an estimator)") \
+    X(peak_slip_after_drop, "-", "max |slip_f| from the last drop of the road's peak friction by more than 20% on (0 without a drop)") \
     X(plant_steps, "-", "accepted plant integration steps (cost of the run; an integer)")     \
     X(final_error, "m/s or m", "e at the last tick")                                           \
     X(final_speed, "m/s", "v at the last tick")                                                \

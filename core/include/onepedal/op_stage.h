@@ -86,6 +86,7 @@ typedef struct {
 /** Vehicle signals a sensor sees, reports and an estimator passes on:
  *  X(name, unit, desc). One list for the three structs below. */
 #define OP_VEHICLE_SIGNALS(X)                                                        \
+    X(t_s, "s", "time of the sample")                                                \
     X(x_m, "m", "position")                                                          \
     X(v_mps, "m/s", "vehicle speed")                                                 \
     X(omega_f_radps, "rad/s", "front axle wheel speed")                              \

@@ -1,0 +1,65 @@
+/**
+ * @file op_friction.h
+ * @brief Stage `friction` (estimator): the measurements passed on, plus an estimate of the front
+ *        axle's peak friction mu_max from the slip and the force the hub torque implies.
+ *
+ * Per tick, over the last tick: the front force the torque implies,
+ *   F_x = (T_hub - J_w d(omega_f)/dt - r_w f_roll F_zf s(omega_f)) / r_w      (Eq. 3 solved for F_x),
+ * its friction mu_x = F_x / F_zf, and the regressor f = sin(C atan(B sigma)) of the model tire's
+ * shape at the mean slip of the tick. Recursive least squares with exponential forgetting fits
+ * mu_x = mu_max f (one parameter: the Magic Formula's D). The fit updates only with enough
+ * excitation (|f| >= min_excitation, speed >= min_speed, load > 0): otherwise its variance grows
+ * and the confidence falls. A residual larger than `jump` (a friction step, far beyond the noise)
+ * restarts the variance at the prior's, so the next samples decide alone. On both sides of the peak
+ * mu_x = mu_max f holds, so a wheel that spins on ice tells the new mu_max within a few ticks. The estimate assumes the tire's shape (B, C) up
+ * to the model factors; with a wrong B the low-slip samples are biased (the slope B C D does not
+ * separate B from D) and the near-peak samples, which dominate the fit by their larger f, are not.
+ *
+ * Outputs: knowledge mu_hat (clamped to [mu_lo, mu_hi]) and mu_conf = 1 - P/P0 in [0, 1].
+ */
+#ifndef ONEPEDAL_OP_FRICTION_H
+#define ONEPEDAL_OP_FRICTION_H
+
+#include "op_stage.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define OP_FRICTION_FIELDS(X)                                                                               \
+    X(real, r_w_m, "vehicle.wheel_radius", "m", 0.05, 2.0, 0, "", "model wheel radius")                      \
+    X(real, J_w_kgm2, "vehicle.wheel_inertia", "kg*m^2", 0.0, 100.0, OP_OPEN_LO, "", "model front axle inertia") \
+    X(real, f_roll, "vehicle.f_roll", "-", 0.0, 0.1, 0, "", "model rolling resistance coefficient")         \
+    X(real, v_roll_eps_mps, "vehicle.v_roll_eps", "m/s", 0.0, 5.0, OP_OPEN_LO, "", "model rolling-resistance fade speed") \
+    X(real, v_slip_eps_mps, "tire.v_slip_eps", "m/s", 0.0, 2.0, OP_OPEN_LO, "", "slip regularisation speed") \
+    X(real, B_model, "tire.B*estimator.model_B_factor", "-", 0.0, 200.0, OP_OPEN_LO, "", "model Magic Formula B") \
+    X(real, C_model, "tire.C*estimator.model_C_factor", "-", 0.0, 4.0, OP_OPEN_LO, "", "model Magic Formula C") \
+    X(real, mu_prior, "estimator.mu_prior", "-", 0.0, 1.5, OP_OPEN_LO, "", "mu_hat before the first update")  \
+    X(real, mu_prior_std, "estimator.mu_prior_std", "-", 0.0, 10.0, OP_OPEN_LO, "", "standard deviation of the prior (sets P0)") \
+    X(real, mu_noise, "estimator.mu_noise", "-", 0.0, 10.0, OP_OPEN_LO, "", "standard deviation of one tick's mu_x") \
+    X(real, memory_s, "estimator.memory", "s", 0.0, 1e3, OP_OPEN_LO, "", "forgetting time constant of the fit")  \
+    X(real, min_excitation, "estimator.min_excitation", "-", 0.0, 1.0, 0, "", "least |sin(C atan(B sigma))| that updates the fit") \
+    X(real, min_speed_mps, "estimator.min_speed", "m/s", 0.0, 100.0, 0, "", "least speed that updates the fit (slip is ill defined near standstill)") \
+    X(real, jump, "estimator.jump", "-", 0.0, 10.0, OP_OPEN_LO, "", "a residual |mu_x - mu_hat f| above this restarts the fit from its prior variance (a friction step)") \
+    X(real, mu_lo, "estimator.mu_lo", "-", 0.0, 1.5, OP_OPEN_LO, "", "least mu_hat reported")                   \
+    X(real, mu_hi, "estimator.mu_hi", "-", 0.0, 3.0, OP_OPEN_LO, "", "largest mu_hat reported")
+
+typedef struct { OP_FRICTION_FIELDS(OP_STAGE_MEMBER) } op_friction_params;
+
+typedef struct {
+    int32_t have_prev;  /**< 1 after the first sample */
+    op_real t_prev_s, omega_prev_radps, T_prev_Nm, slip_prev, Fz_prev_N; /**< last sample */
+    op_real theta;      /**< the fit's mu_max */
+    op_real P;          /**< its variance (in units of mu_noise^2) */
+    op_real P0;         /**< the prior's */
+} op_friction_state;
+
+extern const op_stage op_friction_stage;
+
+void op_friction_reset(const op_friction_params *p, op_friction_state *s);
+void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

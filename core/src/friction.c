@@ -1,0 +1,87 @@
+/* Stage `friction` (estimator): measurements passed on + RLS fit of the front axle's mu_max. */
+#include "onepedal/op_friction.h"
+
+#include <math.h>
+
+#include "onepedal/op_tire.h"
+
+#define OP_PARAMS_TYPE op_friction_params
+static const op_field k_fields[] = {OP_FRICTION_FIELDS(OP_STAGE_FIELD)};
+#undef OP_PARAMS_TYPE
+
+void op_friction_reset(const op_friction_params *p, op_friction_state *s)
+{
+    s->have_prev = 0;
+    s->t_prev_s = s->omega_prev_radps = s->T_prev_Nm = s->slip_prev = s->Fz_prev_N = 0.0;
+    s->theta = p->mu_prior;
+    /* P in units of the measurement variance: the prior weighs (noise/prior_std)^2 samples */
+    s->P0 = (p->mu_prior_std / p->mu_noise) * (p->mu_prior_std / p->mu_noise);
+    s->P = s->P0;
+}
+
+static op_real slip_of(const op_friction_params *p, op_real omega_radps, op_real v_mps)
+{
+    const op_real vrw = p->r_w_m * omega_radps;
+    const op_real a2 = vrw * vrw, b2 = v_mps * v_mps;
+    return (vrw - v_mps) / sqrt((a2 >= b2 ? a2 : b2) + p->v_slip_eps_mps * p->v_slip_eps_mps);
+}
+
+void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out)
+{
+#define COPY(name, unit, desc) out->name = in->name;
+    OP_VEHICLE_SIGNALS(COPY)
+#undef COPY
+    {
+        const op_real slip = slip_of(p, in->omega_f_radps, in->v_mps);
+        const op_real dt = in->t_s - s->t_prev_s;
+        if (s->have_prev && dt > 0.0) {
+            /* the tick's mean torque, slip and load against its mean wheel acceleration (Eq. 3) */
+            const op_real T = 0.5 * (in->T_hub_Nm + s->T_prev_Nm);
+            const op_real wdot = (in->omega_f_radps - s->omega_prev_radps) / dt;
+            const op_real w = 0.5 * (in->omega_f_radps + s->omega_prev_radps);
+            const op_real Fz = 0.5 * (in->Fz_f_N + s->Fz_prev_N);
+            const op_real u = p->r_w_m * w / p->v_roll_eps_mps;
+            const op_real roll = p->r_w_m * p->f_roll * Fz * cos(in->grade_rad) * (u / sqrt(1.0 + u * u));
+            const op_real Fx = (T - p->J_w_kgm2 * wdot - roll) / p->r_w_m;
+            const op_real sm = 0.5 * (slip + s->slip_prev);
+            const op_real f = op_sin_c_atan(p->C_model, p->B_model * sm, 0);
+            /* forgetting per elapsed time: the variance grows while the fit cannot update */
+            const op_real lam = exp(-dt / p->memory_s);
+            s->P /= lam;
+            if (s->P > s->P0) s->P = s->P0;
+            if (Fz > 0.0 && fabs(f) >= p->min_excitation && fabs(in->v_mps) >= p->min_speed_mps && isfinite(Fx)) {
+                const op_real mu_x = Fx / Fz;
+                op_real K;
+                if (fabs(mu_x - s->theta * f) > p->jump) s->P = s->P0; /* a step: forget the old road */
+                K = s->P * f / (1.0 + s->P * f * f);
+                s->theta += K * (mu_x - s->theta * f);
+                s->P *= 1.0 - K * f;
+            }
+        }
+        s->have_prev = 1;
+        s->t_prev_s = in->t_s;
+        s->omega_prev_radps = in->omega_f_radps;
+        s->T_prev_Nm = in->T_hub_Nm;
+        s->slip_prev = slip;
+        s->Fz_prev_N = in->Fz_f_N;
+    }
+    out->mu_hat = s->theta < p->mu_lo ? p->mu_lo : (s->theta > p->mu_hi ? p->mu_hi : s->theta);
+    out->mu_conf = 1.0 - s->P / s->P0;
+}
+
+static int32_t check_(const void *pv)
+{
+    const op_friction_params *p = (const op_friction_params *)pv;
+    return p->mu_lo < p->mu_hi ? OP_OK : OP_ERR_BAD_INPUT;
+}
+static void reset_(const void *p, void *s) { op_friction_reset((const op_friction_params *)p, (op_friction_state *)s); }
+static void step_(const void *p, void *s, const op_meas *in, op_knowledge *out)
+{
+    op_friction_step((const op_friction_params *)p, (op_friction_state *)s, in, out);
+}
+
+const op_stage op_friction_stage = {
+    "friction", OP_ROLE_ESTIMATOR,
+    "the measurements passed on, plus mu_hat: an RLS fit of the front axle's mu_max from slip and the force the hub torque implies",
+    k_fields, OP_COUNT(k_fields), sizeof(op_friction_params), sizeof(op_friction_state),
+    check_, reset_, 0, step_, 0, 0};

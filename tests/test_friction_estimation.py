@@ -1,0 +1,119 @@
+"""Friction estimation and slip feedback (issue 11, first part): the `friction` estimator stage and
+FCTS's capacity slip feedback against the paper's law, the crude release rule and an oracle, on the
+dry -> ice, ice -> dry and paper scenarios. Named scenarios with named checks; the bounds are the
+issue's (peak slip <= 0.25, back below the peak slip within 0.5 s, mu_hat within 20 % of a new road
+within 2 s) or physical (the estimate equals the road's D for the model tire)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import onepedal
+from onepedal.checks import peak_slip
+from onepedal.scenario import ScenarioError, load_scenario
+
+SLIP_PEAK = peak_slip(1.5, 25.0)  # 0.0693
+
+
+def _after(tr, mask_first):
+    k = int(np.argmax(mask_first))
+    return k, {c: v[k:] for c, v in tr.items()}
+
+
+@pytest.mark.parametrize("name", ["ice-step-drive", "ice-step-regen"])
+def test_ice_step_estimate_and_slip_feedback_keep_the_wheel_on_the_stable_side(name):
+    r = onepedal.simulate(name)
+    tr = r.trace
+    k, after = _after(tr, tr["mu_road"] < 0.5)
+    assert k > 0 and r.ok
+    slip = np.abs(after["slip_f"])
+    assert slip.max() <= 0.25
+    past = np.flatnonzero(slip > SLIP_PEAK)
+    assert past.size and (past[-1] + 1) * 0.01 <= 0.5  # back below the peak slip within 0.5 s, for good
+    # mu_hat found the ice at once, and stays within 20 % of it
+    ok = np.abs(after["mu_hat"] - 0.15) <= 0.2 * 0.15
+    assert ok[int(r.metrics["friction_drop_detect_time"] / 0.01)]
+    assert np.all(ok[int(0.5 / 0.01):])
+    # before the ice the estimate is the dry road's D (ideal sensing, the model tire = the tire)
+    before = tr["mu_hat"][int(1.5 / 0.01):k]
+    assert np.all(np.abs(before - 1.0) <= 0.02)
+    # F_max follows the estimate: 0.9 mu_hat F_zf times the capacity share <= 1
+    assert np.all(tr["Fx_max"] <= 0.9 * tr["mu_hat"] * np.maximum(tr["Fz_f"], 0.0) * (1 + 1e-12) + 1e-9)
+
+
+@pytest.mark.parametrize("name", ["ice-step-drive", "ice-step-regen"])
+def test_without_slip_feedback_the_wheel_spins_or_locks_even_with_the_estimate(name):
+    """The issue's finding: a friction estimate alone cannot keep FCTS's promise after a drop."""
+    est = onepedal.simulate(name, overrides={"controller.slip_feedback": "off"}, trace=False).metrics
+    cap = onepedal.simulate(name, trace=False).metrics
+    assert est["time_past_peak_slip"] > 4 * cap["time_past_peak_slip"]
+    assert est["time_past_peak_slip"] > 2.0
+
+
+@pytest.mark.parametrize("name", ["ice-step-drive", "ice-step-regen"])
+def test_capacity_feedback_needs_no_friction_value(name):
+    """Slip feedback alone, with the paper's constant mu_usable: the capacity feedback has the wheel back on
+    the stable side within 0.5 s; the crude release rule does not (it releases, grips, asks for the dry
+    road's force again and slips again: a limit cycle) unless the estimate lowers F_max; the oracle is best."""
+    m = {v: onepedal.simulate(name, overrides=o, trace=False).metrics for v, o in {
+        "capacity": {"controller.mu_source": "constant", "controller.mu_usable": 0.9, "estimator.kind": "ideal"},
+        "release": {"controller.mu_source": "constant", "controller.mu_usable": 0.9, "estimator.kind": "ideal",
+                    "controller.slip_feedback": "release"},
+        "release+estimate": {"controller.slip_feedback": "release"},
+        "oracle": {"controller.mu_source": "known", "estimator.kind": "ideal"},
+        "paper": {"controller.mu_source": "constant", "controller.mu_usable": 0.9, "estimator.kind": "ideal",
+                  "controller.slip_feedback": "off"}}.items()}
+    for v in ("capacity", "release+estimate", "oracle"):
+        assert m[v]["max_abs_slip_front"] <= 0.25 and m[v]["time_past_peak_slip"] <= 0.5, v
+    assert m["release"]["time_past_peak_slip"] > 2.0  # the limit cycle
+    assert m["paper"]["time_past_peak_slip"] > 2.0
+    assert m["oracle"]["max_abs_slip_front"] <= m["capacity"]["max_abs_slip_front"]
+
+
+def test_ice_to_dry_the_estimate_finds_the_grip_again():
+    r = onepedal.simulate("ice-to-dry")
+    tr = r.trace
+    k, after = _after(tr, tr["mu_road"] > 0.5)
+    ok = np.flatnonzero(np.abs(after["mu_hat"] - 1.0) <= 0.2)
+    assert ok.size and ok[0] * 0.01 <= 2.0
+    assert np.all(np.abs(after["mu_hat"][ok[0]:] - 1.0) <= 0.2)
+    # on the ice before it: the ice
+    assert np.all(np.abs(tr["mu_hat"][int(1.5 / 0.01):k] - 0.15) <= 0.03)
+
+
+def test_paper_maneuvers_with_estimated_friction_match_the_oracle():
+    """The paper's maneuvers with the friction estimator and F_max = 0.9 mu_hat F_zf: every Table 2-3
+    metric within 10 % of the constant-mu_usable run (which knows the road: 0.9 of D), peak |mu_f| <= 0.47."""
+    for name in ("paper-speed", "paper-position"):
+        est = onepedal.simulate(name, overrides={"estimator.kind": "friction", "controller.mu_source": "estimated",
+                                                 "estimator.mu_prior": 0.5}, trace=False).metrics
+        ref = onepedal.simulate(name, trace=False).metrics
+        for k in ("tracking_error_integral", "torque_integral", "power_integral"):
+            assert est[k] == pytest.approx(ref[k], rel=0.10), (name, k)
+        assert est["peak_mu_front"] <= 0.47
+
+
+def test_estimated_needs_a_friction_estimator():
+    with pytest.raises(ScenarioError, match="controller.mu_source.*estimator.kind"):
+        load_scenario("paper-speed", {"controller.mu_source": "estimated"})
+    with pytest.raises(ScenarioError, match="estimator.mu_lo"):
+        load_scenario("paper-speed", {"estimator.mu_lo": 1.0, "estimator.mu_hi": 0.5})
+
+
+def test_defaults_are_the_papers_law():
+    """slip_feedback off, mu_source constant, the ideal estimator: bit for bit what FCTS was."""
+    sc = load_scenario("paper-speed")
+    assert (sc.controller.slip_feedback, sc.controller.mu_source, sc.estimator.kind) == ("off", "constant", "ideal")
+    a = onepedal.simulate("paper-speed", trace=False).metrics
+    b = onepedal.simulate("paper-speed", overrides={"controller.slip_start": 0.3, "controller.mu_margin": 0.5},
+                          trace=False).metrics
+    assert a == b  # the feedback's own keys change nothing while it is off
+
+
+def test_batch_over_estimator_keys_equals_single_runs():
+    keys = {"estimator.memory": [0.1, 0.3, 1.0], "controller.slip_start": [0.4, 0.6, 0.8]}
+    b = onepedal.simulate_batch("ice-step-drive", keys, workers=2)
+    for i in range(3):
+        one = onepedal.simulate("ice-step-drive", overrides={k: v[i] for k, v in keys.items()}, trace=False).metrics
+        for k, v in one.items():
+            assert b.metrics[k][i] == v, (i, k)
