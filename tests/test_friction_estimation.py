@@ -117,3 +117,22 @@ def test_batch_over_estimator_keys_equals_single_runs():
         one = onepedal.simulate("ice-step-drive", overrides={k: v[i] for k, v in keys.items()}, trace=False).metrics
         for k, v in one.items():
             assert b.metrics[k][i] == v, (i, k)
+
+
+GRID = [(b, c) for b in (0.8, 1.0, 1.2) for c in (0.8, 1.0, 1.2) if (b, c) != (1.0, 1.0)]
+
+
+@pytest.mark.parametrize("name,bound", [("ice-step-drive", 0.16), ("ice-step-regen", 0.21)])
+@pytest.mark.parametrize("fb,fc", GRID)
+def test_model_tire_off_by_20_percent(name, bound, fb, fc):
+    """The estimator and the slip feedback with the model tire's B and C off by +-20 % (the issue's
+    robustness case). Both 20 % low puts the model's peak slip at 2.7 times the tire's (0.19 against 0.069):
+    the feedback then acts past the true peak, as docs/model.md states; every other corner keeps the bounds."""
+    o = {"estimator.model_B_factor": fb, "controller.model_B_factor": fb,
+         "estimator.model_C_factor": fc, "controller.model_C_factor": fc}
+    m = onepedal.simulate(name, overrides=o, trace=False).metrics
+    if (fb, fc) == (0.8, 0.8):
+        assert m["time_past_peak_slip"] > 0.5
+    else:
+        assert m["max_abs_slip_front"] <= bound and m["time_past_peak_slip"] <= 0.5
+        assert m["friction_drop_detect_time"] <= 0.05
