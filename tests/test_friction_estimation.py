@@ -12,7 +12,7 @@ import onepedal
 from onepedal.checks import peak_slip
 from onepedal.scenario import ScenarioError, load_scenario
 
-SLIP_PEAK = peak_slip(1.5, 25.0)  # 0.0693
+SLIP_PEAK = peak_slip(25.0, 1.5)  # 0.0693
 
 
 def _after(tr, mask_first):
@@ -136,3 +136,22 @@ def test_model_tire_off_by_20_percent(name, bound, fb, fc):
     else:
         assert m["max_abs_slip_front"] <= bound and m["time_past_peak_slip"] <= 0.5
         assert m["friction_drop_detect_time"] <= 0.05
+
+
+def test_report_section_says_only_what_its_rows_show():
+    """The report's friction section: each sentence appears exactly when the rows support it."""
+    from onepedal.report import _fmt
+    from onepedal.report_friction import LOOPS, friction_blocks, friction_rows, friction_runs
+
+    rows = friction_rows(friction_runs())
+    assert len(rows) == 2 * len(LOOPS)
+    text = " ".join(b[1] for b in friction_blocks(rows, _fmt) if b[0] == "p")
+    cap = [r for r in rows if r["loop"] == "capacity slip feedback, mu_usable 0.9"]
+    assert all(r["meets"] for r in cap) and "meets both goals in both directions without any friction value" in text
+    # flip the numbers: the sentence goes, and the contrary one of the paper's law with it
+    bad = [dict(r, meets=False) if r["loop"] == "capacity slip feedback, mu_usable 0.9" else dict(r, meets=True)
+           for r in rows]
+    text2 = " ".join(b[1] for b in friction_blocks(bad, _fmt) if b[0] == "p")
+    assert "without any friction value" not in text2 and "The paper's law misses both goals" not in text2
+    for r in rows:  # the goal column is the goal itself
+        assert r["meets"] == (r["peak_slip"] <= 0.25 and r["time_past_peak"] <= 0.5)

@@ -429,6 +429,8 @@ class ReportData:
     trace_figs: dict = field(default_factory=dict)
     #: git commit, version, platform, command, fit seed and budget
     meta: dict = field(default_factory=dict)
+    #: the section beyond the paper: friction estimation and slip feedback (report_friction.friction_rows)
+    friction: list = field(default_factory=list)
 
 
 DERATE_VARIANT = "motor-speed limit doubled (powertrain.omega_max = 400 rad/s)"
@@ -894,6 +896,11 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         figures[fc_] = plots.fig_inputs(rr, figs_dir / f"{fc_}.png", f"Fig. {int(num) + 2}: control inputs ({sc.mode})",
                                         sc.controller.mu_usable, sc.tire.D,
                                         (sc.powertrain.torque_max, sc.powertrain.torque_min))
+    from .report_friction import friction_figure, friction_rows, friction_runs
+
+    fruns = friction_runs()
+    friction = friction_rows(fruns)
+    figures["friction_ice_steps"] = friction_figure(fruns, figs_dir / "friction_ice_steps.png")
     fit_res = None
     if fit:
         from . import study  # study imports this module: imported here, not at the top
@@ -908,7 +915,8 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
     claims = _claims(runs, units, unav, acc, figs) + _paper_consistency()
     data = ReportData(runs, tables, extras, units, unav, claims, _assumption_rows(figs, variants, runs), figures,
                       variants, fit_res, unit_candidates=unit_cands, floors=floors, floors_2x=floors_2x,
-                      accuracy=acc, trace_figs=figs, meta=_reproducibility(fit, fit_budget, workers))
+                      accuracy=acc, trace_figs=figs, meta=_reproducibility(fit, fit_budget, workers),
+                      friction=friction)
     data.blocks = _blocks(data)
     data.elapsed_s = time.perf_counter() - t0
     return data
@@ -1190,6 +1198,10 @@ def _blocks(d: ReportData) -> list[tuple]:
                              _fmt_u(mm["max_abs_error"], su["max_abs_error"])])
     B.append(("table", ["variant", "maneuver", "controller", "int |e| dt", "int |T| dt", "int |T omega_f| dt",
                         "max |e|"], rows))
+    if d.friction:
+        from .report_friction import friction_blocks
+
+        B += friction_blocks(d.friction, _fmt)
     B.append(("h", 2, "Assumptions: values the paper leaves open"))
     B.append(("table", ["key", "value used", "unit", "why"],
               [[a["key"], str(a["value"]), a["unit"], a["why"]] for a in d.assumptions]))
