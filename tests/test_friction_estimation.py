@@ -155,3 +155,68 @@ def test_report_section_says_only_what_its_rows_show():
     assert "without any friction value" not in text2 and "The paper's law misses both goals" not in text2
     for r in rows:  # the goal column is the goal itself
         assert r["meets"] == (r["peak_slip"] <= 0.25 and r["time_past_peak"] <= 0.5)
+
+
+# --------------------------------------------------------------------------- what a car measures
+
+REAL = {"sensor.kind": "vehicle", "estimator.kind": "observer"}
+
+
+@pytest.mark.parametrize("name", ["paper-speed", "paper-position"])
+def test_paper_maneuvers_with_vehicle_sensors_and_estimated_friction(name):
+    """The issue's number: with the vehicle sensors (encoders, accelerometer, torque estimate, GNSS; seeded
+    noise), the observer and F_max = 0.9 mu_hat F_zf_hat, every Table 2-3 metric within 10 % of the
+    oracle run (the paper's loop, which reads the plant), and peak |mu_f| <= 0.47."""
+    est = onepedal.simulate(name, overrides={**REAL, "controller.mu_source": "estimated", "estimator.mu_prior": 0.5},
+                            trace=False).metrics
+    ref = onepedal.simulate(name, trace=False).metrics
+    for k in ("tracking_error_integral", "torque_integral", "power_integral"):
+        assert est[k] == pytest.approx(ref[k], rel=0.10), (name, k, est[k], ref[k])
+    assert est["peak_mu_front"] <= 0.47
+
+
+@pytest.mark.parametrize("name", ["ice-step-drive", "ice-step-regen"])
+def test_ice_steps_with_vehicle_sensors(name):
+    m = onepedal.simulate(name, overrides=REAL, trace=False).metrics
+    assert m["peak_slip_after_drop"] <= 0.25 and m["time_past_peak_slip"] <= 0.5
+    assert m["friction_drop_detect_time"] <= 0.1
+
+
+def test_vehicle_sensors_are_seeded_and_reproducible():
+    o = {**REAL, "sim.t_end": 20.0}
+    a = onepedal.simulate("paper-speed", overrides={**o, "sensor.seed": 3}, trace=False).metrics
+    b = onepedal.simulate("paper-speed", overrides={**o, "sensor.seed": 3}, trace=False).metrics
+    c = onepedal.simulate("paper-speed", overrides={**o, "sensor.seed": 4}, trace=False).metrics
+    assert a == b and a != c
+    bt = onepedal.simulate_batch("paper-speed", {"sensor.seed": [3, 4]}, overrides=o, workers=2)
+    for k in a:
+        assert bt.metrics[k][0] == a[k] and bt.metrics[k][1] == c[k], k
+
+
+def test_the_estimates_track_the_truth():
+    """Observer on paper-speed, outside the 1-s transients of the reference's and the road's steps: speed
+    within 0.1 m/s; grade RMS within 0.5 deg and never off by 2 deg (the accelerometer's noise and bias read
+    as grade: measured 0.36 / 1.5 deg); the front load within 3 %; mu_hat of the D = 0.5 road within 10 %
+    once the tire is loaded (slip > 0.01)."""
+    r = onepedal.simulate("paper-speed", overrides={**REAL, "controller.mu_source": "estimated", "estimator.mu_prior": 0.5})
+    tr = r.trace
+    t = tr["t"]
+    steady = np.ones_like(t, bool)
+    for t0 in (0.0, 20.0, 30.0, 50.0, 60.0, 70.0, 80.0, 100.0, 110.0):  # the reference's and the road's steps
+        steady &= ~((t >= t0) & (t < t0 + 1.0))
+    assert np.max(np.abs(tr["v_hat"] - tr["v"])[steady]) < 0.1
+    dg = (tr["grade_hat"] - tr["grade"])[steady]
+    assert np.sqrt(np.mean(dg ** 2)) < np.radians(0.5) and np.max(np.abs(dg)) < np.radians(2.0)
+    assert np.max(np.abs(tr["Fz_f_hat"] / tr["Fz_f"] - 1.0)[steady]) < 0.03
+    loaded = steady & (np.abs(tr["slip_f"]) > 0.01)
+    assert loaded.sum() > 1000 and np.max(np.abs(tr["mu_hat"][loaded] / 0.5 - 1.0)) < 0.10
+
+
+def test_vehicle_sensors_need_the_observer_and_short_delays():
+    with pytest.raises(ScenarioError, match="estimator.kind"):
+        load_scenario("paper-speed", {"sensor.kind": "vehicle"})
+    with pytest.raises(ScenarioError, match="sensor.delay"):
+        load_scenario("paper-speed", {**REAL, "sensor.delay": 0.5, "controller.sample_time": 0.005})
+    # the ideal loop ignores the sensors' keys, and says so when one is set
+    w = onepedal.simulate("paper-speed", overrides={"sensor.acc_noise": 0.1, "sim.t_end": 5.0}, trace=False).warnings
+    assert any("sensor.acc_noise is set but has no effect" in x for x in w)

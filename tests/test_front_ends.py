@@ -394,7 +394,7 @@ def _other_value(key: str, cur: float) -> float:
     """A valid value of a batch key different from ``cur`` (inside the schema range)."""
     meta = BATCH_KEYS[key]
     lo, hi = meta.get("lo"), meta.get("hi")
-    for cand in (cur * 1.1 + 0.01, cur * 0.9 - 0.01, cur + 1.0, cur - 1.0):
+    for cand in (cur * 1.1 + 0.01, cur * 0.9 - 0.01, cur + 1.0, cur - 1.0, cur * 1.1, cur * 0.9, 0.5 * (lo + hi) if lo is not None and hi is not None else cur):
         ok_lo = lo is None or (cand > lo if meta.get("lo_open") else cand >= lo)
         ok_hi = hi is None or (cand < hi if meta.get("hi_open") else cand <= hi)
         if ok_lo and ok_hi and cand != cur:

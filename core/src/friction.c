@@ -17,6 +17,8 @@ void op_friction_reset(const op_friction_params *p, op_friction_state *s)
     /* P in units of the measurement variance: the prior weighs (noise/prior_std)^2 samples */
     s->P0 = (p->mu_prior_std / p->mu_noise) * (p->mu_prior_std / p->mu_noise);
     s->P = s->P0;
+    s->dt_lam = -1.0;
+    s->lam = 1.0;
 }
 
 static op_real slip_of(const op_friction_params *p, op_real omega_radps, op_real v_mps)
@@ -26,47 +28,56 @@ static op_real slip_of(const op_friction_params *p, op_real omega_radps, op_real
     return (vrw - v_mps) / sqrt((a2 >= b2 ? a2 : b2) + p->v_slip_eps_mps * p->v_slip_eps_mps);
 }
 
+void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real omega_f_radps,
+                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real grade_rad, op_real *mu_hat,
+                        op_real *mu_conf)
+{
+    const op_real slip = slip_of(p, omega_f_radps, v_mps);
+    const op_real dt = t_s - s->t_prev_s;
+    if (s->have_prev && dt > 0.0) {
+        /* the tick's mean torque, slip and load against its mean wheel acceleration (Eq. 3) */
+        const op_real T = 0.5 * (T_hub_Nm + s->T_prev_Nm);
+        const op_real wdot = (omega_f_radps - s->omega_prev_radps) / dt;
+        const op_real w = 0.5 * (omega_f_radps + s->omega_prev_radps);
+        const op_real Fz = 0.5 * (Fz_f_N + s->Fz_prev_N);
+        const op_real u = p->r_w_m * w / p->v_roll_eps_mps;
+        const op_real roll = p->r_w_m * p->f_roll * Fz * cos(grade_rad) * (u / sqrt(1.0 + u * u));
+        const op_real Fx = (T - p->J_w_kgm2 * wdot - roll) / p->r_w_m;
+        const op_real sm = 0.5 * (slip + s->slip_prev);
+        const op_real f = op_sin_c_atan(p->C_model, p->B_model * sm, 0);
+        /* forgetting per elapsed time: the variance grows while the fit cannot update */
+        if (dt != s->dt_lam) { /* ticks have one length: exp once */
+            s->dt_lam = dt;
+            s->lam = exp(-dt / p->memory_s);
+        }
+        s->P /= s->lam;
+        if (s->P > s->P0) s->P = s->P0;
+        if (Fz > 0.0 && fabs(f) >= p->min_excitation && fabs(v_mps) >= p->min_speed_mps && isfinite(Fx)) {
+            const op_real mu_x = Fx / Fz;
+            op_real K;
+            if (fabs(mu_x - s->theta * f) > p->jump) s->P = s->P0; /* a step: forget the old road */
+            K = s->P * f / (1.0 + s->P * f * f);
+            s->theta += K * (mu_x - s->theta * f);
+            s->P *= 1.0 - K * f;
+        }
+    }
+    s->have_prev = 1;
+    s->t_prev_s = t_s;
+    s->omega_prev_radps = omega_f_radps;
+    s->T_prev_Nm = T_hub_Nm;
+    s->slip_prev = slip;
+    s->Fz_prev_N = Fz_f_N;
+    *mu_hat = s->theta < p->mu_lo ? p->mu_lo : (s->theta > p->mu_hi ? p->mu_hi : s->theta);
+    *mu_conf = 1.0 - s->P / s->P0;
+}
+
 void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out)
 {
 #define COPY(name, unit, desc) out->name = in->name;
     OP_VEHICLE_SIGNALS(COPY)
 #undef COPY
-    {
-        const op_real slip = slip_of(p, in->omega_f_radps, in->v_mps);
-        const op_real dt = in->t_s - s->t_prev_s;
-        if (s->have_prev && dt > 0.0) {
-            /* the tick's mean torque, slip and load against its mean wheel acceleration (Eq. 3) */
-            const op_real T = 0.5 * (in->T_hub_Nm + s->T_prev_Nm);
-            const op_real wdot = (in->omega_f_radps - s->omega_prev_radps) / dt;
-            const op_real w = 0.5 * (in->omega_f_radps + s->omega_prev_radps);
-            const op_real Fz = 0.5 * (in->Fz_f_N + s->Fz_prev_N);
-            const op_real u = p->r_w_m * w / p->v_roll_eps_mps;
-            const op_real roll = p->r_w_m * p->f_roll * Fz * cos(in->grade_rad) * (u / sqrt(1.0 + u * u));
-            const op_real Fx = (T - p->J_w_kgm2 * wdot - roll) / p->r_w_m;
-            const op_real sm = 0.5 * (slip + s->slip_prev);
-            const op_real f = op_sin_c_atan(p->C_model, p->B_model * sm, 0);
-            /* forgetting per elapsed time: the variance grows while the fit cannot update */
-            const op_real lam = exp(-dt / p->memory_s);
-            s->P /= lam;
-            if (s->P > s->P0) s->P = s->P0;
-            if (Fz > 0.0 && fabs(f) >= p->min_excitation && fabs(in->v_mps) >= p->min_speed_mps && isfinite(Fx)) {
-                const op_real mu_x = Fx / Fz;
-                op_real K;
-                if (fabs(mu_x - s->theta * f) > p->jump) s->P = s->P0; /* a step: forget the old road */
-                K = s->P * f / (1.0 + s->P * f * f);
-                s->theta += K * (mu_x - s->theta * f);
-                s->P *= 1.0 - K * f;
-            }
-        }
-        s->have_prev = 1;
-        s->t_prev_s = in->t_s;
-        s->omega_prev_radps = in->omega_f_radps;
-        s->T_prev_Nm = in->T_hub_Nm;
-        s->slip_prev = slip;
-        s->Fz_prev_N = in->Fz_f_N;
-    }
-    out->mu_hat = s->theta < p->mu_lo ? p->mu_lo : (s->theta > p->mu_hi ? p->mu_hi : s->theta);
-    out->mu_conf = 1.0 - s->P / s->P0;
+    op_friction_update(p, s, in->t_s, in->omega_f_radps, in->v_mps, in->T_hub_Nm, in->Fz_f_N, in->grade_rad,
+                       &out->mu_hat, &out->mu_conf);
 }
 
 static int32_t check_(const void *pv)

@@ -191,6 +191,11 @@ static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_
     row[OP_TR_mu_road] = road_mu;
     row[OP_TR_mu_hat] = in->k.mu_hat;
     row[OP_TR_mu_conf] = in->k.mu_conf;
+    row[OP_TR_v_hat] = in->k.v_mps;
+    row[OP_TR_a_hat] = in->k.a_mps2;
+    row[OP_TR_grade_hat] = in->k.grade_rad;
+    row[OP_TR_Fz_f_hat] = in->k.Fz_f_N;
+    row[OP_TR_omega_f_meas] = in->k.omega_f_radps;
     row[OP_TR_a] = o->a_mps2;
     row[OP_TR_omega_f] = y[OP_WF];
     row[OP_TR_omega_r] = y[OP_WR];

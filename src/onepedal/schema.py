@@ -210,7 +210,32 @@ class Sensor(_Base):
     """Sensor stage: what the car measures of the plant (docs/extending.md)."""
 
     kind: SensorKind = Key("ideal", "paper (the controller reads the plant's true values)",
-                           "registered sensor (onepedal list, docs/stages.md); ideal: every channel exact, no noise or delay")
+                           "registered sensor (onepedal list, docs/stages.md); ideal: every channel exact, no noise or delay; "
+                           "vehicle: a production car's sensors (needs estimator.kind = \"observer\")")
+    seed: int = P(0, "-", 0, 2147483647, "convention: runs are reproducible; vary it for a study over noise",
+                  "seed of the vehicle sensors' noise")
+    teeth: int = P(48, "-", 4, 1000, "assumption: a usual ABS tone ring", "encoder teeth per wheel revolution")
+    timer_resolution: float = P(1e-6, "s", 0.0, 1e-2, "assumption: a 1 MHz capture timer",
+                                "resolution of the encoders' edge timer (0: exact)")
+    encoder_jitter: float = P(2e-6, "s", 0.0, 1e-2, "assumption: two timer counts of edge jitter",
+                              "standard deviation of an encoder edge's timing")
+    encoder_timeout: float = P(0.1, "s", 0.0, 10.0, "assumption: below one edge per 0.1 s (0.37 m/s with 48 teeth) a wheel reads 0",
+                               "no encoder edge for this long: the wheel reads 0", lo_open=True)
+    acc_noise: float = P(0.05, "m/s^2", 0.0, 10.0, "assumption: a MEMS accelerometer, about 0.5 mg/sqrt(Hz) at 50 Hz",
+                         "accelerometer noise, standard deviation per sample")
+    acc_bias: float = P(0.02, "m/s^2", -5.0, 5.0, "assumption: a calibrated MEMS accelerometer (2 mg)", "accelerometer bias")
+    mount_pitch: float = P(0.0, "rad", -0.2, 0.2, "assumption: mounted level", "accelerometer mounting pitch")
+    torque_gain_error: float = P(0.02, "-", -0.5, 0.5, "assumption: an inverter's torque estimate to 2 %",
+                                 "relative error of the motor torque estimate")
+    torque_noise: float = P(5.0, "N*m", 0.0, 1000.0, "assumption: about 0.2 % of the 2500 N*m range",
+                            "noise of the torque estimate, standard deviation")
+    delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "delay of the wheel, accelerometer and torque readings")
+    gnss_rate: float = P(10.0, "Hz", 0.0, 100.0, "assumption: an automotive GNSS receiver", "GNSS update rate (0: no GNSS)")
+    gnss_delay: float = P(0.1, "s", 0.0, 0.5, "assumption: an automotive GNSS receiver", "GNSS latency")
+    gnss_position_noise: float = P(0.5, "m", 0.0, 100.0, "assumption: an RTK-less receiver in the open",
+                                   "GNSS position noise, standard deviation")
+    gnss_speed_noise: float = P(0.05, "m/s", 0.0, 10.0, "assumption: Doppler speed of a GNSS receiver",
+                                "GNSS speed noise, standard deviation")
 
 
 class Estimator(_Base):
@@ -241,6 +266,15 @@ class Estimator(_Base):
                      "friction estimator: least mu_hat reported", lo_open=True)
     mu_hi: float = P(1.5, "-", 0.0, 3.0, "assumption: the tire's D is at most 1.5 (tire.D range)",
                      "friction estimator: largest mu_hat reported", lo_open=True)
+    acc_noise: float = P(0.05, "m/s^2", 0.0, 10.0, "assumption: sensor.acc_noise's default", "observer: accelerometer noise the filter assumes, per sample",
+                         lo_open=True)
+    offset_walk: float = P(1.0, "m/s^2/sqrt(s)", 0.0, 100.0,
+                           "assumption: the paper's grade steps (11 deg, about 1.9 m/s^2 within a second) must be followed",
+                           "observer: random walk of the accelerometer's offset (the grade changing)", lo_open=True)
+    wheel_speed_noise: float = P(0.02, "m/s", 0.0, 10.0, "assumption: the rear wheels' speed through sensor.teeth encoders and the rear slip",
+                                 "observer: noise of r omega_r as a speed measurement", lo_open=True)
+    gnss_position_gain: float = P(0.2, "-", 0.0, 1.0, "assumption: a fix moves the integrated position a fifth of the way",
+                                  "observer: share of a GNSS position innovation taken per fix")
     model_B_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the estimator knows the tire's shape (B)",
                               "friction estimator: model B / true tire.B")
     model_C_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the estimator knows the tire's shape (C)",
@@ -602,6 +636,14 @@ class Scenario(_Base):
             problems.append(("controller.mu_source", f"'estimated' needs an estimator that estimates the friction "
                              f"(estimator.kind one of {', '.join(sorted(ESTIMATORS_WITH_MU_HAT))}), got "
                              f"estimator.kind = '{self.estimator.kind}'"))
+        need = SENSOR_ESTIMATORS.get(self.sensor.kind)
+        if need is not None and self.estimator.kind not in need:
+            problems.append(("estimator.kind", f"sensor.kind = '{self.sensor.kind}' does not measure grade, forces or "
+                             f"loads: it needs estimator.kind one of {', '.join(sorted(need))}, got '{self.estimator.kind}'"))
+        for key, val in (("sensor.delay", self.sensor.delay), ("sensor.gnss_delay", self.sensor.gnss_delay)):
+            if val / dt > 63 + 1e-9:
+                problems.append((key, f"{val:g} s is {val / dt:g} controller ticks; the sensor's delay line holds at most 63 "
+                                 f"(allowed range [0, {63 * dt:g}] s at controller.sample_time = {dt:g} s)"))
         if self.estimator.mu_lo >= self.estimator.mu_hi:
             problems.append(("estimator.mu_lo", f"{self.estimator.mu_lo:g} must be below estimator.mu_hi "
                              f"({self.estimator.mu_hi:g})"))
@@ -623,7 +665,9 @@ class Scenario(_Base):
 
 
 #: Estimators that write mu_hat (what controller.mu_source = "estimated" reads).
-ESTIMATORS_WITH_MU_HAT = frozenset({"friction"})
+ESTIMATORS_WITH_MU_HAT = frozenset({"friction", "observer"})
+#: Sensors that leave channels unmeasured, and the estimators that supply them.
+SENSOR_ESTIMATORS = {"vehicle": frozenset({"observer"})}
 
 #: Largest number of controller ticks of one run (guards absurd durations and the memory of the
 #: sampled profiles: about 8 arrays of 8 bytes per tick, 640 MB at the limit).

@@ -521,6 +521,93 @@ static void test_friction_estimator(void)
     CHECK(kn.v_mps == 20.0 && kn.Fz_f_N == 5000.0);
 }
 
+/* Stage `vehicle` (sensor): exact encoders without noise, a delay line, a held GNSS fix, unmeasured
+ * channels NaN, and the same seed giving the same noise. */
+static void sensors_params(op_sensors_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->r_w_m = 0.282; p->teeth = 48; p->encoder_timeout_s = 0.1; p->g_mps2 = 9.81;
+    p->delay_s = 0.03; p->gnss_rate_hz = 10.0; p->gnss_delay_s = 0.1;
+}
+
+static void test_vehicle_sensors(void)
+{
+    op_sensors_params p;
+    op_sensors_state s;
+    op_truth tr;
+    op_meas m;
+    int k;
+    sensors_params(&p);
+    op_sensors_reset(&p, &s);
+    memset(&tr, 0, sizeof tr);
+    for (k = 0; k <= 50; ++k) {
+        tr.t_s = 0.01 * k;
+        tr.omega_f_radps = 50.0 + k;  /* the speed at tick k */
+        tr.omega_r_radps = -(50.0 + k);
+        tr.a_mps2 = 1.0;
+        tr.grade_rad = 0.1;
+        tr.x_m = 2.0 * k;
+        tr.v_mps = 3.0 * k;
+        tr.T_hub_Nm = 100.0 + k;
+        op_sensors_step(&p, &s, &tr, &m);
+        if (k >= 3) {
+            /* 0.03 s late, and without noise or timer the encoder reads the speed of its window exactly */
+            CHECK_NEAR(m.omega_f_radps, 50.0 + (k - 3), 1e-9 * (50.0 + k));
+            CHECK_NEAR(m.omega_r_radps, -(50.0 + (k - 3)), 1e-9 * (50.0 + k)); /* the direction bit */
+            CHECK(m.T_hub_Nm == 100.0 + (k - 3));
+        }
+        /* the accelerometer also measures g sin(grade) */
+        CHECK_NEAR(m.a_mps2, 1.0 + 9.81 * sin(0.1), 1e-12);
+        /* GNSS: fixes at 0, 0.1, 0.2 ... s, each 0.1 s (10 ticks) old, held in between */
+        if (k >= 10) {
+            const int fix = (k / 10) * 10 - 10; /* the tick the held fix was taken at */
+            CHECK_NEAR(m.x_m, 2.0 * fix, 1e-9);
+            CHECK_NEAR(m.v_mps, 3.0 * fix, 1e-9);
+        }
+        CHECK(isnan(m.grade_rad) && isnan(m.Fa_N) && isnan(m.Fx_r_N) && isnan(m.Fz_f_N) && isnan(m.mu_peak));
+    }
+    /* below one edge per encoder_timeout_s the wheel reads 0 */
+    tr.t_s += 0.01;
+    tr.omega_f_radps = 0.5; /* a period of 0.26 s */
+    p.delay_s = 0.0;
+    op_sensors_step(&p, &s, &tr, &m);
+    CHECK(m.omega_f_radps == 0.0);
+    /* the same seed, the same noise; another seed, other noise */
+    {
+        op_sensors_state s1, s2;
+        op_meas m1, m2;
+        int same = 1, differ = 0;
+        sensors_params(&p);
+        p.acc_noise_mps2 = 0.05; p.encoder_jitter_s = 2e-6; p.torque_noise_Nm = 5.0; p.seed = 11;
+        op_sensors_reset(&p, &s1);
+        op_sensors_reset(&p, &s2);
+        for (k = 0; k < 100; ++k) {
+            tr.t_s = 0.01 * k;
+            tr.omega_f_radps = 70.0;
+            op_sensors_step(&p, &s1, &tr, &m1);
+            op_sensors_step(&p, &s2, &tr, &m2);
+            same &= m1.a_mps2 == m2.a_mps2 && m1.omega_f_radps == m2.omega_f_radps && m1.T_hub_Nm == m2.T_hub_Nm;
+        }
+        CHECK(same);
+        p.seed = 12;
+        op_sensors_reset(&p, &s2);
+        op_sensors_reset(&p, &s1);
+        p.seed = 11;
+        op_sensors_reset(&p, &s1);
+        for (k = 0; k < 100; ++k) {
+            tr.t_s = 0.01 * k;
+            op_sensors_step(&p, &s1, &tr, &m1);
+            {
+                op_sensors_params q = p;
+                q.seed = 12;
+                op_sensors_step(&q, &s2, &tr, &m2);
+            }
+            differ += m1.a_mps2 != m2.a_mps2;
+        }
+        CHECK(differ > 95);
+    }
+}
+
 int main(void)
 {
     test_fcts_speed();
@@ -533,5 +620,6 @@ int main(void)
     test_ideal();
     test_capacity_share();
     test_friction_estimator();
+    test_vehicle_sensors();
     OP_TEST_DONE();
 }

@@ -52,12 +52,22 @@ typedef struct {
     op_real theta;      /**< the fit's mu_max */
     op_real P;          /**< its variance (in units of mu_noise^2) */
     op_real P0;         /**< the prior's */
+    op_real dt_lam, lam;/**< the forgetting factor exp(-dt/memory) of the last tick length */
 } op_friction_state;
 
 extern const op_stage op_friction_stage;
 
 void op_friction_reset(const op_friction_params *p, op_friction_state *s);
 void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out);
+
+/** One tick of the fit from the channels it reads (for estimators that compute v and F_zf themselves). */
+void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real omega_f_radps,
+                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real grade_rad, op_real *mu_hat,
+                        op_real *mu_conf);
+
+/** ::op_field initializer of a friction row inside another estimator's params (member `fr`). */
+#define OP_STAGE_FRICTION_FIELD(type, name, key, unit, lo, hi, open, choices, desc) \
+    {#name, key, unit, OP_FTYPE_##type, lo, hi, open, choices, desc, offsetof(OP_PARAMS_TYPE, fr.name)},
 
 #ifdef __cplusplus
 }

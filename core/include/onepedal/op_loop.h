@@ -15,6 +15,8 @@
 #include "op_fcts.h"
 #include "op_friction.h"
 #include "op_ideal.h"
+#include "op_observer.h"
+#include "op_sensors.h"
 #include "op_stage.h"
 
 #ifdef __cplusplus
@@ -25,8 +27,10 @@ extern "C" {
  *  prefix_state and descriptor prefix_stage. Order = listing order. */
 #define OP_STAGE_LIST(X)   \
     X(op_ideal_sensor)     \
+    X(op_sensors)          \
     X(op_ideal_estimator)  \
     X(op_friction)         \
+    X(op_observer)         \
     X(op_fcts)             \
     X(op_fc)               \
     X(op_torque_limit)

@@ -57,7 +57,12 @@ extern "C" {
     X(error_known, "m/s or m", "tracking error as the controller knew it (from the estimator's values; equals error with ideal sensing)") \
     X(mu_road, "-", "peak friction the road offers the front tire, D*mu_scale (the truth mu_hat estimates)") \
     X(mu_hat, "-", "the estimator's peak friction of the front axle (NaN without a friction estimator)") \
-    X(mu_conf, "-", "confidence of mu_hat in [0, 1] (NaN without a friction estimator)")
+    X(mu_conf, "-", "confidence of mu_hat in [0, 1] (NaN without a friction estimator)")       \
+    X(v_hat, "m/s", "speed the controller knows (the estimator's; v with ideal sensing)")       \
+    X(a_hat, "m/s^2", "acceleration the controller knows")                                       \
+    X(grade_hat, "rad", "road slope the controller knows")                                       \
+    X(Fz_f_hat, "N", "front load the controller knows")                                          \
+    X(omega_f_meas, "rad/s", "front wheel speed the controller knows (the encoder's)")
 
 enum {
 #define OP_TRACE_ENUM(name, unit, desc) OP_TR_##name,

@@ -1,0 +1,67 @@
+/**
+ * @file op_observer.h
+ * @brief Stage `observer` (estimator): what the controller needs, from what a car measures
+ *        (the `vehicle` sensor), and the friction estimate of the `friction` estimator.
+ *
+ * - Speed and the accelerometer's offset: a Kalman filter on x = [v, d] with dv/dt = a_meas - d and
+ *   d a random walk (d = g sin(grade) + bias: what the accelerometer adds to the body's
+ *   acceleration); measured by the free-rolling rear wheels (v = r omega_r) and, where present, the
+ *   GNSS speed (compared with the estimate gnss_delay back).
+ * - Acceleration a = a_meas - d; grade asin(d / g) (the accelerometer's bias reads as grade:
+ *   0.02 m/s^2 is 0.12 deg).
+ * - Position: the integral of the speed from initial.x0, pulled towards each GNSS fix (delay-compensated).
+ * - Aero force 0.5 rho Cd A v|v| (no wind is known), axle loads of Eqs 4-5 at the estimated grade,
+ *   aero force and acceleration, the free rear wheel's rolling resistance as its force.
+ * - mu_hat and mu_conf: the friction fit of op_friction.h on the estimated speed and front load.
+ */
+#ifndef ONEPEDAL_OP_OBSERVER_H
+#define ONEPEDAL_OP_OBSERVER_H
+
+#include "op_friction.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define OP_OBSERVER_FIELDS(X)                                                                                \
+    X(real, m_kg, "vehicle.mass", "kg", 0.0, 1e5, OP_OPEN_LO, "", "model mass")                               \
+    X(real, lf_m, "vehicle.lf", "m", 0.0, 10.0, OP_OPEN_LO, "", "model CG to front axle")                     \
+    X(real, lr_m, "vehicle.lr", "m", 0.0, 10.0, OP_OPEN_LO, "", "model CG to rear axle")                      \
+    X(real, h_cg_m, "vehicle.h_cg", "m", 0.0, 5.0, 0, "", "model CG height")                                  \
+    X(real, h_a_m, "vehicle.h_a", "m", 0.0, 10.0, 0, "", "model height of the aero force")                     \
+    X(real, cd, "vehicle.cd", "-", 0.0, 3.0, 0, "", "model drag coefficient")                                   \
+    X(real, area_m2, "vehicle.area", "m^2", 0.0, 20.0, OP_OPEN_LO, "", "model frontal area")                   \
+    X(real, rho_kgpm3, "vehicle.rho", "kg/m^3", 0.0, 2.0, OP_OPEN_LO, "", "model air density")                 \
+    X(real, g_mps2, "vehicle.g", "m/s^2", 0.0, 30.0, OP_OPEN_LO, "", "gravity")                               \
+    X(real, x0_m, "initial.x0", "m", -1e7, 1e7, 0, "", "position the integration starts from")                \
+    X(real, acc_noise_mps2, "estimator.acc_noise", "m/s^2", 0.0, 10.0, OP_OPEN_LO, "", "accelerometer noise the filter assumes, per sample") \
+    X(real, offset_walk, "estimator.offset_walk", "m/s^2/sqrt(s)", 0.0, 100.0, OP_OPEN_LO, "", "random walk of the accelerometer's offset (the grade changing)") \
+    X(real, wheel_noise_mps, "estimator.wheel_speed_noise", "m/s", 0.0, 10.0, OP_OPEN_LO, "", "noise of r omega_r as a speed measurement") \
+    X(real, gnss_speed_noise_mps, "sensor.gnss_speed_noise", "m/s", 0.0, 10.0, 0, "", "GNSS speed noise the filter assumes") \
+    X(real, gnss_delay_s, "sensor.gnss_delay", "s", 0.0, 0.5, 0, "", "GNSS latency the filter compensates")  \
+    X(real, gnss_pos_gain, "estimator.gnss_position_gain", "-", 0.0, 1.0, 0, "", "share of a GNSS position innovation taken per fix")
+
+typedef struct {
+    op_friction_params fr;  /**< the friction fit's rows (OP_FRICTION_FIELDS) */
+    OP_OBSERVER_FIELDS(OP_STAGE_MEMBER)
+} op_observer_params;
+
+typedef struct {
+    int32_t have;          /**< 1 after the first sample */
+    op_real t_prev_s;
+    op_real v, d;          /**< the filter's speed [m/s] and accelerometer offset [m/s^2] */
+    op_real P[4];          /**< its covariance, row-major */
+    op_real x_m;           /**< integrated position [m] */
+    op_real gnss_x_prev;   /**< the last GNSS fix seen (a new one differs) */
+    op_friction_state fr;  /**< the friction fit */
+} op_observer_state;
+
+extern const op_stage op_observer_stage;
+
+void op_observer_reset(const op_observer_params *p, op_observer_state *s);
+void op_observer_step(const op_observer_params *p, op_observer_state *s, const op_meas *in, op_knowledge *out);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

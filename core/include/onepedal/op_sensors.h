@@ -1,0 +1,75 @@
+/**
+ * @file op_sensors.h
+ * @brief Stage `vehicle` (sensor): what a production car measures, seeded and reproducible.
+ *
+ * - Wheel speeds from toothed encoders: N 2 pi / (teeth S) from the time S spanned by the N whole
+ *   tooth periods within the controller tick (N >= 1), timed at two edges with a counter of
+ *   resolution `timer_res_s` and a timing jitter (Gaussian, std `encoder_jitter_s` per edge); below
+ *   one edge per `encoder_timeout_s` the wheel reads 0.
+ * - A longitudinal accelerometer: the body acceleration plus g sin(grade + mount_pitch) (what an
+ *   accelerometer on a slope also measures), a constant bias and white noise (std per sample).
+ * - A motor torque estimate: the hub torque times (1 + gain error) plus white noise.
+ * - Optionally GNSS position and speed at their own rate, `gnss_delay_s` late, with white noise.
+ * - The fast sensors (wheels, accelerometer, torque) are read `delay_s` late.
+ * Not measured (NaN): grade, aero force, rear-axle force, front load, the road's friction.
+ * The noise comes from a xorshift64* generator in the state, seeded by `seed` at every reset:
+ * the same seed gives the same run, bit for bit, alone or in a batch.
+ */
+#ifndef ONEPEDAL_OP_SENSORS_H
+#define ONEPEDAL_OP_SENSORS_H
+
+#include "op_stage.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Longest delay line of the stage, in controller ticks (delay_s and gnss_delay_s / dt must fit). */
+#define OP_SENSOR_MAX_DELAY 64
+
+#define OP_SENSORS_FIELDS(X)                                                                                 \
+    X(int, seed, "sensor.seed", "-", 0, 2147483647.0, 0, "", "seed of the noise generator")                    \
+    X(real, r_w_m, "vehicle.wheel_radius", "m", 0.05, 2.0, 0, "", "wheel radius (for the encoders' edge rate)") \
+    X(int, teeth, "sensor.teeth", "-", 4, 1000, 0, "", "encoder teeth per wheel revolution")                 \
+    X(real, timer_res_s, "sensor.timer_resolution", "s", 0.0, 1e-2, 0, "", "resolution of the edge timer (0: exact)") \
+    X(real, encoder_jitter_s, "sensor.encoder_jitter", "s", 0.0, 1e-2, 0, "", "standard deviation of an edge's timing") \
+    X(real, encoder_timeout_s, "sensor.encoder_timeout", "s", 0.0, 10.0, OP_OPEN_LO, "", "no edge for this long: the wheel reads 0") \
+    X(real, g_mps2, "vehicle.g", "m/s^2", 0.0, 30.0, OP_OPEN_LO, "", "gravity (the accelerometer measures g sin(grade))") \
+    X(real, acc_noise_mps2, "sensor.acc_noise", "m/s^2", 0.0, 10.0, 0, "", "accelerometer noise, standard deviation per sample") \
+    X(real, acc_bias_mps2, "sensor.acc_bias", "m/s^2", -5.0, 5.0, 0, "", "accelerometer bias")               \
+    X(real, mount_pitch_rad, "sensor.mount_pitch", "rad", -0.2, 0.2, 0, "", "accelerometer mounting pitch")  \
+    X(real, torque_gain_err, "sensor.torque_gain_error", "-", -0.5, 0.5, 0, "", "relative error of the motor torque estimate") \
+    X(real, torque_noise_Nm, "sensor.torque_noise", "N*m", 0.0, 1000.0, 0, "", "noise of the torque estimate, standard deviation") \
+    X(real, delay_s, "sensor.delay", "s", 0.0, 0.5, 0, "", "delay of the wheel, accelerometer and torque readings") \
+    X(real, gnss_rate_hz, "sensor.gnss_rate", "Hz", 0.0, 100.0, 0, "", "GNSS update rate (0: no GNSS)")      \
+    X(real, gnss_delay_s, "sensor.gnss_delay", "s", 0.0, 0.5, 0, "", "GNSS latency")                       \
+    X(real, gnss_pos_noise_m, "sensor.gnss_position_noise", "m", 0.0, 100.0, 0, "", "GNSS position noise, standard deviation") \
+    X(real, gnss_speed_noise_mps, "sensor.gnss_speed_noise", "m/s", 0.0, 10.0, 0, "", "GNSS speed noise, standard deviation")
+
+typedef struct { OP_SENSORS_FIELDS(OP_STAGE_MEMBER) } op_sensors_params;
+
+typedef struct {
+    unsigned long long rng;                 /**< xorshift64* state */
+    op_real gauss_spare;                    /**< the second normal number of the last Box-Muller pair */
+    int32_t have_spare;                     /**< 1 when gauss_spare is unused */
+    op_real grade_last, sin_last;           /**< sin(grade + mount_pitch) of the last grade (piecewise constant) */
+    int32_t n, head;                        /**< samples held in the delay line, next slot */
+    op_real t_s[OP_SENSOR_MAX_DELAY];       /**< delay line: time, both wheel speeds, acceleration + g sin, torque, x, v */
+    op_real wf[OP_SENSOR_MAX_DELAY], wr[OP_SENSOR_MAX_DELAY], acc[OP_SENSOR_MAX_DELAY];
+    op_real T[OP_SENSOR_MAX_DELAY], x[OP_SENSOR_MAX_DELAY], v[OP_SENSOR_MAX_DELAY];
+    op_real gnss_next_s;                    /**< time of the next GNSS fix */
+    int64_t gnss_count;                     /**< fixes taken (the next is due at count / rate) */
+    op_real gnss_x_m, gnss_v_mps;           /**< the last fix (held) */
+} op_sensors_state;
+
+extern const op_stage op_sensors_stage;
+
+void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s);
+void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_truth *in, op_meas *out);
+/** A standard normal number from the stage's generator (Box-Muller; the pair's second number is kept). */
+op_real op_sensors_gauss(op_sensors_state *s);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

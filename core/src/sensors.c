@@ -1,0 +1,153 @@
+/* Stage `vehicle` (sensor): encoders, accelerometer, torque estimate, GNSS; seeded noise and delays. */
+#include "onepedal/op_sensors.h"
+
+#include <math.h>
+
+#define OP_PARAMS_TYPE op_sensors_params
+static const op_field k_fields[] = {OP_SENSORS_FIELDS(OP_STAGE_FIELD)};
+#undef OP_PARAMS_TYPE
+
+static op_real uniform01(unsigned long long *st)
+{
+    /* xorshift64* (Vigna 2016), 53 bits in (0, 1) */
+    unsigned long long x = *st;
+    x ^= x >> 12;
+    x ^= x << 25;
+    x ^= x >> 27;
+    *st = x;
+    return ((op_real)((x * 2685821657736338717ULL) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+}
+
+op_real op_sensors_gauss(op_sensors_state *s)
+{
+    op_real u1, u2, r;
+    if (s->have_spare) {
+        s->have_spare = 0;
+        return s->gauss_spare;
+    }
+    u1 = uniform01(&s->rng);
+    u2 = uniform01(&s->rng);
+    r = sqrt(-2.0 * log(u1));
+    s->gauss_spare = r * sin(2.0 * OP_PI * u2);
+    s->have_spare = 1;
+    return r * cos(2.0 * OP_PI * u2);
+}
+
+/* sigma times a normal number; none drawn for sigma = 0 (a noise-free sensor costs nothing) */
+static op_real noise(op_sensors_state *s, op_real sigma) { return sigma > 0.0 ? sigma * op_sensors_gauss(s) : 0.0; }
+
+void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s)
+{
+    /* splitmix64 of the seed: nearby seeds give unrelated streams, never the all-zero state */
+    unsigned long long z = (unsigned long long)p->seed + 0x9E3779B97F4A7C15ULL;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    s->rng = (z ^ (z >> 31)) | 1ULL;
+    s->n = 0;
+    s->head = 0;
+    s->gnss_next_s = 0.0;
+    s->gnss_count = 0;
+    s->gnss_x_m = NAN;
+    s->gnss_v_mps = NAN;
+    s->have_spare = 0;
+    s->gauss_spare = 0.0;
+    s->grade_last = NAN;
+    s->sin_last = 0.0;
+}
+
+/* Encoder reading of a wheel at omega over a sample window of window_s: the time spanned by the
+ * N whole tooth periods that fit in the window (N >= 1), from two timed edges (each with jitter),
+ * quantised to the timer; N = 1 is the period between two edges. */
+static op_real encoder(const op_sensors_params *p, op_sensors_state *s, op_real omega, op_real window_s)
+{
+    const op_real w = fabs(omega);
+    op_real period, span, meas, n;
+    if (!(w > 0.0)) return 0.0;
+    period = 2.0 * OP_PI / (p->teeth * w);
+    if (period > p->encoder_timeout_s) return 0.0;
+    n = floor(window_s / period);
+    if (n < 1.0) n = 1.0;
+    span = n * period;
+    meas = span + noise(s, p->encoder_jitter_s) - noise(s, p->encoder_jitter_s);
+    if (p->timer_res_s > 0.0) meas = p->timer_res_s * floor(meas / p->timer_res_s + 0.5);
+    if (!(meas > 0.0)) meas = p->timer_res_s > 0.0 ? p->timer_res_s : span;
+    /* the sign is the truth's (a quadrature encoder's direction bit) */
+    return (omega > 0.0 ? 1.0 : -1.0) * n * 2.0 * OP_PI / (p->teeth * meas);
+}
+
+/* The sample `lag` ticks back (0: this tick), the oldest held one while the line fills. */
+static int32_t back(const op_sensors_state *s, int32_t lag)
+{
+    if (lag > s->n - 1) lag = s->n - 1;
+    return (s->head - 1 - lag + 2 * OP_SENSOR_MAX_DELAY) % OP_SENSOR_MAX_DELAY;
+}
+
+void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_truth *in, op_meas *out)
+{
+    const int32_t h = s->head;
+    int32_t j;
+    op_real dt = 0.0;
+    /* the truth into the delay line */
+    s->t_s[h] = in->t_s;
+    s->wf[h] = in->omega_f_radps;
+    s->wr[h] = in->omega_r_radps;
+    if (in->grade_rad != s->grade_last) {
+        s->grade_last = in->grade_rad;
+        s->sin_last = sin(in->grade_rad + p->mount_pitch_rad);
+    }
+    s->acc[h] = in->a_mps2 + p->g_mps2 * s->sin_last;
+    s->T[h] = in->T_hub_Nm;
+    s->x[h] = in->x_m;
+    s->v[h] = in->v_mps;
+    s->head = (h + 1) % OP_SENSOR_MAX_DELAY;
+    if (s->n < OP_SENSOR_MAX_DELAY) ++s->n;
+    if (s->n > 1) dt = in->t_s - s->t_s[back(s, 1)];
+    /* fast sensors, delay_s late */
+    j = back(s, dt > 0.0 ? (int32_t)floor(p->delay_s / dt + 0.5) : 0);
+    out->t_s = in->t_s;
+    out->omega_f_radps = encoder(p, s, s->wf[j], dt);
+    out->omega_r_radps = encoder(p, s, s->wr[j], dt);
+    out->a_mps2 = s->acc[j] + p->acc_bias_mps2 + noise(s, p->acc_noise_mps2);
+    out->T_hub_Nm = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, p->torque_noise_Nm);
+    /* GNSS: a fix every 1/rate, gnss_delay_s old, held in between */
+    /* a fix is due at n / rate; the tolerance keeps a fix on its tick (0.01 * 30 < 0.1 + 0.1 + 0.1) */
+    if (p->gnss_rate_hz > 0.0 && in->t_s >= s->gnss_next_s - 1e-9 * (1.0 + fabs(in->t_s))) {
+        const int32_t g = back(s, dt > 0.0 ? (int32_t)floor(p->gnss_delay_s / dt + 0.5) : 0);
+        s->gnss_x_m = s->x[g] + noise(s, p->gnss_pos_noise_m);
+        s->gnss_v_mps = s->v[g] + noise(s, p->gnss_speed_noise_mps);
+        ++s->gnss_count;
+        s->gnss_next_s = (op_real)s->gnss_count / p->gnss_rate_hz;
+        if (s->gnss_next_s <= in->t_s) { /* a rate above the tick rate: one fix per tick */
+            s->gnss_count = (int64_t)floor(in->t_s * p->gnss_rate_hz) + 1;
+            s->gnss_next_s = (op_real)s->gnss_count / p->gnss_rate_hz;
+        }
+    }
+    out->x_m = s->gnss_x_m;
+    out->v_mps = s->gnss_v_mps;
+    /* what no sensor of the car gives */
+    out->grade_rad = NAN;
+    out->Fa_N = NAN;
+    out->Fx_r_N = NAN;
+    out->Fz_f_N = NAN;
+    out->mu_peak = NAN;
+    out->mu_hat = NAN;
+    out->mu_conf = NAN;
+}
+
+static int32_t check_(const void *pv)
+{
+    const op_sensors_params *p = (const op_sensors_params *)pv;
+    /* the delay lines hold OP_SENSOR_MAX_DELAY ticks at 10 ms: 0.5 s needs 50 */
+    return p->delay_s <= 0.5 && p->gnss_delay_s <= 0.5 ? OP_OK : OP_ERR_BAD_INPUT;
+}
+static void reset_(const void *p, void *s) { op_sensors_reset((const op_sensors_params *)p, (op_sensors_state *)s); }
+static void step_(const void *p, void *s, const op_truth *in, op_meas *out)
+{
+    op_sensors_step((const op_sensors_params *)p, (op_sensors_state *)s, in, out);
+}
+
+const op_stage op_sensors_stage = {
+    "vehicle", OP_ROLE_SENSOR,
+    "a production car's sensors: wheel encoders (edge timing), accelerometer (bias, noise, grade), torque estimate, optional GNSS; seeded",
+    k_fields, OP_COUNT(k_fields), sizeof(op_sensors_params), sizeof(op_sensors_state),
+    check_, reset_, step_, 0, 0, 0};
