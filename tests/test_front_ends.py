@@ -87,8 +87,9 @@ ALL_SCENARIOS = BUILTINS + list(CUSTOM)
 def test_every_builtin_is_covered():
     # the brief's 13 built-ins and the friction-estimation ones (issue 11); a new built-in is picked up
     # by list_scenarios() automatically
-    assert len(BUILTINS) == 16, BUILTINS
-    assert {"ice-step-drive", "ice-step-regen", "ice-to-dry"} <= set(BUILTINS)
+    assert len(BUILTINS) == 19, BUILTINS
+    assert {"ice-step-drive", "ice-step-regen", "ice-to-dry", "wet-step", "paper-speed-sensors",
+            "paper-position-sensors"} <= set(BUILTINS)
 
 
 def source(name):

@@ -100,7 +100,29 @@ def _ice_to_dry(sc, ctrl, m):
         assert abs(m["final_error"]) < 0.05
 
 
+def _wet_step(sc, ctrl, m):
+    """Dry -> wet -> dry with the vehicle sensors: the drop is found within 0.1 s and the wheel stays on the
+    stable side (FCTS); the speed the controller knew is within 0.2 m/s of the plant's."""
+    if ctrl == "fcts":
+        assert m["time_past_peak_slip"] == 0.0 and m["friction_drop_detect_time"] <= 0.1
+    assert m["speed_estimate_max_abs_error"] < 0.2
+
+
+def _paper_sensors(sc, ctrl, m):
+    """The paper's maneuver with what a car measures: FCTS within 10 % of the paper's loop on every Table 2-3
+    metric, peak |mu_f| <= 0.47 (issue 11); the estimated speed within 0.2 m/s of the plant's."""
+    assert m["speed_estimate_max_abs_error"] < 0.2
+    if ctrl == "fcts":
+        ref = onepedal.simulate(sc.name.replace("-sensors", ""), trace=False).metrics
+        for k in ("tracking_error_integral", "torque_integral", "power_integral"):
+            assert m[k] == pytest.approx(ref[k], rel=0.10), k
+        assert m["peak_mu_front"] <= 0.47
+
+
 CHECKS = {
+    "wet-step": _wet_step,
+    "paper-speed-sensors": _paper_sensors,
+    "paper-position-sensors": _paper_sensors,
     "ice-step-drive": _ice_step,
     "ice-step-regen": _ice_step,
     "ice-to-dry": _ice_to_dry,
@@ -308,7 +330,9 @@ def test_show_is_accepted_back_unchanged(tmp_path, capsys, name):
     out = tmp_path / "o"
     assert main(["run", str(f), "--no-trace", "-q", "--out", str(out)]) == EXIT_OK
     m = json.loads((out / "metrics.json").read_text())
-    ref = onepedal.simulate(name, trace=False).metrics
+    from onepedal.simulate import metrics_for_json
+
+    ref = metrics_for_json(onepedal.simulate(name, trace=False).metrics)  # as metrics.json writes them
     assert m["status"] == "ok"
     for k, v in ref.items():
         assert m[k] == v, k                                      # bit-identical results

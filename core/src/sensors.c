@@ -47,6 +47,9 @@ void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s)
     s->head = 0;
     s->gnss_next_s = 0.0;
     s->gnss_count = 0;
+    s->fast_next_s = 0.0;
+    s->fast_count = 0;
+    s->hold[0] = s->hold[1] = s->hold[2] = s->hold[3] = 0.0;
     s->gnss_x_m = NAN;
     s->gnss_v_mps = NAN;
     s->have_spare = 0;
@@ -105,10 +108,26 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     /* fast sensors, delay_s late */
     j = back(s, dt > 0.0 ? (int32_t)floor(p->delay_s / dt + 0.5) : 0);
     out->t_s = in->t_s;
-    out->omega_f_radps = encoder(p, s, s->wf[j], dt);
-    out->omega_r_radps = encoder(p, s, s->wr[j], dt);
-    out->a_mps2 = s->acc[j] + p->acc_bias_mps2 + noise(s, p->acc_noise_mps2);
-    out->T_hub_Nm = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, p->torque_noise_Nm);
+    if (p->rate_hz <= 0.0 || in->t_s >= s->fast_next_s - 1e-9 * (1.0 + fabs(in->t_s))) {
+        /* a fast sample: the encoders time the window since the last one */
+        const op_real window = p->rate_hz > 0.0 ? 1.0 / p->rate_hz : dt;
+        s->hold[0] = encoder(p, s, s->wf[j], window > dt ? window : dt);
+        s->hold[1] = encoder(p, s, s->wr[j], window > dt ? window : dt);
+        s->hold[2] = s->acc[j] + p->acc_bias_mps2 + noise(s, p->acc_noise_mps2);
+        s->hold[3] = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, p->torque_noise_Nm);
+        if (p->rate_hz > 0.0) {
+            ++s->fast_count;
+            s->fast_next_s = (op_real)s->fast_count / p->rate_hz;
+            if (s->fast_next_s <= in->t_s) {
+                s->fast_count = (int64_t)floor(in->t_s * p->rate_hz) + 1;
+                s->fast_next_s = (op_real)s->fast_count / p->rate_hz;
+            }
+        }
+    }
+    out->omega_f_radps = s->hold[0];
+    out->omega_r_radps = s->hold[1];
+    out->a_mps2 = s->hold[2];
+    out->T_hub_Nm = s->hold[3];
     /* GNSS: a fix every 1/rate, gnss_delay_s old, held in between */
     /* a fix is due at n / rate; the tolerance keeps a fix on its tick (0.01 * 30 < 0.1 + 0.1 + 0.1) */
     if (p->gnss_rate_hz > 0.0 && in->t_s >= s->gnss_next_s - 1e-9 * (1.0 + fabs(in->t_s))) {

@@ -272,7 +272,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     int64_t n_sat = 0, n_above = 0, n_past_peak = 0;
     op_real T_req = 0.0, t = 0.0, x_last = x0[OP_X], slip_peak, road_mu_min = INFINITY;
     /* friction estimation: the last drop of the road's friction and how long mu_hat took to find it */
-    op_real road_mu_prev = NAN, mu_err_max = 0.0, slip_after = 0.0;
+    op_real road_mu_prev = NAN, mu_err_max = 0.0, slip_after = 0.0, v_err_max = 0.0;
     int32_t dropped = 0, detected = 0, estimating = 0, k_drop = 0, k_detect = 0;
     op_env env_jac;            /* environment the cached Jacobian was evaluated in */
     int32_t jac_age = 0, last_steps = 1;
@@ -408,6 +408,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
                     k_detect = k;
                 }
             }
+            if (fabs(in.k.v_mps - y[OP_V]) > v_err_max) v_err_max = fabs(in.k.v_mps - y[OP_V]);
             if (isfinite(in.k.mu_hat)) {
                 estimating = 1;
                 if (fabs(in.k.mu_hat - road_mu) > mu_err_max) mu_err_max = fabs(in.k.mu_hat - road_mu);
@@ -442,6 +443,7 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
     M[OP_M_time_past_peak_slip] = (op_real)n_past_peak * dt;
     M[OP_M_min_road_mu] = isfinite(road_mu_min) ? road_mu_min : vp->D_f;
     M[OP_M_mu_hat_max_abs_error] = mu_err_max;
+    M[OP_M_speed_estimate_max_abs_error] = v_err_max;
     /* a time metric is a tick count times dt, as the others */
     M[OP_M_friction_drop_detect_time] =
         !dropped || !estimating ? 0.0 : (op_real)((detected ? k_detect : res->k_end) - k_drop) * dt;

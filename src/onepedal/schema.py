@@ -230,6 +230,8 @@ class Sensor(_Base):
     torque_noise: float = P(5.0, "N*m", 0.0, 1000.0, "assumption: about 0.2 % of the 2500 N*m range",
                             "noise of the torque estimate, standard deviation")
     delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "delay of the wheel, accelerometer and torque readings")
+    rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the wheel, accelerometer and torque signals arrive every controller tick",
+                    "sample rate of the wheel, accelerometer and torque readings, held in between (0: every tick)")
     gnss_rate: float = P(10.0, "Hz", 0.0, 100.0, "assumption: an automotive GNSS receiver", "GNSS update rate (0: no GNSS)")
     gnss_delay: float = P(0.1, "s", 0.0, 0.5, "assumption: an automotive GNSS receiver", "GNSS latency")
     gnss_position_noise: float = P(0.5, "m", 0.0, 100.0, "assumption: an RTK-less receiver in the open",
@@ -268,8 +270,8 @@ class Estimator(_Base):
                      "friction estimator: largest mu_hat reported", lo_open=True)
     acc_noise: float = P(0.05, "m/s^2", 0.0, 10.0, "assumption: sensor.acc_noise's default", "observer: accelerometer noise the filter assumes, per sample",
                          lo_open=True)
-    offset_walk: float = P(1.0, "m/s^2/sqrt(s)", 0.0, 100.0,
-                           "assumption: the paper's grade steps (11 deg, about 1.9 m/s^2 within a second) must be followed",
+    offset_walk: float = P(0.3, "m/s^2/sqrt(s)", 0.0, 100.0,
+                           "assumption: follows the paper's 11-13 deg grade steps within about a second, while a faster walk lets encoder noise into the grade (1.0 needs 1.6x the plant steps on paper-speed for the same metrics)",
                            "observer: random walk of the accelerometer's offset (the grade changing)", lo_open=True)
     wheel_speed_noise: float = P(0.02, "m/s", 0.0, 10.0, "assumption: the rear wheels' speed through sensor.teeth encoders and the rear slip",
                                  "observer: noise of r omega_r as a speed measurement", lo_open=True)

@@ -10,7 +10,8 @@
  *   accelerometer on a slope also measures), a constant bias and white noise (std per sample).
  * - A motor torque estimate: the hub torque times (1 + gain error) plus white noise.
  * - Optionally GNSS position and speed at their own rate, `gnss_delay_s` late, with white noise.
- * - The fast sensors (wheels, accelerometer, torque) are read `delay_s` late.
+ * - The fast sensors (wheels, accelerometer, torque) are sampled at `rate_hz` (held in between; 0:
+ *   every tick) and read `delay_s` late.
  * Not measured (NaN): grade, aero force, rear-axle force, front load, the road's friction.
  * The noise comes from a xorshift64* generator in the state, seeded by `seed` at every reset:
  * the same seed gives the same run, bit for bit, alone or in a batch.
@@ -41,6 +42,7 @@ extern "C" {
     X(real, torque_gain_err, "sensor.torque_gain_error", "-", -0.5, 0.5, 0, "", "relative error of the motor torque estimate") \
     X(real, torque_noise_Nm, "sensor.torque_noise", "N*m", 0.0, 1000.0, 0, "", "noise of the torque estimate, standard deviation") \
     X(real, delay_s, "sensor.delay", "s", 0.0, 0.5, 0, "", "delay of the wheel, accelerometer and torque readings") \
+    X(real, rate_hz, "sensor.rate", "Hz", 0.0, 1e5, 0, "", "sample rate of the wheel, accelerometer and torque readings, held in between (0: every tick)") \
     X(real, gnss_rate_hz, "sensor.gnss_rate", "Hz", 0.0, 100.0, 0, "", "GNSS update rate (0: no GNSS)")      \
     X(real, gnss_delay_s, "sensor.gnss_delay", "s", 0.0, 0.5, 0, "", "GNSS latency")                       \
     X(real, gnss_pos_noise_m, "sensor.gnss_position_noise", "m", 0.0, 100.0, 0, "", "GNSS position noise, standard deviation") \
@@ -59,6 +61,9 @@ typedef struct {
     op_real T[OP_SENSOR_MAX_DELAY], x[OP_SENSOR_MAX_DELAY], v[OP_SENSOR_MAX_DELAY];
     op_real gnss_next_s;                    /**< time of the next GNSS fix */
     int64_t gnss_count;                     /**< fixes taken (the next is due at count / rate) */
+    int64_t fast_count;                     /**< fast samples taken (the next is due at count / rate) */
+    op_real fast_next_s;                    /**< time of the next fast sample */
+    op_real hold[4];                        /**< the held fast sample: omega_f, omega_r, a, T */
     op_real gnss_x_m, gnss_v_mps;           /**< the last fix (held) */
 } op_sensors_state;
 

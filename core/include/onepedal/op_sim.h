@@ -89,6 +89,7 @@ enum {
     X(time_saturated, "s", "time the command was limited: the FCTS law saturated (|F| > F_max), the actuator clipped the torque, or the commanded front force exceeded the road's peak") \
     X(time_past_peak_slip, "s", "time with |slip_f| beyond the Magic Formula's peak slip tan(pi/(2C))/B (wheel spinning up or locking)") \
     X(min_road_mu, "-", "least peak friction the road offered the front tire over the run, D*mu_scale")     \
+    X(speed_estimate_max_abs_error, "m/s", "max |v_hat - v|: the speed the controller knew against the plant's (0 with ideal sensing)") \
     X(mu_hat_max_abs_error, "-", "max |mu_hat - mu_road| over the ticks with an estimate (0 without a friction estimator)") \
     X(friction_drop_detect_time, "s", "time from the last drop of the road's peak friction by more than 20% within a tick to mu_hat within 20% of the new value (the rest of the run if never; 0 without a drop or an estimator)") \
     X(peak_slip_after_drop, "-", "max |slip_f| from the last drop of the road's peak friction by more than 20% on (0 without a drop)") \
