@@ -29,7 +29,7 @@ static op_real slip_of(const op_friction_params *p, op_real omega_radps, op_real
 }
 
 void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real omega_f_radps,
-                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real grade_rad, op_real *mu_hat,
+                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real cos_grade, op_real *mu_hat,
                         op_real *mu_conf)
 {
     const op_real slip = slip_of(p, omega_f_radps, v_mps);
@@ -41,7 +41,7 @@ void op_friction_update(const op_friction_params *p, op_friction_state *s, op_re
         const op_real w = 0.5 * (omega_f_radps + s->omega_prev_radps);
         const op_real Fz = 0.5 * (Fz_f_N + s->Fz_prev_N);
         const op_real u = p->r_w_m * w / p->v_roll_eps_mps;
-        const op_real roll = p->r_w_m * p->f_roll * Fz * cos(grade_rad) * (u / sqrt(1.0 + u * u));
+        const op_real roll = p->r_w_m * p->f_roll * Fz * cos_grade * (u / sqrt(1.0 + u * u));
         const op_real Fx = (T - p->J_w_kgm2 * wdot - roll) / p->r_w_m;
         const op_real sm = 0.5 * (slip + s->slip_prev);
         const op_real f = op_sin_c_atan(p->C_model, p->B_model * sm, 0);
@@ -76,7 +76,7 @@ void op_friction_step(const op_friction_params *p, op_friction_state *s, const o
 #define COPY(name, unit, desc) out->name = in->name;
     OP_VEHICLE_SIGNALS(COPY)
 #undef COPY
-    op_friction_update(p, s, in->t_s, in->omega_f_radps, in->v_mps, in->T_hub_Nm, in->Fz_f_N, in->grade_rad,
+    op_friction_update(p, s, in->t_s, in->omega_f_radps, in->v_mps, in->T_hub_Nm, in->Fz_f_N, cos(in->grade_rad),
                        &out->mu_hat, &out->mu_conf);
 }
 

@@ -17,6 +17,7 @@ void op_observer_reset(const op_observer_params *p, op_observer_state *s)
     s->P[1] = s->P[2] = 0.0;
     s->x_m = p->x0_m;
     s->gnss_x_prev = NAN;
+    s->t0_s = 0.0;
     op_friction_reset(&p->fr, &s->fr);
 }
 
@@ -45,6 +46,7 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
         s->v = v_rear;
         s->d = isfinite(in->a_mps2) ? in->a_mps2 : 0.0;
         s->have = 1;
+        s->t0_s = in->t_s;
     } else {
         const op_real dt = in->t_s - s->t_prev_s;
         if (dt > 0.0) {
@@ -94,8 +96,14 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     out->Fx_r_N = -p->fr.f_roll * Fzr * cg * (u / sqrt(1.0 + u * u)); /* the free rear wheel rolls */
     out->Fz_f_N = Fzf;
     out->mu_peak = NAN; /* the road's friction is not measured */
-    op_friction_update(&p->fr, &s->fr, in->t_s, in->omega_f_radps, s->v, in->T_hub_Nm, Fzf, grade, &out->mu_hat,
-                       &out->mu_conf);
+    if (in->t_s - s->t0_s >= p->warmup_s) {
+        /* the fit reads the filtered speed: not before the filter has settled from its first guess */
+        op_friction_update(&p->fr, &s->fr, in->t_s, in->omega_f_radps, s->v, in->T_hub_Nm, Fzf, cg, &out->mu_hat,
+                           &out->mu_conf);
+    } else {
+        out->mu_hat = s->fr.theta;
+        out->mu_conf = 0.0;
+    }
 }
 
 static int32_t check_(const void *pv)

@@ -20,17 +20,27 @@ static op_real uniform01(unsigned long long *st)
 
 op_real op_sensors_gauss(op_sensors_state *s)
 {
-    op_real u1, u2, r;
+    /* Marsaglia's polar method: a pair from a point in the unit disc, no sin/cos (the noise of a
+     * tick is a few pairs: this is the sensor stage's main cost). Bounded: a point is accepted with
+     * probability pi/4, and after 64 rejections (probability 1e-43) the last point is used. */
+    op_real u, v, q = 0.0, f;
+    int i;
     if (s->have_spare) {
         s->have_spare = 0;
         return s->gauss_spare;
     }
-    u1 = uniform01(&s->rng);
-    u2 = uniform01(&s->rng);
-    r = sqrt(-2.0 * log(u1));
-    s->gauss_spare = r * sin(2.0 * OP_PI * u2);
+    u = v = 0.5;
+    for (i = 0; i < 64; ++i) {
+        u = 2.0 * uniform01(&s->rng) - 1.0;
+        v = 2.0 * uniform01(&s->rng) - 1.0;
+        q = u * u + v * v;
+        if (q > 0.0 && q < 1.0) break;
+    }
+    if (!(q > 0.0 && q < 1.0)) q = 0.5;
+    f = sqrt(-2.0 * log(q) / q);
+    s->gauss_spare = v * f;
     s->have_spare = 1;
-    return r * cos(2.0 * OP_PI * u2);
+    return u * f;
 }
 
 /* sigma times a normal number; none drawn for sigma = 0 (a noise-free sensor costs nothing) */
@@ -71,7 +81,7 @@ static op_real encoder(const op_sensors_params *p, op_sensors_state *s, op_real 
     n = floor(window_s / period);
     if (n < 1.0) n = 1.0;
     span = n * period;
-    meas = span + noise(s, p->encoder_jitter_s) - noise(s, p->encoder_jitter_s);
+    meas = span + noise(s, 1.4142135623730951 * p->encoder_jitter_s); /* two edges' jitter */
     if (p->timer_res_s > 0.0) meas = p->timer_res_s * floor(meas / p->timer_res_s + 0.5);
     if (!(meas > 0.0)) meas = p->timer_res_s > 0.0 ? p->timer_res_s : span;
     /* the sign is the truth's (a quadrature encoder's direction bit) */

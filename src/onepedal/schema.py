@@ -257,8 +257,8 @@ class Estimator(_Base):
                         "friction estimator: standard deviation of one tick's torque-implied friction", lo_open=True)
     memory: float = P(0.3, "s", 0.0, 1e3, "assumption: a friction drop must show within a few tenths of a second",
                       "friction estimator: forgetting time constant of the fit", lo_open=True)
-    min_excitation: float = P(0.2, "-", 0.0, 1.0,
-                              "assumption: below a fifth of the peak's regressor the slip tells the friction too weakly",
+    min_excitation: float = P(0.05, "-", 0.0, 1.0,
+                              "assumption: the fit weighs a sample by its regressor squared, so weak samples count little; below 0.05 (slip 0.0013 for B 25, C 1.5) a tick's noise dominates. A higher threshold can lock the fit: an estimate too low keeps F_max, hence the slip, below it",
                               "friction estimator: least |sin(C atan(B slip))| that updates the fit")
     min_speed: float = P(1.0, "m/s", 0.0, 100.0, "assumption: slip is ill defined near standstill (tire.v_slip_eps 0.1 m/s)",
                          "friction estimator: least speed that updates the fit")
@@ -277,6 +277,8 @@ class Estimator(_Base):
                                  "observer: noise of r omega_r as a speed measurement", lo_open=True)
     gnss_position_gain: float = P(0.2, "-", 0.0, 1.0, "assumption: a fix moves the integrated position a fifth of the way",
                                   "observer: share of a GNSS position innovation taken per fix")
+    warmup: float = P(0.5, "s", 0.0, 100.0, "assumption: the speed filter settles from its first guess within half a second",
+                      "observer: the friction fit starts this long after the first sample")
     model_B_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the estimator knows the tire's shape (B)",
                               "friction estimator: model B / true tire.B")
     model_C_factor: float = P(1.0, "-", 0.5, 2.0, "assumption: the estimator knows the tire's shape (C)",

@@ -608,6 +608,28 @@ static void test_vehicle_sensors(void)
     }
 }
 
+/* The sensors' normal numbers: mean 0, variance 1, the tails of a normal law, over 200,000 draws. */
+static void test_gauss(void)
+{
+    op_sensors_state s;
+    op_sensors_params p;
+    double sum = 0.0, sum2 = 0.0;
+    long tail = 0, i;
+    const long n = 200000;
+    memset(&p, 0, sizeof p);
+    p.seed = 5;
+    op_sensors_reset(&p, &s);
+    for (i = 0; i < n; ++i) {
+        const double g = op_sensors_gauss(&s);
+        sum += g;
+        sum2 += g * g;
+        tail += fabs(g) > 1.959964;
+    }
+    CHECK_NEAR(sum / n, 0.0, 0.01);           /* 4.5 standard errors */
+    CHECK_NEAR(sum2 / n, 1.0, 0.015);         /* 4.7 standard errors */
+    CHECK_NEAR((double)tail / n, 0.05, 0.0025); /* P(|g| > 1.96) = 5 %, 5 standard errors */
+}
+
 int main(void)
 {
     test_fcts_speed();
@@ -621,5 +643,6 @@ int main(void)
     test_capacity_share();
     test_friction_estimator();
     test_vehicle_sensors();
+    test_gauss();
     OP_TEST_DONE();
 }

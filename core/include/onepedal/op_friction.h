@@ -60,9 +60,10 @@ extern const op_stage op_friction_stage;
 void op_friction_reset(const op_friction_params *p, op_friction_state *s);
 void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out);
 
-/** One tick of the fit from the channels it reads (for estimators that compute v and F_zf themselves). */
+/** One tick of the fit from the channels it reads (for estimators that compute v and F_zf themselves).
+ *  @param cos_grade cosine of the road slope (the rolling resistance's share of the load) [-] */
 void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real omega_f_radps,
-                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real grade_rad, op_real *mu_hat,
+                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real cos_grade, op_real *mu_hat,
                         op_real *mu_conf);
 
 /** ::op_field initializer of a friction row inside another estimator's params (member `fr`). */

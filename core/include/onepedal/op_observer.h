@@ -39,7 +39,8 @@ extern "C" {
     X(real, wheel_noise_mps, "estimator.wheel_speed_noise", "m/s", 0.0, 10.0, OP_OPEN_LO, "", "noise of r omega_r as a speed measurement") \
     X(real, gnss_speed_noise_mps, "sensor.gnss_speed_noise", "m/s", 0.0, 10.0, 0, "", "GNSS speed noise the filter assumes") \
     X(real, gnss_delay_s, "sensor.gnss_delay", "s", 0.0, 0.5, 0, "", "GNSS latency the filter compensates")  \
-    X(real, gnss_pos_gain, "estimator.gnss_position_gain", "-", 0.0, 1.0, 0, "", "share of a GNSS position innovation taken per fix")
+    X(real, gnss_pos_gain, "estimator.gnss_position_gain", "-", 0.0, 1.0, 0, "", "share of a GNSS position innovation taken per fix") \
+    X(real, warmup_s, "estimator.warmup", "s", 0.0, 100.0, 0, "", "the friction fit starts this long after the first sample (the speed filter settles first)")
 
 typedef struct {
     op_friction_params fr;  /**< the friction fit's rows (OP_FRICTION_FIELDS) */
@@ -53,6 +54,7 @@ typedef struct {
     op_real P[4];          /**< its covariance, row-major */
     op_real x_m;           /**< integrated position [m] */
     op_real gnss_x_prev;   /**< the last GNSS fix seen (a new one differs) */
+    op_real t0_s;          /**< time of the first sample */
     op_friction_state fr;  /**< the friction fit */
 } op_observer_state;
 

@@ -52,7 +52,7 @@ typedef struct { OP_SENSORS_FIELDS(OP_STAGE_MEMBER) } op_sensors_params;
 
 typedef struct {
     unsigned long long rng;                 /**< xorshift64* state */
-    op_real gauss_spare;                    /**< the second normal number of the last Box-Muller pair */
+    op_real gauss_spare;                    /**< the second normal number of the last pair */
     int32_t have_spare;                     /**< 1 when gauss_spare is unused */
     op_real grade_last, sin_last;           /**< sin(grade + mount_pitch) of the last grade (piecewise constant) */
     int32_t n, head;                        /**< samples held in the delay line, next slot */
@@ -71,7 +71,7 @@ extern const op_stage op_sensors_stage;
 
 void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s);
 void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_truth *in, op_meas *out);
-/** A standard normal number from the stage's generator (Box-Muller; the pair's second number is kept). */
+/** A standard normal number from the stage's generator (polar method; the pair's second number is kept). */
 op_real op_sensors_gauss(op_sensors_state *s);
 
 #ifdef __cplusplus

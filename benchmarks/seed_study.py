@@ -1,0 +1,64 @@
+"""Issue 11's number: a 10,000-run study over sensor seeds and road friction against the 10,000-run
+batch of benchmarks/run.py (workload b), measured interleaved in one process.
+
+    .venv/bin/python benchmarks/seed_study.py [--n 10000] [--rounds 2] [--out PATH]
+
+The study: paper-speed with the vehicle sensors, the observer and estimated friction
+(paper-speed-sensors), sensor.seed = 0..n-1 and tire.D uniform in [0.3, 1.0]. The baseline: the
+same scenario with the paper's loop and the batch of workload (b) (mass, tire.D, grade offset, v0).
+Prints both times, their ratio (goal <= 2) and the plant steps per run, which is what the noise
+costs (the integrator follows the noisy torque requests).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import onepedal  # noqa: E402
+from run import batch_inputs  # noqa: E402
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10_000)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--out", default=str(HERE / "seed_study.json"))
+    a = ap.parse_args(argv)
+    rng = np.random.default_rng(20261215)
+    study = {"sensor.seed": np.arange(a.n), "tire.D": rng.uniform(0.3, 1.0, a.n)}
+    base = batch_inputs(a.n)
+    onepedal.simulate_batch("paper-speed-sensors", {k: v[:100] for k, v in study.items()}, workers=2)
+    onepedal.simulate_batch("paper-speed", {k: v[:100] for k, v in base.items()}, workers=2)
+    rows = []
+    for r in range(a.rounds):
+        t = time.perf_counter()
+        bb = onepedal.simulate_batch("paper-speed", base, workers=2)
+        tb = time.perf_counter() - t
+        t = time.perf_counter()
+        bs = onepedal.simulate_batch("paper-speed-sensors", study, workers=2)
+        ts = time.perf_counter() - t
+        rows.append({"round": r, "baseline_s": tb, "study_s": ts, "ratio": ts / tb,
+                     "baseline_steps_per_run": float(np.mean(bb.metrics["plant_steps"])),
+                     "study_steps_per_run": float(np.mean(bs.metrics["plant_steps"])),
+                     "study_ok": int(bs.ok.sum()), "study_runs_past_peak_slip": int((bs.metrics["time_past_peak_slip"] > 0).sum())})
+        print(f"round {r}: baseline {tb:.1f} s, study {ts:.1f} s, ratio {ts / tb:.2f} "
+              f"(plant steps per run {rows[-1]['baseline_steps_per_run']:.0f} / {rows[-1]['study_steps_per_run']:.0f}; "
+              f"study ok {rows[-1]['study_ok']}, past the peak slip in {rows[-1]['study_runs_past_peak_slip']})")
+    ratio = float(np.median([r["ratio"] for r in rows]))
+    out = {"n": a.n, "rounds": rows, "median_ratio": ratio, "goal": "<= 2", "loadavg_at_start": list(os.getloadavg())}
+    Path(a.out).write_text(json.dumps(out, indent=1))
+    print(f"median ratio {ratio:.2f} (goal <= 2) -> {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
