@@ -39,6 +39,7 @@ def main(argv=None) -> int:
     onepedal.simulate_batch("paper-speed-sensors", {k: v[:100] for k, v in study.items()}, workers=2)
     onepedal.simulate_batch("paper-speed", {k: v[:100] for k, v in base.items()}, workers=2)
     rows = []
+    oracle = None
     for r in range(a.rounds):
         t = time.perf_counter()
         bb = onepedal.simulate_batch("paper-speed", base, workers=2)
@@ -46,6 +47,21 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         bs = onepedal.simulate_batch("paper-speed-sensors", study, workers=2)
         ts = time.perf_counter() - t
+        # the same roads through the ideal loop with the road's true friction (the oracle, F_max = 0.9 D F_zf):
+        # how much what a car measures costs in tracking
+        if r == 0:
+            bo = onepedal.simulate_batch("paper-speed", {"tire.D": study["tire.D"]}, workers=2,
+                                         overrides={"controller.mu_source": "known"})
+            rel = bs.metrics["tracking_error_integral"] / bo.metrics["tracking_error_integral"] - 1.0
+            print(f"tracking error integral against the oracle, same D: median {np.median(rel):+.2%}, "
+                  f"5-95 % {np.percentile(rel, 5):+.2%} .. {np.percentile(rel, 95):+.2%}, worst {rel.max():+.2%}")
+            dif = bs.metrics["tracking_error_integral"] - bo.metrics["tracking_error_integral"]
+            print(f"  absolute [m]: median {np.median(dif):+.2f}, 95 % {np.percentile(dif, 95):+.2f}, worst {dif.max():+.2f} "
+                  f"(the relative figures are large where the oracle's integral is a few metres: D near 1)")
+            oracle = {"median": float(np.median(rel)), "p5": float(np.percentile(rel, 5)),
+                      "p95": float(np.percentile(rel, 95)), "worst": float(rel.max()),
+                      "abs_median_m": float(np.median(dif)), "abs_p95_m": float(np.percentile(dif, 95)),
+                      "abs_worst_m": float(dif.max())}
         rows.append({"round": r, "baseline_s": tb, "study_s": ts, "ratio": ts / tb,
                      "baseline_steps_per_run": float(np.mean(bb.metrics["plant_steps"])),
                      "study_steps_per_run": float(np.mean(bs.metrics["plant_steps"])),
@@ -54,7 +70,8 @@ def main(argv=None) -> int:
               f"(plant steps per run {rows[-1]['baseline_steps_per_run']:.0f} / {rows[-1]['study_steps_per_run']:.0f}; "
               f"study ok {rows[-1]['study_ok']}, past the peak slip in {rows[-1]['study_runs_past_peak_slip']})")
     ratio = float(np.median([r["ratio"] for r in rows]))
-    out = {"n": a.n, "rounds": rows, "median_ratio": ratio, "goal": "<= 2", "loadavg_at_start": list(os.getloadavg())}
+    out = {"n": a.n, "rounds": rows, "median_ratio": ratio, "goal": "<= 2", "loadavg_at_start": list(os.getloadavg()),
+           "tracking_vs_oracle": oracle}
     Path(a.out).write_text(json.dumps(out, indent=1))
     print(f"median ratio {ratio:.2f} (goal <= 2) -> {a.out}")
     return 0
