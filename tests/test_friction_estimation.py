@@ -215,8 +215,8 @@ def test_the_estimates_track_the_truth():
 def test_vehicle_sensors_need_the_observer_and_short_delays():
     with pytest.raises(ScenarioError, match="estimator.kind"):
         load_scenario("paper-speed", {"sensor.kind": "vehicle"})
-    with pytest.raises(ScenarioError, match="sensor.delay"):
-        load_scenario("paper-speed", {**REAL, "sensor.delay": 0.5, "controller.sample_time": 0.005})
+    with pytest.raises(ScenarioError, match="sensor.wheel_delay"):
+        load_scenario("paper-speed", {**REAL, "sensor.wheel_delay": 0.5, "controller.sample_time": 0.005})
     # the ideal loop ignores the sensors' keys, and says so when one is set
     w = onepedal.simulate("paper-speed", overrides={"sensor.acc_noise": 0.1, "sim.t_end": 5.0}, trace=False).warnings
     assert any("sensor.acc_noise is set but has no effect" in x for x in w)

@@ -57,8 +57,8 @@ void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s)
     s->head = 0;
     s->gnss_next_s = 0.0;
     s->gnss_count = 0;
-    s->fast_next_s = 0.0;
-    s->fast_count = 0;
+    s->count[0] = s->count[1] = s->count[2] = 0;
+    s->next_s[0] = s->next_s[1] = s->next_s[2] = 0.0;
     s->hold[0] = s->hold[1] = s->hold[2] = s->hold[3] = 0.0;
     s->gnss_x_m = NAN;
     s->gnss_v_mps = NAN;
@@ -88,6 +88,24 @@ static op_real encoder(const op_sensors_params *p, op_sensors_state *s, op_real 
     return (omega > 0.0 ? 1.0 : -1.0) * n * 2.0 * OP_PI / (p->teeth * meas);
 }
 
+/* Whether a sensor at rate_hz takes a sample at t (every tick for rate 0); samples are due at
+ * count / rate, with a tolerance that keeps one on its tick (0.01 * 30 < 0.1 + 0.1 + 0.1). */
+static int due(int64_t *count, op_real *next_s, op_real rate_hz, op_real t)
+{
+    if (rate_hz <= 0.0) return 1;
+    if (t < *next_s - 1e-9 * (1.0 + fabs(t))) return 0;
+    ++*count;
+    *next_s = (op_real)*count / rate_hz;
+    if (*next_s <= t) { /* a rate above the tick rate: one sample per tick */
+        *count = (int64_t)floor(t * rate_hz) + 1;
+        *next_s = (op_real)*count / rate_hz;
+    }
+    return 1;
+}
+
+/* A delay in ticks. */
+static int32_t lag(op_real delay_s, op_real dt) { return dt > 0.0 ? (int32_t)floor(delay_s / dt + 0.5) : 0; }
+
 /* The sample `lag` ticks back (0: this tick), the oldest held one while the line fills. */
 static int32_t back(const op_sensors_state *s, int32_t lag)
 {
@@ -115,41 +133,31 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     s->head = (h + 1) % OP_SENSOR_MAX_DELAY;
     if (s->n < OP_SENSOR_MAX_DELAY) ++s->n;
     if (s->n > 1) dt = in->t_s - s->t_s[back(s, 1)];
-    /* fast sensors, delay_s late */
-    j = back(s, dt > 0.0 ? (int32_t)floor(p->delay_s / dt + 0.5) : 0);
     out->t_s = in->t_s;
-    if (p->rate_hz <= 0.0 || in->t_s >= s->fast_next_s - 1e-9 * (1.0 + fabs(in->t_s))) {
-        /* a fast sample: the encoders time the window since the last one */
-        const op_real window = p->rate_hz > 0.0 ? 1.0 / p->rate_hz : dt;
-        s->hold[0] = encoder(p, s, s->wf[j], window > dt ? window : dt);
-        s->hold[1] = encoder(p, s, s->wr[j], window > dt ? window : dt);
+    /* each sensor at its own rate, its own delay late */
+    if (due(&s->count[0], &s->next_s[0], p->wheel_rate_hz, in->t_s)) {
+        const op_real window = p->wheel_rate_hz > 0.0 && 1.0 / p->wheel_rate_hz > dt ? 1.0 / p->wheel_rate_hz : dt;
+        j = back(s, lag(p->wheel_delay_s, dt));
+        s->hold[0] = encoder(p, s, s->wf[j], window); /* the encoders time the window since the last sample */
+        s->hold[1] = encoder(p, s, s->wr[j], window);
+    }
+    if (due(&s->count[1], &s->next_s[1], p->acc_rate_hz, in->t_s)) {
+        j = back(s, lag(p->acc_delay_s, dt));
         s->hold[2] = s->acc[j] + p->acc_bias_mps2 + noise(s, p->acc_noise_mps2);
+    }
+    if (due(&s->count[2], &s->next_s[2], p->torque_rate_hz, in->t_s)) {
+        j = back(s, lag(p->torque_delay_s, dt));
         s->hold[3] = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, p->torque_noise_Nm);
-        if (p->rate_hz > 0.0) {
-            ++s->fast_count;
-            s->fast_next_s = (op_real)s->fast_count / p->rate_hz;
-            if (s->fast_next_s <= in->t_s) {
-                s->fast_count = (int64_t)floor(in->t_s * p->rate_hz) + 1;
-                s->fast_next_s = (op_real)s->fast_count / p->rate_hz;
-            }
-        }
     }
     out->omega_f_radps = s->hold[0];
     out->omega_r_radps = s->hold[1];
     out->a_mps2 = s->hold[2];
     out->T_hub_Nm = s->hold[3];
-    /* GNSS: a fix every 1/rate, gnss_delay_s old, held in between */
-    /* a fix is due at n / rate; the tolerance keeps a fix on its tick (0.01 * 30 < 0.1 + 0.1 + 0.1) */
-    if (p->gnss_rate_hz > 0.0 && in->t_s >= s->gnss_next_s - 1e-9 * (1.0 + fabs(in->t_s))) {
-        const int32_t g = back(s, dt > 0.0 ? (int32_t)floor(p->gnss_delay_s / dt + 0.5) : 0);
+    /* GNSS: a fix every 1/rate, gnss_delay old, held in between */
+    if (p->gnss_rate_hz > 0.0 && due(&s->gnss_count, &s->gnss_next_s, p->gnss_rate_hz, in->t_s)) {
+        const int32_t g = back(s, lag(p->gnss_delay_s, dt));
         s->gnss_x_m = s->x[g] + noise(s, p->gnss_pos_noise_m);
         s->gnss_v_mps = s->v[g] + noise(s, p->gnss_speed_noise_mps);
-        ++s->gnss_count;
-        s->gnss_next_s = (op_real)s->gnss_count / p->gnss_rate_hz;
-        if (s->gnss_next_s <= in->t_s) { /* a rate above the tick rate: one fix per tick */
-            s->gnss_count = (int64_t)floor(in->t_s * p->gnss_rate_hz) + 1;
-            s->gnss_next_s = (op_real)s->gnss_count / p->gnss_rate_hz;
-        }
     }
     out->x_m = s->gnss_x_m;
     out->v_mps = s->gnss_v_mps;
@@ -167,7 +175,9 @@ static int32_t check_(const void *pv)
 {
     const op_sensors_params *p = (const op_sensors_params *)pv;
     /* the delay lines hold OP_SENSOR_MAX_DELAY ticks at 10 ms: 0.5 s needs 50 */
-    return p->delay_s <= 0.5 && p->gnss_delay_s <= 0.5 ? OP_OK : OP_ERR_BAD_INPUT;
+    return p->wheel_delay_s <= 0.5 && p->acc_delay_s <= 0.5 && p->torque_delay_s <= 0.5 && p->gnss_delay_s <= 0.5
+               ? OP_OK
+               : OP_ERR_BAD_INPUT;
 }
 static void reset_(const void *p, void *s) { op_sensors_reset((const op_sensors_params *)p, (op_sensors_state *)s); }
 static void step_(const void *p, void *s, const op_truth *in, op_meas *out)

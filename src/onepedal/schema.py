@@ -229,9 +229,15 @@ class Sensor(_Base):
                                  "relative error of the motor torque estimate")
     torque_noise: float = P(5.0, "N*m", 0.0, 1000.0, "assumption: about 0.2 % of the 2500 N*m range",
                             "noise of the torque estimate, standard deviation")
-    delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "delay of the wheel, accelerometer and torque readings")
-    rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the wheel, accelerometer and torque signals arrive every controller tick",
-                    "sample rate of the wheel, accelerometer and torque readings, held in between (0: every tick)")
+    wheel_rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the wheel speeds arrive every controller tick",
+                          "wheel speed sample rate, held in between (0: every tick)")
+    wheel_delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "wheel speed delay")
+    acc_rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the accelerometer arrives every controller tick",
+                        "accelerometer sample rate, held in between (0: every tick)")
+    acc_delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "accelerometer delay")
+    torque_rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the torque estimate arrives every controller tick",
+                           "torque estimate sample rate, held in between (0: every tick)")
+    torque_delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "torque estimate delay")
     gnss_rate: float = P(10.0, "Hz", 0.0, 100.0, "assumption: an automotive GNSS receiver", "GNSS update rate (0: no GNSS)")
     gnss_delay: float = P(0.1, "s", 0.0, 0.5, "assumption: an automotive GNSS receiver", "GNSS latency")
     gnss_position_noise: float = P(0.5, "m", 0.0, 100.0, "assumption: an RTK-less receiver in the open",
@@ -644,7 +650,8 @@ class Scenario(_Base):
         if need is not None and self.estimator.kind not in need:
             problems.append(("estimator.kind", f"sensor.kind = '{self.sensor.kind}' does not measure grade, forces or "
                              f"loads: it needs estimator.kind one of {', '.join(sorted(need))}, got '{self.estimator.kind}'"))
-        for key, val in (("sensor.delay", self.sensor.delay), ("sensor.gnss_delay", self.sensor.gnss_delay)):
+        for key in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
+            key, val = f"sensor.{key}", getattr(self.sensor, key)
             if val / dt > 63 + 1e-9:
                 problems.append((key, f"{val:g} s is {val / dt:g} controller ticks; the sensor's delay line holds at most 63 "
                                  f"(allowed range [0, {63 * dt:g}] s at controller.sample_time = {dt:g} s)"))

@@ -527,7 +527,7 @@ static void sensors_params(op_sensors_params *p)
 {
     memset(p, 0, sizeof *p);
     p->r_w_m = 0.282; p->teeth = 48; p->encoder_timeout_s = 0.1; p->g_mps2 = 9.81;
-    p->delay_s = 0.03; p->gnss_rate_hz = 10.0; p->gnss_delay_s = 0.1;
+    p->wheel_delay_s = p->acc_delay_s = p->torque_delay_s = 0.03; p->gnss_rate_hz = 10.0; p->gnss_delay_s = 0.1;
 }
 
 static void test_vehicle_sensors(void)
@@ -569,9 +569,27 @@ static void test_vehicle_sensors(void)
     /* below one edge per encoder_timeout_s the wheel reads 0 */
     tr.t_s += 0.01;
     tr.omega_f_radps = 0.5; /* a period of 0.26 s */
-    p.delay_s = 0.0;
+    p.wheel_delay_s = 0.0;
     op_sensors_step(&p, &s, &tr, &m);
     CHECK(m.omega_f_radps == 0.0);
+    /* each sensor at its own rate: a 25 Hz accelerometer holds 4 ticks, a 50 Hz torque 2 */
+    {
+        int held_a = 0, held_T = 0;
+        double a_prev = NAN, T_prev = NAN;
+        sensors_params(&p);
+        p.acc_noise_mps2 = 0.05; p.torque_noise_Nm = 5.0; p.acc_rate_hz = 25.0; p.torque_rate_hz = 50.0;
+        op_sensors_reset(&p, &s);
+        for (k = 0; k < 100; ++k) {
+            tr.t_s = 0.01 * k;
+            op_sensors_step(&p, &s, &tr, &m);
+            held_a += m.a_mps2 == a_prev;
+            held_T += m.T_hub_Nm == T_prev;
+            a_prev = m.a_mps2;
+            T_prev = m.T_hub_Nm;
+        }
+        CHECK_EQ_INT(held_a, 75); /* 25 samples in 100 ticks */
+        CHECK_EQ_INT(held_T, 50);
+    }
     /* the same seed, the same noise; another seed, other noise */
     {
         op_sensors_state s1, s2;

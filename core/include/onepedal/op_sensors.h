@@ -10,8 +10,7 @@
  *   accelerometer on a slope also measures), a constant bias and white noise (std per sample).
  * - A motor torque estimate: the hub torque times (1 + gain error) plus white noise.
  * - Optionally GNSS position and speed at their own rate, `gnss_delay_s` late, with white noise.
- * - The fast sensors (wheels, accelerometer, torque) are sampled at `rate_hz` (held in between; 0:
- *   every tick) and read `delay_s` late.
+ * - Every sensor has its own sample rate (held in between; 0: every tick) and delay.
  * Not measured (NaN): grade, aero force, rear-axle force, front load, the road's friction.
  * The noise comes from a xorshift64* generator in the state, seeded by `seed` at every reset:
  * the same seed gives the same run, bit for bit, alone or in a batch.
@@ -25,7 +24,7 @@
 extern "C" {
 #endif
 
-/** Longest delay line of the stage, in controller ticks (delay_s and gnss_delay_s / dt must fit). */
+/** Longest delay line of the stage, in controller ticks (every delay / dt must fit). */
 #define OP_SENSOR_MAX_DELAY 64
 
 #define OP_SENSORS_FIELDS(X)                                                                                 \
@@ -41,8 +40,12 @@ extern "C" {
     X(real, mount_pitch_rad, "sensor.mount_pitch", "rad", -0.2, 0.2, 0, "", "accelerometer mounting pitch")  \
     X(real, torque_gain_err, "sensor.torque_gain_error", "-", -0.5, 0.5, 0, "", "relative error of the motor torque estimate") \
     X(real, torque_noise_Nm, "sensor.torque_noise", "N*m", 0.0, 1000.0, 0, "", "noise of the torque estimate, standard deviation") \
-    X(real, delay_s, "sensor.delay", "s", 0.0, 0.5, 0, "", "delay of the wheel, accelerometer and torque readings") \
-    X(real, rate_hz, "sensor.rate", "Hz", 0.0, 1e5, 0, "", "sample rate of the wheel, accelerometer and torque readings, held in between (0: every tick)") \
+    X(real, wheel_rate_hz, "sensor.wheel_rate", "Hz", 0.0, 1e5, 0, "", "wheel speed sample rate, held in between (0: every tick)") \
+    X(real, wheel_delay_s, "sensor.wheel_delay", "s", 0.0, 0.5, 0, "", "wheel speed delay")                  \
+    X(real, acc_rate_hz, "sensor.acc_rate", "Hz", 0.0, 1e5, 0, "", "accelerometer sample rate, held in between (0: every tick)") \
+    X(real, acc_delay_s, "sensor.acc_delay", "s", 0.0, 0.5, 0, "", "accelerometer delay")                    \
+    X(real, torque_rate_hz, "sensor.torque_rate", "Hz", 0.0, 1e5, 0, "", "torque estimate sample rate, held in between (0: every tick)") \
+    X(real, torque_delay_s, "sensor.torque_delay", "s", 0.0, 0.5, 0, "", "torque estimate delay")            \
     X(real, gnss_rate_hz, "sensor.gnss_rate", "Hz", 0.0, 100.0, 0, "", "GNSS update rate (0: no GNSS)")      \
     X(real, gnss_delay_s, "sensor.gnss_delay", "s", 0.0, 0.5, 0, "", "GNSS latency")                       \
     X(real, gnss_pos_noise_m, "sensor.gnss_position_noise", "m", 0.0, 100.0, 0, "", "GNSS position noise, standard deviation") \
@@ -61,9 +64,9 @@ typedef struct {
     op_real T[OP_SENSOR_MAX_DELAY], x[OP_SENSOR_MAX_DELAY], v[OP_SENSOR_MAX_DELAY];
     op_real gnss_next_s;                    /**< time of the next GNSS fix */
     int64_t gnss_count;                     /**< fixes taken (the next is due at count / rate) */
-    int64_t fast_count;                     /**< fast samples taken (the next is due at count / rate) */
-    op_real fast_next_s;                    /**< time of the next fast sample */
-    op_real hold[4];                        /**< the held fast sample: omega_f, omega_r, a, T */
+    int64_t count[3];                       /**< samples taken by the wheels, the accelerometer, the torque estimate */
+    op_real next_s[3];                      /**< time of each one's next sample (count / rate) */
+    op_real hold[4];                        /**< the held samples: omega_f, omega_r, a, T */
     op_real gnss_x_m, gnss_v_mps;           /**< the last fix (held) */
 } op_sensors_state;
 
