@@ -18,6 +18,15 @@ void op_observer_reset(const op_observer_params *p, op_observer_state *s)
     s->x_m = p->x0_m;
     s->gnss_x_prev = NAN;
     s->t0_s = 0.0;
+    {
+        const op_real L = p->lf_m + p->lr_m;
+        s->ka = 0.5 * p->rho_kgpm3 * p->cd * p->area_m2;
+        s->c_lt = p->m_kg * p->h_cg_m / L;
+        s->kf = p->m_kg * p->g_mps2 * p->lr_m / L;
+        s->kr = p->m_kg * p->g_mps2 * p->lf_m / L;
+        s->kfs = p->m_kg * p->h_cg_m * p->g_mps2 / L;
+        s->krs = p->h_a_m / L;
+    }
     op_friction_reset(&p->fr, &s->fr);
 }
 
@@ -40,7 +49,7 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
 {
     const op_real r = p->fr.r_w_m;
     const op_real v_rear = r * in->omega_r_radps;
-    op_real a, grade, Fa, L, Af, Ar, Fzf, Fzr, sg, cg, u;
+    op_real a, grade, Fa, Af, Ar, Fzf, Fzr, sg, cg, u;
     if (!s->have) {
         /* start at the rear wheel's speed, no acceleration: the offset is the reading itself */
         s->v = v_rear;
@@ -76,13 +85,12 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     sg = sg > 1.0 ? 1.0 : (sg < -1.0 ? -1.0 : sg);
     grade = asin(sg);
     cg = sqrt(1.0 - sg * sg); /* cos(asin x): no sin/cos of the grade */
-    Fa = 0.5 * p->rho_kgpm3 * p->cd * p->area_m2 * s->v * fabs(s->v);
-    /* Eqs 4-5 at the estimated grade, aero force and acceleration */
-    L = p->lf_m + p->lr_m;
-    Af = (-p->m_kg * p->h_cg_m * p->g_mps2 * sg - Fa * p->h_a_m + p->m_kg * p->g_mps2 * p->lr_m * cg) / L;
-    Ar = (p->m_kg * p->h_cg_m * p->g_mps2 * sg + Fa * p->h_a_m + p->m_kg * p->g_mps2 * p->lf_m * cg) / L;
-    Fzf = Af - p->m_kg * p->h_cg_m / L * a;
-    Fzr = Ar + p->m_kg * p->h_cg_m / L * a;
+    Fa = s->ka * s->v * fabs(s->v);
+    /* Eqs 4-5 at the estimated grade, aero force and acceleration (constants from reset) */
+    Af = -s->kfs * sg - Fa * s->krs + s->kf * cg;
+    Ar = s->kfs * sg + Fa * s->krs + s->kr * cg;
+    Fzf = Af - s->c_lt * a;
+    Fzr = Ar + s->c_lt * a;
     u = r * in->omega_r_radps / p->fr.v_roll_eps_mps;
     out->t_s = in->t_s;
     out->x_m = s->x_m;

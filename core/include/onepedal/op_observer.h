@@ -55,6 +55,7 @@ typedef struct {
     op_real x_m;           /**< integrated position [m] */
     op_real gnss_x_prev;   /**< the last GNSS fix seen (a new one differs) */
     op_real t0_s;          /**< time of the first sample */
+    op_real ka, c_lt, kf, kr, kfs, krs; /**< model constants, set by reset: 0.5 rho Cd A; m h / L; m g lr / L, m g lf / L; m h g / L twice */
     op_friction_state fr;  /**< the friction fit */
 } op_observer_state;
 
