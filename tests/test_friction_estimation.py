@@ -220,3 +220,21 @@ def test_vehicle_sensors_need_the_observer_and_short_delays():
     # the ideal loop ignores the sensors' keys, and says so when one is set
     w = onepedal.simulate("paper-speed", overrides={"sensor.acc_noise": 0.1, "sim.t_end": 5.0}, trace=False).warnings
     assert any("sensor.acc_noise is set but has no effect" in x for x in w)
+
+
+def test_keys_of_a_disabled_feature_warn_and_stay_out_of_the_papers_open_values():
+    w = onepedal.simulate("paper-speed", overrides={"controller.slip_start": 0.5, "controller.mu_margin": 0.8,
+                                                     "sim.t_end": 2.0}, trace=False).warnings
+    assert any("controller.slip_start is set but has no effect: FCTS with controller.slip_feedback = 'off'" in x
+               for x in w)
+    assert any("controller.mu_margin is set but has no effect: FCTS with controller.mu_source = 'constant'" in x
+               for x in w)
+    # where the feature is on, no such warning
+    w2 = onepedal.simulate("ice-step-drive", overrides={"controller.slip_start": 0.5}, trace=False).warnings
+    assert not any("slip_start" in x for x in w2)
+    from onepedal.report import _assumption_rows
+
+    keys = {r["key"] for r in _assumption_rows()}
+    assert not keys & {"controller.slip_start", "controller.slip_lead", "controller.release_slip",
+                       "controller.mu_margin", "estimator.memory", "sensor.acc_noise"}
+    assert {"controller.r", "controller.K", "controller.K1", "controller.K2"} <= keys  # still the paper's

@@ -58,6 +58,17 @@ _REF_TABLES = ("acceleration", "speed", "position")
 #: position laws (Eqs 38, 31) no K.
 _MODE_ONLY = {"controller.r": "position", "controller.K1": "position", "controller.K2": "position",
               "controller.edot_scale": "position", "controller.K": "speed"}
+#: FCTS keys that only some settings read (the field table lists them for every setting): the slip
+#: feedback's own keys while it is off, the margin of a friction that is not known or estimated.
+_SETTING_ONLY = {
+    "controller.slip_start": ("slip_feedback", ("capacity",)),
+    "controller.slip_lead": ("slip_feedback", ("capacity",)),
+    "controller.slip_recovery": ("slip_feedback", ("capacity",)),
+    "controller.model_B_factor": ("slip_feedback", ("capacity",)),
+    "controller.model_C_factor": ("slip_feedback", ("capacity",)),
+    "controller.release_slip": ("slip_feedback", ("release",)),
+    "controller.mu_margin": ("mu_source", ("known", "estimated")),
+}
 #: Tables whose keys the loop's stages read (besides the plant's tables, read by every run).
 _STAGE_TABLES = ("controller", "sensor", "estimator", "actuator", "powertrain")
 
@@ -93,6 +104,10 @@ def unused_keys(sc: Any, controller: str | None = None) -> list[str]:
                 continue  # the stage choice itself; the plant's powertrain lag
             if dotted not in read or (dotted in _MODE_ONLY and _MODE_ONLY[dotted] != sc.mode):
                 out.append(dotted)
+            elif dotted in _SETTING_ONLY and kind == "fcts":
+                key, values = _SETTING_ONLY[dotted]
+                if getattr(sc.controller, key) not in values:
+                    out.append(dotted)
     return out
 
 
@@ -143,7 +158,10 @@ def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterabl
         for u in unused:
             if key == u or key.startswith(u + "."):
                 kind = controller if controller is not None else sc.controller.kind
+                setting = _SETTING_ONLY.get(u)
                 why = (f"reference.kind = '{sc.reference.kind}'" if u.startswith("reference.")
+                       else f"FCTS with controller.{setting[0]} = '{getattr(sc.controller, setting[0])}'"
+                       if setting and kind == "fcts" and getattr(sc.controller, setting[0]) not in setting[1]
                        else f"controller '{kind}' in {sc.mode} mode" if u.startswith("controller.")
                        else f"{u.split('.')[0]} '{getattr(sc, u.split('.')[0]).kind}'")
                 out.append(f"{key} is set but has no effect: {why} does not read it")

@@ -440,10 +440,12 @@ def _assumption_rows(figs: dict | None = None, variants: dict | None = None,
                      runs: dict | None = None) -> list[dict]:
     """Every value the paper leaves open, with the value used and why (from the schema), and the
     modelling choices the schema does not list, with what they decide in these runs."""
-    from .checks import _STAGE_TABLES, _keys_read
+    from .checks import _STAGE_TABLES, _keys_read, unused_keys
 
     sc = load_scenario("paper-speed")
     rows = []
+    # keys the paper's runs leave without effect (the slip feedback's, off in the paper) are not its open values
+    idle = set.intersection(*(set(unused_keys(load_scenario(m), c)) for m in MANEUVERS for c in CONTROLLERS))
     # keys of the stage tables count only when a stage of the paper's loop reads them (a stage added
     # later, docs/extending.md, brings keys of its own that the paper has nothing to do with)
     paper = {"sensor": "ideal", "estimator": "ideal", "actuator": "torque-limit"}
@@ -455,7 +457,8 @@ def _assumption_rows(figs: dict | None = None, variants: dict | None = None,
             meta = f.json_schema_extra if isinstance(f.json_schema_extra, dict) else {}
             if isinstance(val, BaseModel):
                 walk(val, f"{prefix}{name}.")
-            elif prefix.rstrip(".") in _STAGE_TABLES and f"{prefix}{name}" not in read and name != "kind":
+            elif prefix.rstrip(".") in _STAGE_TABLES and name != "kind" and (
+                    f"{prefix}{name}" not in read or f"{prefix}{name}" in idle):
                 continue
             elif meta.get("source", "").startswith("assumption") or "paper-notes.md" in meta.get("source", ""):
                 rows.append({"key": f"{prefix}{name}", "value": val, "unit": meta.get("unit", ""),
