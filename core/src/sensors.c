@@ -20,27 +20,30 @@ static op_real uniform01(unsigned long long *st)
 
 op_real op_sensors_gauss(op_sensors_state *s)
 {
-    /* Marsaglia's polar method: a pair from a point in the unit disc, no sin/cos (the noise of a
-     * tick is a few pairs: this is the sensor stage's main cost). Bounded: a point is accepted with
-     * probability pi/4, and after 64 rejections (probability 1e-43) the last point is used. */
-    op_real u, v, q = 0.0, f;
-    int i;
-    if (s->have_spare) {
-        s->have_spare = 0;
-        return s->gauss_spare;
+    /* Inversion of the normal law: Acklam's rational approximation of the quantile (relative error
+     * below 1.2e-9), one uniform per number and a logarithm only in the 4.85 % of tails; the noise of
+     * a tick is a few numbers and this was the sensor stage's main cost (Box-Muller, polar method). */
+    static const op_real a[6] = {-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
+                                 1.383577518672690e+02, -3.066479806614716e+01, 2.506628277459239e+00};
+    static const op_real b[5] = {-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
+                                 6.680131188771972e+01, -1.328068155288572e+01};
+    static const op_real c[6] = {-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00,
+                                 -2.549732539343734e+00, 4.374664141464968e+00, 2.938163982698783e+00};
+    static const op_real d[4] = {7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00,
+                                 3.754408661907416e+00};
+    const op_real p_low = 0.02425;
+    const op_real p = uniform01(&s->rng); /* in (0, 1) */
+    if (p < p_low || p > 1.0 - p_low) {
+        const op_real q = sqrt(-2.0 * log(p < p_low ? p : 1.0 - p));
+        const op_real x = (((((c[0] * q + c[1]) * q + c[2]) * q + c[3]) * q + c[4]) * q + c[5]) /
+                          ((((d[0] * q + d[1]) * q + d[2]) * q + d[3]) * q + 1.0);
+        return p < p_low ? x : -x;
     }
-    u = v = 0.5;
-    for (i = 0; i < 64; ++i) {
-        u = 2.0 * uniform01(&s->rng) - 1.0;
-        v = 2.0 * uniform01(&s->rng) - 1.0;
-        q = u * u + v * v;
-        if (q > 0.0 && q < 1.0) break;
+    {
+        const op_real q = p - 0.5, r = q * q;
+        return (((((a[0] * r + a[1]) * r + a[2]) * r + a[3]) * r + a[4]) * r + a[5]) * q /
+               (((((b[0] * r + b[1]) * r + b[2]) * r + b[3]) * r + b[4]) * r + 1.0);
     }
-    if (!(q > 0.0 && q < 1.0)) q = 0.5;
-    f = sqrt(-2.0 * log(q) / q);
-    s->gauss_spare = v * f;
-    s->have_spare = 1;
-    return u * f;
 }
 
 /* sigma times a normal number; none drawn for sigma = 0 (a noise-free sensor costs nothing) */

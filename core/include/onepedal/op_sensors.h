@@ -12,7 +12,8 @@
  * - Optionally GNSS position and speed at their own rate, `gnss_delay_s` late, with white noise.
  * - Every sensor has its own sample rate (held in between; 0: every tick) and delay.
  * Not measured (NaN): grade, aero force, rear-axle force, front load, the road's friction.
- * The noise comes from a xorshift64* generator in the state, seeded by `seed` at every reset:
+ * The noise comes from a xorshift64* generator in the state (normal numbers by inverting the normal
+ * law), seeded by `seed` at every reset:
  * the same seed gives the same run, bit for bit, alone or in a batch.
  */
 #ifndef ONEPEDAL_OP_SENSORS_H
@@ -74,7 +75,7 @@ extern const op_stage op_sensors_stage;
 
 void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s);
 void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_truth *in, op_meas *out);
-/** A standard normal number from the stage's generator (polar method; the pair's second number is kept). */
+/** A standard normal number from the stage's generator (inversion of the normal law, Acklam's quantile). */
 op_real op_sensors_gauss(op_sensors_state *s);
 
 #ifdef __cplusplus
