@@ -65,8 +65,6 @@ void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s)
     s->hold[0] = s->hold[1] = s->hold[2] = s->hold[3] = 0.0;
     s->gnss_x_m = NAN;
     s->gnss_v_mps = NAN;
-    s->have_spare = 0;
-    s->gauss_spare = 0.0;
     s->grade_last = NAN;
     s->sin_last = 0.0;
 }

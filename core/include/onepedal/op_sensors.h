@@ -56,8 +56,6 @@ typedef struct { OP_SENSORS_FIELDS(OP_STAGE_MEMBER) } op_sensors_params;
 
 typedef struct {
     unsigned long long rng;                 /**< xorshift64* state */
-    op_real gauss_spare;                    /**< the second normal number of the last pair */
-    int32_t have_spare;                     /**< 1 when gauss_spare is unused */
     op_real grade_last, sin_last;           /**< sin(grade + mount_pitch) of the last grade (piecewise constant) */
     int32_t n, head;                        /**< samples held in the delay line, next slot */
     op_real t_s[OP_SENSOR_MAX_DELAY];       /**< delay line: time, both wheel speeds, acceleration + g sin, torque, x, v */
