@@ -58,7 +58,17 @@ def main(argv=None) -> int:
             dif = bs.metrics["tracking_error_integral"] - bo.metrics["tracking_error_integral"]
             print(f"  absolute [m]: median {np.median(dif):+.2f}, 95 % {np.percentile(dif, 95):+.2f}, worst {dif.max():+.2f} "
                   f"(the relative figures are large where the oracle's integral is a few metres: D near 1)")
-            oracle = {"median": float(np.median(rel)), "p5": float(np.percentile(rel, 5)),
+            per_d = []
+            for lo in np.arange(0.3, 1.0, 0.1):
+                sel = (study["tire.D"] >= lo) & (study["tire.D"] < lo + 0.1)
+                per_d.append({"D": [round(float(lo), 1), round(float(lo) + 0.1, 1)], "median": float(np.median(rel[sel])),
+                              "max": float(rel[sel].max()), "abs_max_m": float(dif[sel].max())})
+                print(f"  D {lo:.1f}-{lo + 0.1:.1f}: median {per_d[-1]['median']:+.2%}, max {per_d[-1]['max']:+.2%}, "
+                      f"worst {per_d[-1]['abs_max_m']:+.2f} m")
+            steps_same_roads = float(np.mean(bs.metrics["plant_steps"]) / np.mean(bo.metrics["plant_steps"]) - 1.0)
+            print(f"  plant steps against the same roads with ideal sensing: {steps_same_roads:+.1%}")
+            oracle = {"median": float(np.median(rel)), "p5": float(np.percentile(rel, 5)), "per_D": per_d,
+                      "plant_steps_vs_same_roads_ideal": steps_same_roads,
                       "p95": float(np.percentile(rel, 95)), "worst": float(rel.max()),
                       "abs_median_m": float(np.median(dif)), "abs_p95_m": float(np.percentile(dif, 95)),
                       "abs_worst_m": float(dif.max())}
