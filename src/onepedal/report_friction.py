@@ -30,6 +30,7 @@ LOOPS = {
     "release rule (no force while |slip| > 0.08)": {**_CONST, "controller.slip_feedback": "release"},
     "capacity slip feedback, mu_usable 0.9": dict(_CONST),
     "capacity slip feedback + friction estimator": {},
+    "the same with the vehicle sensors and the observer": {"sensor.kind": "vehicle", "estimator.kind": "observer"},
     "capacity slip feedback + oracle friction": {"controller.mu_source": "known", "estimator.kind": "ideal"},
 }
 
@@ -98,7 +99,7 @@ def friction_blocks(rows: list[dict], fmt) -> list[tuple]:
                    "not the slip: past the tire's peak slip the Magic Formula falls and the wheel spins up or locks. "
                    "The loops below differ only in the keys named (docs/model.md, slip feedback and friction "
                    f"estimation). Goals: peak |slip_f| <= {PEAK_SLIP_GOAL:g} and at most {RECOVERY_GOAL_S:g} s past "
-                   "the tire's peak slip after the ice; ideal sensing."))
+                   "the tire's peak slip after the ice; ideal sensing unless the loop says otherwise."))
     B.append(("table", ["scenario", "loop", "peak |slip_f| after the ice", "time past the peak slip [s]",
                         "mu_hat within 20 % of the ice after [s]", "int |e| dt [m]", "goals met"],
               [[r["scenario"], r["loop"], fmt(r["peak_slip"]), fmt(r["time_past_peak"]),
@@ -109,6 +110,7 @@ def friction_blocks(rows: list[dict], fmt) -> list[tuple]:
     cap = [by[(s, "capacity slip feedback, mu_usable 0.9")] for s in FRICTION_SCENARIOS]
     rel = [by[(s, "release rule (no force while |slip| > 0.08)")] for s in FRICTION_SCENARIOS]
     est = [by[(s, "capacity slip feedback + friction estimator")] for s in FRICTION_SCENARIOS]
+    real = [by[(s, "the same with the vehicle sensors and the observer")] for s in FRICTION_SCENARIOS]
     text = []
     if not any(r["meets"] for r in paper):
         text.append(f"The paper's law misses both goals: {fmt(paper[0]['time_past_peak'])} s and "
@@ -123,6 +125,11 @@ def friction_blocks(rows: list[dict], fmt) -> list[tuple]:
     if all(r["meets"] for r in est):
         text.append(f"With the friction estimator the estimate is within 20 % of the ice after {fmt(est[0]['detect'])} s "
                     f"and {fmt(est[1]['detect'])} s, and the goals hold.")
+    if all(r["meets"] for r in real):
+        text.append("They hold too with what a car measures (encoders, accelerometer, torque estimate, GNSS with "
+                    f"seeded noise, and the observer): peak slip {fmt(real[0]['peak_slip'])} and "
+                    f"{fmt(real[1]['peak_slip'])}, the ice found after {fmt(real[0]['detect'])} s and "
+                    f"{fmt(real[1]['detect'])} s.")
     B.append(("p", " ".join(text) + " Figure: slip, the estimate against the road, F_max against the force the road "
                                    "carries."))
     B.append(("img", "friction_ice_steps", "Ice steps: slip (top), mu_hat against the road (middle), F_max against "
