@@ -3,6 +3,8 @@
 
 #include <math.h>
 
+#include "onepedal/op_tire.h"
+
 #define OP_PARAMS_TYPE op_fcts_params
 static const op_field k_fields[] = {OP_CTRL_MODEL_FIELDS(OP_STAGE_MODEL_FIELD) OP_FCTS_FIELDS(OP_STAGE_FIELD)};
 #undef OP_PARAMS_TYPE
@@ -18,9 +20,8 @@ void op_fcts_reset(const op_fcts_params *p, op_fcts_state *s)
 
 op_real op_fcts_known_slip(const op_fcts_params *p, const op_knowledge *k)
 {
-    const op_real vrw = p->model.r_w_m * k->omega_f_radps, v = k->v_mps;
-    const op_real a2 = vrw * vrw, b2 = v * v;
-    return (vrw - v) / sqrt((a2 >= b2 ? a2 : b2) + p->v_slip_eps_mps * p->v_slip_eps_mps);
+    /* the plant's own slip definition, not a copy of it */
+    return op_tire_slip_i(p->model.r_w_m * k->omega_f_radps, k->v_mps, p->v_slip_eps_mps, 0, 0);
 }
 
 op_real op_fcts_capacity_share(op_real abs_slip, op_real slip_start_share, op_real slip_peak)

@@ -23,9 +23,7 @@ void op_friction_reset(const op_friction_params *p, op_friction_state *s)
 
 static op_real slip_of(const op_friction_params *p, op_real omega_radps, op_real v_mps)
 {
-    const op_real vrw = p->r_w_m * omega_radps;
-    const op_real a2 = vrw * vrw, b2 = v_mps * v_mps;
-    return (vrw - v_mps) / sqrt((a2 >= b2 ? a2 : b2) + p->v_slip_eps_mps * p->v_slip_eps_mps);
+    return op_tire_slip_i(p->r_w_m * omega_radps, v_mps, p->v_slip_eps_mps, 0, 0); /* the plant's definition */
 }
 
 void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real omega_f_radps,
