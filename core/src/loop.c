@@ -118,3 +118,55 @@ void op_loop_reset(op_loop *L)
         if (L->stage[r]) L->stage[r]->reset(&L->params[r], &L->state[r]);
     }
 }
+
+void op_loop_tick(op_loop *L, const op_truth *truth, op_real T_motor_Nm, op_driver_input *di, op_real T_applied_Nm,
+                  op_tick_io *io)
+{
+    op_ctrl_input *in = &io->in;
+    op_ctrl_output *c = &io->c;
+    op_act_input *ai = &io->ai;
+    L->stage[OP_ROLE_SENSOR]->sensor(&L->params[OP_ROLE_SENSOR], &L->state[OP_ROLE_SENSOR], truth, &io->meas);
+    L->stage[OP_ROLE_ESTIMATOR]->estimator(&L->params[OP_ROLE_ESTIMATOR], &L->state[OP_ROLE_ESTIMATOR], &io->meas,
+                                           &in->k);
+    /* the driver: the reference passed on, or a demand (a one-pedal map reads the pedal profile) */
+    di->k = in->k;
+    io->dr.hold = 0;
+    L->stage[OP_ROLE_DRIVER]->driver(&L->params[OP_ROLE_DRIVER], &L->state[OP_ROLE_DRIVER], di, &io->dr);
+    in->x_ref_m = io->dr.x_ref_m;
+    in->v_ref_mps = io->dr.v_ref_mps;
+    in->a_ref_mps2 = io->dr.a_ref_mps2;
+    in->demand = io->dr.demand;
+    in->T_dem_Nm = io->dr.T_dem_Nm;
+    in->T_applied_Nm = T_applied_Nm;
+    in->dt_s = di->dt_s;
+    c->T_rear_Nm = 0.0; /* a law for the driven axle only */
+    c->Fmax_r_N = NAN;
+    L->stage[OP_ROLE_CONTROLLER]->controller(&L->params[OP_ROLE_CONTROLLER], &L->state[OP_ROLE_CONTROLLER], in, c);
+    ai->T_req_Nm = c->T_req_Nm;
+    ai->omega_f_radps = truth->omega_f_radps;
+    ai->T_hub_Nm = T_motor_Nm;
+    ai->dt_s = di->dt_s;
+    ai->omega_r_radps = truth->omega_r_radps;
+    ai->T_rear_Nm = c->T_rear_Nm;
+    ai->Fmax_f_N = c->Fmax_N;
+    ai->Fmax_r_N = c->Fmax_r_N;
+    ai->hold = io->dr.hold;
+    io->ao.T_brake_f_Nm = io->ao.T_brake_r_Nm = 0.0; /* an actuator without brakes */
+    L->stage[OP_ROLE_ACTUATOR]->actuator(&L->params[OP_ROLE_ACTUATOR], &L->state[OP_ROLE_ACTUATOR], ai, &io->ao);
+}
+
+void op_loop_restart_actuator(op_loop *L, op_tick_io *io, op_real T_motor_Nm)
+{
+    const op_stage *act = L->stage[OP_ROLE_ACTUATOR];
+    /* its limits at the start do not depend on the hub torque: the same request */
+    if (act->reset) act->reset(&L->params[OP_ROLE_ACTUATOR], &L->state[OP_ROLE_ACTUATOR]);
+    io->ai.T_hub_Nm = T_motor_Nm;
+    io->ao.T_brake_f_Nm = io->ao.T_brake_r_Nm = 0.0;
+    act->actuator(&L->params[OP_ROLE_ACTUATOR], &L->state[OP_ROLE_ACTUATOR], &io->ai, &io->ao);
+}
+
+int32_t op_loop_limited(const op_tick_io *io, op_real mu_peak, op_real Fz_f_N)
+{
+    return (io->c.saturated ? 1 : 0) + (io->ao.clipped ? 2 : 0) +
+           (fabs(io->c.Fxf_cmd_N) > mu_peak * (Fz_f_N > 0.0 ? Fz_f_N : 0.0) ? 4 : 0);
+}

@@ -57,11 +57,6 @@ int32_t op_sim_trace_rows(const op_sim_config *cfg)
     return cfg->n_steps / cfg->trace_every + 1;
 }
 
-/* Cursors of the environment signals (one per channel). */
-typedef struct {
-    op_cursor grade, wind, aero, mu, pedal;
-} op_env_cursors;
-
 static op_real env_value(const op_signal *sg, op_cursor *c, op_real t, op_real x_m, int32_t last)
 {
     /* time signals take their left limit at the last tick (op_profiles) */
@@ -71,16 +66,13 @@ static op_real env_value(const op_signal *sg, op_cursor *c, op_real t, op_real x
 /* The road slope of a run: the grade signal plus the constant offset (the one place they combine). */
 static op_real road_grade(const op_profiles *p, op_real grade_signal_rad) { return grade_signal_rad + p->grade_offset_rad; }
 
-static void sample_env(const op_profiles *p, op_env_cursors *cur, int32_t k, op_real t, int32_t last,
-                       op_real x_m, op_env *env)
+static void sample_env(const op_profiles *p, op_env_cursors *cur, op_real t, int32_t last, op_plant_run *pr)
 {
-    const op_real grade_prev = env->grade_rad;
-    env->grade_rad = road_grade(p, env_value(&p->grade_rad, &cur->grade, t, x_m, last));
-    env->v_wind_mps = env_value(&p->wind_mps, &cur->wind, t, x_m, last);
-    env->aero_factor = env_value(&p->aero_factor, &cur->aero, t, x_m, last);
-    env->mu_scale = env_value(&p->mu_scale, &cur->mu, t, x_m, last);
-    /* the grade is piecewise constant in most maneuvers: reuse sin/cos (k = 0 always computes) */
-    if (k == 0 || env->grade_rad != grade_prev) op_env_update(env);
+    const op_real x_m = pr->y[OP_X];
+    op_plant_run_set_env(pr, road_grade(p, env_value(&p->grade_rad, &cur->grade, t, x_m, last)),
+                         env_value(&p->wind_mps, &cur->wind, t, x_m, last),
+                         env_value(&p->aero_factor, &cur->aero, t, x_m, last),
+                         env_value(&p->mu_scale, &cur->mu, t, x_m, last));
 }
 
 static int32_t profiles_ok(const op_profiles *p)
@@ -121,15 +113,7 @@ int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op
     return OP_OK;
 }
 
-/* Running accumulators; integrals by the trapezoid rule on the tick grid. */
-typedef struct {
-    op_real prev[7];   /* |e|, |T|, |T w|, max(Tw,0), max(-Tw,0), battery power, regen power at the previous tick */
-    op_real prev_e2, prev_dT2;
-    op_real integ[7];
-    op_real e2, dT2;
-} op_acc;
-
-static void record_metrics(op_real *M, op_acc *acc, int32_t k, op_real dt, op_real e,
+static void record_metrics(op_real *M, op_metrics_acc *acc, int32_t k, op_real dt, op_real e,
                            op_real ev, const op_real y[OP_NX], const op_plant_out *o, const op_act_output *ao)
 {
     const op_real P = y[OP_T] * y[OP_WF];
@@ -155,7 +139,7 @@ static void record_metrics(op_real *M, op_acc *acc, int32_t k, op_real dt, op_re
     M[OP_M_final_speed] = y[OP_V];
 }
 
-static void finish_metrics(op_real *M, const op_acc *acc, op_real t_s, op_real x0, op_real x)
+static void finish_metrics(op_real *M, const op_metrics_acc *acc, op_real t_s, op_real x0, op_real x)
 {
     M[OP_M_tracking_error_integral] = acc->integ[0];
     M[OP_M_torque_integral] = acc->integ[1];
@@ -184,10 +168,13 @@ static int finite_state(const op_real y[OP_NX])
 }
 
 static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_plant_out *o,
-                      const op_ctrl_output *c, const op_ctrl_input *in, const op_driver_output *dr,
-                      const op_act_output *ao, const op_env *env, op_real T_req, int32_t limited, op_real e,
+                      const op_tick_io *io, const op_env *env, op_real T_req, int32_t limited, op_real e,
                       op_real road_mu)
 {
+    const op_ctrl_output *c = &io->c;
+    const op_ctrl_input *in = &io->in;
+    const op_driver_output *dr = &io->dr;
+    const op_act_output *ao = &io->ao;
     row[OP_TR_t] = t;
     row[OP_TR_x] = y[OP_X];
     row[OP_TR_v] = y[OP_V];
@@ -245,26 +232,330 @@ static int32_t config_ok(const op_sim_config *cfg)
     return 1;
 }
 
-/* The true plant outputs at a tick: what a sensor stage looks at. */
-static void fill_truth(op_truth *tr, const op_vehicle_params *vp, const op_real y[OP_NX], const op_plant_out *o,
-                       const op_env *env, op_real t)
+/* ---- the plant side of a run (op_plant_run) ---- */
+
+void op_plant_run_begin(op_plant_run *pr, const op_vehicle_params *vp, const op_powertrain_params *pt,
+                        const op_sim_config *cfg, const op_real x0[OP_NX])
 {
-    tr->t_s = t;
+    int32_t i;
+    op_plant_init(&pr->pm, vp, pt, cfg->dt_s / (op_real)cfg->substeps);
+    for (i = 0; i < OP_NX; ++i) {
+        pr->y[i] = x0[i];
+        pr->f[i] = 0.0;
+    }
+    for (i = 0; i < 9; ++i) pr->jac[i] = 0.0;
+    /* wheels start rolling with zero slip */
+    pr->y[OP_WF] = pr->y[OP_V] / vp->r_w_m;
+    pr->y[OP_WR] = pr->y[OP_V] / vp->r_w_m;
+    pr->env.grade_rad = 0.0;
+    pr->env.v_wind_mps = 0.0;
+    pr->env.aero_factor = 1.0;
+    pr->env.mu_scale = 1.0;
+    pr->env.sin_grade = 0.0;
+    pr->env.cos_grade = 1.0;
+    pr->env.T_brake_f_Nm = 0.0; /* the actuator's, held over each tick */
+    pr->env.T_brake_r_Nm = 0.0;
+    pr->env_jac = pr->env;
+    pr->T_req_Nm = 0.0;
+    pr->dt_s = cfg->dt_s;
+    pr->tol_mps = cfg->tol_mps;
+    pr->v_max_mps = cfg->v_max_mps;
+    pr->w_max_radps = 2.0 * cfg->v_max_mps / vp->r_w_m;
+    pr->substeps = cfg->substeps;
+    pr->jac_every = cfg->jac_every;
+    pr->jac_age = 0;
+    pr->last_steps = 1;
+    pr->k = 0;
+}
+
+void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps, op_real aero_factor,
+                          op_real mu_scale)
+{
+    const op_real grade_prev = pr->env.grade_rad;
+    pr->env.grade_rad = grade_rad;
+    pr->env.v_wind_mps = wind_mps;
+    pr->env.aero_factor = aero_factor;
+    pr->env.mu_scale = mu_scale;
+    /* the grade is piecewise constant in most maneuvers: reuse sin/cos (k = 0 always computes) */
+    if (pr->k == 0 || pr->env.grade_rad != grade_prev) op_env_update(&pr->env);
+}
+
+op_status op_plant_run_eval(op_plant_run *pr)
+{
+    const op_env *env = &pr->env, *ej = &pr->env_jac;
+    const op_real *y = pr->y;
+    /* ROS2 is a W-method: reuse the Jacobian of a recent tick unless the
+     * environment changed or the last tick needed step control */
+    const int fresh = pr->k == 0 || pr->jac_every <= 1 || pr->jac_age + 1 >= pr->jac_every || pr->last_steps != 1 ||
+                      env->grade_rad != ej->grade_rad || env->mu_scale != ej->mu_scale ||
+                      env->aero_factor != ej->aero_factor || env->v_wind_mps != ej->v_wind_mps ||
+                      env->T_brake_f_Nm != ej->T_brake_f_Nm || env->T_brake_r_Nm != ej->T_brake_r_Nm;
+    op_plant_deriv(&pr->pm, env, y, pr->T_req_Nm, pr->f, &pr->o, fresh ? pr->jac : 0);
+    if (fresh) {
+        pr->jac_age = 0;
+        pr->env_jac = pr->env;
+    } else {
+        ++pr->jac_age;
+    }
+    if (!finite_state(y) || !isfinite(pr->o.a_mps2)) return OP_ERR_NONFINITE;
+    if (fabs(y[OP_V]) > pr->v_max_mps || fabs(y[OP_WF]) > pr->w_max_radps || fabs(y[OP_WR]) > pr->w_max_radps)
+        return OP_ERR_DIVERGED;
+    if (pr->o.Fz_f_N < 0.0 || pr->o.Fz_r_N < 0.0) return OP_ERR_WHEEL_LIFT;
+    return OP_OK;
+}
+
+void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr)
+{
+    const op_real *y = pr->y;
+    const op_plant_out *o = &pr->o;
+    tr->t_s = t_s;
     tr->x_m = y[OP_X];
     tr->v_mps = y[OP_V];
     tr->omega_f_radps = y[OP_WF];
     tr->omega_r_radps = y[OP_WR];
     tr->a_mps2 = o->a_mps2;
     tr->T_hub_Nm = y[OP_T] - o->Fbrk_f_Nm; /* the net torque the front wheel gets: the powertrain's less its brake's */
-    tr->grade_rad = env->grade_rad;
+    tr->grade_rad = pr->env.grade_rad;
     tr->Fa_N = o->Fa_N;
     /* the free-rolling rear axle's force: its friction brake is the loop's own actuation (a law that counted
      * it as a resistance would ask for less and track short of the braking it wanted) */
-    tr->Fx_r_N = o->Fx_r_N + o->Fbrk_r_Nm / vp->r_w_m;
+    tr->Fx_r_N = o->Fx_r_N + o->Fbrk_r_Nm / pr->pm.vp.r_w_m;
     tr->Fz_f_N = o->Fz_f_N;
-    tr->mu_peak = vp->D_f * env->mu_scale;
+    tr->mu_peak = pr->pm.vp.D_f * pr->env.mu_scale;
     tr->mu_hat = NAN; /* estimates come from an estimator stage */
     tr->mu_conf = NAN;
+}
+
+void op_plant_run_start_torque(op_plant_run *pr, op_real T_req_Nm)
+{
+    pr->y[OP_T] = T_req_Nm;
+    pr->y[OP_DT] = 0.0;
+    op_plant_deriv(&pr->pm, &pr->env, pr->y, T_req_Nm, pr->f, &pr->o, pr->jac);
+    pr->jac_age = 0;
+    pr->env_jac = pr->env;
+}
+
+void op_plant_run_hold(op_plant_run *pr, op_real T_req_Nm, op_real T_brake_f_Nm, op_real T_brake_r_Nm,
+                       op_real *P_brake_before, op_real *P_brake_after)
+{
+    const op_real *y = pr->y;
+    /* the brake power with the tick's torques held, the wheels' speeds now */
+    *P_brake_before = pr->o.Fbrk_f_Nm * y[OP_WF] + pr->o.Fbrk_r_Nm * y[OP_WR];
+    if (T_brake_f_Nm != pr->env.T_brake_f_Nm || T_brake_r_Nm != pr->env.T_brake_r_Nm) {
+        /* the brakes for the next tick: the plant's derivative and Jacobian with them */
+        pr->env.T_brake_f_Nm = T_brake_f_Nm;
+        pr->env.T_brake_r_Nm = T_brake_r_Nm;
+        op_plant_deriv(&pr->pm, &pr->env, y, T_req_Nm, pr->f, &pr->o, pr->jac);
+        pr->jac_age = 0;
+        pr->env_jac = pr->env;
+    }
+    *P_brake_after = pr->o.Fbrk_f_Nm * y[OP_WF] + pr->o.Fbrk_r_Nm * y[OP_WR];
+    pr->T_req_Nm = T_req_Nm;
+    pr->f[OP_DT] = pr->pm.wn2 * (T_req_Nm - y[OP_T]) - pr->pm.two_zw * y[OP_DT];
+}
+
+int32_t op_plant_run_advance(op_plant_run *pr)
+{
+    pr->last_steps = op_plant_step_w(&pr->pm, &pr->env, pr->T_req_Nm, pr->dt_s, pr->substeps, pr->tol_mps, pr->y,
+                                     pr->f, pr->jac, pr->jac_age == 0);
+    ++pr->k;
+    return pr->last_steps;
+}
+
+/* ---- the closed loop (op_sim) ---- */
+
+op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertrain_params *pt, op_loop *loop,
+                       const op_sim_config *cfg, const op_profiles *prof, const op_real x0[OP_NX])
+{
+    op_metrics_acc *a = &s->acc;
+    op_tire_params tire_f;
+    int32_t i;
+    s->status = OP_ERR_BAD_INPUT;
+    s->k_end = -1;
+    s->loop = loop;
+    s->cfg = cfg;
+    s->prof = prof;
+    /* Preconditions: the Python edge validates; this guards other callers. An
+     * unknown stage, or a field out of its range (an unknown mode, load
+     * source), is refused, never mapped onto a known one. */
+    if (!loop || !cfg || !prof || !vp || !pt || !x0 || !config_ok(cfg) || !(vp->m_kg > 0.0) ||
+        !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) || !(vp->v_slip_eps_mps > 0.0) ||
+        !(vp->v_roll_eps_mps > 0.0) || !(vp->D_f > 0.0) || !(vp->B_f > 0.0) || op_loop_check(loop) != OP_OK ||
+        !profiles_ok(prof))
+        return OP_ERR_BAD_INPUT;
+    op_plant_run_begin(&s->plant, vp, pt, cfg, x0);
+    op_loop_reset(loop);
+    op_ref_reset(&prof->ref, &s->rs);
+    op_cursor_reset(&s->cur.grade);
+    op_cursor_reset(&s->cur.wind);
+    op_cursor_reset(&s->cur.aero);
+    op_cursor_reset(&s->cur.mu);
+    op_cursor_reset(&s->cur.pedal);
+    for (i = 0; i < 7; ++i) a->prev[i] = a->integ[i] = 0.0;
+    a->prev_e2 = a->prev_dT2 = a->e2 = a->dT2 = 0.0;
+    a->n_sat = a->n_above = a->n_past_peak = a->n_jerk = 0;
+    tire_f.B = vp->B_f;
+    tire_f.C = vp->C_f;
+    tire_f.D = vp->D_f;
+    a->slip_peak = op_tire_peak_slip(&tire_f);
+    a->road_mu_min = INFINITY;
+    /* friction estimation: the last drop of the road's friction and how long mu_hat took to find it */
+    a->road_mu_prev = NAN;
+    a->mu_err_max = a->slip_after = a->v_err_max = 0.0;
+    /* one-pedal driving: the furthest point reached and the largest roll back from it; the pedal's
+     * travel; the body's jerk */
+    a->x0 = a->x_last = a->x_far = x0[OP_X];
+    a->rollback = 0.0;
+    a->pedal_prev = NAN;
+    a->pedal_travel = 0.0;
+    a->a_prev = NAN;
+    a->jerk2 = 0.0;
+    /* friction brakes: energy, and the brake power at the start of the tick that ended (ZOH trapezoid) */
+    a->E_brake = a->P_brake_left = 0.0;
+    a->plant_steps = 0.0;
+    a->dropped = a->detected = a->estimating = a->k_drop = a->k_detect = 0;
+    for (i = 0; i < OP_N_METRICS; ++i) a->M[i] = 0.0;
+    s->limited = 0;
+    s->e_plant = 0.0;
+    s->status = OP_OK;
+    return OP_OK;
+}
+
+op_status op_sim_tick(op_sim *s, op_real *row)
+{
+    op_plant_run *pr = &s->plant;
+    op_metrics_acc *a = &s->acc;
+    op_tick_io *io = &s->io;
+    op_real *M = a->M;
+    const op_sim_config *cfg = s->cfg;
+    const op_profiles *prof = s->prof;
+    const op_vehicle_params *vp = &pr->pm.vp;
+    const int32_t k = pr->k;
+    const int32_t last = k == cfg->n_steps;
+    const op_real dt = cfg->dt_s;
+    const op_real t = (op_real)k * dt; /* t = k h (ARCHITECTURE principle 4) */
+    const op_real *y = pr->y;
+    const op_plant_out *o = &pr->o;
+    const op_ctrl_input *in = &io->in;
+    op_truth truth;
+    op_driver_input di;
+    op_real e, ev, T_req, P_before, P_after;
+    op_status st;
+
+    if (s->status != OP_OK) return s->status;
+    sample_env(prof, &s->cur, t, last, pr);
+    st = op_plant_run_eval(pr);
+    if (st != OP_OK) {
+        s->status = st;
+        return st;
+    }
+    a->x_last = y[OP_X];
+
+    /* the loop's stages (Fig. 7): sensor -> estimator -> driver -> controller -> actuator */
+    op_plant_run_truth(pr, t, &truth);
+    op_ref_eval(&prof->ref, &s->rs, t, (op_real)(k + 1) * dt, last, k + 1 == cfg->n_steps, &di.x_ref_m,
+                &di.v_ref_mps, &di.a_ref_mps2);
+    di.pedal = prof->pedal.n > 0 ? op_signal_eval(&prof->pedal, &s->cur.pedal, t, last) : NAN;
+    di.dt_s = dt;
+    di.ref = &prof->ref;
+    op_loop_tick(s->loop, &truth, y[OP_T], &di, pr->T_req_Nm, io);
+    T_req = io->ao.T_Nm;
+    if (k == 0 && cfg->torque_steady_init) {
+        op_plant_run_start_torque(pr, T_req);
+        /* the actuator's battery reads the hub torque the run starts with: this tick again, from its reset */
+        op_loop_restart_actuator(s->loop, io, y[OP_T]);
+    }
+    /* the brake energy of the tick that ended: its torques held, the wheels' speeds at both ends */
+    op_plant_run_hold(pr, T_req, io->ao.T_brake_f_Nm, io->ao.T_brake_r_Nm, &P_before, &P_after);
+    if (k > 0) a->E_brake += 0.5 * dt * (a->P_brake_left + P_before);
+    a->P_brake_left = P_after;
+
+    {
+        /* what limited the command at this tick (trace column `saturated`) */
+        const op_real road_mu = vp->D_f * pr->env.mu_scale;
+        s->limited = op_loop_limited(io, road_mu, o->Fz_f_N);
+        if (road_mu < a->road_mu_min) a->road_mu_min = road_mu;
+        if (isfinite(a->road_mu_prev) && road_mu < 0.8 * a->road_mu_prev) {
+            a->dropped = 1; /* a new drop: the clock starts again */
+            a->detected = 0;
+            a->k_drop = k;
+            a->slip_after = 0.0;
+        }
+        a->road_mu_prev = road_mu;
+        if (a->dropped) {
+            if (fabs(o->slip_f) > a->slip_after) a->slip_after = fabs(o->slip_f);
+            if (!a->detected && isfinite(in->k.mu_hat) && fabs(in->k.mu_hat - road_mu) <= 0.2 * road_mu) {
+                a->detected = 1;
+                a->k_detect = k;
+            }
+        }
+        if (fabs(in->k.v_mps - y[OP_V]) > a->v_err_max) a->v_err_max = fabs(in->k.v_mps - y[OP_V]);
+        if (isfinite(in->k.mu_hat)) {
+            a->estimating = 1;
+            if (fabs(in->k.mu_hat - road_mu) > a->mu_err_max) a->mu_err_max = fabs(in->k.mu_hat - road_mu);
+        }
+    }
+    /* the metrics measure the plant's error, not what a sensor made the controller believe */
+    ev = y[OP_V] - in->v_ref_mps;
+    e = cfg->mode == OP_MODE_SPEED ? ev : y[OP_X] - in->x_ref_m;
+    if (isnan(in->v_ref_mps)) e = ev = 0.0; /* no reference (a pedal drives): nothing to track */
+    s->e_plant = e;
+    if (y[OP_X] > a->x_far) a->x_far = y[OP_X];
+    if (a->x_far - y[OP_X] > a->rollback) a->rollback = a->x_far - y[OP_X];
+    if (isfinite(io->dr.pedal)) {
+        if (isfinite(a->pedal_prev)) a->pedal_travel += fabs(io->dr.pedal - a->pedal_prev);
+        a->pedal_prev = io->dr.pedal;
+    }
+    if (isfinite(a->a_prev) && k > 1) { /* not the first interval: the start from zero slip is no jerk felt */
+        const op_real j = (o->a_mps2 - a->a_prev) / dt;
+        a->jerk2 += j * j;
+        ++a->n_jerk;
+    }
+    a->a_prev = o->a_mps2;
+    record_metrics(M, a, k, dt, e, ev, y, o, &io->ao);
+    if (!last) {
+        /* time metrics count the ticks over which a state was held */
+        const int32_t past_peak = fabs(o->slip_f) > a->slip_peak;
+        if (fabs(o->mu_f) > cfg->mu_usable || past_peak) ++a->n_above;
+        if (past_peak) ++a->n_past_peak;
+        if (s->limited) ++a->n_sat;
+    }
+    if (row) write_row(row, t, y, o, io, &pr->env, T_req, s->limited, e, vp->D_f * pr->env.mu_scale);
+    s->k_end = k;
+    return OP_OK;
+}
+
+void op_sim_advance(op_sim *s)
+{
+    s->acc.plant_steps += (op_real)op_plant_run_advance(&s->plant);
+}
+
+void op_sim_metrics(const op_sim *s, op_real M[OP_N_METRICS])
+{
+    const op_metrics_acc *a = &s->acc;
+    const op_real dt = s->cfg->dt_s;
+    const op_real t_end = s->k_end > 0 ? (op_real)s->k_end * dt : 0.0;
+    int32_t i;
+    for (i = 0; i < OP_N_METRICS; ++i) M[i] = a->M[i];
+    M[OP_M_plant_steps] = a->plant_steps;
+    /* on a failure the metrics cover the ticks before it; no NaN is written */
+    finish_metrics(M, a, t_end, a->x0, a->x_last);
+    M[OP_M_time_above_mu_usable] = (op_real)a->n_above * dt;
+    M[OP_M_time_saturated] = (op_real)a->n_sat * dt;
+    M[OP_M_time_past_peak_slip] = (op_real)a->n_past_peak * dt;
+    M[OP_M_min_road_mu] = isfinite(a->road_mu_min) ? a->road_mu_min : s->plant.pm.vp.D_f;
+    M[OP_M_mu_hat_max_abs_error] = a->mu_err_max;
+    M[OP_M_speed_estimate_max_abs_error] = a->v_err_max;
+    /* a time metric is a tick count times dt, as the others */
+    M[OP_M_friction_drop_detect_time] =
+        !a->dropped || !a->estimating ? 0.0 : (op_real)((a->detected ? a->k_detect : s->k_end) - a->k_drop) * dt;
+    M[OP_M_peak_slip_after_drop] = a->dropped ? a->slip_after : 0.0;
+    M[OP_M_rollback] = a->rollback;
+    M[OP_M_brake_energy] = a->E_brake;
+    M[OP_M_regen_share] =
+        M[OP_M_regen_energy] + a->E_brake > 0.0 ? M[OP_M_regen_energy] / (M[OP_M_regen_energy] + a->E_brake) : 0.0;
+    M[OP_M_pedal_travel] = a->pedal_travel;
+    M[OP_M_jerk_rms] = a->n_jerk > 0 ? sqrt(a->jerk2 / (op_real)a->n_jerk) : 0.0;
 }
 
 op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt,
@@ -272,274 +563,36 @@ op_status op_sim_run(const op_vehicle_params *vp, const op_powertrain_params *pt
                      const op_profiles *prof, const op_real x0[OP_NX],
                      op_real *trace, int32_t trace_rows, op_sim_result *res)
 {
-    op_real y[OP_NX], f[OP_NX], jac[9];
-    op_real *M = res->metrics;
-    op_acc acc = {{0}, 0, 0, {0}, 0, 0};
-    op_plant_model pm;
-    op_env env;
-    op_env_cursors cur;
-    op_ref_state rs;
-    op_tire_params tire_f;
-    const op_real dt = cfg->dt_s;
-    const op_real w_max = 2.0 * cfg->v_max_mps / vp->r_w_m;
-    op_status st = OP_OK;
-    int32_t k, i, rows = 0;
-    /* tick counts of the time metrics (times are count * dt: no rounding drift) */
-    int64_t n_sat = 0, n_above = 0, n_past_peak = 0;
-    op_real T_req = 0.0, t = 0.0, x_last = x0[OP_X], slip_peak, road_mu_min = INFINITY;
-    /* friction estimation: the last drop of the road's friction and how long mu_hat took to find it */
-    op_real road_mu_prev = NAN, mu_err_max = 0.0, slip_after = 0.0, v_err_max = 0.0;
-    /* one-pedal driving: the furthest point reached and the largest roll back from it; the pedal's
-     * travel; the body's jerk */
-    op_real x_far = x0[OP_X], rollback = 0.0, pedal_prev = NAN, pedal_travel = 0.0, a_prev = NAN, jerk2 = 0.0;
-    /* friction brakes: energy, and the brake power at the start of the tick that ended (ZOH trapezoid) */
-    op_real E_brake = 0.0, P_brake_left = 0.0;
-    int64_t n_jerk = 0;
-    int32_t dropped = 0, detected = 0, estimating = 0, k_drop = 0, k_detect = 0;
-    op_env env_jac;            /* environment the cached Jacobian was evaluated in */
-    int32_t jac_age = 0, last_steps = 1;
-    const op_stage *sen, *est, *ctl, *act;
-    void *sp, *ss, *ep, *es, *cp, *cs, *ap, *as, *dp, *ds;
-    const op_stage *drv;
+    op_sim s;
+    op_status st;
+    int32_t i, rows = 0;
 
     res->status = OP_OK;
     res->k_end = 0;
     res->t_end_s = 0.0;
     res->n_trace_rows = 0;
-    for (i = 0; i < OP_N_METRICS; ++i) M[i] = 0.0;
-
-    /* Preconditions: the Python edge validates; this guards other callers. An
-     * unknown stage, or a field out of its range (an unknown mode, load
-     * source), is refused, never mapped onto a known one. */
-    if (!loop || !config_ok(cfg) || !(vp->m_kg > 0.0) || !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) ||
-        !(vp->v_slip_eps_mps > 0.0) || !(vp->v_roll_eps_mps > 0.0) || !(vp->D_f > 0.0) || !(vp->B_f > 0.0) ||
-        op_loop_check(loop) != OP_OK || !profiles_ok(prof)) {
-        res->status = OP_ERR_BAD_INPUT;
-        return OP_ERR_BAD_INPUT;
+    for (i = 0; i < OP_N_METRICS; ++i) res->metrics[i] = 0.0;
+    st = op_sim_begin(&s, vp, pt, loop, cfg, prof, x0);
+    if (st != OP_OK) {
+        res->status = st;
+        return st;
     }
     if (cfg->trace_every > 0 && (!trace || trace_rows < op_sim_trace_rows(cfg))) {
         res->status = OP_ERR_BUFFER;
         return OP_ERR_BUFFER;
     }
-    sen = loop->stage[OP_ROLE_SENSOR];
-    est = loop->stage[OP_ROLE_ESTIMATOR];
-    ctl = loop->stage[OP_ROLE_CONTROLLER];
-    act = loop->stage[OP_ROLE_ACTUATOR];
-    sp = &loop->params[OP_ROLE_SENSOR];
-    ss = &loop->state[OP_ROLE_SENSOR];
-    ep = &loop->params[OP_ROLE_ESTIMATOR];
-    es = &loop->state[OP_ROLE_ESTIMATOR];
-    cp = &loop->params[OP_ROLE_CONTROLLER];
-    cs = &loop->state[OP_ROLE_CONTROLLER];
-    ap = &loop->params[OP_ROLE_ACTUATOR];
-    as = &loop->state[OP_ROLE_ACTUATOR];
-    drv = loop->stage[OP_ROLE_DRIVER];
-    dp = &loop->params[OP_ROLE_DRIVER];
-    ds = &loop->state[OP_ROLE_DRIVER];
-
-    op_plant_init(&pm, vp, pt, dt / (op_real)cfg->substeps);
-    tire_f.B = vp->B_f;
-    tire_f.C = vp->C_f;
-    tire_f.D = vp->D_f;
-    slip_peak = op_tire_peak_slip(&tire_f);
-    for (i = 0; i < OP_NX; ++i) y[i] = x0[i];
-    /* wheels start rolling with zero slip */
-    y[OP_WF] = y[OP_V] / vp->r_w_m;
-    y[OP_WR] = y[OP_V] / vp->r_w_m;
-    op_loop_reset(loop);
-    op_ref_reset(&prof->ref, &rs);
-    op_cursor_reset(&cur.grade);
-    op_cursor_reset(&cur.wind);
-    op_cursor_reset(&cur.aero);
-    op_cursor_reset(&cur.mu);
-    op_cursor_reset(&cur.pedal);
-
-    env.grade_rad = 0.0;
-    env.sin_grade = 0.0;
-    env.cos_grade = 1.0;
-    env.T_brake_f_Nm = 0.0; /* the actuator's, held over each tick */
-    env.T_brake_r_Nm = 0.0;
-    for (k = 0; k <= cfg->n_steps; ++k) {
-        op_plant_out o;
-        op_truth truth;
-        op_meas meas;
-        op_ctrl_input in;
-        op_ctrl_output c;
-        op_driver_input di;
-        op_driver_output dr;
-        op_act_input ai;
-        op_act_output ao;
-        op_real e, ev;
-        int32_t limited;
-        const int32_t last = k == cfg->n_steps;
-        t = (op_real)k * dt; /* t = k h (ARCHITECTURE principle 4) */
-        sample_env(prof, &cur, k, t, last, y[OP_X], &env);
-        {
-            /* ROS2 is a W-method: reuse the Jacobian of a recent tick unless the
-             * environment changed or the last tick needed step control */
-            const int fresh = k == 0 || cfg->jac_every <= 1 || jac_age + 1 >= cfg->jac_every ||
-                              last_steps != 1 || env.grade_rad != env_jac.grade_rad ||
-                              env.mu_scale != env_jac.mu_scale || env.aero_factor != env_jac.aero_factor ||
-                              env.v_wind_mps != env_jac.v_wind_mps || env.T_brake_f_Nm != env_jac.T_brake_f_Nm ||
-                              env.T_brake_r_Nm != env_jac.T_brake_r_Nm;
-            op_plant_deriv(&pm, &env, y, T_req, f, &o, fresh ? jac : 0);
-            if (fresh) {
-                jac_age = 0;
-                env_jac = env;
-            } else {
-                ++jac_age;
-            }
-        }
-        if (!finite_state(y) || !isfinite(o.a_mps2)) { st = OP_ERR_NONFINITE; break; }
-        if (fabs(y[OP_V]) > cfg->v_max_mps || fabs(y[OP_WF]) > w_max || fabs(y[OP_WR]) > w_max) {
-            st = OP_ERR_DIVERGED;
-            break;
-        }
-        if (o.Fz_f_N < 0.0 || o.Fz_r_N < 0.0) { st = OP_ERR_WHEEL_LIFT; break; }
-        x_last = y[OP_X];
-
-        /* the loop's stages (Fig. 7): sensor -> estimator -> driver -> controller -> actuator */
-        fill_truth(&truth, vp, y, &o, &env, t);
-        sen->sensor(sp, ss, &truth, &meas);
-        est->estimator(ep, es, &meas, &in.k);
-        op_ref_eval(&prof->ref, &rs, t, (op_real)(k + 1) * dt, last, k + 1 == cfg->n_steps, &di.x_ref_m,
-                    &di.v_ref_mps, &di.a_ref_mps2);
-        /* the driver: the reference passed on, or a demand (a one-pedal map reads the pedal profile) */
-        di.k = in.k;
-        di.pedal = prof->pedal.n > 0 ? op_signal_eval(&prof->pedal, &cur.pedal, t, last) : NAN;
-        di.dt_s = dt;
-        di.ref = &prof->ref;
-        dr.hold = 0;
-        drv->driver(dp, ds, &di, &dr);
-        in.x_ref_m = dr.x_ref_m;
-        in.v_ref_mps = dr.v_ref_mps;
-        in.a_ref_mps2 = dr.a_ref_mps2;
-        in.demand = dr.demand;
-        in.T_dem_Nm = dr.T_dem_Nm;
-        in.T_applied_Nm = T_req; /* the request applied over the previous tick (0 before the first) */
-        in.dt_s = dt;
-        c.T_rear_Nm = 0.0; /* a law for the driven axle only */
-        c.Fmax_r_N = NAN;
-        ctl->controller(cp, cs, &in, &c);
-        ai.T_req_Nm = c.T_req_Nm;
-        ai.omega_f_radps = y[OP_WF];
-        ai.T_hub_Nm = y[OP_T];
-        ai.dt_s = dt;
-        ai.omega_r_radps = y[OP_WR];
-        ai.T_rear_Nm = c.T_rear_Nm;
-        ai.Fmax_f_N = c.Fmax_N;
-        ai.Fmax_r_N = c.Fmax_r_N;
-        ai.hold = dr.hold;
-        ao.T_brake_f_Nm = ao.T_brake_r_Nm = 0.0; /* an actuator without brakes */
-        act->actuator(ap, as, &ai, &ao);
-        T_req = ao.T_Nm;
-        if (k == 0 && cfg->torque_steady_init) {
-            y[OP_T] = T_req;
-            y[OP_DT] = 0.0;
-            op_plant_deriv(&pm, &env, y, T_req, f, &o, jac);
-            jac_age = 0;
-            env_jac = env;
-            /* the actuator's battery reads the hub torque the run starts with: this tick again, from
-             * its reset (its limits at the start do not depend on the hub torque: the same T_req) */
-            if (act->reset) act->reset(ap, as);
-            ai.T_hub_Nm = y[OP_T];
-            ao.T_brake_f_Nm = ao.T_brake_r_Nm = 0.0;
-            act->actuator(ap, as, &ai, &ao);
-        }
-        {
-            /* the brake energy of the tick that ended: its torques held, the wheels' speeds at both ends */
-            const op_real P_right = o.Fbrk_f_Nm * y[OP_WF] + o.Fbrk_r_Nm * y[OP_WR];
-            if (k > 0) E_brake += 0.5 * dt * (P_brake_left + P_right);
-            if (ao.T_brake_f_Nm != env.T_brake_f_Nm || ao.T_brake_r_Nm != env.T_brake_r_Nm) {
-                /* the brakes for the next tick: the plant's derivative and Jacobian with them */
-                env.T_brake_f_Nm = ao.T_brake_f_Nm;
-                env.T_brake_r_Nm = ao.T_brake_r_Nm;
-                op_plant_deriv(&pm, &env, y, T_req, f, &o, jac);
-                jac_age = 0;
-                env_jac = env;
-            }
-            P_brake_left = o.Fbrk_f_Nm * y[OP_WF] + o.Fbrk_r_Nm * y[OP_WR];
-        }
-        f[OP_DT] = pm.wn2 * (T_req - y[OP_T]) - pm.two_zw * y[OP_DT];
-
-        {
-            /* what limited the command at this tick (trace column `saturated`) */
-            const op_real road_mu = vp->D_f * env.mu_scale;
-            limited = (c.saturated ? 1 : 0) + (ao.clipped ? 2 : 0) +
-                      (fabs(c.Fxf_cmd_N) > road_mu * (o.Fz_f_N > 0.0 ? o.Fz_f_N : 0.0) ? 4 : 0);
-            if (road_mu < road_mu_min) road_mu_min = road_mu;
-            if (isfinite(road_mu_prev) && road_mu < 0.8 * road_mu_prev) {
-                dropped = 1; /* a new drop: the clock starts again */
-                detected = 0;
-                k_drop = k;
-                slip_after = 0.0;
-            }
-            road_mu_prev = road_mu;
-            if (dropped) {
-                if (fabs(o.slip_f) > slip_after) slip_after = fabs(o.slip_f);
-                if (!detected && isfinite(in.k.mu_hat) && fabs(in.k.mu_hat - road_mu) <= 0.2 * road_mu) {
-                    detected = 1;
-                    k_detect = k;
-                }
-            }
-            if (fabs(in.k.v_mps - y[OP_V]) > v_err_max) v_err_max = fabs(in.k.v_mps - y[OP_V]);
-            if (isfinite(in.k.mu_hat)) {
-                estimating = 1;
-                if (fabs(in.k.mu_hat - road_mu) > mu_err_max) mu_err_max = fabs(in.k.mu_hat - road_mu);
-            }
-        }
-        /* the metrics measure the plant's error, not what a sensor made the controller believe */
-        ev = y[OP_V] - in.v_ref_mps;
-        e = cfg->mode == OP_MODE_SPEED ? ev : y[OP_X] - in.x_ref_m;
-        if (isnan(in.v_ref_mps)) e = ev = 0.0; /* no reference (a pedal drives): nothing to track */
-        if (y[OP_X] > x_far) x_far = y[OP_X];
-        if (x_far - y[OP_X] > rollback) rollback = x_far - y[OP_X];
-        if (isfinite(dr.pedal)) {
-            if (isfinite(pedal_prev)) pedal_travel += fabs(dr.pedal - pedal_prev);
-            pedal_prev = dr.pedal;
-        }
-        if (isfinite(a_prev) && k > 1) { /* not the first interval: the start from zero slip is no jerk felt */
-            const op_real j = (o.a_mps2 - a_prev) / dt;
-            jerk2 += j * j;
-            ++n_jerk;
-        }
-        a_prev = o.a_mps2;
-        record_metrics(M, &acc, k, dt, e, ev, y, &o, &ao);
-        if (!last) {
-            /* time metrics count the ticks over which a state was held */
-            const int32_t past_peak = fabs(o.slip_f) > slip_peak;
-            if (fabs(o.mu_f) > cfg->mu_usable || past_peak) ++n_above;
-            if (past_peak) ++n_past_peak;
-            if (limited) ++n_sat;
-        }
-        if (cfg->trace_every > 0 && k % cfg->trace_every == 0) {
-            write_row(trace + (int64_t)rows * OP_N_TRACE, t, y, &o, &c, &in, &dr, &ao, &env, T_req, limited, e,
-                      vp->D_f * env.mu_scale);
-            ++rows;
-        }
-        res->k_end = k;
-        res->t_end_s = t;
-        if (last) break;
-        last_steps = op_plant_step_w(&pm, &env, T_req, dt, cfg->substeps, cfg->tol_mps, y, f, jac, jac_age == 0);
-        M[OP_M_plant_steps] += (op_real)last_steps;
+    for (;;) {
+        const int32_t k = s.plant.k;
+        op_real *row = cfg->trace_every > 0 && k % cfg->trace_every == 0 ? trace + (int64_t)rows * OP_N_TRACE : 0;
+        st = op_sim_tick(&s, row);
+        if (st != OP_OK) break;
+        if (row) ++rows;
+        if (k == cfg->n_steps) break;
+        op_sim_advance(&s);
     }
-    /* on a failure the metrics cover the ticks before it; no NaN is written */
-    finish_metrics(M, &acc, res->t_end_s, x0[OP_X], x_last);
-    M[OP_M_time_above_mu_usable] = (op_real)n_above * dt;
-    M[OP_M_time_saturated] = (op_real)n_sat * dt;
-    M[OP_M_time_past_peak_slip] = (op_real)n_past_peak * dt;
-    M[OP_M_min_road_mu] = isfinite(road_mu_min) ? road_mu_min : vp->D_f;
-    M[OP_M_mu_hat_max_abs_error] = mu_err_max;
-    M[OP_M_speed_estimate_max_abs_error] = v_err_max;
-    /* a time metric is a tick count times dt, as the others */
-    M[OP_M_friction_drop_detect_time] =
-        !dropped || !estimating ? 0.0 : (op_real)((detected ? k_detect : res->k_end) - k_drop) * dt;
-    M[OP_M_peak_slip_after_drop] = dropped ? slip_after : 0.0;
-    M[OP_M_rollback] = rollback;
-    M[OP_M_brake_energy] = E_brake;
-    M[OP_M_regen_share] = M[OP_M_regen_energy] + E_brake > 0.0 ? M[OP_M_regen_energy] / (M[OP_M_regen_energy] + E_brake) : 0.0;
-    M[OP_M_pedal_travel] = pedal_travel;
-    M[OP_M_jerk_rms] = n_jerk > 0 ? sqrt(jerk2 / (op_real)n_jerk) : 0.0;
+    res->k_end = s.k_end > 0 ? s.k_end : 0;
+    res->t_end_s = (op_real)res->k_end * cfg->dt_s;
+    op_sim_metrics(&s, res->metrics);
     res->n_trace_rows = rows;
     res->status = st;
     return st;

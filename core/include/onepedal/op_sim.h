@@ -185,6 +185,97 @@ int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op
 /** Rows of trace a run needs for a given decimation. */
 int32_t op_sim_trace_rows(const op_sim_config *cfg);
 
+/** Cursors of the environment signals (one per channel). */
+typedef struct {
+    op_cursor grade, wind, aero, mu, pedal;
+} op_env_cursors;
+
+/**
+ * The plant side of a run, tick by tick: the state, the environment held over the
+ * tick, the cached Jacobian of the W-method and what the plant computed at the tick.
+ * Used by ::op_sim and by the plant FMU (docs/fmu.md), so both integrate alike.
+ * Plain data, owned by the caller.
+ */
+typedef struct {
+    op_plant_model pm;
+    op_real y[OP_NX];        /**< state at the tick */
+    op_real f[OP_NX];        /**< its derivative (with the request held over the tick, once held) */
+    op_real jac[9];          /**< Jacobian of the wheel/vehicle block (op_plant_deriv) */
+    op_env env;              /**< environment held over the tick (brakes included) */
+    op_env env_jac;          /**< environment the cached Jacobian was evaluated in */
+    op_plant_out o;          /**< forces, slips and loads at the tick */
+    op_real T_req_Nm;        /**< torque request held over the tick that ended (0 before the first) [N m] */
+    op_real dt_s, tol_mps, v_max_mps, w_max_radps;
+    int32_t substeps, jac_every;
+    int32_t jac_age;         /**< ticks since the Jacobian was evaluated */
+    int32_t last_steps;      /**< accepted steps of the tick that ended */
+    int32_t k;               /**< the tick the state belongs to */
+} op_plant_run;
+
+/** Start the plant at x0 (the wheels rolling with zero slip), tick 0; the environment zero. */
+void op_plant_run_begin(op_plant_run *pr, const op_vehicle_params *vp, const op_powertrain_params *pt,
+                        const op_sim_config *cfg, const op_real x0[OP_NX]);
+/** Set the environment of the tick (grade incl. offset [rad], wind [m/s], aero factor, friction scale). */
+void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps, op_real aero_factor,
+                          op_real mu_scale);
+/** Evaluate the plant at the tick (the Jacobian when due) and check the state:
+ *  OP_OK, OP_ERR_NONFINITE, OP_ERR_DIVERGED or OP_ERR_WHEEL_LIFT. */
+op_status op_plant_run_eval(op_plant_run *pr);
+/** The true outputs at the tick, what a sensor stage looks at. */
+void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr);
+/** sim.torque_steady_init at tick 0: the powertrain starts at the first request (no transient). */
+void op_plant_run_start_torque(op_plant_run *pr, op_real T_req_Nm);
+/**
+ * Hold the actuator's request and brake torques over the tick.
+ * @param P_brake_before brake power at the tick with the brakes of the tick that ended [W]
+ * @param P_brake_after  brake power at the tick with the new brakes [W]
+ */
+void op_plant_run_hold(op_plant_run *pr, op_real T_req_Nm, op_real T_brake_f_Nm, op_real T_brake_r_Nm,
+                       op_real *P_brake_before, op_real *P_brake_after);
+/** Integrate over the tick to the next one (k + 1); returns the accepted steps. */
+int32_t op_plant_run_advance(op_plant_run *pr);
+
+/** Running accumulators of the metrics (op_sim). */
+typedef struct {
+    op_real prev[7];   /**< |e|, |T|, |T w|, max(Tw,0), max(-Tw,0), battery power, regen power at the previous tick */
+    op_real prev_e2, prev_dT2, integ[7], e2, dT2;
+    int64_t n_sat, n_above, n_past_peak, n_jerk; /**< tick counts of the time metrics (time = count * dt) */
+    op_real slip_peak, road_mu_min, road_mu_prev, mu_err_max, slip_after, v_err_max;
+    op_real x0, x_last, x_far, rollback, pedal_prev, pedal_travel, a_prev, jerk2, E_brake, P_brake_left, plant_steps;
+    int32_t dropped, detected, estimating, k_drop, k_detect;
+    op_real M[OP_N_METRICS]; /**< the maxima and finals recorded so far */
+} op_metrics_acc;
+
+/**
+ * A closed-loop run tick by tick (op_sim_run is begin, then tick and advance to the
+ * end). The closed-loop FMU steps it between communication points.
+ * Plain data, owned by the caller; it points at the loop, config and profiles it began with.
+ */
+typedef struct {
+    op_plant_run plant;
+    op_loop *loop;
+    const op_sim_config *cfg;
+    const op_profiles *prof;
+    op_env_cursors cur;
+    op_ref_state rs;
+    op_metrics_acc acc;
+    op_tick_io io;           /**< the stages' inputs and outputs at the tick */
+    int32_t limited;         /**< trace column saturated at the tick */
+    op_real e_plant;         /**< the plant's tracking error at the tick */
+    int32_t k_end;           /**< last tick evaluated without failure (-1 before the first) */
+    op_status status;        /**< OP_OK until a tick fails (the run then stops) */
+} op_sim;
+
+/** Check the inputs and start the run at tick 0 (nothing evaluated yet). OP_OK or OP_ERR_BAD_INPUT. */
+op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertrain_params *pt, op_loop *loop,
+                       const op_sim_config *cfg, const op_profiles *prof, const op_real x0[OP_NX]);
+/** Evaluate tick s->plant.k: environment, plant, stages, metrics; a trace row into @p row unless NULL. */
+op_status op_sim_tick(op_sim *s, op_real *row);
+/** Integrate to the next tick (after op_sim_tick returned OP_OK and the run is not at its last tick). */
+void op_sim_advance(op_sim *s);
+/** The run's metrics over the ticks evaluated so far (a run's final metrics at its end). */
+void op_sim_metrics(const op_sim *s, op_real M[OP_N_METRICS]);
+
 /**
  * @brief Run one closed-loop simulation.
  * @param loop    the stages (op_loop.h); their states are reset at the start and
