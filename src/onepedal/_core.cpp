@@ -18,6 +18,7 @@
 extern "C" {
 #include "onepedal/op_bound.h"
 #include "onepedal/op_sim.h"
+#include "op_fmu.h"
 }
 
 namespace nb = nanobind;
@@ -622,6 +623,20 @@ NB_MODULE(_core, m) {
     m.def("speed_reach", &speed_reach, nb::arg("vehicle"), nb::arg("grade"), nb::arg("wind"), nb::arg("aero"),
           nb::arg("mu"), nb::arg("h"), nb::arg("k0"), nb::arg("v0"),
           "Interval of speeds reachable at each tick from v0 at tick k0 (op_speed_reach, no tube).");
+    m.def("fmu_variables", [](int kind) {
+        // the FMU's inputs and outputs, from the tables of core/fmu/op_fmu.h (modelDescription.xml's source)
+        nb::list outs, ins;
+        for (int32_t i = 0; i < op_fmu_n_outputs(kind); ++i)
+            outs.append(nb::make_tuple(std::string(op_fmu_output_name(kind, i)), std::string(op_fmu_output_unit(kind, i)),
+                                       std::string(op_fmu_output_desc(kind, i))));
+        for (int32_t i = 0; i < op_fmu_n_inputs(kind); ++i)
+            ins.append(nb::make_tuple(std::string(op_fmu_input_name(kind, i)), std::string(op_fmu_input_unit(kind, i)),
+                                      op_fmu_input_start(kind, i), std::string(op_fmu_input_desc(kind, i))));
+        nb::dict d;
+        d["outputs"] = outs;
+        d["inputs"] = ins;
+        return d;
+    }, nb::arg("kind"), "Inputs (name, unit, start, desc) and outputs (name, unit, desc) of an FMU kind (op_fmu.h).");
     m.def("trace_columns", &trace_columns);
     m.def("metric_list", &metric_list);
     m.def("vehicle_fields", &vehicle_fields);

@@ -543,6 +543,18 @@ def reference_constants(kind: str, x0: Any, v0: Any) -> tuple[Any, Any]:
 CONTROLLER_KINDS = stg.names("controller")
 
 
+#: The scenario key each field of op_vehicle_params (op_plant.h) is filled from: the one table,
+#: read by :func:`c_params` and by the FMU exporter (both tires take tire.B, C and D).
+VEHICLE_KEYS = dict(m_kg="vehicle.mass", lf_m="vehicle.lf", lr_m="vehicle.lr", h_cg_m="vehicle.h_cg",
+                    h_a_m="vehicle.h_a", cd="vehicle.cd", area_m2="vehicle.area", rho_kgpm3="vehicle.rho",
+                    g_mps2="vehicle.g", r_w_m="vehicle.wheel_radius", J_w_kgm2="vehicle.wheel_inertia",
+                    f_roll="vehicle.f_roll", v_roll_eps_mps="vehicle.v_roll_eps", v_slip_eps_mps="tire.v_slip_eps",
+                    v_brake_eps_mps="vehicle.brake_stick_speed", B_f="tire.B", C_f="tire.C", D_f="tire.D",
+                    B_r="tire.B", C_r="tire.C", D_r="tire.D")
+#: The same for op_powertrain_params.
+POWERTRAIN_KEYS = dict(omega_n_radps="powertrain.omega_n", zeta="powertrain.zeta")
+
+
 def c_params(sc: Any, kind: str) -> tuple[dict, dict, dict]:
     """C-level parameter dicts from a scenario: the plant's (op_vehicle_params, op_powertrain_params)
     and the loop's (each stage with the fields of its table, filled from their scenario keys).
@@ -551,13 +563,8 @@ def c_params(sc: Any, kind: str) -> tuple[dict, dict, dict]:
     scenario's attributes, so the batch API evaluates it once with numpy arrays in place of varied
     values. An unknown stage or choice raises ScenarioError naming the key; nothing maps onto a known one.
     """
-    veh, tire, pt = sc.vehicle, sc.tire, sc.powertrain
-    vehicle = dict(m_kg=veh.mass, lf_m=veh.lf, lr_m=veh.lr, h_cg_m=veh.h_cg, h_a_m=veh.h_a, cd=veh.cd,
-                   area_m2=veh.area, rho_kgpm3=veh.rho, g_mps2=veh.g, r_w_m=veh.wheel_radius,
-                   J_w_kgm2=veh.wheel_inertia, f_roll=veh.f_roll, v_roll_eps_mps=veh.v_roll_eps,
-                   v_slip_eps_mps=tire.v_slip_eps, v_brake_eps_mps=veh.brake_stick_speed, B_f=tire.B, C_f=tire.C, D_f=tire.D,
-                   B_r=tire.B, C_r=tire.C, D_r=tire.D)
-    powertrain = dict(omega_n_radps=pt.omega_n, zeta=pt.zeta)
+    vehicle = {name: stg.resolve_key(sc, key) for name, key in VEHICLE_KEYS.items()}
+    powertrain = {name: stg.resolve_key(sc, key) for name, key in POWERTRAIN_KEYS.items()}
     if kind not in CONTROLLER_KINDS:
         raise ScenarioError([f"unknown controller '{kind}' (one of {', '.join(CONTROLLER_KINDS)})"], "controller.kind")
     from .schema import DEMANDING_DRIVERS

@@ -1,0 +1,255 @@
+/**
+ * @file op_fmu.h
+ * @brief The model behind onepedal's FMUs (FMI 2.0 and 3.0 co-simulation, docs/fmu.md):
+ *        the closed loop, the plant, or the controller, built from the same core as
+ *        `onepedal run`, with its scenario read from the FMU's resources.
+ *
+ * The FMI wrappers (fmi2.c, fmi3.c) only translate calls; every number comes from
+ * here and from the core. The variable tables below are the one source of the
+ * inputs and outputs: the Python exporter reads them (through the binding) to write
+ * modelDescription.xml, so the two cannot disagree.
+ *
+ * Value references: 0 is time (FMI 3's independent variable), outputs are
+ * 1..n_out, inputs follow, then the parameters of the resource file in its order.
+ *
+ * @note Not ECU code: it reads a file and allocates its instance (the FMU's
+ *       environment owns it); the core it calls stays heap-free.
+ */
+#ifndef ONEPEDAL_OP_FMU_H
+#define ONEPEDAL_OP_FMU_H
+
+#include "onepedal/op_sim.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** FMU kinds. */
+typedef enum { OP_FMU_CLOSED_LOOP = 0, OP_FMU_PLANT = 1, OP_FMU_CONTROLLER = 2, OP_FMU_N_KINDS = 3 } op_fmu_kind;
+
+/* Inputs: X(name, unit, start, desc); outputs: X(name, unit, desc). */
+/** Plant FMU inputs (held over the communication step). */
+#define OP_FMU_PLANT_INPUTS(X)                                                                                \
+    X(torque_request, "N*m", 0.0, "torque request held over the step: the controller's output (the powertrain lag follows it)") \
+    X(brake_f, "N*m", 0.0, "front friction brake torque held over the step (>= 0, it opposes the rotation)")       \
+    X(brake_r, "N*m", 0.0, "rear friction brake torque held over the step (>= 0)")                                 \
+    X(env_grade, "rad", 0.0, "road slope, grade offset included (read only with fmu.environment = 1: inputs)")     \
+    X(env_wind, "m/s", 0.0, "wind speed, positive = head wind (fmu.environment = 1)")                             \
+    X(env_aero_factor, "-", 1.0, "aero force multiplier (fmu.environment = 1)")                                   \
+    X(env_mu_scale, "-", 1.0, "road friction scale on tire D (fmu.environment = 1)")
+
+/** Plant FMU outputs (at the communication point). */
+#define OP_FMU_PLANT_OUTPUTS(X)                                                                               \
+    X(x, "m", "position")                                                                                     \
+    X(v, "m/s", "speed")                                                                                      \
+    X(omega_f, "rad/s", "front axle wheel speed")                                                            \
+    X(omega_r, "rad/s", "rear axle wheel speed")                                                             \
+    X(a, "m/s^2", "vehicle acceleration dv/dt")                                                              \
+    X(torque, "N*m", "torque at the front hub: the powertrain's output (Eq. 10)")                              \
+    X(T_hub, "N*m", "the powertrain's torque less the front friction brake's (what a brake pressure sensor gives)") \
+    X(Fx_f, "N", "front axle longitudinal force")                                                            \
+    X(Fx_r, "N", "rear axle longitudinal force")                                                             \
+    X(Fx_r_free, "N", "rear axle force less its friction brake's B_r/r: the free-rolling resistance")         \
+    X(Fz_f, "N", "front axle load")                                                                          \
+    X(Fz_r, "N", "rear axle load")                                                                           \
+    X(mu_f, "-", "front friction coefficient Fx_f/Fz_f")                                                     \
+    X(mu_r, "-", "rear friction coefficient Fx_r/Fz_r")                                                      \
+    X(slip_f, "-", "front longitudinal slip")                                                                \
+    X(slip_r, "-", "rear longitudinal slip")                                                                 \
+    X(Fa, "N", "aero force")                                                                                 \
+    X(grade, "rad", "road slope the plant drives on")                                                        \
+    X(wind, "m/s", "wind speed, positive = head wind")                                                       \
+    X(aero_factor, "-", "aero force multiplier")                                                             \
+    X(mu_scale, "-", "road friction scale on tire D")                                                        \
+    X(mu_road, "-", "peak friction the road offers the front tire, D*mu_scale")                              \
+    X(status, "-", "0 running; 1 non-finite state, 2 diverged, 3 wheel lift (the FMU then returns an error)")
+
+/** Controller FMU inputs: the plant's true outputs its sensor stage looks at, and the reference. */
+#define OP_FMU_CONTROLLER_INPUTS(X)                                                                           \
+    X(x, "m", 0.0, "position")                                                                                     \
+    X(v, "m/s", 0.0, "speed")                                                                                      \
+    X(omega_f, "rad/s", 0.0, "front axle wheel speed (also the inverter's own)")                                  \
+    X(omega_r, "rad/s", 0.0, "rear axle wheel speed (the brake system's own)")                                    \
+    X(a, "m/s^2", 0.0, "vehicle acceleration")                                                                    \
+    X(torque, "N*m", 0.0, "the powertrain's torque now (the inverter's own, exact; the actuator reads it)")         \
+    X(T_hub, "N*m", 0.0, "torque the front wheel gets: the powertrain's less the front brake's")                   \
+    X(grade, "rad", 0.0, "road slope")                                                                            \
+    X(Fa, "N", 0.0, "aero force (ideal sensing only)")                                                            \
+    X(Fx_r_free, "N", 0.0, "rear axle free-rolling force (ideal sensing only)")                                   \
+    X(Fz_f, "N", 0.0, "front axle load (ideal sensing only)")                                                     \
+    X(mu_road, "-", 0.0, "peak friction the road offers (ideal sensing only)")                                    \
+    X(ref_x, "m", 0.0, "reference position (read only with fmu.reference = 1: inputs)")                           \
+    X(ref_v, "m/s", 0.0, "reference speed (fmu.reference = 1)")                                                   \
+    X(ref_a, "m/s^2", 0.0, "reference acceleration (fmu.reference = 1)")                                          \
+    X(ref_pedal, "-", 0.0, "pedal position in [0, 1] (fmu.reference = 1; read only where the scenario drives by pedal)")
+
+/** Controller FMU outputs: the command held over the step and the law's diagnostics (trace names). */
+#define OP_FMU_CONTROLLER_OUTPUTS(X)                                                                          \
+    X(torque_request, "N*m", "torque request after the actuator limits, held over the step")                 \
+    X(torque_request_raw, "N*m", "torque from the inverse dynamics before the limits")                       \
+    X(brake_f, "N*m", "front friction brake torque held over the step")                                      \
+    X(brake_r, "N*m", "rear friction brake torque held over the step")                                       \
+    X(Fx_f_cmd, "N", "front force asked for by the control law")                                             \
+    X(Fx_max, "N", "force bound the law used (FCTS: mu_usable*Fz_f; NaN for a law without one)")              \
+    X(F_net, "N", "net force F of Eq. 17 / Eq. 34")                                                          \
+    X(gain, "N", "m*K (speed) or m*K2 (position) used by the law")                                           \
+    X(saturated, "-", "what limited the command: 1 the law saturated, 2 the actuator clipped, 4 the force exceeded the road's peak") \
+    X(error_known, "-", "tracking error as the controller knew it (m/s in speed mode, m in position mode)")    \
+    X(x_ref, "m", "reference position the controller tracked")                                               \
+    X(v_ref, "m/s", "reference speed the controller tracked")                                                \
+    X(a_ref, "m/s^2", "reference acceleration the controller tracked")                                       \
+    X(pedal, "-", "pedal position the driver's demand came from (NaN without a pedal)")                      \
+    X(torque_demand, "N*m", "wheel torque the driver demanded (NaN where the controller tracks a reference)") \
+    X(mu_hat, "-", "the estimator's peak friction (NaN without a friction estimator)")                       \
+    X(mu_conf, "-", "confidence of mu_hat in [0, 1]")                                                        \
+    X(v_hat, "m/s", "speed the controller knows")                                                            \
+    X(a_hat, "m/s^2", "acceleration the controller knows")                                                   \
+    X(grade_hat, "rad", "road slope the controller knows")                                                   \
+    X(Fz_f_hat, "N", "front load the controller knows")                                                      \
+    X(omega_f_meas, "rad/s", "front wheel speed the controller knows")                                       \
+    X(P_batt, "W", "power drawn from the battery (negative: charging)")                                      \
+    X(soc, "-", "battery state of charge (NaN without a battery model)")
+
+enum {
+#define OP_FMU_ENUM_PI(name, unit, start, desc) OP_FMU_PI_##name,
+    OP_FMU_PLANT_INPUTS(OP_FMU_ENUM_PI) OP_FMU_N_PLANT_IN
+#undef OP_FMU_ENUM_PI
+};
+enum {
+#define OP_FMU_ENUM_PO(name, unit, desc) OP_FMU_PO_##name,
+    OP_FMU_PLANT_OUTPUTS(OP_FMU_ENUM_PO) OP_FMU_N_PLANT_OUT
+#undef OP_FMU_ENUM_PO
+};
+enum {
+#define OP_FMU_ENUM_CI(name, unit, start, desc) OP_FMU_CI_##name,
+    OP_FMU_CONTROLLER_INPUTS(OP_FMU_ENUM_CI) OP_FMU_N_CTRL_IN
+#undef OP_FMU_ENUM_CI
+};
+enum {
+#define OP_FMU_ENUM_CO(name, unit, desc) OP_FMU_CO_##name,
+    OP_FMU_CONTROLLER_OUTPUTS(OP_FMU_ENUM_CO) OP_FMU_N_CTRL_OUT
+#undef OP_FMU_ENUM_CO
+};
+/** Closed-loop FMU outputs: the trace columns but t (time is the FMU's), the metrics so far, status. */
+#define OP_FMU_N_CL_OUT (OP_N_TRACE - 1 + OP_N_METRICS + 1)
+
+/** Largest counts of the resource file (the instance is one block of fixed size). */
+#define OP_FMU_MAX_PARAMS 400
+#define OP_FMU_MAX_TARGETS 400
+#define OP_FMU_MAX_FACTORS 4
+#define OP_FMU_MAX_OUT 160
+#define OP_FMU_MAX_IN 32
+#define OP_FMU_NAME_LEN 96
+/** Knots of all signals together (a cycle has about 2,000; a CSV profile may have more). */
+#define OP_FMU_MAX_KNOTS 2000000
+
+/** Names, units and descriptions of a kind's inputs and outputs (NULL out of range). */
+int32_t op_fmu_n_outputs(int32_t kind);
+int32_t op_fmu_n_inputs(int32_t kind);
+const char *op_fmu_output_name(int32_t kind, int32_t i);
+const char *op_fmu_output_unit(int32_t kind, int32_t i);
+const char *op_fmu_output_desc(int32_t kind, int32_t i);
+const char *op_fmu_input_name(int32_t kind, int32_t i);
+const char *op_fmu_input_unit(int32_t kind, int32_t i);
+const char *op_fmu_input_desc(int32_t kind, int32_t i);
+/** Start value of input i. */
+op_real op_fmu_input_start(int32_t kind, int32_t i);
+
+/** Where a target of the resource file writes. */
+typedef enum {
+    OP_FMU_DEST_VEHICLE = 0, OP_FMU_DEST_POWERTRAIN = 1, OP_FMU_DEST_STAGE = 2, OP_FMU_DEST_CONFIG = 3,
+    OP_FMU_DEST_X0 = 4, OP_FMU_DEST_REF_X0 = 5, OP_FMU_DEST_REF_V0 = 6, OP_FMU_DEST_GRADE_OFFSET = 7,
+    OP_FMU_DEST_ENV_SOURCE = 8, OP_FMU_DEST_REF_SOURCE = 9
+} op_fmu_dest;
+
+/** One C value computed from parameters: scale * prod P[i]^pow (a scenario key, or a product or
+ *  quotient of keys, as the field tables name them); rounded to a whole number where asked. */
+typedef struct {
+    int32_t dest, role, index, round_;
+    const op_field *field;   /**< the field written (stage and config destinations) */
+    op_real scale;
+    int32_t nf;
+    int32_t f_param[OP_FMU_MAX_FACTORS];
+    op_real f_pow[OP_FMU_MAX_FACTORS];
+    char name[OP_FMU_NAME_LEN]; /**< the C name, for messages */
+} op_fmu_target;
+
+/** One parameter (an FMI variable named by its scenario key). */
+typedef struct {
+    char name[OP_FMU_NAME_LEN];
+    char unit[32];
+    int32_t is_int;
+    int32_t tunable;
+    int32_t locked;          /**< 1: the value must stay the start (the reason is in `why`) */
+    op_real start, lo, hi;
+    int32_t lo_open, hi_open, has_lo, has_hi;
+    char why[160];
+} op_fmu_param;
+
+/** Lifecycle of an instance (the FMI states the wrappers enforce). */
+typedef enum { OP_FMU_INSTANTIATED = 0, OP_FMU_INIT = 1, OP_FMU_STEP = 2, OP_FMU_TERMINATED = 3, OP_FMU_FAILED = 4 } op_fmu_mode;
+
+/** Logger: the wrapper's translation to the FMI callback (status 0 ok, 1 warning, 3 error). */
+typedef void (*op_fmu_log_fn)(void *env, int32_t status, const char *category, const char *message);
+
+typedef struct {
+    int32_t kind;
+    int32_t mode;
+    op_fmu_log_fn log;
+    void *log_env;
+    int32_t logging_on;
+    /* the scenario, as the resource file gives it */
+    char stage_name[OP_N_ROLES][48];
+    int32_t n_params, n_targets;
+    op_fmu_param par[OP_FMU_MAX_PARAMS];
+    op_real P[OP_FMU_MAX_PARAMS];
+    op_fmu_target tgt[OP_FMU_MAX_TARGETS];
+    op_real *knots;          /**< every signal's s and y (one allocation) */
+    int32_t n_knots;
+    int32_t ref_kind;
+    /* the C structs the targets fill */
+    op_vehicle_params vp;
+    op_powertrain_params pt;
+    op_loop loop;
+    op_sim_config cfg;
+    op_profiles prof;
+    op_real x0[OP_NX];
+    int32_t env_from_inputs, ref_from_inputs;
+    /* the run */
+    op_sim sim;              /**< closed loop */
+    op_plant_run plant;      /**< plant */
+    op_env_cursors cur;      /**< plant: environment cursors; controller: pedal */
+    op_ref_state rs;         /**< controller: the scenario's reference */
+    op_tick_io io;           /**< controller */
+    op_real T_applied_Nm;    /**< controller: the request of the previous tick */
+    int32_t k;               /**< tick (closed loop, controller) */
+    int32_t stepped;         /**< plant: a step was taken */
+    op_real time_s;
+    op_real u[OP_FMU_MAX_IN];
+    op_real y[OP_FMU_MAX_OUT];
+    char msg[640];
+} op_fmu;
+
+/** Read the resource file into a zeroed instance; OP_OK or OP_ERR_BAD_INPUT (logged). */
+int32_t op_fmu_load(op_fmu *m, const char *path);
+/** Free what op_fmu_load allocated. */
+void op_fmu_free(op_fmu *m);
+/** Parameters back to their start values, the run to its start (fmiReset). */
+void op_fmu_reset(op_fmu *m);
+/** Variable count: 1 (time) + outputs + inputs + parameters. */
+int32_t op_fmu_n_vars(const op_fmu *m);
+/** Read a Real variable (value reference vr); OP_OK or OP_ERR_BAD_INPUT (logged). */
+int32_t op_fmu_get(op_fmu *m, uint32_t vr, op_real *v);
+/** Write a Real or Integer variable: an input, or a parameter in its range and mode; logged on refusal. */
+int32_t op_fmu_set(op_fmu *m, uint32_t vr, op_real v);
+/** Whether vr is an Integer parameter (its FMI type). */
+int32_t op_fmu_is_int(const op_fmu *m, uint32_t vr);
+/** Apply the parameters and start the run at t0 (exitInitializationMode); logged on failure. */
+int32_t op_fmu_start(op_fmu *m, op_real t0_s);
+/** Advance from t to t + h (doStep); logged on failure. */
+int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
