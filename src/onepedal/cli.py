@@ -23,7 +23,7 @@ EPILOG_MAIN = """examples:
   onepedal run my.toml --controller fc --out out/fc
   onepedal reproduce                             # the paper's study -> out/report.html
 
-commands: list, show, validate, run, reproduce; 'onepedal CMD --help' for each.
+commands: list, show, validate, run, compare, export-fmu, reproduce; 'onepedal CMD --help' for each.
 exit codes: 0 ok, 2 bad input (scenario, key, value, file), 3 run diverged/stopped early
 (results up to then are written), 1 unexpected error.
 scenario keys, units, ranges and defaults: docs/scenarios.md"""
@@ -317,6 +317,36 @@ def _cmd_compare(args) -> int:
     return EXIT_OK
 
 
+EPILOG_FMU = """examples:
+  onepedal export-fmu closed-loop --scenario paper-speed --fmi 2 -o out/paper_speed.fmu
+  onepedal export-fmu controller --scenario paper-position --controller fcts --fmi 3 -o out/fcts.fmu
+  onepedal export-fmu plant --scenario my_car.toml --set vehicle.mass=1600 --fmi 2 -o out/plant.fmu
+  onepedal export-fmu closed-loop --fmi 3 --source-only -o out/src.fmu   # then: fmpy compile out/src.fmu
+
+closed-loop: the whole scenario (its road and reference inside); outputs the trace columns and metrics.<name>
+(the metrics so far); any communication step that is a whole number of controller ticks.
+plant: inputs torque_request, brake_f, brake_r (and the road as inputs with fmu.environment = 1); any step.
+controller: the plant's outputs in, the command held over the step out; its step is controller.sample_time.
+Parameters are the scenario keys (vehicle.mass, tire.D, controller.K, ...) with the schema's units, ranges and
+the scenario's values as start values. Needs FMPy (pip install 'onepedal[fmu]') and a C compiler; docs/fmu.md.
+"""
+
+
+def _cmd_export_fmu(args) -> int:
+    from .fmu import FmuError, export_fmu
+
+    try:
+        out = export_fmu(args.kind, args.out, scenario=args.scenario, controller=args.controller, fmi=args.fmi,
+                         overrides=_parse_sets(args.set), source_only=args.source_only)
+    except FmuError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.quiet:
+        print(f"wrote {out} (FMI {args.fmi}.0 co-simulation, {args.kind}"
+              f"{', sources only: fmpy compile ' + str(out) if args.source_only else ''})")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="onepedal", description="Friction-aware longitudinal control of electric vehicles.",
                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG_MAIN)
@@ -368,6 +398,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="tables only")
     s.add_argument("--quiet", "-q", action="store_true", help="no progress or summary")
     s.set_defaults(func=_cmd_compare)
+
+    s = sub.add_parser("export-fmu", help="write an FMI 2.0 or 3.0 co-simulation FMU", epilog=EPILOG_FMU,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("kind", choices=["closed-loop", "plant", "controller"], help="what the FMU holds")
+    s.add_argument("--scenario", default="paper-speed", help="built-in name or TOML file (default: paper-speed)")
+    s.add_argument("--controller", default=None, choices=_controller_names(), metavar="NAME",
+                   help="override controller.kind (" + ", ".join(_controller_names()) + ")")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a dotted key first")
+    s.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version (default: 2)")
+    s.add_argument("-o", "--out", required=True, help="the .fmu file to write")
+    s.add_argument("--source-only", action="store_true", help="no binary: the FMU carries its C sources only")
+    s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
+    s.set_defaults(func=_cmd_export_fmu)
 
     s = sub.add_parser("reproduce", help="rerun the paper's study and write the report", epilog=EPILOG_REPRODUCE,
                        formatter_class=argparse.RawDescriptionHelpFormatter)

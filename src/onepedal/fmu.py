@@ -39,7 +39,8 @@ from . import stages as stg
 from .scenario import (POWERTRAIN_KEYS, VEHICLE_KEYS, ScenarioError, compile_scenario, load_scenario,
                        reference_constants)
 
-__all__ = ["KINDS", "FmuError", "Parameter", "export_fmu", "parameters", "variables", "sources_dir"]
+__all__ = ["KINDS", "FmuError", "Parameter", "export_fmu", "cosimulate", "parameters", "variables",
+           "sources_dir", "build_binary"]
 
 #: FMU kinds, as op_fmu.h numbers them.
 KINDS = {"closed-loop": 0, "plant": 1, "controller": 2}
@@ -574,3 +575,103 @@ def _add_binary(root: Path, files: list[tuple[Path, str]], model_id: str, fmi: i
     dst = root / "binaries" / plat / f"{model_id}{ext}"
     dst.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(lib, dst)
+
+
+# --------------------------------------------------------------------------- a master
+
+def _slave(path: Path, name: str):
+    from fmpy import extract, read_model_description
+
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    if md.fmiVersion.startswith("2"):
+        from fmpy.fmi2 import FMU2Slave
+
+        f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=name)
+        f.instantiate()
+        get, put = f.getReal, f.setReal
+    else:
+        from fmpy.fmi3 import FMU3Slave
+
+        f = FMU3Slave(guid=md.instantiationToken, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=name)
+        f.instantiate()
+        get, put = f.getFloat64, f.setFloat64
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return md, d, f, vr, get, put
+
+
+def cosimulate(plant: Any, controller: Any, *, stop_time: float | None = None,
+               start_values: Mapping[str, float] | None = None) -> dict:
+    """Connect a plant FMU and a controller FMU by name and step them as the closed loop does.
+
+    A Gauss-Seidel master on FMPy's ``FMU2Slave`` / ``FMU3Slave``: at each tick t_k the plant's
+    outputs go to the controller's inputs of the same name; ``controller.doStep(t_k, dt)`` computes
+    the command held over [t_k, t_k + dt); its ``torque_request``, ``brake_f`` and ``brake_r`` go to
+    the plant, whose outputs at t_k are then read (they include sim.torque_steady_init's start
+    torque at t = 0), and ``plant.doStep(t_k, dt)`` integrates to t_k + dt. This is the order of
+    ``onepedal run``, so the traces agree with it (docs/fmu.md).
+
+    Parameters
+    ----------
+    plant, controller : str or Path
+        FMUs written by :func:`export_fmu` (``plant`` and ``controller`` kinds), FMI 2 or 3.
+    stop_time : float, optional
+        End of the run [s] (default: the controller FMU's default experiment).
+    start_values : Mapping[str, float], optional
+        Parameters set in both FMUs where they have them (``vehicle.mass``), before initialization.
+
+    Returns
+    -------
+    dict
+        ``t`` (n + 1 points), every plant output (n + 1 values) and every controller output (n values:
+        the command over each tick), as numpy arrays.
+    """
+    pm, pdir, p, pvr, pget, pput = _slave(Path(plant), "plant")
+    cm, cdir, c, cvr, cget, cput = _slave(Path(controller), "controller")
+    try:
+        dt = float(cm.defaultExperiment.stepSize)
+        t_end = float(stop_time if stop_time is not None else cm.defaultExperiment.stopTime)
+        n = int(round(t_end / dt))
+        for f, vr, put, md in ((p, pvr, pput, pm), (c, cvr, cput, cm)):
+            if md.fmiVersion.startswith("2"):
+                f.setupExperiment(startTime=0.0)
+                f.enterInitializationMode()
+            else:
+                f.enterInitializationMode(startTime=0.0)
+            for k, v in (start_values or {}).items():
+                if k in vr:
+                    put([vr[k]], [float(v)])
+            f.exitInitializationMode()
+        pouts = [v.name for v in pm.modelVariables if v.causality == "output"]
+        couts = [v.name for v in cm.modelVariables if v.causality == "output"]
+        links = [v.name for v in cm.modelVariables if v.causality == "input" and v.name in pvr]
+        back = [k for k in ("torque_request", "brake_f", "brake_r") if k in pvr and k in cvr]
+        pv, cv = [pvr[k] for k in pouts], [cvr[k] for k in couts]
+        lp, lc = [pvr[k] for k in links], [cvr[k] for k in links]
+        bc, bp = [cvr[k] for k in back], [pvr[k] for k in back]
+        P = np.empty((n + 1, len(pouts)))
+        C = np.empty((n, len(couts)))
+        for k in range(n):
+            t = k * dt
+            cput(lc, pget(lp))
+            c.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+            C[k] = cget(cv)
+            pput(bp, [C[k][couts.index(x)] for x in back])
+            P[k] = pget(pv)
+            p.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        P[n] = pget(pv)
+        out = {"t": np.arange(n + 1) * dt}
+        out.update({k: P[:, i] for i, k in enumerate(pouts)})
+        out.update({f"controller.{k}" if k in out else k: C[:, i] for i, k in enumerate(couts)})
+        return out
+    finally:
+        for f in (p, c):
+            try:
+                f.terminate()
+            except Exception:  # noqa: BLE001 - a failed FMU may refuse terminate; free it anyway
+                pass
+            f.freeInstance()
+        shutil.rmtree(pdir, ignore_errors=True)
+        shutil.rmtree(cdir, ignore_errors=True)
