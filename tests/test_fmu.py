@@ -434,3 +434,58 @@ def test_cli_export_fmu(tmp_path, capsys):
         main(["export-fmu", "everything", "-o", str(tmp_path / "z.fmu")])
     with pytest.raises(F.FmuError, match="Python protocol"):
         F.export_fmu("controller", tmp_path / "m.fmu", controller="mpc")
+
+
+@pytest.mark.parametrize("sets", [{"vehicle.lf": 6.0, "vehicle.lr": 6.0}, {"sim.t_end": 10.005},
+                                  {"estimator.mu_lo": 0.9, "estimator.mu_hi": 0.5},
+                                  {"actuator.brake_hold": 3000.0, "actuator.brake_torque_max": 2000.0}])
+def test_cross_key_checks_refuse_what_the_scenario_refuses(tmp_path, sets):
+    """Each of the schema's cross-key rules the FMU repeats: refused by load_scenario and by the FMU alike."""
+    from onepedal.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError):
+        load_scenario("liftoff-ice", sets)
+    path = F.export_fmu("closed-loop", tmp_path / "r.fmu", scenario="liftoff-ice",
+                        overrides={"estimator.kind": "friction"} if "estimator.mu_lo" in sets else None, fmi=2)
+    md = fmpy.read_model_description(str(path))
+    have = {v.name for v in md.modelVariables}
+    assert set(sets) <= have
+    msgs: list = []
+    with pytest.raises(Exception):
+        fmpy.simulate_fmu(str(path), start_values=sets, logger=lambda *a: msgs.append(a[-1].decode()))
+    key = next(iter(sets))
+    assert any(key in m for m in msgs), msgs
+
+
+_CORRUPT = {
+    "truncated": lambda t: t[: len(t) // 2],
+    "garbage line": lambda t: t.replace("refkind", "refkind_x", 1),
+    "bad number": lambda t: t.replace("param 0 0 ", "param 0 0 1e99999x ", 1),
+    "unknown stage": lambda t: t.replace("stage 2 fcts", "stage 2 no-such-law", 1),
+    "empty": lambda t: "",
+    "huge knot count": lambda t: t.replace("signal 0 0 ", "signal 0 0 99999999 #", 1),
+}
+
+
+@pytest.mark.parametrize("how", sorted(_CORRUPT))
+def test_a_corrupt_resource_file_is_refused_without_a_crash(fmu_dir, tmp_path, how):
+    """The FMU reads its scenario from a file: a damaged one fails instantiation with a message (no crash)."""
+    src = fmu_dir / "paper-speed_closed-loop_2.fmu"
+    dst = tmp_path / "bad.fmu"
+    with zipfile.ZipFile(src) as zi, zipfile.ZipFile(dst, "w") as zo:
+        for item in zi.infolist():
+            data = zi.read(item)
+            if item.filename == "resources/onepedal.txt":
+                data = _CORRUPT[how](data.decode()).encode()
+            zo.writestr(item, data)
+    code = ("import fmpy, sys\n"
+            "msgs = []\n"
+            "try:\n"
+            f"    fmpy.simulate_fmu({str(dst)!r}, logger=lambda *a: msgs.append(a[-1].decode()))\n"
+            "except Exception as e:\n"
+            "    print('REFUSED', msgs)\n"
+            "    sys.exit(0)\n"
+            "print('RAN')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, f"crashed ({proc.returncode}): {proc.stderr[-1500:]}"
+    assert "REFUSED" in proc.stdout, proc.stdout

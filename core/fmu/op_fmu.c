@@ -308,6 +308,15 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
                 return fail(m, "the FMU's scenario writes '%s', which this build does not have", name, 0, 0);
             }
             ++m->n_targets;
+        } else if (strcmp(t, "rule") == 0) {
+            op_fmu_rule *q;
+            if (m->n_rules >= OP_FMU_MAX_RULES) goto bad;
+            q = &m->rule[m->n_rules];
+            if (!inum(&p, &q->kind, 0, 4) || !inum(&p, &q->a, 0, m->n_params - 1) ||
+                !inum(&p, &q->b, 0, m->n_params - 1) || !num(&p, &q->c))
+                goto bad;
+            rest(p, q->msg, sizeof q->msg);
+            ++m->n_rules;
         } else if (strcmp(t, "signal") == 0) {
             int32_t n;
             if (!inum(&p, &cur_slot, 0, OP_N_SLOTS - 1) || !inum(&p, &slot_by[cur_slot], 0, 1) ||
@@ -552,6 +561,33 @@ static int32_t check_profiles(op_fmu *m)
     return OP_OK;
 }
 
+/* The scenario's cross-key rules (the exporter writes them from the schema's checks). */
+static int32_t check_rules(op_fmu *m)
+{
+    int32_t i;
+    for (i = 0; i < m->n_rules; ++i) {
+        const op_fmu_rule *q = &m->rule[i];
+        const op_real a = m->P[q->a], b = m->P[q->b];
+        int ok;
+        switch (q->kind) {
+        case 0: ok = a + b <= q->c; break;
+        case 1: ok = a < b; break;
+        case 2: ok = a <= b; break;
+        case 3: ok = a / b <= q->c; break;
+        default: {
+            const op_real n = a / b;
+            ok = fabs(n - floor(n + 0.5)) <= 1e-6 * (n > 1.0 ? n : 1.0);
+        }
+        }
+        if (!ok) {
+            snprintf(m->msg, sizeof m->msg, "%s (%s = %g, %s = %g)", q->msg, m->par[q->a].name, a, m->par[q->b].name, b);
+            if (m->log) m->log(m->log_env, 3, "logStatusError", m->msg);
+            return OP_ERR_BAD_INPUT;
+        }
+    }
+    return OP_OK;
+}
+
 static int32_t check_vehicle(op_fmu *m)
 {
     const op_vehicle_params *vp = &m->vp;
@@ -668,7 +704,8 @@ static void plant_env(op_fmu *m)
 int32_t op_fmu_start(op_fmu *m, op_real t0_s)
 {
     int32_t st;
-    if (apply(m) != OP_OK || check_vehicle(m) != OP_OK || check_profiles(m) != OP_OK) return OP_ERR_BAD_INPUT;
+    if (check_rules(m) != OP_OK || apply(m) != OP_OK || check_vehicle(m) != OP_OK || check_profiles(m) != OP_OK)
+        return OP_ERR_BAD_INPUT;
     if (op_loop_check(&m->loop) != OP_OK)
         return fail(m, "a stage refuses its parameters (a cross-field check: see the stage's docs)%s", "", 0, 0);
     if (fabs(t0_s) > 0.0) return fail(m, "the scenario starts at t = 0, not %s%g s", "", t0_s, 0);

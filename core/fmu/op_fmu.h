@@ -186,6 +186,15 @@ typedef struct {
     char why[160];
 } op_fmu_param;
 
+/** Cross-key rules of the scenario schema the FMU checks at initialization (kinds: 0 P[a] + P[b] <= c,
+ *  1 P[a] < P[b], 2 P[a] <= P[b], 3 P[a] / P[b] <= c, 4 P[a] / P[b] a whole number within 1e-6). */
+#define OP_FMU_MAX_RULES 32
+typedef struct {
+    int32_t kind, a, b;
+    op_real c;
+    char msg[200];
+} op_fmu_rule;
+
 /** Lifecycle of an instance (the FMI states the wrappers enforce). */
 typedef enum { OP_FMU_INSTANTIATED = 0, OP_FMU_INIT = 1, OP_FMU_STEP = 2, OP_FMU_TERMINATED = 3, OP_FMU_FAILED = 4 } op_fmu_mode;
 
@@ -204,6 +213,8 @@ typedef struct {
     op_fmu_param par[OP_FMU_MAX_PARAMS];
     op_real P[OP_FMU_MAX_PARAMS];
     op_fmu_target tgt[OP_FMU_MAX_TARGETS];
+    int32_t n_rules;
+    op_fmu_rule rule[OP_FMU_MAX_RULES];
     op_real *knots;          /**< every signal's s and y (one allocation) */
     int32_t n_knots;
     int32_t ref_kind;

@@ -227,6 +227,27 @@ def _plan(sc: Any, kind: str, c: Any) -> tuple[list[Parameter], list[tuple]]:
     return params, targets
 
 
+#: The schema's cross-key checks (Scenario._consistency) the FMU repeats at initialization, as
+#: (kind, key a, key b, c, message): 0 a + b <= c, 1 a < b, 2 a <= b, 3 a / b <= c, 4 a / b whole.
+#: tests/test_fmu.py checks each against load_scenario on a scenario that breaks it.
+def _rules() -> list[tuple]:
+    from .schema import MAX_STEPS
+
+    r = [(4, "sim.t_end", "controller.sample_time", 0.0, "sim.t_end must be a whole number of controller.sample_time"),
+         (3, "sim.t_end", "controller.sample_time", float(MAX_STEPS),
+          f"sim.t_end / controller.sample_time exceeds the limit of {MAX_STEPS} ticks"),
+         (0, "vehicle.lf", "vehicle.lr", 10.0, "vehicle.lf + vehicle.lr (wheelbase) must be at most 10 m"),
+         (1, "estimator.mu_lo", "estimator.mu_hi", 0.0, "estimator.mu_lo must be below estimator.mu_hi"),
+         (1, "powertrain.torque_min", "powertrain.torque_max", 0.0,
+          "powertrain.torque_min must be below powertrain.torque_max"),
+         (2, "actuator.brake_hold", "actuator.brake_torque_max", 0.0,
+          "actuator.brake_hold must be at most actuator.brake_torque_max")]
+    for k in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
+        r.append((3, f"sensor.{k}", "controller.sample_time", 63 + 1e-9,
+                  f"sensor.{k} must be at most 63 controller ticks (the sensor's delay line)"))
+    return r
+
+
 def parameters(kind: str, scenario: Any = "paper-speed", *, controller: str | None = None,
                overrides: Mapping[str, Any] | None = None) -> list[Parameter]:
     """The parameters an FMU of ``kind`` exposes for a scenario (names, units, ranges, start values)."""
@@ -255,6 +276,10 @@ def _resource_text(kind: str, c: Any, params: list[Parameter], targets: list[tup
     for i, p in enumerate(params):
         if p.locked:
             out.append(f"lock {i} {p.locked}")
+    index = {p.key: i for i, p in enumerate(params)}
+    for rk, a, b, cst, msg in _rules():
+        if a in index and b in index:  # a rule on keys this FMU has (the stages it holds read them)
+            out.append(f"rule {rk} {index[a]} {index[b]} {_g(cst)} {msg}")
     for dest, role, name, rnd, scale, fs in targets:
         out.append(" ".join(["target", str(dest), str(role), name, str(rnd), _g(scale), str(len(fs))]
                             + [f"{pi} {_g(pw)}" for pi, pw in fs]))
