@@ -23,7 +23,7 @@ from .scenario import ScenarioError, c_params, compile_scenario, load_scenario, 
 from .schema import Scenario, _check_range, range_text
 from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES, TRACE_COLUMNS, tick_time, tick_times
 
-__all__ = ["simulate_batch", "simulate_many", "BatchResult", "BATCH_KEYS"]
+__all__ = ["simulate_batch", "simulate_many", "prepare_batch", "BatchResult", "BATCH_KEYS"]
 
 #: Top-level tables whose scalar keys a batch may vary (besides road.grade_offset).
 _VARIABLE_TABLES = ("vehicle", "tire", "powertrain", "controller", "sensor", "estimator", "actuator", "driver",
@@ -176,53 +176,39 @@ def _registered_only(controller: Any) -> None:
                         "time: use onepedal.simulate or onepedal compare; a batch takes a registered C controller")
 
 
-def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str | None = None,
-                   overrides: Mapping[str, Any] | None = None, workers: int | None = None,
-                   chunk: int = 256, progress: bool = False, trace: bool = False) -> BatchResult:
-    """Run N variants of a scenario (metrics, and traces on request).
+@dataclass
+class _Prepared:
+    """A validated batch, compiled and packed into the core's matrices (what a run of it needs)."""
 
-    Every run gives the metrics that :func:`onepedal.simulate` gives for the same
-    scenario with the same values as overrides (to the last bit).
+    sc: Any
+    kind: str
+    arrays: dict
+    n: int
+    view: Any
+    groups: list
+    V: np.ndarray
+    Pm: np.ndarray
+    L: np.ndarray
+    X0: np.ndarray
+    R: np.ndarray
+    loop_cols: list
+    vf: list
+    pf: list
 
-    Parameters
-    ----------
-    scenario : str, Path, Mapping or Scenario
-        Base scenario.
-    params : Mapping[str, array_like]
-        Dotted keys -> N values each, e.g. ``{"vehicle.mass": m, "tire.D": d}``. Scalar keys
-        of the tables in ``_VARIABLE_TABLES`` (vehicle, tire, powertrain, the stage tables
-        controller, sensor, estimator, actuator, driver, and initial) and ``road.grade_offset``
-        [deg] may vary; each value is checked against its range, and
-        the combined checks of a single run (wheelbase, torque limits, road friction, total
-        grade, tick grid) are applied to every run.
-    controller : str, optional
-        A registered controller (``onepedal.CONTROLLERS``) that overrides ``controller.kind``; a Python
-        controller object is refused (it runs one scenario at a time: ``simulate``).
-    overrides : Mapping[str, Any], optional
-        Dotted keys applied to the base scenario.
-    workers : int, optional
-        Threads (default: all cores).
-    chunk : int
-        Runs per C call.
-    progress : bool
-        Show a progress bar (rich).
-    trace : bool
-        Also keep every run's trace (memory grows with N x ticks; default: metrics only,
-        constant memory per run).
 
-    Returns
-    -------
-    BatchResult
+def prepare_batch(scenario: Any, params: Mapping[str, Any], *, controller: str | None = None,
+                  overrides: Mapping[str, Any] | None = None, trace: bool = False) -> _Prepared:
+    """Validate a batch and pack it, without running it (what :func:`simulate_batch` checks first).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the run, the key, its value and the allowed range, for the first run a single
+        ``simulate`` would refuse.
     """
     _registered_only(controller)
-    from .checks import scenario_warnings
-
     sc = load_scenario(scenario, overrides)
     arrays, n = _validate_params(params)
-    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
-        raise ScenarioError([f"workers must be an integer >= 1, got {workers!r}"], "simulate_batch")
-    if not (isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1):
-        raise ScenarioError([f"chunk must be an integer >= 1, got {chunk!r}"], "simulate_batch")
     kind = (controller if controller is not None else sc.controller.kind)
     view = _View(sc, arrays)
     # combined checks the per-key ranges cannot see (vectorised over the runs)
@@ -301,6 +287,56 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     run_cols = {"grade_offset_rad": g_off, "ref_x0_m": rx0, "ref_v0_mps": rv0,
                 "mu_usable": view.controller.mu_usable}  # the batch_run_columns of the binding
     R = np.ascontiguousarray(np.column_stack([col(run_cols[k]) for k in _core.batch_run_columns()]))
+    return _Prepared(sc, kind, arrays, n, view, groups, V, Pm, L, X0, R, loop_cols, vf, pf)
+
+
+def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str | None = None,
+                   overrides: Mapping[str, Any] | None = None, workers: int | None = None,
+                   chunk: int = 256, progress: bool = False, trace: bool = False) -> BatchResult:
+    """Run N variants of a scenario (metrics, and traces on request).
+
+    Every run gives the metrics that :func:`onepedal.simulate` gives for the same
+    scenario with the same values as overrides (to the last bit).
+
+    Parameters
+    ----------
+    scenario : str, Path, Mapping or Scenario
+        Base scenario.
+    params : Mapping[str, array_like]
+        Dotted keys -> N values each, e.g. ``{"vehicle.mass": m, "tire.D": d}``. Scalar keys
+        of the tables in ``_VARIABLE_TABLES`` (vehicle, tire, powertrain, the stage tables
+        controller, sensor, estimator, actuator, driver, and initial) and ``road.grade_offset``
+        [deg] may vary; each value is checked against its range, and
+        the combined checks of a single run (wheelbase, torque limits, road friction, total
+        grade, tick grid) are applied to every run.
+    controller : str, optional
+        A registered controller (``onepedal.CONTROLLERS``) that overrides ``controller.kind``; a Python
+        controller object is refused (it runs one scenario at a time: ``simulate``).
+    overrides : Mapping[str, Any], optional
+        Dotted keys applied to the base scenario.
+    workers : int, optional
+        Threads (default: all cores).
+    chunk : int
+        Runs per C call.
+    progress : bool
+        Show a progress bar (rich).
+    trace : bool
+        Also keep every run's trace (memory grows with N x ticks; default: metrics only,
+        constant memory per run).
+
+    Returns
+    -------
+    BatchResult
+    """
+    from .checks import scenario_warnings
+
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise ScenarioError([f"workers must be an integer >= 1, got {workers!r}"], "simulate_batch")
+    if not (isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1):
+        raise ScenarioError([f"chunk must be an integer >= 1, got {chunk!r}"], "simulate_batch")
+    pb = prepare_batch(scenario, params, controller=controller, overrides=overrides, trace=trace)
+    sc, kind, arrays, n, view, groups = pb.sc, pb.kind, pb.arrays, pb.n, pb.view, pb.groups
+    V, Pm, L, X0, R, loop_cols, vf, pf = pb.V, pb.Pm, pb.L, pb.X0, pb.R, pb.loop_cols, pb.vf, pb.pf
     workers = int(workers or os.cpu_count() or 1)
     metrics = np.empty((n, len(METRICS)))
     status = np.empty(n)

@@ -23,7 +23,8 @@ EPILOG_MAIN = """examples:
   onepedal run my.toml --controller fc --out out/fc
   onepedal reproduce                             # the paper's study -> out/report.html
 
-commands: list, show, validate, run, compare, export-fmu, reproduce; 'onepedal CMD --help' for each.
+commands: list, show, validate, run, compare, export-fmu, sweep, sweep-report, reproduce;
+'onepedal CMD --help' for each.
 exit codes: 0 ok, 2 bad input (scenario, key, value, file), 3 run diverged/stopped early
 (results up to then are written), 1 unexpected error.
 scenario keys, units, ranges and defaults: docs/scenarios.md"""
@@ -106,6 +107,17 @@ def _parse_sets(items: Sequence[str] | None) -> dict:
             raise ScenarioError([f"--set expects KEY=VALUE, got {item!r}"], "--set")
         out[k] = parse_value(v.strip())
     return out
+
+
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
 
 
 def _controller_names() -> tuple:
@@ -347,6 +359,56 @@ def _cmd_export_fmu(args) -> int:
     return EXIT_OK
 
 
+EPILOG_SWEEP = """examples:
+  onepedal sweep examples/sweep-paper-robustness.toml --out out/robust          # local process pool
+  onepedal sweep examples/sweep-paper-robustness.toml --out out/robust --resume # after a kill: the rest only
+  onepedal sweep my-sweep.toml --out out/big --dask local --workers 2           # a LocalCluster on 127.0.0.1
+  onepedal sweep my-sweep.toml --out out/big --dask tcp://scheduler:8786        # an existing cluster
+  onepedal sweep-report out/robust --x tire.D --y vehicle.mass
+
+writes OUT/manifest.json (the spec, its hash, the version and commit), OUT/runs/part-NNNNNN.parquet (one row
+per run: run_id, scenario, controller, seed, every varied key, every metric, status, t_end; each chunk written
+atomically as it finishes), OUT/summary.json. The spec's keys: docs/sweeps.md.
+"""
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import SweepError, sweep
+
+    try:
+        res = sweep(args.spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
+                    progress=False if args.quiet else None)
+    except SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.quiet:
+        s = res.summary
+        st = ", ".join(f"{k} {v}" for k, v in s.get("status", {}).items())
+        print(f"{res.n_runs} runs in {res.n_chunks} chunks ({res.chunks_done_now} run now, {res.wall_s:.1f} s); "
+              f"status: {st}")
+        for ctl, d in s.get("controllers", {}).items():
+            q = d["quantiles"]
+            line = "; ".join(f"{m} p5 {v['p5']:.4g} p50 {v['p50']:.4g} p95 {v['p95']:.4g}"
+                             for m, v in list(q.items())[:3])
+            print(f"  {ctl} ({d['ok_runs']} ok): {line}")
+        print(f"wrote {res.out}/runs (Parquet), {res.out}/summary.json")
+    return EXIT_OK
+
+
+def _cmd_sweep_report(args) -> int:
+    from .sweep import SweepError
+    from .sweep_report import sweep_report
+
+    try:
+        files = sweep_report(args.dir, x=args.x, y=args.y, by=args.by, worst=args.worst)
+    except SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.quiet:
+        print(f"wrote {files['html']} ({len(files['figures'])} figures, worst runs in {files['worst']})")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="onepedal", description="Friction-aware longitudinal control of electric vehicles.",
                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG_MAIN)
@@ -411,6 +473,27 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--source-only", action="store_true", help="no binary: the FMU carries its C sources only")
     s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
     s.set_defaults(func=_cmd_export_fmu)
+
+    s = sub.add_parser("sweep", help="run a robustness study (a sweep spec) into a Parquet dataset", epilog=EPILOG_SWEEP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("spec", help="sweep spec (TOML; docs/sweeps.md)")
+    s.add_argument("--out", required=True, help="study directory")
+    s.add_argument("--workers", type=_positive_int, default=None, help="worker processes (default: all cores)")
+    s.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="'local' (a LocalCluster on 127.0.0.1) or a scheduler address: run the chunks there")
+    s.add_argument("--resume", action="store_true", help="go on with the study in --out (finished chunks are kept)")
+    s.add_argument("--quiet", "-q", action="store_true", help="no progress bar or summary")
+    s.set_defaults(func=_cmd_sweep)
+
+    s = sub.add_parser("sweep-report", help="figures of a robustness study", epilog=EPILOG_SWEEP,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("dir", help="study directory written by onepedal sweep")
+    s.add_argument("--x", default=None, help="key on the map's x axis (default: the first varied key)")
+    s.add_argument("--y", default=None, help="key on the map's y axis (default: the second varied key)")
+    s.add_argument("--by", default="tracking_error_integral", help="metric that ranks the worst runs")
+    s.add_argument("--worst", type=_positive_int, default=10, help="how many worst runs to list (default: 10)")
+    s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
+    s.set_defaults(func=_cmd_sweep_report)
 
     s = sub.add_parser("reproduce", help="rerun the paper's study and write the report", epilog=EPILOG_REPRODUCE,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
