@@ -85,6 +85,16 @@ def test_scenarios_md_is_not_stale():
     assert page == docs.scenario_reference(), "docs/scenarios.md is stale: run `python -m onepedal.docs`"
 
 
+def test_sweep_spec_md_is_not_stale():
+    page = (ROOT / "docs" / "sweep-spec.md").read_text(encoding="utf-8")
+    assert page == docs.sweep_spec_reference(), "docs/sweep-spec.md is stale: run `python -m onepedal.docs`"
+    from onepedal.sweep import ParamSpec, SweepSpec
+
+    for model in (SweepSpec, ParamSpec):
+        for name in model.model_fields:
+            assert f"`{name}`" in page, name
+
+
 def test_stages_md_is_not_stale():
     page = (ROOT / "docs" / "stages.md").read_text(encoding="utf-8")
     assert page == docs.stage_reference(), "docs/stages.md is stale: run `python -m onepedal.docs`"

@@ -188,6 +188,48 @@ def test_a_study_killed_half_way_resumes_to_the_same_rows(tmp_path):
     assert a.equals(b)
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_pool_workers_of_a_killed_driver_exit(tmp_path):
+    """SIGKILL the driver of a 2-worker pool: its workers see it gone and exit (no orphans left computing)."""
+    spec_path = write_spec(tmp_path / "spec.toml", small_spec(overrides={}, n=256, chunk=32, sampler="mc"))
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "onepedal.cli", "sweep", str(spec_path), "--out", str(out),
+                             "--workers", "2", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until the pool is at work (a first chunk written)
+        if (out / "runs").is_dir() and list((out / "runs").glob("part-*.parquet")):
+            break
+        time.sleep(0.05)
+
+    def kids(pid: int) -> list[int]:  # the processes whose parent is pid, from /proc (Linux)
+        found = []
+        for st in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = st.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                found.append(int(st.parent.name))
+        return found
+
+    children = kids(proc.pid)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert children, "the pool had no workers to check"
+    deadline = time.time() + 10
+    alive = children
+    while alive and time.time() < deadline:
+        time.sleep(0.2)
+        alive = []
+        for c in children:
+            try:
+                if Path(f"/proc/{c}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                    alive.append(c)
+            except OSError:
+                pass  # gone
+    assert not alive, f"workers {alive} outlived their driver"
+
+
 def test_resume_refuses_a_changed_spec_and_a_new_study_refuses_a_used_directory(tmp_path):
     spec = small_spec(n=24, chunk=24)
     sweep(spec, tmp_path / "s", workers=1, progress=False, max_chunks=1)
@@ -273,6 +315,12 @@ def test_cli_sweep_and_its_errors(tmp_path, capsys):
     assert "pass --resume" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["sweep", str(spec_path), "--out", str(tmp_path / "p"), "--workers", "0"])
+
+
+def test_progress_bar_shows_runs_per_second(tmp_path, capsys):
+    sweep(small_spec(n=24, chunk=12), tmp_path / "s", workers=1, progress=True)
+    err = capsys.readouterr().err
+    assert "runs/s" in err and "48/48" in err
 
 
 def test_example_specs_plan_as_their_comments_say():

@@ -16,11 +16,15 @@ typedef struct {
     op_real start;
 } op_fmu_var;
 static const op_fmu_var k_plant_in[] = {OP_FMU_PLANT_INPUTS(OP_FMU_IN_ROW)};
-static const op_fmu_var k_plant_out[] = {OP_FMU_PLANT_OUTPUTS(OP_FMU_ROW)};
+static const op_fmu_var k_plant_extra[] = {OP_FMU_PLANT_EXTRA(OP_FMU_ROW)};
 static const op_fmu_var k_ctrl_in[] = {OP_FMU_CONTROLLER_INPUTS(OP_FMU_IN_ROW)};
-static const op_fmu_var k_ctrl_out[] = {OP_FMU_CONTROLLER_OUTPUTS(OP_FMU_ROW)};
 #undef OP_FMU_ROW
 #undef OP_FMU_IN_ROW
+/* the trace columns the plant and the controller FMUs output (their names, units and descriptions are the trace's) */
+#define OP_FMU_COL(name) OP_TR_##name,
+static const int32_t k_plant_cols[] = {OP_FMU_PLANT_TRACE(OP_FMU_COL)};
+static const int32_t k_ctrl_cols[] = {OP_FMU_CONTROLLER_TRACE(OP_FMU_COL)};
+#undef OP_FMU_COL
 
 int32_t op_fmu_n_outputs(int32_t kind)
 {
@@ -58,13 +62,6 @@ static const char *cl_field(int32_t i, int32_t which)
 
 static const op_fmu_var *var_at(const op_fmu_var *t, int32_t n, int32_t i) { return (i >= 0 && i < n) ? &t[i] : 0; }
 
-static const op_fmu_var *out_var(int32_t kind, int32_t i)
-{
-    return kind == OP_FMU_PLANT ? var_at(k_plant_out, OP_COUNT(k_plant_out), i)
-           : kind == OP_FMU_CONTROLLER ? var_at(k_ctrl_out, OP_COUNT(k_ctrl_out), i)
-                                       : 0;
-}
-
 static const op_fmu_var *in_var(int32_t kind, int32_t i)
 {
     return kind == OP_FMU_PLANT ? var_at(k_plant_in, OP_COUNT(k_plant_in), i)
@@ -72,21 +69,28 @@ static const op_fmu_var *in_var(int32_t kind, int32_t i)
                                        : 0;
 }
 
-const char *op_fmu_output_name(int32_t kind, int32_t i)
+/* Output i of a kind: which = 0 name, 1 unit, 2 description. */
+static const char *out_field(int32_t kind, int32_t i, int32_t which)
 {
-    const op_fmu_var *v = out_var(kind, i);
-    return kind == OP_FMU_CLOSED_LOOP ? cl_field(i, 0) : v ? v->name : 0;
+    int32_t col = -1;
+    if (kind == OP_FMU_CLOSED_LOOP) return cl_field(i, which);
+    if (kind == OP_FMU_PLANT) {
+        if (i >= 0 && i < OP_COUNT(k_plant_cols)) {
+            col = k_plant_cols[i];
+        } else {
+            const op_fmu_var *v = var_at(k_plant_extra, OP_COUNT(k_plant_extra), i - OP_COUNT(k_plant_cols));
+            return !v ? 0 : which == 0 ? v->name : which == 1 ? v->unit : v->desc;
+        }
+    } else if (kind == OP_FMU_CONTROLLER && i >= 0 && i < OP_COUNT(k_ctrl_cols)) {
+        col = k_ctrl_cols[i];
+    }
+    if (col < 0) return 0;
+    return which == 0 ? op_trace_name(col) : which == 1 ? op_trace_unit(col) : op_trace_desc(col);
 }
-const char *op_fmu_output_unit(int32_t kind, int32_t i)
-{
-    const op_fmu_var *v = out_var(kind, i);
-    return kind == OP_FMU_CLOSED_LOOP ? cl_field(i, 1) : v ? v->unit : 0;
-}
-const char *op_fmu_output_desc(int32_t kind, int32_t i)
-{
-    const op_fmu_var *v = out_var(kind, i);
-    return kind == OP_FMU_CLOSED_LOOP ? cl_field(i, 2) : v ? v->desc : 0;
-}
+
+const char *op_fmu_output_name(int32_t kind, int32_t i) { return out_field(kind, i, 0); }
+const char *op_fmu_output_unit(int32_t kind, int32_t i) { return out_field(kind, i, 1); }
+const char *op_fmu_output_desc(int32_t kind, int32_t i) { return out_field(kind, i, 2); }
 const char *op_fmu_input_name(int32_t kind, int32_t i)
 {
     const op_fmu_var *v = in_var(kind, i);
@@ -612,62 +616,24 @@ static void cl_outputs(op_fmu *m, const op_real *row)
 static void plant_outputs(op_fmu *m)
 {
     const op_plant_run *pr = &m->plant;
-    const op_plant_out *o = &pr->o;
     op_truth tr;
-    op_real *y = m->y;
+    op_real row[OP_N_TRACE];
+    int32_t i;
+    op_trace_row_plant(row, m->time_s, pr);
+    for (i = 0; i < OP_COUNT(k_plant_cols); ++i) m->y[i] = row[k_plant_cols[i]];
     op_plant_run_truth(pr, m->time_s, &tr);
-    y[OP_FMU_PO_x] = pr->y[OP_X];
-    y[OP_FMU_PO_v] = pr->y[OP_V];
-    y[OP_FMU_PO_omega_f] = pr->y[OP_WF];
-    y[OP_FMU_PO_omega_r] = pr->y[OP_WR];
-    y[OP_FMU_PO_a] = o->a_mps2;
-    y[OP_FMU_PO_torque] = pr->y[OP_T];
-    y[OP_FMU_PO_T_hub] = tr.T_hub_Nm;
-    y[OP_FMU_PO_Fx_f] = o->Fx_f_N;
-    y[OP_FMU_PO_Fx_r] = o->Fx_r_N;
-    y[OP_FMU_PO_Fx_r_free] = tr.Fx_r_N;
-    y[OP_FMU_PO_Fz_f] = o->Fz_f_N;
-    y[OP_FMU_PO_Fz_r] = o->Fz_r_N;
-    y[OP_FMU_PO_mu_f] = o->mu_f;
-    y[OP_FMU_PO_mu_r] = o->mu_r;
-    y[OP_FMU_PO_slip_f] = o->slip_f;
-    y[OP_FMU_PO_slip_r] = o->slip_r;
-    y[OP_FMU_PO_Fa] = o->Fa_N;
-    y[OP_FMU_PO_grade] = pr->env.grade_rad;
-    y[OP_FMU_PO_wind] = pr->env.v_wind_mps;
-    y[OP_FMU_PO_aero_factor] = pr->env.aero_factor;
-    y[OP_FMU_PO_mu_scale] = pr->env.mu_scale;
-    y[OP_FMU_PO_mu_road] = tr.mu_peak;
+    m->y[OP_FMU_N_PLANT_TRACE + OP_FMU_PX_T_hub] = tr.T_hub_Nm;
+    m->y[OP_FMU_N_PLANT_TRACE + OP_FMU_PX_Fx_r_free] = tr.Fx_r_N;
 }
+
+static void plant_status(op_fmu *m, int32_t st) { m->y[OP_FMU_N_PLANT_TRACE + OP_FMU_PX_status] = (op_real)st; }
 
 static void ctrl_outputs(op_fmu *m, op_real T_req, int32_t limited)
 {
-    const op_tick_io *io = &m->io;
-    op_real *y = m->y;
-    y[OP_FMU_CO_torque_request] = T_req;
-    y[OP_FMU_CO_torque_request_raw] = io->c.T_req_Nm;
-    y[OP_FMU_CO_brake_f] = io->ao.T_brake_f_Nm;
-    y[OP_FMU_CO_brake_r] = io->ao.T_brake_r_Nm;
-    y[OP_FMU_CO_Fx_f_cmd] = io->c.Fxf_cmd_N;
-    y[OP_FMU_CO_Fx_max] = io->c.Fmax_N;
-    y[OP_FMU_CO_F_net] = io->c.F_N;
-    y[OP_FMU_CO_gain] = io->c.gain_N;
-    y[OP_FMU_CO_saturated] = (op_real)limited;
-    y[OP_FMU_CO_error_known] = io->c.error;
-    y[OP_FMU_CO_x_ref] = io->in.x_ref_m;
-    y[OP_FMU_CO_v_ref] = io->in.v_ref_mps;
-    y[OP_FMU_CO_a_ref] = io->in.a_ref_mps2;
-    y[OP_FMU_CO_pedal] = io->dr.pedal;
-    y[OP_FMU_CO_torque_demand] = io->dr.T_dem_Nm;
-    y[OP_FMU_CO_mu_hat] = io->in.k.mu_hat;
-    y[OP_FMU_CO_mu_conf] = io->in.k.mu_conf;
-    y[OP_FMU_CO_v_hat] = io->in.k.v_mps;
-    y[OP_FMU_CO_a_hat] = io->in.k.a_mps2;
-    y[OP_FMU_CO_grade_hat] = io->in.k.grade_rad;
-    y[OP_FMU_CO_Fz_f_hat] = io->in.k.Fz_f_N;
-    y[OP_FMU_CO_omega_f_meas] = io->in.k.omega_f_radps;
-    y[OP_FMU_CO_P_batt] = io->ao.P_batt_W;
-    y[OP_FMU_CO_soc] = io->ao.soc;
+    op_real row[OP_N_TRACE];
+    int32_t i;
+    op_trace_row_loop(row, &m->io, T_req, limited);
+    for (i = 0; i < OP_COUNT(k_ctrl_cols); ++i) m->y[i] = row[k_ctrl_cols[i]];
 }
 
 static const char *status_text(int32_t st)
@@ -729,7 +695,7 @@ int32_t op_fmu_start(op_fmu *m, op_real t0_s)
         plant_env(m);
         st = op_plant_run_eval(&m->plant);
         plant_outputs(m);
-        m->y[OP_FMU_PO_status] = (op_real)st;
+        plant_status(m, st);
         if (st != OP_OK) return fail(m, "t = 0: %s", status_text(st), 0, 0);
     } else {
         op_loop_reset(&m->loop);
@@ -813,7 +779,7 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
         plant_env(m);
         st = op_plant_run_eval(pr);
         plant_outputs(m);
-        m->y[OP_FMU_PO_status] = (op_real)st;
+        plant_status(m, st);
         if (st != OP_OK) {
             m->mode = OP_FMU_FAILED;
             return fail(m, "%s: the plant stopped at t = %g s", status_text(st), m->time_s, 0);

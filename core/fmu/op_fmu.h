@@ -38,30 +38,14 @@ typedef enum { OP_FMU_CLOSED_LOOP = 0, OP_FMU_PLANT = 1, OP_FMU_CONTROLLER = 2, 
     X(env_aero_factor, "-", 1.0, "aero force multiplier (fmu.environment = 1)")                                   \
     X(env_mu_scale, "-", 1.0, "road friction scale on tire D (fmu.environment = 1)")
 
-/** Plant FMU outputs (at the communication point). */
-#define OP_FMU_PLANT_OUTPUTS(X)                                                                               \
-    X(x, "m", "position")                                                                                     \
-    X(v, "m/s", "speed")                                                                                      \
-    X(omega_f, "rad/s", "front axle wheel speed")                                                            \
-    X(omega_r, "rad/s", "rear axle wheel speed")                                                             \
-    X(a, "m/s^2", "vehicle acceleration dv/dt")                                                              \
-    X(torque, "N*m", "torque at the front hub: the powertrain's output (Eq. 10)")                              \
+/** Plant FMU outputs (at the communication point): these trace columns (names, units and descriptions
+ *  of op_sim.h), then the extras below. */
+#define OP_FMU_PLANT_TRACE(X)                                                                                 \
+    X(x) X(v) X(omega_f) X(omega_r) X(a) X(torque) X(Fx_f) X(Fx_r) X(Fz_f) X(Fz_r) X(mu_f) X(mu_r) X(slip_f)   \
+    X(slip_r) X(Fa) X(grade) X(wind) X(aero_factor) X(mu_scale) X(mu_road)
+#define OP_FMU_PLANT_EXTRA(X)                                                                                 \
     X(T_hub, "N*m", "the powertrain's torque less the front friction brake's (what a brake pressure sensor gives)") \
-    X(Fx_f, "N", "front axle longitudinal force")                                                            \
-    X(Fx_r, "N", "rear axle longitudinal force")                                                             \
     X(Fx_r_free, "N", "rear axle force less its friction brake's B_r/r: the free-rolling resistance")         \
-    X(Fz_f, "N", "front axle load")                                                                          \
-    X(Fz_r, "N", "rear axle load")                                                                           \
-    X(mu_f, "-", "front friction coefficient Fx_f/Fz_f")                                                     \
-    X(mu_r, "-", "rear friction coefficient Fx_r/Fz_r")                                                      \
-    X(slip_f, "-", "front longitudinal slip")                                                                \
-    X(slip_r, "-", "rear longitudinal slip")                                                                 \
-    X(Fa, "N", "aero force")                                                                                 \
-    X(grade, "rad", "road slope the plant drives on")                                                        \
-    X(wind, "m/s", "wind speed, positive = head wind")                                                       \
-    X(aero_factor, "-", "aero force multiplier")                                                             \
-    X(mu_scale, "-", "road friction scale on tire D")                                                        \
-    X(mu_road, "-", "peak friction the road offers the front tire, D*mu_scale")                              \
     X(status, "-", "0 running; 1 non-finite state, 2 diverged, 3 wheel lift (the FMU then returns an error)")
 
 /** Controller FMU inputs: the plant's true outputs its sensor stage looks at, and the reference. */
@@ -83,52 +67,36 @@ typedef enum { OP_FMU_CLOSED_LOOP = 0, OP_FMU_PLANT = 1, OP_FMU_CONTROLLER = 2, 
     X(ref_a, "m/s^2", 0.0, "reference acceleration (fmu.reference = 1)")                                          \
     X(ref_pedal, "-", 0.0, "pedal position in [0, 1] (fmu.reference = 1; read only where the scenario drives by pedal)")
 
-/** Controller FMU outputs: the command held over the step and the law's diagnostics (trace names). */
-#define OP_FMU_CONTROLLER_OUTPUTS(X)                                                                          \
-    X(torque_request, "N*m", "torque request after the actuator limits, held over the step")                 \
-    X(torque_request_raw, "N*m", "torque from the inverse dynamics before the limits")                       \
-    X(brake_f, "N*m", "front friction brake torque held over the step")                                      \
-    X(brake_r, "N*m", "rear friction brake torque held over the step")                                       \
-    X(Fx_f_cmd, "N", "front force asked for by the control law")                                             \
-    X(Fx_max, "N", "force bound the law used (FCTS: mu_usable*Fz_f; NaN for a law without one)")              \
-    X(F_net, "N", "net force F of Eq. 17 / Eq. 34")                                                          \
-    X(gain, "N", "m*K (speed) or m*K2 (position) used by the law")                                           \
-    X(saturated, "-", "what limited the command: 1 the law saturated, 2 the actuator clipped, 4 the force exceeded the road's peak") \
-    X(error_known, "-", "tracking error as the controller knew it (m/s in speed mode, m in position mode)")    \
-    X(x_ref, "m", "reference position the controller tracked")                                               \
-    X(v_ref, "m/s", "reference speed the controller tracked")                                                \
-    X(a_ref, "m/s^2", "reference acceleration the controller tracked")                                       \
-    X(pedal, "-", "pedal position the driver's demand came from (NaN without a pedal)")                      \
-    X(torque_demand, "N*m", "wheel torque the driver demanded (NaN where the controller tracks a reference)") \
-    X(mu_hat, "-", "the estimator's peak friction (NaN without a friction estimator)")                       \
-    X(mu_conf, "-", "confidence of mu_hat in [0, 1]")                                                        \
-    X(v_hat, "m/s", "speed the controller knows")                                                            \
-    X(a_hat, "m/s^2", "acceleration the controller knows")                                                   \
-    X(grade_hat, "rad", "road slope the controller knows")                                                   \
-    X(Fz_f_hat, "N", "front load the controller knows")                                                      \
-    X(omega_f_meas, "rad/s", "front wheel speed the controller knows")                                       \
-    X(P_batt, "W", "power drawn from the battery (negative: charging)")                                      \
-    X(soc, "-", "battery state of charge (NaN without a battery model)")
+/** Controller FMU outputs: the command held over the step and the law's diagnostics, as these trace
+ *  columns (names, units and descriptions of op_sim.h). */
+#define OP_FMU_CONTROLLER_TRACE(X)                                                                            \
+    X(torque_request) X(torque_request_raw) X(brake_f) X(brake_r) X(Fx_f_cmd) X(Fx_max) X(F_net) X(gain)        \
+    X(saturated) X(error_known) X(x_ref) X(v_ref) X(a_ref) X(pedal) X(torque_demand) X(mu_hat) X(mu_conf)      \
+    X(v_hat) X(a_hat) X(grade_hat) X(Fz_f_hat) X(omega_f_meas) X(P_batt) X(soc)
 
 enum {
 #define OP_FMU_ENUM_PI(name, unit, start, desc) OP_FMU_PI_##name,
     OP_FMU_PLANT_INPUTS(OP_FMU_ENUM_PI) OP_FMU_N_PLANT_IN
 #undef OP_FMU_ENUM_PI
 };
+#define OP_FMU_COUNT1(name) +1
+#define OP_FMU_COUNT3(name, unit, desc) +1
 enum {
-#define OP_FMU_ENUM_PO(name, unit, desc) OP_FMU_PO_##name,
-    OP_FMU_PLANT_OUTPUTS(OP_FMU_ENUM_PO) OP_FMU_N_PLANT_OUT
-#undef OP_FMU_ENUM_PO
+    OP_FMU_N_PLANT_TRACE = 0 OP_FMU_PLANT_TRACE(OP_FMU_COUNT1),
+    OP_FMU_N_PLANT_OUT = OP_FMU_N_PLANT_TRACE OP_FMU_PLANT_EXTRA(OP_FMU_COUNT3),
+    OP_FMU_N_CTRL_OUT = 0 OP_FMU_CONTROLLER_TRACE(OP_FMU_COUNT1)
+};
+#undef OP_FMU_COUNT1
+#undef OP_FMU_COUNT3
+enum {
+#define OP_FMU_ENUM_PX(name, unit, desc) OP_FMU_PX_##name,
+    OP_FMU_PLANT_EXTRA(OP_FMU_ENUM_PX) OP_FMU_N_PLANT_EXTRA
+#undef OP_FMU_ENUM_PX
 };
 enum {
 #define OP_FMU_ENUM_CI(name, unit, start, desc) OP_FMU_CI_##name,
     OP_FMU_CONTROLLER_INPUTS(OP_FMU_ENUM_CI) OP_FMU_N_CTRL_IN
 #undef OP_FMU_ENUM_CI
-};
-enum {
-#define OP_FMU_ENUM_CO(name, unit, desc) OP_FMU_CO_##name,
-    OP_FMU_CONTROLLER_OUTPUTS(OP_FMU_ENUM_CO) OP_FMU_N_CTRL_OUT
-#undef OP_FMU_ENUM_CO
 };
 /** Closed-loop FMU outputs: the trace columns but t (time is the FMU's), the metrics so far, status. */
 #define OP_FMU_N_CL_OUT (OP_N_TRACE - 1 + OP_N_METRICS + 1)

@@ -167,23 +167,44 @@ static int finite_state(const op_real y[OP_NX])
     return 1;
 }
 
-static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_plant_out *o,
-                      const op_tick_io *io, const op_env *env, op_real T_req, int32_t limited, op_real e,
-                      op_real road_mu)
+void op_trace_row_plant(op_real *row, op_real t_s, const op_plant_run *pr)
+{
+    const op_real *y = pr->y;
+    const op_plant_out *o = &pr->o;
+    const op_env *env = &pr->env;
+    row[OP_TR_t] = t_s;
+    row[OP_TR_x] = y[OP_X];
+    row[OP_TR_v] = y[OP_V];
+    row[OP_TR_a] = o->a_mps2;
+    row[OP_TR_omega_f] = y[OP_WF];
+    row[OP_TR_omega_r] = y[OP_WR];
+    row[OP_TR_torque] = y[OP_T];
+    row[OP_TR_Fx_f] = o->Fx_f_N;
+    row[OP_TR_Fx_r] = o->Fx_r_N;
+    row[OP_TR_Fz_f] = o->Fz_f_N;
+    row[OP_TR_Fz_r] = o->Fz_r_N;
+    row[OP_TR_mu_f] = o->mu_f;
+    row[OP_TR_mu_r] = o->mu_r;
+    row[OP_TR_slip_f] = o->slip_f;
+    row[OP_TR_slip_r] = o->slip_r;
+    row[OP_TR_grade] = env->grade_rad;
+    row[OP_TR_wind] = env->v_wind_mps;
+    row[OP_TR_aero_factor] = env->aero_factor;
+    row[OP_TR_Fa] = o->Fa_N;
+    row[OP_TR_mu_scale] = env->mu_scale;
+    row[OP_TR_mu_road] = pr->pm.vp.D_f * env->mu_scale;
+}
+
+void op_trace_row_loop(op_real *row, const op_tick_io *io, op_real T_req_Nm, int32_t limited)
 {
     const op_ctrl_output *c = &io->c;
     const op_ctrl_input *in = &io->in;
     const op_driver_output *dr = &io->dr;
     const op_act_output *ao = &io->ao;
-    row[OP_TR_t] = t;
-    row[OP_TR_x] = y[OP_X];
-    row[OP_TR_v] = y[OP_V];
     row[OP_TR_x_ref] = in->x_ref_m;
     row[OP_TR_v_ref] = in->v_ref_mps;
     row[OP_TR_a_ref] = in->a_ref_mps2;
-    row[OP_TR_error] = e;
     row[OP_TR_error_known] = c->error;
-    row[OP_TR_mu_road] = road_mu;
     row[OP_TR_mu_hat] = in->k.mu_hat;
     row[OP_TR_mu_conf] = in->k.mu_conf;
     row[OP_TR_v_hat] = in->k.v_mps;
@@ -195,32 +216,15 @@ static void write_row(op_real *row, op_real t, const op_real y[OP_NX], const op_
     row[OP_TR_torque_demand] = dr->T_dem_Nm;
     row[OP_TR_P_batt] = ao->P_batt_W;
     row[OP_TR_soc] = ao->soc;
-    row[OP_TR_brake_f] = env->T_brake_f_Nm;
-    row[OP_TR_brake_r] = env->T_brake_r_Nm;
-    row[OP_TR_a] = o->a_mps2;
-    row[OP_TR_omega_f] = y[OP_WF];
-    row[OP_TR_omega_r] = y[OP_WR];
-    row[OP_TR_torque_request] = T_req;
+    row[OP_TR_torque_request] = T_req_Nm;
     row[OP_TR_torque_request_raw] = c->T_req_Nm;
-    row[OP_TR_torque] = y[OP_T];
-    row[OP_TR_Fx_f] = o->Fx_f_N;
-    row[OP_TR_Fx_r] = o->Fx_r_N;
-    row[OP_TR_Fz_f] = o->Fz_f_N;
-    row[OP_TR_Fz_r] = o->Fz_r_N;
-    row[OP_TR_mu_f] = o->mu_f;
-    row[OP_TR_mu_r] = o->mu_r;
-    row[OP_TR_slip_f] = o->slip_f;
-    row[OP_TR_slip_r] = o->slip_r;
     row[OP_TR_Fx_f_cmd] = c->Fxf_cmd_N;
     row[OP_TR_Fx_max] = c->Fmax_N;
     row[OP_TR_F_net] = c->F_N;
     row[OP_TR_gain] = c->gain_N;
     row[OP_TR_saturated] = (op_real)limited;
-    row[OP_TR_grade] = env->grade_rad;
-    row[OP_TR_wind] = env->v_wind_mps;
-    row[OP_TR_aero_factor] = env->aero_factor;
-    row[OP_TR_Fa] = o->Fa_N;
-    row[OP_TR_mu_scale] = env->mu_scale;
+    row[OP_TR_brake_f] = ao->T_brake_f_Nm; /* the brakes held over the tick (the plant's env holds the same) */
+    row[OP_TR_brake_r] = ao->T_brake_r_Nm;
 }
 
 static int32_t config_ok(const op_sim_config *cfg)
@@ -520,7 +524,11 @@ op_status op_sim_tick(op_sim *s, op_real *row)
         if (past_peak) ++a->n_past_peak;
         if (s->limited) ++a->n_sat;
     }
-    if (row) write_row(row, t, y, o, io, &pr->env, T_req, s->limited, e, vp->D_f * pr->env.mu_scale);
+    if (row) {
+        op_trace_row_plant(row, t, pr);
+        op_trace_row_loop(row, io, T_req, s->limited);
+        row[OP_TR_error] = e;
+    }
     s->k_end = k;
     return OP_OK;
 }

@@ -339,9 +339,51 @@ def stage_reference() -> str:
 
 # --------------------------------------------------------------------------- writing
 
+def sweep_spec_reference() -> str:
+    """docs/sweep-spec.md: every key of a sweep spec (onepedal.sweep) and the keys a sweep may vary."""
+    from .batch import BATCH_KEYS
+    from .sweep import ParamSpec, SweepSpec, TraceSpec
+
+    def typename(ann) -> str:
+        import typing
+
+        ann = _strip_optional(ann)
+        origin, args = typing.get_origin(ann), typing.get_args(ann)
+        if origin in (list, typing.List):
+            inner = {str: "strings", float: "numbers", int: "integers"}.get(args[0], "values")
+            return f"array of {inner}"
+        if origin in (dict, typing.Dict):
+            return "table of `params.KEY` tables" if args and args[1] is ParamSpec else "table of scenario keys"
+        return _type_name(ann)
+
+    def rows(model, prefix: str) -> list[str]:
+        out = ["| key | type | default | description |", "|---|---|---|---|"]
+        for name, f in model.model_fields.items():
+            ch = _choices(f.annotation)
+            typ = ", ".join(f"`{c}`" for c in ch) if ch else typename(f.annotation)
+            out.append(f"| `{prefix}{name}` | {_cell(typ)} | {_cell(_default(f))} | {_cell(f.description or '')} |")
+        return out
+
+    lines = ["# Sweep spec reference", "",
+             "Generated from `onepedal.sweep` (`python -m onepedal.docs`); the walk-through is "
+             "[sweeps.md](sweeps.md). A spec is TOML; an unknown key is refused, naming it.", "",
+             "## Top level", ""] + rows(SweepSpec, "") + [
+             "", "## `params.\"KEY\"`: how a key varies", "",
+             "Give `values` (a list), a grid (`lo`, `hi`, `n`, with `sampler = \"grid\"`) or a distribution "
+             "`dist` (sampled studies). Every value, bound and mean must lie in the key's range (below).", ""
+             ] + rows(ParamSpec, "") + ["", "## `traces`", ""] + rows(TraceSpec, "traces.") + [
+             "", "## Keys a sweep may vary", "",
+             "The numeric keys of these tables, as `simulate_batch` varies them (units and ranges of "
+             "[scenarios.md](scenarios.md)):", "", "| key | unit | range |", "|---|---|---|"]
+    for k, meta in sorted(BATCH_KEYS.items()):
+        lines.append(f"| `{k}` | {_cell(meta.get('unit', '-'))} | {_cell(_interval(meta))} |")
+    return "\n".join(lines) + "\n"
+
+
 def pages() -> dict[str, str]:
     """File name -> content of every generated page."""
-    return {"scenarios.md": scenario_reference(), "cli.md": cli_reference(), "stages.md": stage_reference()}
+    return {"scenarios.md": scenario_reference(), "cli.md": cli_reference(), "stages.md": stage_reference(),
+            "sweep-spec.md": sweep_spec_reference()}
 
 
 def _default_dir() -> Path:

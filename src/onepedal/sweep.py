@@ -345,11 +345,13 @@ class Plan:
 
 
 def _auto_chunk(per_block: int, n_blocks: int, workers: int) -> int:
-    """Runs per chunk: at least 8 chunks per worker over the study (progress, balance), at most 4096 runs
-    and at least 64 (the per-chunk cost, about 30 ms with Dask, stays under 1 % of the chunk's C time)."""
+    """Runs per chunk: at least 8 chunks per worker over the study (progress, balance), at most 2048 runs
+    (about 11 s of C at paper-speed's 5.5 ms a run: a kill loses at most one chunk per worker) and at
+    least 64 (the per-chunk cost of the pool or of Dask stays small against the chunk's C time;
+    benchmarks/bench_sweep.py measures it)."""
     total = per_block * n_blocks
     c = -(-total // max(1, 8 * workers))
-    return int(max(64, min(4096, c, per_block)))
+    return int(max(64, min(2048, c, per_block)))
 
 
 def _scenario_source(s: str, base: Path | None) -> Any:
@@ -457,6 +459,20 @@ def run_chunk(task: dict) -> dict:
     return {"index": task["index"], "columns": cols, "seconds": time.perf_counter() - t0}
 
 
+def _worker_init(parent_pid: int) -> None:
+    """In each pool worker: exit when the driver is gone (a SIGKILLed driver cannot tell its workers; a
+    forked worker would otherwise wait for work for ever, holding its memory)."""
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="onepedal-sweep-parent-watch", daemon=True).start()
+
+
 def _task(p: Plan, c: Chunk) -> dict:
     sl = slice(c.row0, c.row0 + (c.stop - c.start))
     return {"index": c.index, "source": p.sources[c.scenario], "scenario_name": p.scenarios[c.scenario],
@@ -499,6 +515,7 @@ class SweepResult:
     wall_s: float
     chunk_seconds: list[float]
     summary: dict
+    exec_s: float = 0.0  # from the first chunk handed out to the last one written (the pool's or cluster's part)
 
     def table(self):
         """The runs as a pyarrow Table, sorted by run id."""
@@ -636,8 +653,11 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     n_todo_runs = sum(c.stop - c.start for c in todo)
     done_runs = p.n_runs - sum(c.stop - c.start for c in p.chunks if c.index not in done)
 
+    t_exec = [0.0, 0.0]
+
     def finished(res: dict, bar, task) -> None:
         _write_part(runs_dir, res)
+        t_exec[1] = time.perf_counter()
         seconds.append(float(res["seconds"]))
         if bar is not None:
             bar.advance(task, len(res["columns"]["run_id"]))
@@ -657,9 +677,13 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
                     sp = t.finished_speed or t.speed
                     return Text(f"{sp:,.0f} runs/s" if sp else "- runs/s")
 
+            from rich.console import Console
+
+            # on stderr: stdout stays the summary's (and a pipe's)
             bar = stack.enter_context(Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                                                TaskProgressColumn(), _Rate(""), TimeElapsedColumn(),
-                                               TimeRemainingColumn(), transient=False))
+                                               TimeRemainingColumn(), transient=False,
+                                               console=Console(stderr=True)))
             task = bar.add_task(f"{p.spec.name}", total=p.n_runs, completed=done_runs)
         if not todo:
             pass
@@ -672,18 +696,24 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
                 client = stack.enter_context(Client(cluster))
             else:
                 client = stack.enter_context(Client(dask))
+            t_exec[0] = time.perf_counter()
             futures = [client.submit(run_chunk, _task(p, c), pure=False) for c in todo]
             for fut in as_completed(futures):
                 finished(fut.result(), bar, task)
         elif workers == 1 or len(todo) == 1:
+            t_exec[0] = time.perf_counter()
             for c in todo:
                 finished(run_chunk(_task(p, c)), bar, task)
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
-            ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-            ex = stack.enter_context(ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx))
+            # fork where there is one (Linux): a worker then needs no import of the caller's script, so a
+            # script without an `if __name__ == "__main__":` guard works; elsewhere spawn (docs/sweeps.md)
+            ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+            ex = stack.enter_context(ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx,
+                                                         initializer=_worker_init, initargs=(os.getpid(),)))
+            t_exec[0] = time.perf_counter()
             futures = [ex.submit(run_chunk, _task(p, c)) for c in todo]
             for fut in cf_completed(futures):
                 finished(fut.result(), bar, task)
@@ -703,7 +733,8 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
         _write_json(out / "summary.json", summary)
         _write_traces(p, out)
     shutil.rmtree(out / ".tmp", ignore_errors=True)
-    return SweepResult(out, p.n_runs, len(p.chunks), len(todo), wall, seconds, summary)
+    return SweepResult(out, p.n_runs, len(p.chunks), len(todo), wall, seconds, summary,
+                       max(0.0, t_exec[1] - t_exec[0]))
 
 
 def _recut(p: Plan, chunk: int) -> Plan:

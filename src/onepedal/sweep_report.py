@@ -160,6 +160,7 @@ def sweep_report(out: Any, *, x: str | None = None, y: str | None = None, by: st
         ax.set_title(c)
         ax.legend(fontsize=7, loc="best")
     fig.suptitle("what each run met (the first that applies)")
+    fig.subplots_adjust(wspace=0.3)
     figures.append(_fig(rep / "map.png", fig))
 
     # 3. sensitivity

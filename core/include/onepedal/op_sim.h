@@ -235,6 +235,14 @@ void op_plant_run_hold(op_plant_run *pr, op_real T_req_Nm, op_real T_brake_f_Nm,
 /** Integrate over the tick to the next one (k + 1); returns the accepted steps. */
 int32_t op_plant_run_advance(op_plant_run *pr);
 
+/** The plant's columns of a trace row at the tick: t, x, v, a, wheel speeds, hub torque, forces, loads,
+ *  friction, slips and the environment (grade, wind, aero factor, friction scale, mu_road). */
+void op_trace_row_plant(op_real *row, op_real t_s, const op_plant_run *pr);
+/** The loop's columns of a trace row: the reference tracked, what the controller knew, its request and
+ *  diagnostics, the driver's pedal and demand, the battery, the brakes held, `saturated` (@p limited).
+ *  With op_trace_row_plant and the plant's `error` it fills every column. */
+void op_trace_row_loop(op_real *row, const op_tick_io *io, op_real T_req_Nm, int32_t limited);
+
 /** Running accumulators of the metrics (op_sim). */
 typedef struct {
     op_real prev[7];   /**< |e|, |T|, |T w|, max(Tw,0), max(-Tw,0), battery power, regen power at the previous tick */
