@@ -9,6 +9,7 @@ Measures, on this machine, with the same runs everywhere (paper-speed, 4 varied 
 
 usage: python benchmarks/bench_sweep.py [N] [N_SCALING]     (default 100000 and 20000)
        python benchmarks/bench_sweep.py --resume-only [N]  (part 3 again, into the results)
+       python benchmarks/bench_sweep.py --scaling-only [N_SCALING]  (part 4 again)
 """
 from __future__ import annotations
 
@@ -36,6 +37,46 @@ def spec(n: int, chunk: int | None = None) -> dict:
     if chunk:
         s["chunk"] = chunk
     return s
+
+
+def scaling(n_scale: int, thr2: float, tmp: Path) -> tuple[dict, dict]:
+    """Scaling from 1 to 2 workers, the per-chunk overhead of the pool and of Dask, the 1e6-run estimate
+    (thr2: runs per second of the N-run sweep on all cores)."""
+    from onepedal.sweep import sweep
+
+    sc: dict = {}
+    for w in (1, 2):
+        t0 = time.perf_counter()
+        rs = sweep(spec(n_scale), tmp / f"scale{w}", workers=w, progress=False)
+        sc[str(w)] = {"wall_s": time.perf_counter() - t0, "compute_s": float(np.sum(rs.chunk_seconds)),
+                      "chunks": rs.n_chunks}
+    sc["speedup_1_to_2"] = sc["1"]["wall_s"] / sc["2"]["wall_s"]
+    per_run = sc["1"]["compute_s"] / n_scale
+    small = 64
+    for backend in ("pool", "dask"):
+        try:
+            kw = {"dask": "local"} if backend == "dask" else {}
+            rs = sweep(spec(n_scale // 4, chunk=small), tmp / f"small_{backend}", workers=2, progress=False, **kw)
+            busy = float(np.sum(rs.chunk_seconds))
+            # the workers' time not spent in a chunk's runs, from the first chunk handed out to the last
+            # written: task transfer, (de)serialisation, scheduling, the driver's Parquet writes; the first
+            # chunk on each worker also pays its process's imports
+            sc[f"overhead_per_chunk_{backend}_ms"] = 1e3 * max(0.0, rs.exec_s * 2 - busy) / rs.n_chunks
+            sc[f"overhead_share_{backend}_at_{small}_runs"] = max(0.0, rs.exec_s * 2 - busy) / (rs.exec_s * 2)
+        except ImportError:
+            pass
+    sc["seconds_per_run_one_core"] = per_run
+    ovh = sc.get("overhead_per_chunk_dask_ms", 0.0) / 1e3
+    chunk = 2048
+    eff = sc["speedup_1_to_2"] / 2  # parallel efficiency per worker measured from 1 to 2 here
+    est = {"here_s": 1e6 / thr2, "cluster_64_cores_s": (1e6 * per_run + (1e6 / chunk) * ovh) / (64 * eff),
+           "efficiency_per_worker": eff,
+           "assumes": "here: the measured throughput of the N-run sweep; 64 cores: the measured seconds per run "
+                      "on one core, 2048-run chunks, the measured Dask overhead per chunk, and the per-worker "
+                      "efficiency measured from 1 to 2 workers held at 64 (the cores of one node share memory "
+                      "bandwidth as these two do; across nodes they do not, so this is pessimistic), the driver "
+                      "writing 490 parts of ~0.7 MB meanwhile"}
+    return sc, est
 
 
 def resume_after_kill(n: int, cores: int, tmp: Path, tab=None) -> dict:
@@ -85,6 +126,18 @@ def main() -> int:
     from onepedal.batch import simulate_batch
     from onepedal.sweep import load_sweep, plan, sweep
 
+    if len(sys.argv) > 1 and sys.argv[1] == "--scaling-only":  # re-measure part 4 into the results
+        path = HERE / "results_sweep.json"
+        data = json.loads(path.read_text())
+        n_scale = int(sys.argv[2]) if len(sys.argv) > 2 else 20_000
+        tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
+        try:
+            data["scaling"], data["estimate_1e6"] = scaling(n_scale, data["n"] / data["batch_vs_sweep"]["sweep_s"], tmp)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        path.write_text(json.dumps(data, indent=2) + "\n")
+        print(json.dumps(data["scaling"]), json.dumps(data["estimate_1e6"]))
+        return 0
     if len(sys.argv) > 1 and sys.argv[1] == "--resume-only":  # re-measure part 3 into the results
         n = int(sys.argv[2]) if len(sys.argv) > 2 else 100_000
         tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
@@ -147,54 +200,8 @@ def main() -> int:
         # 3. SIGKILL at about 50 %, then resume
         out["resume_after_sigkill"] = resume_after_kill(n, cores, tmp, tab)
         print(json.dumps(out["resume_after_sigkill"]), flush=True)
-        # 4. scaling 1 -> 2 workers and the per-chunk overhead (many small chunks: overhead is visible)
-        sc: dict = {}
-        for w in (1, 2):
-            t0 = time.perf_counter()
-            rs = sweep(spec(n_scale), tmp / f"scale{w}", workers=w, progress=False)
-            sc[str(w)] = {"wall_s": time.perf_counter() - t0, "compute_s": float(np.sum(rs.chunk_seconds)),
-                          "chunks": rs.n_chunks}
-        sc["speedup_1_to_2"] = sc["1"]["wall_s"] / sc["2"]["wall_s"]
-        per_run = sc["1"]["compute_s"] / n_scale
-        small = 64
-        try:  # the cost of a LocalCluster's start and stop, taken out of its per-chunk overhead below
-            from dask.distributed import Client, LocalCluster
-
-            t0 = time.perf_counter()
-            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                              dashboard_address=None) as cl, Client(cl) as cli:
-                cli.submit(sum, [1, 2]).result()
-            sc["dask_cluster_start_stop_s"] = time.perf_counter() - t0
-        except ImportError:
-            sc["dask_cluster_start_stop_s"] = 0.0
-        for backend in ("pool", "dask"):
-            try:
-                t0 = time.perf_counter()
-                kw = {"dask": "local"} if backend == "dask" else {}
-                rs = sweep(spec(n_scale // 4, chunk=small), tmp / f"small_{backend}", workers=2, progress=False, **kw)
-                busy = float(np.sum(rs.chunk_seconds))
-                # the workers' time not spent in a chunk's runs, from the first chunk handed out to the last
-                # written: task transfer, (de)serialisation, scheduling, the driver's Parquet writes; the first
-                # chunk on each worker also pays its process's imports
-                sc[f"overhead_per_chunk_{backend}_ms"] = 1e3 * max(0.0, rs.exec_s * 2 - busy) / rs.n_chunks
-                sc[f"overhead_share_{backend}_at_{small}_runs"] = max(0.0, rs.exec_s * 2 - busy) / (rs.exec_s * 2)
-            except ImportError:
-                pass
-        sc["seconds_per_run_one_core"] = per_run
-        out["scaling"] = sc
-        ovh = sc.get("overhead_per_chunk_dask_ms", 0.0) / 1e3
-        chunk = 2048
-        eff = sc["speedup_1_to_2"] / 2  # parallel efficiency per worker measured from 1 to 2 here
-        thr2 = n / out["batch_vs_sweep"]["sweep_s"]  # runs per second of the 100k sweep on this machine
-        est_here = 1e6 / thr2
-        est_64 = (1e6 * per_run + (1e6 / chunk) * ovh) / (64 * eff)
-        out["estimate_1e6"] = {"here_s": est_here, "cluster_64_cores_s": est_64, "efficiency_per_worker": eff,
-                               "assumes": "here: the measured throughput of the N-run sweep; 64 cores: the measured "
-                                          "seconds per run on one core, 2048-run chunks, the measured Dask "
-                                          "overhead per chunk, and the per-worker efficiency measured from 1 to 2 "
-                                          "workers held at 64 (the cores of one node share memory bandwidth as "
-                                          "these two do; across nodes they do not, so this is pessimistic), "
-                                          "the driver writing 490 parts of ~0.7 MB meanwhile"}
+        # 4. scaling 1 -> 2 workers, overheads, the 1e6 estimate
+        out["scaling"], out["estimate_1e6"] = scaling(n_scale, n / out["batch_vs_sweep"]["sweep_s"], tmp)
         print(json.dumps(out["scaling"]), json.dumps(out["estimate_1e6"]), flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
