@@ -22,13 +22,6 @@ static void log2_(void *env, int32_t status, const char *category, const char *m
                      category, "%s", message);
 }
 
-static fmi2Status status_of(op_fmi2 *c, int32_t st)
-{
-    if (st == OP_OK) return fmi2OK;
-    if (c->m.mode == OP_FMU_FAILED) return fmi2Error;
-    return fmi2Error;
-}
-
 /* A file URI (file:///a/b, file:/a/b, file://host/a/b) to a path, %XX decoded. */
 static void uri_to_path(const char *uri, char *out, size_t n)
 {
@@ -203,7 +196,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
             log2_(f, 3, "logStatusError", "fmi2SetReal on an Integer parameter");
             return fmi2Error;
         }
-        if (op_fmu_set(&f->m, vr[i], value[i]) != OP_OK) return status_of(f, 1);
+        if (op_fmu_set(&f->m, vr[i], value[i]) != OP_OK) return fmi2Error;
     }
     return fmi2OK;
 }

@@ -258,7 +258,6 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
         } else if (strcmp(t, "param") == 0) {
             op_fmu_param *q;
             char *unit;
-            double d;
             if (m->n_params >= OP_FMU_MAX_PARAMS) goto bad;
             q = &m->par[m->n_params];
             if (!inum(&p, &q->is_int, 0, 1) || !inum(&p, &q->tunable, 0, 1) || !num(&p, &q->start) ||
@@ -269,8 +268,7 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
             strncpy(q->unit, strcmp(unit, "-") == 0 ? "" : unit, sizeof q->unit - 1);
             rest(p, q->name, sizeof q->name);
             if (!q->name[0]) goto bad;
-            d = q->start;
-            m->P[m->n_params] = d;
+            m->P[m->n_params] = q->start;
             ++m->n_params;
         } else if (strcmp(t, "lock") == 0) {
             int32_t j;

@@ -392,19 +392,11 @@ def plan(spec: Any, *, workers: int = 1) -> Plan:
                                      else np.asarray(pb.sc.sensor.seed), (per,)).astype(np.int64))
     n_blocks = len(sources) * len(spec.controllers)
     chunk = int(spec.chunk or _auto_chunk(per, n_blocks, workers))
-    chunks: list[Chunk] = []
-    b = 0
-    for si in range(len(sources)):
-        for ci in range(len(spec.controllers)):
-            for r0 in range(0, per, chunk):
-                r1 = min(per, r0 + chunk)
-                chunks.append(Chunk(len(chunks), si, ci, b * per + r0, b * per + r1, r0))
-            b += 1
     metric_names = list(spec.metrics) if spec.metrics else [m for m, *_ in METRICS]
     bad = [r for r in spec.traces.runs if not 0 <= r < per * n_blocks]
     if bad:
         raise SweepError(f"traces.runs: run ids {bad} are outside the study (0 .. {per * n_blocks - 1})")
-    return Plan(spec, base, list(spec.scenarios), sources, rows, per, chunk, chunks, metric_names, seeds)
+    return _recut(Plan(spec, base, list(spec.scenarios), sources, rows, per, chunk, [], metric_names, seeds), chunk)
 
 
 def _spec_hash(p: Plan) -> str:
@@ -604,8 +596,6 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     SweepError
         A bad spec, a directory that holds another study, or a changed spec on resume.
     """
-    import shutil
-
     try:
         import pyarrow  # noqa: F401 - the dataset's format
     except ImportError:
@@ -632,8 +622,7 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
                              "resume refuses to mix them: use another --out")
         if old.get("chunk") != p.chunk or old.get("n_chunks") != len(p.chunks):
             # the same spec with another chunk size (workers changed, no chunk in the spec): keep the old cut
-            p.chunk = int(old["chunk"])
-            p = _recut(p, p.chunk)
+            p = _recut(p, int(old["chunk"]))
         man = old
     elif out.exists() and any(out.iterdir()):
         raise SweepError(f"{out} exists and is not a study directory (no manifest.json): choose another --out")
@@ -732,12 +721,13 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
                              "chunk_compute_s": float(np.sum(seconds)) if seconds else 0.0}
         _write_json(out / "summary.json", summary)
         _write_traces(p, out)
-    shutil.rmtree(out / ".tmp", ignore_errors=True)
     return SweepResult(out, p.n_runs, len(p.chunks), len(todo), wall, seconds, summary,
                        max(0.0, t_exec[1] - t_exec[0]))
 
 
 def _recut(p: Plan, chunk: int) -> Plan:
+    """Cut every (scenario, controller) block into chunks of contiguous run ids (the one place)."""
+    p.chunk = chunk
     chunks: list[Chunk] = []
     b = 0
     for si in range(len(p.sources)):
