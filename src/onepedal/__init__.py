@@ -7,6 +7,7 @@ from .scenario import ScenarioError, list_scenarios, load_scenario
 from .schema import Scenario
 from .simulate import METRICS, TRACE_COLUMNS, Result, simulate
 from .batch import BatchResult, simulate_batch, simulate_many
+from .store import ResultError, load_batch, load_result
 from .stages import REGISTRY as STAGES
 
 __version__ = "0.1.0"
@@ -14,5 +15,6 @@ __version__ = "0.1.0"
 #: Registered controllers: name -> one-line summary (from the core's registry, op_loop.h).
 CONTROLLERS = {name: st.summary for name, st in STAGES["controller"].items()}
 
-__all__ = ["simulate", "simulate_batch", "simulate_many", "BatchResult", "Result", "Scenario", "ScenarioError", "load_scenario", "list_scenarios",
-           "CONTROLLERS", "STAGES", "METRICS", "TRACE_COLUMNS", "__version__"]
+__all__ = ["simulate", "simulate_batch", "simulate_many", "BatchResult", "Result", "load_result", "load_batch",
+           "ResultError", "Scenario", "ScenarioError", "load_scenario", "list_scenarios", "CONTROLLERS", "STAGES",
+           "METRICS", "TRACE_COLUMNS", "__version__"]

@@ -9,7 +9,6 @@ a thread pool; the core releases the GIL, so threads run in parallel.
 """
 from __future__ import annotations
 
-import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -19,9 +18,10 @@ import numpy as np
 from pydantic import BaseModel
 
 from . import _core
+from . import progress as _progress
 from .scenario import ScenarioError, c_params, compile_scenario, load_scenario, reference_constants
-from .schema import Scenario, _check_range, range_text
-from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES, TRACE_COLUMNS, tick_time, tick_times
+from .schema import Scenario, range_text
+from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES, TIME_METRICS, TRACE_COLUMNS, tick_time, tick_times, time_grid
 
 __all__ = ["simulate_batch", "simulate_many", "prepare_batch", "BatchResult", "BATCH_KEYS"]
 
@@ -83,6 +83,10 @@ class BatchResult:
     warnings : list of str
         Counts of runs a user would want to know about (usable friction above the
         road's, the wheel past its peak slip), and warnings of the base scenario.
+    scenario : ndarray of str, optional
+        The scenario's name, per run.
+    controller : ndarray of str, optional
+        The controller, per run.
     """
 
     metrics: dict[str, np.ndarray]
@@ -91,18 +95,53 @@ class BatchResult:
     params: dict[str, np.ndarray]
     traces: list | None = None
     warnings: list = field(default_factory=list)
+    scenario: np.ndarray | None = None
+    controller: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
         """Boolean mask of the runs that reached ``sim.t_end``."""
         return self.status == "ok"
 
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def __repr__(self) -> str:
+        n = len(self)
+        names = sorted(set(self.scenario.tolist())) if self.scenario is not None else []
+        ctls = sorted(set(self.controller.tolist())) if self.controller is not None else []
+        st = ", ".join(f"{k} {int(np.sum(self.status == k))}" for k in sorted(set(self.status.tolist())))
+        what = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+        return (f"BatchResult({n} runs of {what or '?'}, controller {'/'.join(ctls) or '?'}; status: {st or '-'}; "
+                f"varied: {', '.join(self.params) or '-'}{'; traces kept' if self.traces is not None else ''})")
+
     def to_table(self):
-        """Parameters and metrics as a pyarrow Table (one row per run)."""
+        """Parameters and metrics as a pyarrow Table, one row per run (the columns of :meth:`write`)."""
         import pyarrow as pa
 
-        cols = {**{k: v for k, v in self.params.items()}, **self.metrics, "status": self.status, "t_end": self.t_end}
-        return pa.table(cols)
+        from .store import _batch_columns
+
+        return pa.table(_batch_columns(self))
+
+    def write(self, path, fmt: str | None = None):
+        """Write one row per run (varied parameters, scenario, controller, status, t_end, metrics).
+
+        Parameters
+        ----------
+        path : str or Path
+            A ``.csv`` file, or ``.parquet`` / ``.pq`` (needs pyarrow); :func:`onepedal.load_batch`
+            reads either back.
+        fmt : {"csv", "parquet"}, optional
+            Overrides the suffix.
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
+        from .store import write_batch
+
+        return write_batch(self, path, fmt)
 
 
 def _validate_params(params: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], int]:
@@ -292,7 +331,7 @@ def prepare_batch(scenario: Any, params: Mapping[str, Any], *, controller: str |
 
 def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str | None = None,
                    overrides: Mapping[str, Any] | None = None, workers: int | None = None,
-                   chunk: int = 256, progress: bool = False, trace: bool = False) -> BatchResult:
+                   chunk: int = 256, progress: bool | None = None, trace: bool = False) -> BatchResult:
     """Run N variants of a scenario (metrics, and traces on request).
 
     Every run gives the metrics that :func:`onepedal.simulate` gives for the same
@@ -318,8 +357,9 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
         Threads (default: all cores).
     chunk : int
         Runs per C call.
-    progress : bool
-        Show a progress bar (rich).
+    progress : bool, optional
+        Show a progress bar on stderr (default: on a terminal, off in pipes and CI;
+        :func:`onepedal.progress.enabled`).
     trace : bool
         Also keep every run's trace (memory grows with N x ticks; default: metrics only,
         constant memory per run).
@@ -373,19 +413,14 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
             traces[i] = {name: arr[:, j].copy() for j, (name, _, _) in enumerate(TRACE_COLUMNS)}
         return len(rows)
 
-    if progress:
-        from rich.progress import Progress
-
-        with Progress(transient=True) as bar, ThreadPoolExecutor(workers) as ex:
-            task = bar.add_task(f"{n} runs", total=n)
-            for done in ex.map(work, items):
-                bar.advance(task, done)
-    elif workers == 1:
-        for it in items:
-            work(it)
-    else:
-        with ThreadPoolExecutor(workers) as ex:
-            list(ex.map(work, items))
+    with _progress.bar(n, f"{sc.name} x {n}", progress) as bar:
+        if workers == 1:
+            for it in items:
+                bar.advance(work(it))
+        else:
+            with ThreadPoolExecutor(workers) as ex:
+                for done in ex.map(work, items):
+                    bar.advance(done)
     names = _status_names(status)
     if np.any(names == "bad_input"):  # everything the core checks is validated above: a bug, never a result
         raise RuntimeError("the core refused a run of the batch (bad_input): please report this")
@@ -402,12 +437,14 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     if np.any(past):
         warn.append(f"{int(past.sum())} of {n} runs had the front wheel past the tire's peak slip (metric "
                     f"time_past_peak_slip > 0): it spun up or locked")
-    return BatchResult(mets, names, t_end, {k: v.copy() for k, v in arrays.items()}, traces, warn)
+    return BatchResult(mets, names, t_end, {k: v.copy() for k, v in arrays.items()}, traces, warn,
+                       scenario=np.full(n, sc.name).astype(str), controller=np.full(n, kind).astype(str))
 
 
 def _metric_columns(metrics: np.ndarray) -> dict[str, np.ndarray]:
     """Metric name -> column of an (N, M) metric matrix; counts as integers."""
-    return {name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else metrics[:, i].copy())
+    return {name: (metrics[:, i].astype(np.int64) if name in INTEGER_METRICS else
+                   time_grid(metrics[:, i]) if name in TIME_METRICS else metrics[:, i].copy())
             for i, (name, _, _) in enumerate(METRICS)}
 
 
@@ -417,7 +454,7 @@ def _status_names(status: np.ndarray) -> np.ndarray:
 
 
 def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, workers: int | None = None,
-                  trace: bool = False, progress: bool = False) -> BatchResult:
+                  trace: bool = False, progress: bool | None = None) -> BatchResult:
     """Run a list of independent scenarios (each with its own profiles) on all cores.
 
     Parameters
@@ -431,8 +468,9 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
         Threads (default: all cores).
     trace : bool
         Keep every run's trace.
-    progress : bool
-        Show a progress bar (rich).
+    progress : bool, optional
+        Show a progress bar on stderr (default: on a terminal, off in pipes and CI;
+        :func:`onepedal.progress.enabled`).
 
     Returns
     -------
@@ -440,11 +478,13 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
         ``params["index"]`` is the position of each run in ``scenarios``.
     """
     _registered_only(controller)
-    compiled = []
+    compiled, names, kinds = [], [], []
     for i, s in enumerate(scenarios):
         try:
             sc = load_scenario(s)
-            compiled.append(compile_scenario(sc, controller=(controller if controller is not None else sc.controller.kind), trace=trace))
+            kinds.append(controller if controller is not None else sc.controller.kind)
+            names.append(sc.name)
+            compiled.append(compile_scenario(sc, controller=kinds[-1], trace=trace))
         except ScenarioError as exc:
             raise ScenarioError(exc.problems, f"scenarios[{i}] ({exc.source})") from None
     n = len(compiled)
@@ -467,14 +507,8 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
         return 1
 
     workers = workers or os.cpu_count() or 1
-    with ThreadPoolExecutor(workers) as ex:
-        if progress:
-            from rich.progress import Progress
-
-            with Progress(transient=True) as bar:
-                task = bar.add_task(f"{n} runs", total=n)
-                for done in ex.map(work, range(n)):
-                    bar.advance(task, done)
-        else:
-            list(ex.map(work, range(n)))
-    return BatchResult(_metric_columns(metrics), _status_names(status), t_end, {"index": np.arange(n)}, traces)
+    with ThreadPoolExecutor(workers) as ex, _progress.bar(n, f"{n} scenarios", progress) as bar:
+        for done in ex.map(work, range(n)):
+            bar.advance(done)
+    return BatchResult(_metric_columns(metrics), _status_names(status), t_end, {"index": np.arange(n)}, traces,
+                       scenario=np.array(names, dtype=str), controller=np.array(kinds, dtype=str))

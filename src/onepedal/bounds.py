@@ -23,7 +23,6 @@ beats one that applies to it.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 

@@ -19,7 +19,7 @@ import html
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -283,8 +283,6 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
     -------
     CompareResult
     """
-    import sys
-
     from .scenario import load_scenario
     from .simulate import simulate
     from .stages import names
@@ -301,14 +299,17 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
         raise ValueError(f"gains must be 'tuned' or 'defaults', got {gains!r}")
     tuned = tuned_gains() if gains == "tuned" else {}
     res = CompareResult()
-    show = sys.stderr.isatty() if progress is None else progress
+    from .progress import enabled as _progress_enabled
+
+    show = _progress_enabled(progress)
     jobs = [(s, c) for s in scenarios for c in controllers]
     bar = None
     if show:
+        from rich.console import Console
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
         bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                       TimeElapsedColumn(), TimeRemainingColumn(), transient=True)
+                       TimeElapsedColumn(), TimeRemainingColumn(), transient=True, console=Console(stderr=True))
         bar.start()
         task = bar.add_task("compare", total=len(jobs))
     try:

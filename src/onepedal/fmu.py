@@ -36,7 +36,7 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from . import stages as stg
-from .scenario import (POWERTRAIN_KEYS, VEHICLE_KEYS, ScenarioError, compile_scenario, load_scenario,
+from .scenario import (POWERTRAIN_KEYS, VEHICLE_KEYS, compile_scenario, load_scenario,
                        reference_constants)
 
 __all__ = ["KINDS", "FmuError", "Parameter", "export_fmu", "cosimulate", "parameters", "variables",
@@ -675,7 +675,7 @@ def cosimulate(plant: Any, controller: Any, *, stop_time: float | None = None,
         back = [k for k in ("torque_request", "brake_f", "brake_r") if k in pvr and k in cvr]
         pv, cv = [pvr[k] for k in pouts], [cvr[k] for k in couts]
         lp, lc = [pvr[k] for k in links], [cvr[k] for k in links]
-        bc, bp = [cvr[k] for k in back], [pvr[k] for k in back]
+        bp = [pvr[k] for k in back]
         P = np.empty((n + 1, len(pouts)))
         C = np.empty((n, len(couts)))
         for k in range(n):

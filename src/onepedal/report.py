@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__, plots
-from .scenario import compile_scenario, env_arrays, load_scenario
+from .scenario import compile_scenario, load_scenario
 from pydantic import BaseModel
 
 from .schema import Scenario

@@ -1,7 +1,6 @@
 """Run scenarios through the C core and wrap the answer in a :class:`Result`."""
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -13,7 +12,7 @@ from .scenario import Compiled, compile_scenario, load_scenario
 from .schema import Scenario
 
 __all__ = ["simulate", "Result", "TRACE_COLUMNS", "METRICS", "STATUS_NAMES", "run_compiled", "metrics_for_json",
-           "tick_time"]
+           "tick_time", "time_grid"]
 
 #: Trace columns (name, unit, description), in the C core's order.
 TRACE_COLUMNS: list[tuple[str, str, str]] = [tuple(c) for c in _core.trace_columns()]
@@ -74,33 +73,38 @@ class Result:
         return pd.DataFrame(self.trace)
 
     def write(self, out_dir: str | Path, fmt: str = "csv") -> dict[str, Path]:
-        """Write ``metrics.json`` and ``trace.csv`` (or ``trace.parquet``) into ``out_dir``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        paths = {"metrics": out / "metrics.json"}
-        tmp = out / "metrics.json.tmp"
-        tmp.write_text(json.dumps(self.metrics_json(), indent=2) + "\n")
-        if self.trace:
-            if fmt == "parquet":
-                import pyarrow as pa
-                import pyarrow.parquet as pq
+        """Write the run into a directory that :func:`onepedal.load_result` reads back.
 
-                tp = out / "trace.parquet"
-                pq.write_table(pa.table({k: v for k, v in self.trace.items()}), tp)
-                paths["trace"] = tp
-            else:
-                tp = out / "trace.csv"
-                names = list(self.trace)
-                data = np.column_stack([self.trace[n] for n in names])
-                np.savetxt(tp, data, delimiter=",", header=",".join(names), comments="", fmt="%.10g")
-                paths["trace"] = tp
-        tmp.replace(paths["metrics"])
-        # a trace left by an earlier run in the same folder would not belong to these metrics
-        for stale in ("trace.csv", "trace.parquet"):
-            sp = out / stale
-            if sp.exists() and sp not in paths.values():
-                sp.unlink()
-        return paths
+        Parameters
+        ----------
+        out_dir : str or Path
+            Directory (created when missing). It gets ``scenario.toml`` (with any CSV profile
+            copied into ``profiles/``), ``trace.csv`` or ``trace.parquet`` (when there is a
+            trace) and, last, ``metrics.json``.
+        fmt : {"csv", "parquet"}
+            Trace format (Parquet needs pyarrow).
+
+        Returns
+        -------
+        dict
+            ``"scenario"``, ``"trace"`` and ``"metrics"`` -> the path written.
+        """
+        from .store import write_run
+
+        return write_run(self, out_dir, fmt)
+
+    def __repr__(self) -> str:
+        sc, m = self.scenario, self.metrics
+        e_unit, i_unit = ("m/s", "m") if sc.mode == "speed" else ("m", "m*s")
+        rows = len(next(iter(self.trace.values()))) if self.trace else 0
+        head = (f"Result({sc.name!r}, controller={self.controller!r}, mode={sc.mode!r}, status={self.status!r}, "
+                f"t_end={self.t_end:g} s, {rows} trace rows, {len(self.warnings)} warnings)")
+        if sc.reference.kind == "pedal":
+            body = f"consumption {m['consumption']:.4g} kWh/100km"
+        else:
+            body = (f"tracking_error_integral {m['tracking_error_integral']:.4g} {i_unit}, max_abs_error "
+                    f"{m['max_abs_error']:.4g} {e_unit}")
+        return f"{head}\n  {body}, peak_mu_front {m['peak_mu_front']:.4g}, torque_integral {m['torque_integral']:.4g} N*m*s"
 
 
 #: Metrics that count something (written as integers).
@@ -120,15 +124,24 @@ def tick_times(t: np.ndarray, dt: float) -> np.ndarray:
     return np.array([tick_time(int(v), dt) for v in k], dtype=float)  # Python's round, as tick_time
 
 
+def time_grid(v: Any) -> Any:
+    """Durations that are tick counts times dt, on the 1e-9 s grid (3090 * 0.01 is 30.900000000000002).
+
+    Idempotent, and the same operation in :func:`simulate`, batches and ``metrics.json``, so every
+    front end and a file read back give the same double.
+    """
+    return np.round(np.asarray(v, dtype=float), 9)
+
+
 def metrics_for_json(metrics: dict[str, float]) -> dict[str, Any]:
-    """Metrics as JSON values: counts as integers, tick times rounded to their grid."""
+    """Metrics as JSON values: counts as integers, tick times on their grid (:func:`time_grid`)."""
     out: dict[str, Any] = {}
     for k, v in metrics.items():
         v = float(v)
         if k in INTEGER_METRICS and v.is_integer():
             out[k] = int(v)
         elif k in TIME_METRICS:
-            out[k] = round(v, 9)
+            out[k] = float(time_grid(v))
         else:
             out[k] = v
     return out
@@ -227,7 +240,8 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     raw = run_compiled(c, py)
     if py is not None:
         kind = named or f"python:{type(py).__name__}"
-    metrics = {name: (int(v) if name in INTEGER_METRICS else float(v)) for (name, _, _), v in zip(METRICS, raw["metrics"])}
+    metrics = {name: (int(v) if name in INTEGER_METRICS else float(time_grid(v)) if name in TIME_METRICS else float(v))
+               for (name, _, _), v in zip(METRICS, raw["metrics"])}
     tr: dict[str, np.ndarray] = {}
     if trace and raw["n_trace_rows"] > 0:
         arr = raw["trace"][: raw["n_trace_rows"]]

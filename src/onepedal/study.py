@@ -307,7 +307,7 @@ def _eval(sets: list[dict], workers: int, counter: dict, progress=None) -> list[
         t_hi, t_lo = _hub_torque(m)
         small, big = min(t_hi, -t_lo), max(t_hi, -t_lo)
         for c in CONTROLLERS:
-            b = simulate_batch(m, cols, controller=c, workers=workers)
+            b = simulate_batch(m, cols, controller=c, workers=workers, progress=False)
             counter["sets_runs"] += n
             mabs = b.metrics["max_abs_torque"]
             amb = np.flatnonzero((b.status == "ok") & (mabs > REACH_SHARE * small) & (mabs <= (1 + TORQUE_TOL) * big))
@@ -315,7 +315,7 @@ def _eval(sets: list[dict], workers: int, counter: dict, progress=None) -> list[
             for j0 in range(0, len(amb), 16):  # bounded memory: 16 traces at a time
                 rows = amb[j0:j0 + 16]
                 bt = simulate_batch(m, {k: v[rows] for k, v in cols.items()}, controller=c, workers=workers,
-                                    trace=True)
+                                    trace=True, progress=False)
                 counter["trace_reruns"] += len(rows)
                 for j, i in enumerate(rows):
                     tq = bt.traces[j]["torque"]
@@ -587,12 +587,16 @@ def edge_flags(values: Mapping[str, float], ranges: Mapping[str, tuple[float, fl
 # --------------------------------------------------------------------------- the study
 
 def _progress_bar(quiet: bool):
-    if quiet:
+    """The study's bar: none when quiet, else as every long job (onepedal.progress: a terminal only)."""
+    from .progress import enabled
+
+    if quiet or not enabled(None):
         return nullcontext(None)
+    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     return Progress(TextColumn("assumption study"), BarColumn(), TextColumn("{task.completed}/{task.total} runs"),
-                    TimeElapsedColumn(), transient=True)
+                    TimeElapsedColumn(), transient=True, console=Console(stderr=True))
 
 
 def _lhs(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
@@ -986,8 +990,8 @@ def fit_blocks(fit: dict) -> list[tuple]:
     flagged = {f["key"]: f for f in fit["edge_flags"]}
     rows = []
     for k in names:
-        why = (f"per axle or per wheel not stated (docs/paper-notes.md 5); Eq. 3 is per axle, so Table 1's 3.264 is "
-               f"either the axle's or one wheel's (axle 6.528); evaluated for each reading, never interpolated"
+        why = ("per axle or per wheel not stated (docs/paper-notes.md 5); Eq. 3 is per axle, so Table 1's 3.264 is "
+               "either the axle's or one wheel's (axle 6.528); evaluated for each reading, never interpolated"
                if k == JW_KEY else fit["open_values"][k][3])
         b = "none feasible" if best is None else _val(k, best[k]) + (
             "" if k not in flagged else " (at the edge of its range)" if flagged[k]["share_from_edge"] == 0

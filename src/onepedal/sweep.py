@@ -23,7 +23,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Literal, Mapping, Optional, Sequence
+from typing import Any, Dict, List, Literal, Mapping, Optional
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -437,7 +437,7 @@ def run_chunk(task: dict) -> dict:
     t0 = time.perf_counter()
     params = {k: np.asarray(v, dtype=float) for k, v in task["params"].items()}
     res = simulate_batch(task["source"], params, controller=task["controller"], overrides=task["overrides"],
-                         workers=1, chunk=max(1, len(task["run_id"])))
+                         workers=1, chunk=max(1, len(task["run_id"])), progress=False)
     cols = {"run_id": np.asarray(task["run_id"], dtype=np.int64)}
     cols["scenario"] = np.full(len(task["run_id"]), task["scenario_name"], dtype=object)
     cols["controller"] = np.full(len(task["run_id"]), task["controller"], dtype=object)
@@ -636,7 +636,9 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     todo = [c for c in p.chunks if c.index not in done]
     if max_chunks is not None:
         todo = todo[: max(0, int(max_chunks))]
-    show = sys.stderr.isatty() if progress is None else bool(progress)
+    from .progress import enabled as _progress_enabled
+
+    show = _progress_enabled(progress)
     t0 = time.perf_counter()
     seconds: list[float] = []
     n_todo_runs = sum(c.stop - c.start for c in todo)

@@ -1,0 +1,378 @@
+"""Results on disk and back: a run directory, and a batch as one CSV or Parquet table.
+
+A run directory (``Result.write``, ``onepedal run``) holds
+
+- ``metrics.json``: the flat metrics object (scenario name, controller, status, t_end, every
+  metric, the warnings); written last, so a directory with it is complete;
+- ``scenario.toml``: the fully resolved scenario that produced the run, with its CSV profiles
+  copied into ``profiles/`` beside it (the directory is self-contained: moved or archived, it
+  still loads, and a later edit of the original CSV does not change what it says was run);
+- ``trace.csv`` (one header row, every value written as the shortest text that reads back to
+  the same double) or ``trace.parquet``; absent for a metrics-only run.
+
+:func:`load_result` reads it back into the same :class:`~onepedal.Result`: equal metrics,
+status, t_end and warnings, the same trace arrays bit for bit, and a scenario whose every key
+is the one that was run. A batch table (:meth:`~onepedal.BatchResult.write`) has one row per
+run: the varied parameters, then ``scenario``, ``controller``, ``status``, ``t_end`` and every
+metric; :func:`load_batch` reads it back into a :class:`~onepedal.BatchResult`.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["load_result", "load_batch", "ResultError", "MAX_METRICS_BYTES"]
+
+#: Largest metrics.json read back [bytes] (a real one is about 3 kB).
+MAX_METRICS_BYTES = 1024 * 1024
+#: Columns of a batch table that hold text, not numbers.
+_TEXT_COLUMNS = ("scenario", "controller", "status")
+
+
+class ResultError(ValueError):
+    """A results file that cannot be read back, naming the file and what is wrong with it."""
+
+
+# --------------------------------------------------------------------------- run directories
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _csv_rows(path: Path, names: list[str], columns: list[np.ndarray]) -> None:
+    """Write columns as CSV, each float as its shortest round-trip text (``repr``)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        data = np.column_stack([np.asarray(c, dtype=float) for c in columns]).tolist() if columns else []
+        fh.writelines(",".join(map(repr, row)) + "\n" for row in data)
+    tmp.replace(path)
+
+
+def write_run(res: Any, out_dir: str | Path, fmt: str = "csv") -> dict[str, Path]:
+    """Write a :class:`~onepedal.Result` as a run directory (see the module docstring).
+
+    Parameters
+    ----------
+    res : Result
+        The run.
+    out_dir : str or Path
+        Directory, created when missing; files of an earlier run in it are replaced.
+    fmt : {"csv", "parquet"}
+        Trace format.
+
+    Returns
+    -------
+    dict
+        ``"scenario"``, ``"trace"`` (when there is one) and ``"metrics"`` -> path.
+    """
+    from .scenario import _csv_path
+    from .schema import PROFILE_MODELS
+
+    if fmt not in ("csv", "parquet"):
+        raise ValueError(f"fmt: 'csv' or 'parquet', got {fmt!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    # the scenario, with its CSV profiles copied beside it (relative paths: the folder is self-contained)
+    import tomli_w
+
+    data = res.scenario.model_dump(by_alias=True, exclude_none=True, mode="json")
+    prof_dir = out / "profiles"
+    for key in PROFILE_MODELS:
+        stale = prof_dir / f"{key}.csv"
+        if stale.exists():
+            stale.unlink()
+    for key in PROFILE_MODELS:
+        table, name = key.split(".")
+        p = data[table][name]
+        if p.get("csv"):
+            src = _csv_path(p["csv"], res.scenario._base_dir)
+            prof_dir.mkdir(exist_ok=True)
+            shutil.copyfile(src, prof_dir / f"{key}.csv")
+            p["csv"] = f"profiles/{key}.csv"
+    if prof_dir.is_dir() and not any(prof_dir.iterdir()):
+        prof_dir.rmdir()
+    paths["scenario"] = out / "scenario.toml"
+    _write_text_atomic(paths["scenario"], tomli_w.dumps(data))
+    if res.trace:
+        names = list(res.trace)
+        if fmt == "parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            paths["trace"] = out / "trace.parquet"
+            tmp = out / "trace.parquet.tmp"
+            pq.write_table(pa.table({k: np.asarray(v) for k, v in res.trace.items()}), tmp)
+            tmp.replace(paths["trace"])
+        else:
+            paths["trace"] = out / "trace.csv"
+            _csv_rows(paths["trace"], names, [res.trace[n] for n in names])
+    # a trace left by an earlier run in the same folder would not belong to these metrics
+    for stale in ("trace.csv", "trace.parquet"):
+        sp = out / stale
+        if sp.exists() and sp not in paths.values():
+            sp.unlink()
+    paths["metrics"] = out / "metrics.json"  # last: a folder with metrics.json is complete
+    _write_text_atomic(paths["metrics"], json.dumps(res.metrics_json(), indent=2) + "\n")
+    return paths
+
+
+def _read_json(path: Path) -> dict:
+    if not path.is_file():
+        raise ResultError(f"{path}: no such file (a run directory written by `onepedal run` or Result.write "
+                          f"has metrics.json)")
+    size = path.stat().st_size
+    if size > MAX_METRICS_BYTES:
+        raise ResultError(f"{path}: {size} bytes, more than the {MAX_METRICS_BYTES} a metrics file may have")
+    try:
+        data = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ResultError(f"{path}: not a JSON file ({exc})") from None
+    if not isinstance(data, dict):
+        raise ResultError(f"{path}: a metrics file is a JSON object")
+    return data
+
+
+def _read_trace(path: Path) -> dict[str, np.ndarray]:
+    from .simulate import TRACE_COLUMNS
+
+    want = [c[0] for c in TRACE_COLUMNS]
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:  # pyarrow raises several types for a damaged file
+            raise ResultError(f"{path}: not a Parquet file ({exc})") from None
+        names = list(table.column_names)
+        cols = {n: table.column(n).to_numpy().astype(float, copy=True) for n in names}
+    else:
+        with open(path, newline="") as fh:
+            names = next(csv.reader(fh), [])
+        try:
+            arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
+        except ValueError as exc:
+            raise ResultError(f"{path}: {exc}") from None
+        if arr.size and arr.shape[1] != len(names):
+            raise ResultError(f"{path}: {arr.shape[1]} values a row under a header of {len(names)} names")
+        cols = {n: arr[:, i].copy() for i, n in enumerate(names)} if arr.size else {n: np.empty(0) for n in names}
+    missing, unknown = [n for n in want if n not in names], [n for n in names if n not in want]
+    if missing or unknown:
+        raise ResultError(f"{path}: the trace columns are not this version's"
+                          + (f"; missing: {', '.join(missing)}" if missing else "")
+                          + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    return {n: cols[n] for n in want}
+
+
+def load_result(path: str | Path) -> Any:
+    """Read a run directory back into a :class:`~onepedal.Result`.
+
+    Parameters
+    ----------
+    path : str or Path
+        Directory written by ``onepedal run`` or :meth:`onepedal.Result.write`.
+
+    Returns
+    -------
+    Result
+        The metrics, status, t_end and warnings of ``metrics.json``, the trace (empty for a
+        metrics-only run) and the scenario of ``scenario.toml``, validated as when it ran.
+
+    Raises
+    ------
+    ResultError
+        A file is missing, damaged, or from a version with other metrics or trace columns;
+        the message names the file and what is wrong.
+    ScenarioError
+        ``scenario.toml`` is not a valid scenario (it was edited).
+
+    Examples
+    --------
+    >>> import onepedal, tempfile
+    >>> r = onepedal.simulate("paper-speed", controller="fc", trace=False)
+    >>> d = tempfile.mkdtemp()
+    >>> _ = r.write(d)
+    >>> onepedal.load_result(d).metrics == r.metrics
+    True
+    """
+    from .scenario import load_scenario
+    from .simulate import INTEGER_METRICS, METRICS, Result
+
+    d = Path(path)
+    if not d.is_dir():
+        raise ResultError(f"{d}: not a directory (a run directory written by `onepedal run` or Result.write)")
+    data = _read_json(d / "metrics.json")
+    names = [m[0] for m in METRICS]
+    head = ("scenario", "mode", "controller", "status", "t_end", "warnings")
+    missing = [k for k in head + tuple(names) if k not in data]
+    unknown = [k for k in data if k not in head and k not in names]
+    if missing or unknown:
+        raise ResultError(f"{d / 'metrics.json'}: not this version's metrics"
+                          + (f"; missing: {', '.join(missing)}" if missing else "")
+                          + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    bad = [k for k in names if isinstance(data[k], bool) or not isinstance(data[k], (int, float))]
+    if bad:
+        raise ResultError(f"{d / 'metrics.json'}: not numbers: {', '.join(bad)}")
+    sc_path = d / "scenario.toml"
+    if not sc_path.is_file():
+        raise ResultError(f"{sc_path}: no such file (run directories of onepedal before 0.1.0's load_result have "
+                          f"none; run the scenario again to write one)")
+    sc = load_scenario(sc_path)
+    trace: dict[str, np.ndarray] = {}
+    for fname in ("trace.parquet", "trace.csv"):
+        if (d / fname).is_file():
+            trace = _read_trace(d / fname)
+            break
+    metrics = {k: (int(data[k]) if k in INTEGER_METRICS else float(data[k])) for k in names}
+    return Result(sc, str(data["controller"]), str(data["status"]), float(data["t_end"]), metrics, trace,
+                  [str(w) for w in data["warnings"]])
+
+
+# --------------------------------------------------------------------------- batch tables
+
+def _batch_columns(b: Any) -> dict[str, np.ndarray]:
+    from .simulate import INTEGER_METRICS
+
+    n = len(b.status)
+    cols: dict[str, np.ndarray] = dict(b.params)
+    cols["scenario"] = np.asarray(b.scenario if b.scenario is not None else [""] * n, dtype=str)
+    cols["controller"] = np.asarray(b.controller if b.controller is not None else [""] * n, dtype=str)
+    cols["status"] = np.asarray(b.status, dtype=str)
+    cols["t_end"] = np.asarray(b.t_end, dtype=float)
+    for k, v in b.metrics.items():
+        cols[k] = np.asarray(v, dtype=np.int64 if k in INTEGER_METRICS else float)
+    return cols
+
+
+def write_batch(b: Any, path: str | Path, fmt: str | None = None) -> Path:
+    """Write a :class:`~onepedal.BatchResult` as one table, a row per run (see the module docstring).
+
+    Parameters
+    ----------
+    b : BatchResult
+        The runs.
+    path : str or Path
+        File to write (its folder is created).
+    fmt : {"csv", "parquet"}, optional
+        Default: from the file's suffix (``.parquet`` or ``.pq``: Parquet, else CSV).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(path)
+    fmt = fmt or ("parquet" if path.suffix.lower() in (".parquet", ".pq") else "csv")
+    if fmt not in ("csv", "parquet"):
+        raise ValueError(f"fmt: 'csv' or 'parquet', got {fmt!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = _batch_columns(b)
+    tmp = path.with_name(path.name + ".tmp")
+    if fmt == "parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.table(cols).replace_schema_metadata(
+            {"onepedal": json.dumps({"params": list(b.params), "warnings": list(b.warnings)})})
+        pq.write_table(table, tmp)
+    else:
+        names = list(cols)
+        text = {k for k in names if cols[k].dtype.kind in "US"}
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(names)
+            lists = [cols[k].tolist() for k in names]
+            for row in zip(*lists):
+                w.writerow([v if k in text else repr(v) for k, v in zip(names, row)])
+    tmp.replace(path)
+    return path
+
+
+def load_batch(path: str | Path) -> Any:
+    """Read a batch table written by :meth:`onepedal.BatchResult.write` back into a BatchResult.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.csv`` file, or a ``.parquet`` / ``.pq`` file (needs pyarrow).
+
+    Returns
+    -------
+    BatchResult
+        Metrics, status, t_end, scenario and controller per run; ``params`` holds every other
+        column (the varied keys). Parquet also keeps the batch's warnings; CSV has no place
+        for them (``warnings`` is empty).
+
+    Raises
+    ------
+    ResultError
+        A missing column (status, t_end, a metric), a value that is not a number, a damaged file.
+    """
+    from .batch import BatchResult
+    from .simulate import INTEGER_METRICS, METRICS
+
+    path = Path(path)
+    if not path.is_file():
+        raise ResultError(f"{path}: no such file")
+    warnings: list[str] = []
+    if path.suffix.lower() in (".parquet", ".pq"):
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:  # pyarrow raises several types for a damaged file
+            raise ResultError(f"{path}: not a Parquet file ({exc})") from None
+        meta = (table.schema.metadata or {}).get(b"onepedal")
+        if meta:
+            warnings = list(json.loads(meta).get("warnings", []))
+        raw = {n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names}
+    else:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows:
+            raise ResultError(f"{path}: empty file")
+        names, body = rows[0], rows[1:]
+        short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
+        if short:
+            raise ResultError(f"{path}: line {short[0]} has another number of values than the header")
+        raw = {}
+        for j, n in enumerate(names):
+            vals = [r[j] for r in body]
+            if n in _TEXT_COLUMNS:
+                raw[n] = np.array(vals, dtype=str)
+                continue
+            try:
+                raw[n] = np.array([float(v) for v in vals], dtype=float)
+            except ValueError:
+                bad = next(i for i, v in enumerate(vals) if not _is_float(v))
+                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number") from None
+    metric_names = [m[0] for m in METRICS]
+    missing = [k for k in ("status", "t_end", *metric_names) if k not in raw]
+    if missing:
+        raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
+    metrics = {k: (np.asarray(raw[k]).astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
+               for k in metric_names}
+    params = {k: (np.asarray(v).astype(np.int64) if k == "index" else np.asarray(v, dtype=float))
+              for k, v in raw.items() if k not in metric_names and k not in _TEXT_COLUMNS and k != "t_end"}
+
+    def text(k):
+        return np.asarray(raw[k], dtype=str) if k in raw else None
+
+    return BatchResult(metrics, text("status"), np.asarray(raw["t_end"], dtype=float), params, None, warnings,
+                       scenario=text("scenario"), controller=text("controller"))
+
+
+def _is_float(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return False
+    return True
