@@ -21,9 +21,10 @@ EPILOG_MAIN = """examples:
   onepedal show paper-speed > my.toml            # every key resolved; edit it
   onepedal validate my.toml                      # exit 0, or one line per problem and exit 2
   onepedal run my.toml --controller fc --out out/fc
+  onepedal plot out/fc                           # -> out/fc/plot.png
   onepedal reproduce                             # the paper's study -> out/report.html
 
-commands: list, show, validate, run, compare, export-fmu, sweep, sweep-report, reproduce;
+commands: list, show, validate, run, plot, compare, export-fmu, sweep, sweep-report, reproduce;
 'onepedal CMD --help' for each.
 exit codes: 0 ok, 2 bad input (scenario, key, value, file), 3 run diverged/stopped early
 (results up to then are written), 1 unexpected error.
@@ -359,6 +360,54 @@ def _cmd_export_fmu(args) -> int:
     return EXIT_OK
 
 
+EPILOG_PLOT = """examples:
+  onepedal run paper-speed --out out/fcts && onepedal plot out/fcts          # -> out/fcts/plot.png
+  onepedal run paper-speed --controller fc --out out/fc
+  onepedal plot out/fcts out/fc --what tracking,friction --out out/fcts-vs-fc.png
+  onepedal plot out/fcts --what slip,torque,energy --out out/fcts.pdf
+
+panels (--what, in this order): tracking (the signal against its reference, and the error), friction (the front
+tire force against the law's bound +-F_max and the road's limit +-mu_road*Fz_f), slip (front and rear, with the
+tire's peak slip), torque (the request against the torque at the hub, and the friction brakes), energy (drawn
+from the battery so far). One colour per run directory; a metrics-only run (--no-trace) has nothing to draw.
+"""
+
+
+def _cmd_plot(args) -> int:
+    from .plots import PLOT_WHAT, plot_runs
+
+    what = [w.strip() for w in args.what.split(",") if w.strip()]
+    bad = [w for w in what if w not in PLOT_WHAT]
+    if bad or not what:
+        print(f"error: --what: unknown {', '.join(bad) or '(none given)'}; one or more of {', '.join(PLOT_WHAT)}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out) if args.out else (Path(args.run_dirs[0]) / "plot.png" if len(args.run_dirs) == 1
+                                           else Path("plot.png"))
+    problem = _out_dir_problem(out.parent)
+    if problem:
+        print(f"error: --out {out}: {out.parent} {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if out.is_dir():
+        print(f"error: --out {out}: is a directory; give a file such as {out / 'plot.png'}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # the formats savefig writes
+
+    fmt = out.suffix.lstrip(".").lower()
+    if fmt not in FigureCanvasAgg.get_supported_filetypes():
+        print(f"error: --out {out}: unknown figure format {fmt!r}; one of "
+              f"{', '.join(sorted(FigureCanvasAgg.get_supported_filetypes()))}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        plot_runs(args.run_dirs, what, path=out, title=args.title)
+    except ValueError as exc:  # a run without a trace, too many runs (ResultError is a ValueError too)
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.quiet:
+        print(f"wrote {out} ({', '.join(what)}; {len(args.run_dirs)} run{'s' * (len(args.run_dirs) != 1)})")
+    return EXIT_OK
+
+
 EPILOG_SWEEP = """examples:
   onepedal sweep examples/sweep-paper-robustness.toml --out out/robust          # local process pool
   onepedal sweep examples/sweep-paper-robustness.toml --out out/robust --resume # after a kill: the rest only
@@ -474,6 +523,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
     s.set_defaults(func=_cmd_export_fmu)
 
+    s = sub.add_parser("plot", help="figures of run directories written by onepedal run, on shared axes",
+                       epilog=EPILOG_PLOT, formatter_class=argparse.RawDescriptionHelpFormatter)
+    s.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="directories written by onepedal run (several: "
+                   "the same axes)")
+    s.add_argument("--out", default=None, help="figure file, format from its suffix (default: RUN_DIR/plot.png for "
+                   "one run, plot.png for several)")
+    s.add_argument("--what", default="tracking,friction,slip,torque,energy",
+                   help="comma-separated panels (default: tracking,friction,slip,torque,energy)")
+    s.add_argument("--title", default=None, help="figure title")
+    s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
+    s.set_defaults(func=_cmd_plot)
+
     s = sub.add_parser("sweep", help="run a robustness study (a sweep spec) into a Parquet dataset", epilog=EPILOG_SWEEP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("spec", help="sweep spec (TOML; docs/sweeps.md)")
@@ -544,12 +605,13 @@ def _version() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     from .profiles import CsvError
     from .scenario import ScenarioError
+    from .store import ResultError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ScenarioError, CsvError) as exc:
+    except (ScenarioError, CsvError, ResultError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

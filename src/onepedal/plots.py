@@ -1,4 +1,5 @@
-"""Figures of the paper reproduced with matplotlib (Figs 8-13), FCTS and FC on the same axes."""
+"""Figures: runs on shared axes (:func:`plot_runs`, ``onepedal plot``) and the paper's Figs 8-13
+(FCTS and FC on the same axes, for the report)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +7,8 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["fig_maneuver", "fig_tracking", "fig_inputs", "fig_sensitivity", "STYLE"]
+__all__ = ["plot_runs", "PLOT_WHAT", "RUN_COLORS", "fig_maneuver", "fig_tracking", "fig_inputs", "fig_sensitivity",
+           "STYLE"]
 
 STYLE = {"fcts": dict(color="#1f77b4", lw=1.4, label="FCTS"),
          "fc": dict(color="#d62728", lw=1.1, ls="--", label="FC")}
@@ -144,3 +146,174 @@ def fig_sensitivity(rows: list[dict], columns: list[str], path: Path, title: str
     fig.colorbar(im, ax=ax, label="change from low to high end of the range [%]")
     ax.set_title(title)
     return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- onepedal plot
+
+#: What :func:`plot_runs` can draw, in the order of its panels: name -> one-line summary.
+PLOT_WHAT = {
+    "tracking": "speed (speed mode) or position (position mode) against the reference, and the tracking error",
+    "friction": "front tire force against the law's bound +-F_max and the road's limit +-mu_road*Fz_f",
+    "slip": "front and rear longitudinal slip, with the tire's peak slip",
+    "torque": "torque request after the limits against the torque at the hub, and the friction brakes",
+    "energy": "energy drawn from the battery so far (negative: regenerated into it), and its state of charge",
+}
+#: Colour of the i-th run (matplotlib's tab10 cycle, so that tests can find each run's pixels).
+RUN_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+              "#bcbd22", "#17becf")
+
+
+def _labels(runs, labels):
+    if labels is not None:
+        if len(labels) != len(runs):
+            raise ValueError(f"labels: {len(labels)} labels for {len(runs)} runs")
+        return list(labels)
+    out = [f"{r.scenario.name} [{r.controller}]" for r in runs]
+    if len(set(out)) < len(out):  # the same scenario and controller twice: number them
+        out = [f"{lab} #{i + 1}" for i, lab in enumerate(out)]
+    return out
+
+
+def _cumulative(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Trapezoidal integral of y over t from t[0]."""
+    out = np.zeros_like(y, dtype=float)
+    if len(t) > 1:
+        out[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))
+    return out
+
+
+def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
+    """Draw runs on shared axes: one panel row per item of ``what``, one colour per run.
+
+    Parameters
+    ----------
+    runs : Result, run directory, or a sequence of them
+        Results with a trace (``onepedal.simulate``), or directories written by ``onepedal run``
+        (read with :func:`onepedal.load_result`).
+    what : sequence of str
+        Panels, from :data:`PLOT_WHAT`: ``tracking`` (two rows: the signal and its error),
+        ``friction``, ``slip``, ``torque``, ``energy``.
+    path : str or Path, optional
+        Write the figure there (format from the suffix: .png, .pdf, .svg, ...).
+    labels : sequence of str, optional
+        Legend label per run (default: ``scenario [controller]``).
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure; with ``path`` it is also saved (and closed: the object stays readable).
+
+    Raises
+    ------
+    ValueError
+        An unknown panel name, no runs, or a run without a trace (``--no-trace``).
+    """
+    from pathlib import Path as _P
+
+    from .checks import peak_slip
+    from .store import load_result
+
+    if isinstance(runs, (str, _P)) or hasattr(runs, "trace"):
+        runs = [runs]
+    runs = [load_result(r) if isinstance(r, (str, _P)) else r for r in runs]
+    if not runs:
+        raise ValueError("runs: give at least one result or run directory")
+    what = [w.strip() for w in ([what] if isinstance(what, str) else what)]
+    bad = [w for w in what if w not in PLOT_WHAT]
+    if bad or not what:
+        raise ValueError(f"what: unknown {', '.join(bad) or '(none given)'}; one or more of {', '.join(PLOT_WHAT)}")
+    if len(runs) > len(RUN_COLORS):
+        raise ValueError(f"runs: at most {len(RUN_COLORS)} on the same axes, got {len(runs)}")
+    empty = [i for i, r in enumerate(runs) if not r.trace or len(r.trace["t"]) == 0]
+    if empty:
+        raise ValueError(f"run {empty[0]} ({runs[empty[0]].scenario.name}) has no trace: it was run metrics-only "
+                         f"(--no-trace / trace=False); run it again with its trace")
+    labels = _labels(runs, labels)
+    modes = {r.scenario.mode for r in runs}
+    tracks = [r.scenario.reference.kind != "pedal" for r in runs]
+    mode = modes.pop() if len(modes) == 1 else "speed"  # mixed modes: compare speeds
+    rows = []
+    for w in what:
+        rows += ["tracking", "error"] if w == "tracking" else [w]
+    plt = _plt()
+    fig, axes = plt.subplots(len(rows), 1, figsize=(7.0, 1.2 + 2.0 * len(rows)), sharex=True, squeeze=False,
+                             layout="constrained")
+    ax = dict(zip(rows, axes[:, 0]))
+    for i, (r, lab) in enumerate(zip(runs, labels)):
+        tr, col = r.trace, RUN_COLORS[i]
+        t = tr["t"]
+        if "tracking" in ax:
+            a = ax["tracking"]
+            if mode == "speed":
+                a.plot(t, tr["v"] * KMH, color=col, lw=1.3, label=lab)
+                if tracks[i]:
+                    a.plot(t, tr["v_ref"] * KMH, color=col, lw=0.9, ls=":")
+            else:
+                a.plot(t, tr["x"], color=col, lw=1.3, label=lab)
+                if tracks[i]:
+                    a.plot(t, tr["x_ref"], color=col, lw=0.9, ls=":")
+            e = ax["error"]
+            if tracks[i]:
+                # the run's own error where its mode is the panel's; with mixed modes, the speed error
+                err = tr["error"] if r.scenario.mode == mode else tr["v"] - tr["v_ref"]
+                e.plot(t, err * (KMH if mode == "speed" else 1.0), color=col, lw=1.1, label=lab)
+        if "friction" in ax:
+            a = ax["friction"]
+            a.plot(t, tr["Fx_f"], color=col, lw=1.2, label=lab)
+            lim = tr["mu_road"] * tr["Fz_f"]
+            a.plot(t, lim, color=col, lw=0.8, ls=":")
+            a.plot(t, -lim, color=col, lw=0.8, ls=":")
+            if np.isfinite(tr["Fx_max"]).any():
+                a.plot(t, tr["Fx_max"], color=col, lw=0.8, ls="-.")
+                a.plot(t, -tr["Fx_max"], color=col, lw=0.8, ls="-.")
+        if "slip" in ax:
+            a = ax["slip"]
+            a.plot(t, tr["slip_f"], color=col, lw=1.2, label=lab)
+            a.plot(t, tr["slip_r"], color=col, lw=0.8, ls="--")
+            sp = peak_slip(r.scenario.tire.B, r.scenario.tire.C)
+            if np.isfinite(sp):
+                for s in (1, -1):
+                    a.axhline(s * sp, color=col, lw=0.7, ls=":")
+        if "torque" in ax:
+            a = ax["torque"]
+            a.plot(t, tr["torque"], color=col, lw=1.2, label=lab)
+            a.plot(t, tr["torque_request"], color=col, lw=0.8, ls="--")
+            brakes = tr["brake_f"] + tr["brake_r"]
+            if np.any(brakes != 0):
+                a.plot(t, -brakes, color=col, lw=0.8, ls=":")
+        if "energy" in ax:
+            a = ax["energy"]
+            a.plot(t, _cumulative(t, tr["P_batt"]) / 3.6e3, color=col, lw=1.2, label=lab)
+    if "tracking" in ax:
+        ax["tracking"].set_ylabel("speed [km/h]" if mode == "speed" else "position [m]")
+        ax["tracking"].set_title(("speed" if mode == "speed" else "position") + " (dotted: reference)")
+        ax["error"].set_ylabel("error [km/h]" if mode == "speed" else "error [m]")
+        ax["error"].set_title("tracking error " + ("v - v_ref" if mode == "speed" else "x - x_ref"))
+        if any(tracks):
+            ax["error"].axhline(0.0, color="0.5", lw=0.6)
+    if "friction" in ax:
+        ax["friction"].set_ylabel("front force [N]")
+        ax["friction"].set_title("friction used: F_xf, the law's bound $\\pm$F_max (dash-dot), the road's limit (dotted)")
+    if "slip" in ax:
+        ax["slip"].set_ylabel("slip [-]")
+        ax["slip"].set_title("longitudinal slip, front (solid) and rear (dashed); dotted: the tire's peak slip")
+    if "torque" in ax:
+        ax["torque"].set_ylabel("torque [N m]")
+        ax["torque"].set_title("torque at the front hub (solid), the request (dashed), friction brakes as negative (dotted)")
+    if "energy" in ax:
+        ax["energy"].set_ylabel("battery energy [Wh]")
+        ax["energy"].set_title("energy drawn from the battery so far (negative: regenerated)")
+    for a in axes[:, 0]:
+        if a.get_legend_handles_labels()[0]:
+            a.legend(loc="best", fontsize=7)
+    axes[-1, 0].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    if path is not None:
+        path = _P(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)  # no tight bbox: the axes stay where fig.axes says (tests find each run's pixels)
+        plt.close(fig)
+    return fig

@@ -1,0 +1,232 @@
+"""Results that load back, batch tables, repr, and the progress default.
+
+Named checks:
+- load_result(dir) of `onepedal run` and of Result.write gives the same Result: metrics, status,
+  t_end, warnings, the trace bit for bit (CSV and Parquet), and the scenario that ran; a CSV
+  profile travels with the run directory (edited or deleted afterwards, the run still loads);
+- a run's time metrics are on the 1e-9 s grid in simulate, batches and metrics.json alike;
+- batches write and read CSV and Parquet with the varied parameters beside the metrics;
+- damaged or foreign files are refused naming the file and what is wrong;
+- repr(Result) is two lines; progress bars are on for a terminal only, off in pipes and CI.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import onepedal
+from onepedal.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from onepedal.simulate import TIME_METRICS
+
+SHORT = {"sim.t_end": 20.0}
+
+
+def assert_same_result(a, b):
+    assert a.metrics == b.metrics
+    assert (a.status, a.t_end, a.controller, a.warnings) == (b.status, b.t_end, b.controller, b.warnings)
+    assert list(a.trace) == list(b.trace)
+    for k in a.trace:
+        assert a.trace[k].dtype == b.trace[k].dtype and np.array_equal(a.trace[k], b.trace[k], equal_nan=True), k
+
+
+@pytest.mark.parametrize("fmt", ["csv", "parquet"])
+@pytest.mark.parametrize("name, controller", [("paper-speed", "fcts"), ("paper-position", "fc"),
+                                              ("liftoff-ice", "raw"), ("hill-start-hold", None),
+                                              ("paper-speed-sensors", None), ("ice-step-drive", None)])
+def test_round_trip_through_a_run_directory(tmp_path, name, controller, fmt):
+    r = onepedal.simulate(name, controller=controller, overrides=SHORT)
+    paths = r.write(tmp_path, fmt=fmt)
+    assert set(paths) == {"scenario", "trace", "metrics"} and paths["trace"].suffix == f".{fmt}"
+    back = onepedal.load_result(tmp_path)
+    assert_same_result(back, r)
+    assert back.scenario.model_dump() == r.scenario.model_dump()
+    assert onepedal.simulate(back.scenario, controller=controller).metrics == r.metrics  # runs again, the same
+
+
+def test_the_cli_run_directory_loads_back(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "paper-position", "-q", "--set", "sim.t_end=15", "--set", "tire.D=0.8", "--out",
+                 str(out)]) == EXIT_OK
+    back = onepedal.load_result(out)
+    r = onepedal.simulate("paper-position", overrides={"sim.t_end": 15.0, "tire.D": 0.8})
+    assert_same_result(back, r)
+    assert back.scenario.tire.D == 0.8 and back.scenario.name == "paper-position"
+
+
+def test_metrics_only_run_loads_with_an_empty_trace(tmp_path):
+    r = onepedal.simulate("paper-speed", overrides=SHORT, trace=False)
+    r.write(tmp_path)
+    back = onepedal.load_result(tmp_path)
+    assert back.trace == {} and back.metrics == r.metrics
+
+
+def test_a_csv_profile_travels_with_the_run(tmp_path):
+    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n10,15\n")
+    (tmp_path / "s.toml").write_text('name = "mine"\nmode = "speed"\n[sim]\nt_end = 10.0\n[initial]\nv0 = 10.0\n'
+                                     '[reference]\nkind = "speed"\n[reference.speed]\ncsv = "v.csv"\n')
+    r = onepedal.simulate(tmp_path / "s.toml")
+    run = tmp_path / "run"
+    r.write(run)
+    assert (run / "profiles" / "reference.speed.csv").read_text() == (tmp_path / "v.csv").read_text()
+    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,0\n10,0\n")  # the original changes afterwards
+    moved = tmp_path / "moved"
+    run.rename(moved)  # and the run directory is moved
+    back = onepedal.load_result(moved)
+    assert_same_result(back, r)
+    assert onepedal.simulate(back.scenario).metrics == r.metrics
+    # a second run without a profile into the same folder leaves no stale copy
+    onepedal.simulate("paper-speed", overrides=SHORT).write(moved)
+    assert not (moved / "profiles").exists()
+
+
+def test_time_metrics_agree_on_the_tick_grid_in_every_front_end(tmp_path):
+    sets = {"sim.t_end": 30.9}
+    r = onepedal.simulate("paper-speed", overrides=sets, trace=False)
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.5]}, overrides=sets)
+    r.write(tmp_path)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    for k in TIME_METRICS:
+        assert r.metrics[k] == float(b.metrics[k][0]) == m[k], k
+        assert r.metrics[k] == round(r.metrics[k], 9), k
+
+
+@pytest.mark.parametrize("suffix", ["csv", "parquet"])
+def test_batch_tables_round_trip(tmp_path, suffix):
+    params = {"tire.D": np.array([0.3, 0.5, 0.9]), "vehicle.mass": np.array([1200.0, 1346.0, 1700.5])}
+    b = onepedal.simulate_batch("paper-speed", params, controller="fc", overrides=SHORT, progress=False)
+    path = b.write(tmp_path / f"b.{suffix}")
+    c = onepedal.load_batch(path)
+    assert list(c.params) == list(params)
+    for k in params:
+        assert np.array_equal(c.params[k], b.params[k])
+    for k in b.metrics:
+        assert c.metrics[k].dtype == b.metrics[k].dtype and np.array_equal(c.metrics[k], b.metrics[k]), k
+    assert np.array_equal(c.status, b.status) and np.array_equal(c.t_end, b.t_end)
+    assert list(c.scenario) == ["paper-speed"] * 3 and list(c.controller) == ["fc"] * 3
+    if suffix == "parquet":
+        assert c.warnings == b.warnings
+    # each row is the single run with those values
+    one = onepedal.simulate("paper-speed", controller="fc", overrides={**SHORT, "tire.D": 0.9, "vehicle.mass": 1700.5},
+                            trace=False)
+    assert {k: c.metrics[k][2] for k in c.metrics} == one.metrics
+
+
+def test_batch_csv_reads_without_pyarrow_columns_in_order(tmp_path):
+    import csv
+
+    b = onepedal.simulate_many(["paper-speed", "paper-position"], controller="fcts", progress=False)
+    path = b.write(tmp_path / "many.csv")
+    with open(path) as fh:
+        header = next(csv.reader(fh))
+    assert header[:5] == ["index", "scenario", "controller", "status", "t_end"]
+    assert header[5:] == [m[0] for m in onepedal.METRICS]
+    c = onepedal.load_batch(path)
+    assert list(c.params["index"]) == [0, 1] and list(c.scenario) == ["paper-speed", "paper-position"]
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda d: (d / "metrics.json").unlink(), "metrics.json: no such file"),
+    (lambda d: (d / "metrics.json").write_text("{nope"), "not a JSON file"),
+    (lambda d: (d / "scenario.toml").unlink(), "scenario.toml: no such file"),
+    (lambda d: (d / "metrics.json").write_text(json.dumps({**json.loads((d / "metrics.json").read_text()),
+                                                           "extra": 1})), "unknown: extra"),
+    (lambda d: (d / "metrics.json").write_text(json.dumps({**json.loads((d / "metrics.json").read_text()),
+                                                           "rms_error": "x"})), "not numbers: rms_error"),
+    (lambda d: (d / "trace.csv").write_text("t,v\n0,1\n"), "missing: x"),
+    (lambda d: (d / "trace.csv").write_text((d / "trace.csv").read_text().replace("\n0.0", "\nabc", 1)),
+     "trace.csv"),
+])
+def test_damaged_run_directories_are_refused_naming_the_file(tmp_path, damage, message):
+    onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}).write(tmp_path)
+    damage(tmp_path)
+    with pytest.raises(onepedal.ResultError, match=message):
+        onepedal.load_result(tmp_path)
+
+
+def test_damaged_batch_tables_are_refused(tmp_path):
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, overrides={"sim.t_end": 2.0})
+    p = b.write(tmp_path / "b.csv")
+    text = p.read_text().splitlines()
+    p.write_text("\n".join([text[0], text[1].replace("0.5", "half", 1), text[2]]) + "\n")
+    with pytest.raises(onepedal.ResultError, match=r"column 'tire.D', line 2: 'half' is not a number"):
+        onepedal.load_batch(p)
+    (tmp_path / "x.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(onepedal.ResultError, match="missing columns: status, t_end"):
+        onepedal.load_batch(tmp_path / "x.csv")
+    (tmp_path / "y.parquet").write_text("not parquet")
+    with pytest.raises(onepedal.ResultError, match="not a Parquet file"):
+        onepedal.load_batch(tmp_path / "y.parquet")
+
+
+def test_repr_of_a_result_is_two_lines_with_the_headline():
+    r = onepedal.simulate("paper-speed", controller="fc", overrides=SHORT)
+    text = repr(r)
+    lines = text.splitlines()
+    assert len(lines) == 2 and all(len(line) < 160 for line in lines)
+    assert "'paper-speed'" in lines[0] and "controller='fc'" in lines[0] and "status='ok'" in lines[0]
+    assert f"tracking_error_integral {r.metrics['tracking_error_integral']:.4g} m" in lines[1]
+    assert f"max_abs_error {r.metrics['max_abs_error']:.4g} m/s" in lines[1]
+    p = onepedal.simulate("paper-position", overrides=SHORT, trace=False)
+    assert " m*s," in repr(p) and "0 trace rows" in repr(p)
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, overrides=SHORT)
+    assert repr(b) == ("BatchResult(2 runs of paper-speed, controller fcts; status: ok 2; varied: tire.D)")
+
+
+class _Tty:
+    def __init__(self, tty):
+        self._tty = tty
+
+    def isatty(self):
+        return self._tty
+
+    def write(self, s):
+        return len(s)
+
+    def flush(self):
+        pass
+
+
+@pytest.mark.parametrize("env, tty, want", [
+    ({}, True, True), ({}, False, False),
+    ({"CI": "true"}, True, False), ({"CI": "false"}, True, True), ({"TERM": "dumb"}, True, False),
+    ({"ONEPEDAL_PROGRESS": "1", "CI": "true"}, False, True), ({"ONEPEDAL_PROGRESS": "0"}, True, False),
+])
+def test_progress_is_on_for_a_terminal_only(monkeypatch, env, tty, want):
+    from onepedal import progress
+
+    for k in ("CI", "TERM", "ONEPEDAL_PROGRESS"):
+        monkeypatch.delenv(k, raising=False)
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    monkeypatch.setattr("sys.stderr", _Tty(tty))
+    assert progress.enabled(None) is want
+    assert progress.enabled(True) is True and progress.enabled(False) is False
+
+
+def test_batch_shows_a_bar_on_a_terminal_and_nothing_in_a_pipe(monkeypatch, capsys):
+    """simulate_batch draws rich's bar on stderr by default on a terminal, and stays quiet in a pipe."""
+    import onepedal.progress as pg
+
+    monkeypatch.setenv("ONEPEDAL_PROGRESS", "0")
+    onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, overrides={"sim.t_end": 2.0})
+    assert capsys.readouterr().err == ""
+    seen = []
+    real = pg.bar
+
+    def spy(total, description, progress=None, **kw):
+        seen.append((total, pg.enabled(progress)))
+        return real(total, description, progress, **kw)
+
+    monkeypatch.setattr(pg, "bar", spy)
+    monkeypatch.setenv("ONEPEDAL_PROGRESS", "1")
+    onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6, 0.7]}, overrides={"sim.t_end": 2.0}, workers=1)
+    onepedal.simulate_many(["paper-speed"], progress=None)
+    assert seen == [(3, True), (1, True)]
+
+
+def test_cli_reports_a_bad_result_dir_as_bad_input(tmp_path, capsys):
+    (tmp_path / "metrics.json").write_text("[]")
+    assert main(["plot", str(tmp_path)]) == EXIT_BAD_INPUT
+    assert "a metrics file is a JSON object" in capsys.readouterr().err
