@@ -589,13 +589,17 @@ def check_metrics(d: dict, r) -> None:
     B, C = sc.tire.B, sc.tire.C
     peak = math.tan(0.5 * math.pi / C) / B if C > 1 else math.inf   # Magic Formula peak: C atan(B s) = pi/2
     assert peak == pytest.approx(peak_slip(B, C), rel=4 * EPS)
+    from onepedal.simulate import time_grid
+
     held = slice(0, n)
     past = np.abs(tr["slip_f"][held]) > peak
     above = (np.abs(tr["mu_f"][held]) > sc.controller.mu_usable) | past
     sat = tr["saturated"][held] != 0
-    assert M["time_past_peak_slip"] == np.count_nonzero(past) * dt, (M["time_past_peak_slip"], np.count_nonzero(past))
-    assert M["time_above_mu_usable"] == np.count_nonzero(above) * dt
-    assert M["time_saturated"] == np.count_nonzero(sat) * dt
+    # on the 1e-9 s grid, as every front end reports them (3165 * 0.01 = 31.650000000000002 is 31.65)
+    assert M["time_past_peak_slip"] == time_grid(np.count_nonzero(past) * dt), (M["time_past_peak_slip"],
+                                                                                 np.count_nonzero(past))
+    assert M["time_above_mu_usable"] == time_grid(np.count_nonzero(above) * dt)
+    assert M["time_saturated"] == time_grid(np.count_nonzero(sat) * dt)
 
 
 def check_saturation_flags(d: dict, r) -> None:

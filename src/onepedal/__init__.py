@@ -5,10 +5,18 @@ driven from Python one bulk call per simulation.
 """
 from .scenario import ScenarioError, list_scenarios, load_scenario
 from .schema import Scenario
-from .simulate import METRICS, TRACE_COLUMNS, Result, simulate
+from . import simulate as _simulate
+from . import stages as _stages
+from .simulate import Result, simulate
 from .batch import BatchResult, simulate_batch, simulate_many
 from .store import ResultError, load_batch, load_result
-from .stages import REGISTRY as STAGES
+
+#: Metrics of every run, as (name, unit, description), in the C core's order (op_sim.h).
+METRICS = _simulate.METRICS
+#: Columns of every trace, as (name, unit, description), in the C core's order (op_sim.h).
+TRACE_COLUMNS = _simulate.TRACE_COLUMNS
+#: Registered stages: role (sensor, estimator, controller, actuator, driver) -> name -> Stage.
+STAGES = _stages.REGISTRY
 
 __version__ = "0.1.0"
 

@@ -80,7 +80,25 @@ def road_mu(sc: Any, c: Compiled | None = None) -> np.ndarray:
 
 
 def traction_limits(sc: Any, v: np.ndarray, mu: np.ndarray | float, c: Compiled | None = None) -> dict:
-    """Largest and smallest body accelerations at speeds ``v`` on the scenario's ticks (C, plant equations)."""
+    """Largest and smallest body accelerations at speeds ``v`` on the scenario's ticks (C, plant equations).
+
+    Parameters
+    ----------
+    sc : Scenario or str
+        The maneuver (its road and wind in time).
+    v : ndarray or float
+        Speed at each tick [m/s].
+    mu : ndarray or float
+        Friction the front tire may use at each tick [-].
+    c : Compiled, optional
+        ``sc`` compiled (compiled here when not given).
+
+    Returns
+    -------
+    dict
+        Per tick: ``a_max`` and ``a_min`` [m/s^2], their slopes in speed ``da_max_dv`` and
+        ``da_min_dv`` [1/s], and the front loads at them ``Fz_f_at_max``, ``Fz_f_at_min`` [N].
+    """
     c = c or compile_scenario(sc, trace=False)
     s = _env(c)
     n = len(s["grade_rad"])
@@ -267,6 +285,12 @@ def unconditional_bound(sc: Any, mu: float | np.ndarray | None = None, *, c: Com
         The maneuver (road and wind profiles in time).
     mu : float or array, optional
         Friction the front tire may use; default: the road's peak D*mu_scale at each tick.
+    c : Compiled, optional
+        ``sc`` compiled (compiled here when not given).
+
+    Returns
+    -------
+    ErrorBound
     """
     sc = load_scenario(sc) if not hasattr(sc, "reference") else sc
     c = c or compile_scenario(sc, trace=False)

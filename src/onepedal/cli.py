@@ -37,7 +37,9 @@ EPILOG_RUN = """examples:
   onepedal run paper-speed --json > m.json     # metrics to stdout, no files
   onepedal run paper-speed --format parquet --out out/pq
 
-writes OUT/metrics.json (flat object, SI units) and OUT/trace.csv (one header row);
+writes OUT/scenario.toml (the resolved scenario, CSV profiles copied into OUT/profiles/),
+OUT/trace.csv (one header row) and, last, OUT/metrics.json (flat object, SI units);
+onepedal.load_result(OUT) reads it back and 'onepedal plot OUT' draws it.
 with --json the metrics go to stdout and files are written only when --out is given.
 warnings (a usable friction above the road's, keys with no effect, a wheel past its
 peak slip) go to stderr and into metrics.json. a bad scenario exits 2 and writes
@@ -485,7 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", "-q", action="store_true", help="print nothing when the file is valid")
     s.set_defaults(func=_cmd_validate)
 
-    s = sub.add_parser("run", help="simulate a scenario, write metrics.json and trace.csv", epilog=EPILOG_RUN,
+    s = sub.add_parser("run", help="simulate a scenario, write metrics.json, scenario.toml and trace.csv", epilog=EPILOG_RUN,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("scenario", help="built-in name (onepedal list) or TOML file")
     s.add_argument("--controller", choices=list(_controller_names()) + ["mpc"],

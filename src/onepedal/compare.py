@@ -76,8 +76,20 @@ def usable_friction(sc: Any, scale_max: float = 1.0) -> float:
 
 
 def respects_friction(metrics: dict, mu_allowed: float) -> bool:
-    """Peak abs(mu_f) within (1 + MU_TOL) mu_allowed (``usable_friction``) and at most PAST_TOL_S past the tire's
-    peak slip."""
+    """Whether a run respected the friction: the league table's test.
+
+    Parameters
+    ----------
+    metrics : dict
+        The run's metrics (``Result.metrics``).
+    mu_allowed : float
+        The friction it may use (``usable_friction``) [-].
+
+    Returns
+    -------
+    bool
+        Peak abs(mu_f) within (1 + MU_TOL) mu_allowed, and at most PAST_TOL_S past the tire's peak slip.
+    """
     return bool(metrics["peak_mu_front"] <= (1.0 + MU_TOL) * mu_allowed
                 and metrics["time_past_peak_slip"] <= PAST_TOL_S + 1e-9)
 
@@ -176,7 +188,20 @@ class CompareResult:
         return "\n".join(out) + "\n"
 
     def write(self, out_dir: Path, figures: bool = True) -> dict:
-        """league.csv, league.md, league.html and (with traces) figures/<scenario>.png into ``out_dir``."""
+        """Write league.csv, league.md, league.html and (with traces) figures/<scenario>.png.
+
+        Parameters
+        ----------
+        out_dir : str or Path
+            Directory (created when missing).
+        figures : bool
+            Also draw each scenario's figure (needs the traces: ``compare(..., traces=True)``).
+
+        Returns
+        -------
+        dict
+            What was written: ``csv``, ``markdown``, ``html``, ``figures`` -> paths.
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         if figures and self.traces:

@@ -103,7 +103,18 @@ def _fmi_headers(fmi: int) -> list[Path]:
 
 
 def variables(kind: str) -> dict:
-    """Inputs ``(name, unit, start, desc)`` and outputs ``(name, unit, desc)`` of an FMU kind (from op_fmu.h)."""
+    """Inputs and outputs of an FMU kind (from op_fmu.h).
+
+    Parameters
+    ----------
+    kind : {"closed-loop", "plant", "controller"}
+        What the FMU holds.
+
+    Returns
+    -------
+    dict
+        ``inputs``: ``(name, unit, start, desc)`` tuples; ``outputs``: ``(name, unit, desc)`` tuples.
+    """
     from . import _core
 
     if kind not in KINDS:
@@ -250,7 +261,24 @@ def _rules() -> list[tuple]:
 
 def parameters(kind: str, scenario: Any = "paper-speed", *, controller: str | None = None,
                overrides: Mapping[str, Any] | None = None) -> list[Parameter]:
-    """The parameters an FMU of ``kind`` exposes for a scenario (names, units, ranges, start values)."""
+    """The parameters an FMU of ``kind`` exposes for a scenario (names, units, ranges, start values).
+
+    Parameters
+    ----------
+    kind : {"closed-loop", "plant", "controller"}
+        What the FMU holds.
+    scenario : str, Path, Mapping or Scenario
+        The scenario whose values are the start values.
+    controller : str, optional
+        Overrides ``controller.kind``.
+    overrides : Mapping[str, Any], optional
+        Dotted keys applied first.
+
+    Returns
+    -------
+    list of Parameter
+        In the order of the FMU's modelDescription.xml.
+    """
     sc = load_scenario(scenario, overrides)
     c = compile_scenario(sc, controller=controller, trace=False)
     return _plan(sc, kind, c)[0]
@@ -459,6 +487,11 @@ def build_binary(unzipdir: Path) -> None:
 
     The CMake FMPy calls is the one FMPy depends on (the ``cmake`` package); its scripts directory
     goes first on PATH so that a venv's console script finds it.
+
+    Parameters
+    ----------
+    unzipdir : Path
+        The FMU's unpacked folder (with ``sources/``); the binary goes into its ``binaries/``.
     """
     from fmpy.build import build_platform_binary
 

@@ -49,11 +49,12 @@ class MPC:
     ----------
     scenario : Scenario, str or Mapping
         The run's scenario (its vehicle, tire, powertrain and controller tables give the model).
-    horizon, step, q, r_rate, q_v_position, rate_max, slack_weight : float, optional
-        Tuning (``MPC_DEFAULTS``: unit, range and source of each): prediction horizon [s], prediction step
-        [s], weight of the tracking error, weight of the request's change per step [1/(N m)^2], weight of
-        the speed error in position mode, rate limit of the request [N m/s], penalty on the friction
-        constraint's slack [1/N].
+    **tuning : float
+        Tuning keywords, each of ``MPC_DEFAULTS`` (with its unit, range and source); an unknown one is
+        refused: ``horizon`` prediction horizon [s], ``step`` prediction step [s], ``q`` weight of the
+        tracking error, ``r_rate`` weight of the request's change per step [1/(N m)^2], ``q_v_position``
+        weight of the speed error in position mode, ``rate_max`` rate limit of the request [N m/s],
+        ``slack_weight`` penalty on the friction constraint's slack [1/N].
 
     Notes
     -----
@@ -189,7 +190,18 @@ class MPC:
 
     # -- one tick -------------------------------------------------------------------------------------
     def step(self, inputs: Mapping[str, Any]) -> dict:
-        """The request for this tick from what the estimator knows (``onepedal.protocol``)."""
+        """The request for this tick from what the estimator knows (``onepedal.protocol``).
+
+        Parameters
+        ----------
+        inputs : Mapping[str, Any]
+            What the controller knows this tick (the channels of :mod:`onepedal.protocol`).
+
+        Returns
+        -------
+        dict
+            ``T_req_Nm`` and the diagnostics ``Fmax_N``, ``Fxf_cmd_N``, ``F_N``, ``error``, ``saturated``.
+        """
         k = inputs
         m, r, g, N, nx, h = self.m, self.r, self.g, self.N, self.nx, self.h
         dt = k["dt_s"]

@@ -24,12 +24,30 @@ __all__ = ["PythonController", "PyFC"]
 
 @runtime_checkable
 class PythonController(Protocol):
-    """What ``simulate(..., controller=obj)`` calls: ``reset()`` before the run, ``step(inputs)`` every tick."""
+    """What ``simulate(..., controller=obj)`` calls: ``reset()`` before the run, ``step(inputs)`` every tick.
+
+    A protocol (``typing.Protocol``): any object with these two methods is one; there is nothing to
+    subclass or construct.
+    """
 
     def reset(self) -> None:
+        """Forget the state of a previous run (called once before the first tick)."""
         ...
 
     def step(self, inputs: Mapping[str, Any]) -> Mapping[str, Any]:
+        """Compute this tick's request.
+
+        Parameters
+        ----------
+        inputs : Mapping[str, Any]
+            What the controller knows this tick: the knowledge channels, the reference, ``dt_s`` and a
+            driver's demand (the module docstring lists them).
+
+        Returns
+        -------
+        Mapping[str, Any]
+            ``T_req_Nm`` [N m] and, where the law has them, the diagnostics (the module docstring).
+        """
         ...
 
 
@@ -53,9 +71,22 @@ class PyFC:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the cached grade (as ``op_grade_cache_reset``)."""
         self._grade, self._sin, self._cos = 0.0, 0.0, 1.0  # op_grade_cache_reset
 
     def step(self, inputs: Mapping[str, Any]) -> dict:
+        """FC's request for this tick (Eqs 12, 17, 3), as the C stage computes it.
+
+        Parameters
+        ----------
+        inputs : Mapping[str, Any]
+            The protocol's channels (the module docstring).
+
+        Returns
+        -------
+        dict
+            ``T_req_Nm``, ``Fxf_cmd_N``, ``F_N``, ``gain_N``, ``error``, ``saturated``.
+        """
         p, k = self.p, inputs
         m, g, r = p["m_kg"], p["g_mps2"], p["r_w_m"]
         if k["grade_rad"] != self._grade:  # op_grade_cache_update

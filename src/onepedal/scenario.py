@@ -158,7 +158,18 @@ def _raw_from(source: Any) -> tuple[dict, str, Path | None]:
 
 
 def parse_value(text: str) -> Any:
-    """Parse a ``--set`` value as a TOML value (``1.5``, ``true``, ``"fc"``); bare words stay strings."""
+    """Parse a ``--set`` value as a TOML value (``1.5``, ``true``, ``"fc"``); bare words stay strings.
+
+    Parameters
+    ----------
+    text : str
+        The text after ``KEY=``.
+
+    Returns
+    -------
+    Any
+        A number, bool, string, array or table.
+    """
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -186,7 +197,27 @@ def _submodel(model: type[BaseModel], key: str):
 
 
 def apply_overrides(raw: dict, overrides: Mapping[str, Any] | None, label: str = "overrides") -> dict:
-    """Set dotted keys (``vehicle.mass``) in a raw scenario dict; unknown keys are refused."""
+    """Set dotted keys (``vehicle.mass``) in a raw scenario dict; unknown keys are refused.
+
+    Parameters
+    ----------
+    raw : dict
+        The scenario as parsed from TOML (changed in place).
+    overrides : Mapping[str, Any] or None
+        Dotted key -> value.
+    label : str
+        Where the keys come from, for the messages (``--set``, a file name).
+
+    Returns
+    -------
+    dict
+        ``raw``.
+
+    Raises
+    ------
+    ScenarioError
+        An unknown key (with the closest known one), or a key below a value that is not a table.
+    """
     if not overrides:
         return raw
     problems = []
@@ -371,7 +402,17 @@ def load_scenario(source: Any, overrides: Mapping[str, Any] | None = None) -> Sc
 
 
 def scenario_to_toml(sc: Scenario) -> str:
-    """Fully resolved scenario as TOML that :func:`load_scenario` accepts back unchanged."""
+    """Fully resolved scenario as TOML that :func:`load_scenario` accepts back unchanged.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (CSV paths are written absolute).
+
+    Returns
+    -------
+    str
+    """
     import tomli_w
 
     data = sc.model_dump(by_alias=True, exclude_none=True, mode="json")
@@ -619,6 +660,19 @@ def _signal(prefix: str, fn: prof.PiecewiseLinear, by: str, dt: float | None = N
 
 def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool = True) -> Compiled:
     """Turn a validated scenario into C structs (as dicts) and its signals as knots.
+
+    Parameters
+    ----------
+    sc : Scenario
+        A validated scenario (:func:`load_scenario`).
+    controller : str, optional
+        A registered controller that overrides ``controller.kind``.
+    trace : bool
+        Size the run for a trace (the row limit of a traced run applies).
+
+    Returns
+    -------
+    Compiled
 
     Raises
     ------

@@ -88,12 +88,33 @@ class UnknownStage(ValueError):
 
 
 def names(role: str) -> tuple:
-    """Registered stage names of a role, in registry order."""
+    """Registered stage names of a role, in registry order.
+
+    Parameters
+    ----------
+    role : str
+        One of :data:`ROLES` (``sensor``, ``estimator``, ``controller``, ``actuator``, ``driver``).
+
+    Returns
+    -------
+    tuple of str
+    """
     return tuple(REGISTRY[role])
 
 
 def stage(role: str, name: str) -> Stage:
     """The registered stage of a role by name.
+
+    Parameters
+    ----------
+    role : str
+        One of :data:`ROLES`.
+    name : str
+        A registered name of that role (:func:`names`).
+
+    Returns
+    -------
+    Stage
 
     Raises
     ------

@@ -175,7 +175,25 @@ HOLDOUT_MATERIAL = 0.05
 
 
 def check_fit_budget(budget: Any, name: str = "budget") -> int:
-    """Value sets the study evaluates: an integer >= :data:`MIN_FIT_BUDGET` (ValueError if not)."""
+    """Check the number of value sets the study evaluates: an integer >= :data:`MIN_FIT_BUDGET`.
+
+    Parameters
+    ----------
+    budget : int
+        The value sets.
+    name : str
+        How the message names it (``fit_budget``, ``--fit-budget``).
+
+    Returns
+    -------
+    int
+        ``budget``.
+
+    Raises
+    ------
+    ValueError
+        Not an integer, or below the minimum (the message gives the minimum and why).
+    """
     why = (f" ({N_SENSITIVITY_SETS} sensitivity sets + {N_POST_SETS} checks after the search + "
            f"{MIN_STAGE_SETS} global + {MIN_STAGE_SETS} local per J_w reading)")
     if isinstance(budget, bool) or not isinstance(budget, numbers.Integral) or budget < MIN_FIT_BUDGET:

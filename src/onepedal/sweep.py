@@ -218,7 +218,18 @@ def _format_spec_errors(exc: ValidationError) -> list[str]:
 
 
 def load_spec(source: Any) -> tuple[SweepSpec, Path | None]:
-    """Read and validate a sweep spec (a TOML path, or a mapping); returns it and its directory.
+    """Read and validate a sweep spec.
+
+    Parameters
+    ----------
+    source : str, Path, Mapping or SweepSpec
+        A TOML file (docs/sweep-spec.md), the same keys as a mapping, or a spec.
+
+    Returns
+    -------
+    tuple of (SweepSpec, Path or None)
+        The spec, and the directory its relative scenario paths are relative to (None: the working
+        directory).
 
     Raises
     ------
@@ -372,6 +383,18 @@ def plan(spec: Any, *, workers: int = 1) -> Plan:
 
     Every run is checked here, before any runs (the batch's checks: ranges, wheelbase, torque limits,
     road friction, total grade), so that a study never stops half way on a bad row.
+
+    Parameters
+    ----------
+    spec : str, Path, Mapping or SweepSpec
+        The study (see :func:`load_spec`).
+    workers : int
+        Workers the chunks are sized for (at least 8 chunks per worker).
+
+    Returns
+    -------
+    Plan
+        The validated runs, their chunks and the spec's hash.
     """
     from .batch import prepare_batch
     from .scenario import ScenarioError
@@ -515,7 +538,18 @@ class SweepResult:
 
 
 def load_sweep(out: Any):
-    """Every finished run of a study directory as a pyarrow Table, sorted by run id."""
+    """Every finished run of a study directory as a pyarrow Table, sorted by run id.
+
+    Parameters
+    ----------
+    out : str or Path
+        Study directory written by :func:`sweep`.
+
+    Returns
+    -------
+    pyarrow.Table
+        One row per run: run_id, scenario, controller, seed, the varied keys, the metrics, status, t_end.
+    """
     import pyarrow.parquet as pq
 
     runs = Path(out) / "runs"

@@ -39,6 +39,20 @@ def sensitivity(X: dict[str, np.ndarray], y: np.ndarray, *, sobol: bool = False)
     :data:`SOBOL_BINS` bins of equal count and taking the variance of the bin means (weighted by the
     bin sizes), less its sampling bias (the within-bin variance over the bin size): a given-data
     estimator that needs no special design, consistent as the runs grow.
+
+    Parameters
+    ----------
+    X : dict
+        Key -> the values of the varied key, one per run.
+    y : ndarray
+        The metric, one per run (non-finite values are left out).
+    sobol : bool
+        Also estimate the first-order Sobol index.
+
+    Returns
+    -------
+    dict
+        Key -> ``{"spearman": rho, "sobol_first": S_i}`` (``sobol_first`` only when asked).
     """
     out: dict[str, dict] = {}
     ok = np.isfinite(y)
@@ -80,6 +94,17 @@ def _fig(path: Path, fig) -> Path:
 def sweep_report(out: Any, *, x: str | None = None, y: str | None = None, by: str = "tracking_error_integral",
                  worst: int = 10) -> dict:
     """Write ``DIR/report/``: index.html, the figures, sensitivity.csv and worst.csv.
+
+    Parameters
+    ----------
+    out : str or Path
+        Study directory written by :func:`onepedal.sweep.sweep`.
+    x, y : str, optional
+        Varied keys on the map's axes (default: the first two varied keys).
+    by : str
+        Metric that ranks the worst runs.
+    worst : int
+        How many worst runs to list, each with the command that replays it.
 
     Returns
     -------
