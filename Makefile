@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: all setup run reproduce test test-c test-py bench docs clean
+.PHONY: all setup run reproduce test test-c test-py test-docs bench docs docs-html clean
 
 all: run
 
@@ -22,8 +22,8 @@ run: setup
 
 reproduce: run
 
-# C unit tests (ctest, with sanitizers) and the Python suite.
-test: setup test-c test-py
+# C unit tests (ctest, with sanitizers), the API reference (warnings are errors) and the Python suite.
+test: setup test-c test-docs test-py
 
 test-c: $(BIN)/python
 	$(BIN)/python -m pip install --quiet "cmake>=3.18" ninja
@@ -39,8 +39,15 @@ bench: setup
 	$(BIN)/python -m pip install --quiet ".[bench]"
 	$(BIN)/python benchmarks/run.py
 
+# Regenerate the pages generated from the schema, the CLI, the stage registry and the API list.
 docs: setup
 	$(BIN)/python -m onepedal.docs
+
+# The HTML documentation with the API reference -> build/docs-html/index.html (any warning fails it).
+docs-html: setup
+	$(BIN)/python -m sphinx -E -W --keep-going -q -b html docs build/docs-html
+
+test-docs: docs-html
 
 clean:
 	rm -rf build $(OUT) $(VENV)

@@ -39,7 +39,7 @@ SPEED_TOL = 1e-6
 
 @dataclass
 class ErrorBound:
-    """A lower bound on max |e| of the controllers it applies to.
+    """A lower bound on max abs(e) of the controllers it applies to.
 
     Attributes
     ----------
@@ -317,7 +317,7 @@ def conditional_bound(run: Any, mu: float | np.ndarray | None = None) -> ErrorBo
     run : Result
         A run with its trace (``simulate(..., trace=True)``, every tick: ``sim.trace_every = 1``).
     mu : float or array, optional
-        Friction the controller may use; default: the run's own peak |mu_f| (so the bound
+        Friction the controller may use; default: the run's own peak abs(mu_f) (so the bound
         applies to that run, whatever its controller).
     """
     sc = run.scenario

@@ -127,6 +127,8 @@ class CompareResult:
         the margin; only: FCTS alone respects it; none: FCTS does not) and a ``sentence``.
     files : dict
         What ``write`` wrote.
+    traces : dict
+        Scenario -> controller -> trace, for the figures (empty with ``traces=False``).
     """
 
     rows: list = field(default_factory=list)
@@ -135,6 +137,7 @@ class CompareResult:
     traces: dict = field(default_factory=dict, repr=False)
 
     def by_scenario(self) -> dict:
+        """The rows grouped by scenario: name -> list of rows, in the order they ran."""
         out: dict = {}
         for r in self.rows:
             out.setdefault(r["scenario"], []).append(r)
@@ -149,6 +152,7 @@ class CompareResult:
 
     # -- writers ---------------------------------------------------------------------------------------
     def markdown(self) -> str:
+        """The league table as Markdown (league.md)."""
         lines = ["| scenario | controller | status | " + " | ".join(f"{h} [{u}]" for _, u, h in COLUMNS)
                  + " | respects the friction | rank |",
                  "|---|---|---|" + "---:|" * len(COLUMNS) + "---|---:|"]
@@ -167,6 +171,7 @@ class CompareResult:
         return "\n".join(lines) + "\n"
 
     def html(self) -> str:
+        """The league table as a standalone HTML page (league.html)."""
         head = ["scenario", "controller", "status"] + [f"{h} [{u}]" for _, u, h in COLUMNS] + ["respects the friction",
                                                                                             "rank"]
         out = ["<!doctype html><meta charset='utf-8'><title>onepedal compare</title>",

@@ -416,6 +416,22 @@ def api_names() -> list[tuple[str, str, Any]]:
     return out
 
 
+def api_records() -> list[str]:
+    """Full names of the API's records: dataclasses, pydantic models and protocols.
+
+    Their fields are documented under "Attributes" (dataclasses) or in the schema (pydantic), not
+    as constructor "Parameters"; docs/conf.py tells numpydoc's validation so, and
+    tests/test_docstrings.py checks the fields instead.
+    """
+    import dataclasses
+    import inspect
+
+    from pydantic import BaseModel
+
+    return [f"{m}.{n}" for m, n, obj in api_names() if inspect.isclass(obj) and (
+        dataclasses.is_dataclass(obj) or issubclass(obj, BaseModel) or getattr(obj, "_is_protocol", False))]
+
+
 def api_reference() -> str:
     """docs/api.md: the autodoc directives of every name of :data:`API`."""
     import importlib

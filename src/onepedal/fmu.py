@@ -59,7 +59,31 @@ class FmuError(ValueError):
 
 @dataclass
 class Parameter:
-    """One FMU parameter: a scenario key with its schema metadata and start value."""
+    """One FMU parameter: a scenario key with its schema metadata and start value.
+
+    Attributes
+    ----------
+    key : str
+        The dotted scenario key, the FMU variable's name (``vehicle.mass``).
+    start : float
+        The scenario's value, the FMU's start value.
+    unit : str
+        The schema's unit.
+    lo, hi : float or None
+        The allowed range (None: unbounded).
+    lo_open, hi_open : bool
+        Whether the ends are excluded.
+    is_int : bool
+        An Integer variable (a choice such as ``controller.mu_source``, as its index).
+    desc : str
+        The schema's description.
+    source : str
+        Where the default comes from (paper table, paper text, assumption).
+    tunable : bool
+        May change between communication steps (a gain only the controller stage reads).
+    locked : str
+        Non-empty: the value cannot change in this FMU, and why.
+    """
 
     key: str
     start: float

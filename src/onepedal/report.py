@@ -404,7 +404,53 @@ def _margin(acc: dict | None, m: str, name: str) -> tuple[float, float]:
 
 @dataclass
 class ReportData:
-    """Everything the report states, for the writers and for tests."""
+    """Everything the report states, for the writers and for tests.
+
+    Attributes
+    ----------
+    runs : dict
+        (maneuver, controller) -> :class:`onepedal.Result` of the paper's runs.
+    tables : dict
+        Table name -> rows of the paper's Tables 2 and 3 against ours.
+    extras : list of dict
+        Rows of the quantities the paper's figures show but its tables do not.
+    units : dict
+        (maneuver, quantity) -> the unit chosen for the paper's numbers, its factor, and why.
+    unavoidable : dict
+        The lower bounds on the error no controller beats, and the load-split finding.
+    claims : list of dict
+        Each sentence of the report with the numbers it follows from, and its verdict.
+    assumptions : list of dict
+        The values the paper leaves open, with ours and their source.
+    figures : dict
+        Figure name -> path.
+    variants : dict
+        Variant name -> maneuver -> controller -> metrics (the reviewer's obvious questions).
+    fit : dict or None
+        The assumption study (``reproduce(fit=True)``), else None.
+    blocks : list of tuple
+        The report's sections in order, for the writers.
+    elapsed_s : float
+        Seconds the study took.
+    unit_candidates : list of dict
+        Every candidate unit of every quantity (:func:`choose_units`).
+    floors : dict
+        Physical floors per maneuver (:func:`paper_floors`).
+    floors_2x : dict
+        The same floors at twice the paper's stated errors.
+    accuracy : dict
+        (maneuver, controller) -> metric -> relative change under :data:`REFINEMENTS`.
+    trace_figs : dict
+        (maneuver, controller) -> the quantities read off the trace (:func:`trace_figures`).
+    meta : dict
+        Git commit, version, platform, command, fit seed and budget.
+    friction : list
+        The section beyond the paper: friction estimation and slip feedback.
+    pedal : dict
+        The section beyond the paper: one-pedal driving.
+    league : dict
+        The section beyond the paper: FCTS against the baselines.
+    """
 
     runs: dict[tuple[str, str], Result]
     tables: dict[str, list[dict]]
@@ -418,22 +464,14 @@ class ReportData:
     fit: dict | None = None
     blocks: list[tuple] = field(default_factory=list)
     elapsed_s: float = 0.0
-    #: every candidate unit of every quantity (:func:`choose_units`)
     unit_candidates: list[dict] = field(default_factory=list)
-    #: physical floors per maneuver (:func:`paper_floors`), and at twice the paper's stated errors
     floors: dict = field(default_factory=dict)
     floors_2x: dict = field(default_factory=dict)
-    #: (maneuver, controller) -> name -> relative change under :data:`REFINEMENTS`
     accuracy: dict = field(default_factory=dict)
-    #: (maneuver, controller) -> :func:`trace_figures`
     trace_figs: dict = field(default_factory=dict)
-    #: git commit, version, platform, command, fit seed and budget
     meta: dict = field(default_factory=dict)
-    #: the section beyond the paper: friction estimation and slip feedback (report_friction.friction_rows)
     friction: list = field(default_factory=list)
-    #: the section beyond the paper: one-pedal driving (report_pedal.pedal_rows)
     pedal: dict = field(default_factory=dict)
-    #: the section beyond the paper: FCTS against the baselines (report_league.league_rows)
     league: dict = field(default_factory=dict)
 
 

@@ -40,7 +40,15 @@ MAX_PROBLEMS = 100
 
 
 class ScenarioError(ValueError):
-    """Invalid scenario input. ``problems`` lists one message per problem."""
+    """Invalid scenario input. ``problems`` lists one message per problem.
+
+    Parameters
+    ----------
+    problems : list of str
+        One message per problem, each naming the key, the value and the allowed range.
+    source : str
+        The file, built-in name or front end the input came from.
+    """
 
     def __init__(self, problems: list[str], source: str = "scenario"):
         self.problems = list(problems)
@@ -434,6 +442,21 @@ class Compiled:
     ``profiles`` holds the signals as knots (``ref_*``, ``grade_*``, ``wind_*``,
     ``aero_*``, ``mu_*``); the core evaluates them every tick, so a run's memory
     does not grow with its length.
+
+    Attributes
+    ----------
+    vehicle : dict
+        The C struct ``op_vehicle_params`` as field -> value.
+    powertrain : dict
+        ``op_powertrain_params``.
+    loop : dict
+        Role -> the stage's kind and fields (``op_loop_params``).
+    config : dict
+        The run's configuration: ``dt_s``, ``n_steps``, trace decimation, integrator settings.
+    profiles : dict
+        The signals as knots, and the run's constants.
+    x0 : ndarray
+        The initial plant state.
     """
 
     vehicle: dict

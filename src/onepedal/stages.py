@@ -28,7 +28,27 @@ ROLES = ("sensor", "estimator", "controller", "actuator", "driver")
 
 @dataclass(frozen=True)
 class Field:
-    """One row of a stage's field table (op_stage.h)."""
+    """One row of a stage's field table (op_stage.h).
+
+    Attributes
+    ----------
+    name : str
+        The C field (``K_mps2``).
+    key : str
+        The scenario key it comes from (``controller.K``).
+    unit : str
+        Its unit.
+    type : str
+        ``real``, ``int`` or ``choice``.
+    lo, hi : float
+        The allowed range.
+    lo_open, hi_open : bool
+        Whether the ends are excluded.
+    choices : tuple of str
+        The names of a choice, in the order of their integer values.
+    desc : str
+        What it is.
+    """
 
     name: str
     key: str
@@ -42,6 +62,7 @@ class Field:
     desc: str
 
     def range_text(self) -> str:
+        """The range as text, ``[0, 1.5] m``, ends open as ``(``."""
         left = "(" if self.lo_open else "["
         right = ")" if self.hi_open else "]"
         return f"{left}{self.lo:g}, {self.hi:g}{right}" + (f" {self.unit}" if self.unit not in ("", "-") else "")
@@ -49,7 +70,19 @@ class Field:
 
 @dataclass(frozen=True)
 class Stage:
-    """A registered stage kind."""
+    """A registered stage kind.
+
+    Attributes
+    ----------
+    name : str
+        The registered name (``fcts``).
+    role : str
+        Its role: ``sensor``, ``estimator``, ``controller``, ``actuator`` or ``driver``.
+    summary : str
+        One line on what it does.
+    fields : tuple of Field
+        Its field table.
+    """
 
     name: str
     role: str
@@ -57,6 +90,22 @@ class Stage:
     fields: tuple
 
     def field(self, name: str) -> Field:
+        """The field of this name.
+
+        Parameters
+        ----------
+        name : str
+            The C field's name.
+
+        Returns
+        -------
+        Field
+
+        Raises
+        ------
+        KeyError
+            Naming the stage; the stage has no such field.
+        """
         for f in self.fields:
             if f.name == name:
                 return f

@@ -521,7 +521,27 @@ def _write_part(runs_dir: Path, out: dict) -> None:
 
 @dataclass
 class SweepResult:
-    """A finished study: its directory, the dataset and the timings."""
+    """A finished study: its directory, the dataset and the timings.
+
+    Attributes
+    ----------
+    out : Path
+        The study directory (manifest.json, runs/, summary.json).
+    n_runs : int
+        Runs of the study, all chunks.
+    n_chunks : int
+        Chunks of the study.
+    chunks_done_now : int
+        Chunks this call ran (the rest were finished before: ``resume``).
+    wall_s : float
+        Seconds of this call.
+    chunk_seconds : list of float
+        Seconds of each chunk this call ran, inside its worker.
+    summary : dict
+        What summary.json holds: status counts, and per controller the quantiles of the metrics.
+    exec_s : float
+        Seconds from the first chunk handed out to the last one written (the pool's or cluster's part).
+    """
 
     out: Path
     n_runs: int
