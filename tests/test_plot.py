@@ -141,4 +141,34 @@ def test_a_metrics_only_run_or_a_missing_dir_exits_2(tmp_path, capsys):
     assert main(["plot", str(d)]) == EXIT_BAD_INPUT
     assert "has no trace" in capsys.readouterr().err and not (d / "plot.png").exists()
     assert main(["plot", str(tmp_path / "nowhere")]) == EXIT_BAD_INPUT
-    assert "not a directory" in capsys.readouterr().err
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_labels_and_the_directory_names_tell_two_runs_apart(tmp_path, capsys):
+    import matplotlib.image as mpimg
+
+    a, b = tmp_path / "wet", tmp_path / "dry"
+    for d, D in ((a, 0.3), (b, 0.9)):
+        assert main(["run", "paper-speed", "-q", "--set", "sim.t_end=5", "--set", f"tire.D={D}",
+                     "--set", f"controller.mu_usable={0.9 * D:g}", "--out", str(d)]) == EXIT_OK
+    fig = plot_runs([a, b], "tracking")
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["paper-speed [fcts] wet",
+                                                                          "paper-speed [fcts] dry"]
+    out = tmp_path / "roads.png"
+    assert main(["plot", str(a), str(b), "--labels", "mu 0.3,mu 0.9", "--what", "slip,slip", "--out", str(out),
+                 "-q"]) == EXIT_OK
+    assert mpimg.imread(out).shape[0] == round(plot_runs([a, b], "slip").get_figheight() * 150)  # slip once
+    assert main(["plot", str(a), str(b), "--labels", "only one"]) == EXIT_BAD_INPUT
+    assert "1 labels for 2 run directories" in capsys.readouterr().err
+
+
+def test_a_pedal_run_has_no_empty_error_panel():
+    r = onepedal.simulate("liftoff-ice", controller="raw")
+    fig = plot_runs(r, ["tracking", "torque"])
+    assert len(fig.axes) == 2  # speed and torque: no tracking error to draw
+    assert "no reference" in fig.axes[0].get_title()
+
+
+def test_a_file_given_as_run_dir_is_named(run_dirs, capsys):
+    assert main(["plot", str(run_dirs[0] / "metrics.json")]) == EXIT_BAD_INPUT
+    assert "metrics.json is a file" in capsys.readouterr().err

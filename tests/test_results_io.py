@@ -126,6 +126,16 @@ def test_batch_csv_reads_without_pyarrow_columns_in_order(tmp_path):
     assert list(c.params["index"]) == [0, 1] and list(c.scenario) == ["paper-speed", "paper-position"]
 
 
+def test_batch_to_pandas_has_the_tables_columns():
+    pd = pytest.importorskip("pandas")
+    b = onepedal.simulate_many(["paper-speed", "paper-position"], controller="fcts", progress=False)
+    header = list(b.to_table().column_names)
+    df = b.to_pandas()
+    assert list(df.columns) == header and len(df) == 2
+    assert df["tracking_error_integral"].tolist() == b.metrics["tracking_error_integral"].tolist()
+    assert pd.api.types.is_integer_dtype(df["plant_steps"])
+
+
 @pytest.mark.parametrize("damage, message", [
     (lambda d: (d / "metrics.json").unlink(), "metrics.json: no such file"),
     (lambda d: (d / "metrics.json").write_text("{nope"), "not a JSON file"),
@@ -230,3 +240,114 @@ def test_cli_reports_a_bad_result_dir_as_bad_input(tmp_path, capsys):
     (tmp_path / "metrics.json").write_text("[]")
     assert main(["plot", str(tmp_path)]) == EXIT_BAD_INPUT
     assert "a metrics file is a JSON object" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("forced, shown", [("1", True), ("0", False)])
+def test_sweep_and_compare_follow_the_progress_default(tmp_path, monkeypatch, capsys, forced, shown):
+    """Left to the default, a sweep and a league table show progress exactly when enabled; forced on
+    where stderr is no terminal (a CI log), the progress is a line at each tenth of the job."""
+    import tomli_w
+
+    from onepedal.compare import compare
+    from onepedal.sweep import sweep
+
+    monkeypatch.setenv("ONEPEDAL_PROGRESS", forced)
+    spec = {"name": "tiny-progress", "scenarios": ["paper-speed"], "controllers": ["fcts"], "sampler": "grid",
+            "overrides": {"sim.t_end": 2.0}, "params": {"tire.D": {"values": [0.5, 0.6]}}}
+    (tmp_path / "s.toml").write_text(tomli_w.dumps(spec))
+    sweep(tmp_path / "s.toml", tmp_path / "out", workers=1)
+    err = capsys.readouterr().err
+    assert ("tiny-progress: 2/2 runs (100 %)" in err) is shown, err
+    compare(["paper-speed"], ["fcts", "fc"], traces=False, overrides={"sim.t_end": 2.0})
+    err = capsys.readouterr().err
+    assert ("compare: 0/2 runs (0 %)" in err and "2/2 runs (100 %)" in err) is shown, err
+    if not shown:
+        assert err == ""
+
+
+def test_the_assumption_studys_bar_follows_the_default(monkeypatch, capsys):
+    from onepedal.study import _progress_bar
+
+    monkeypatch.setenv("ONEPEDAL_PROGRESS", "0")
+    with _progress_bar(False, 8) as b:
+        b.advance(8)
+    monkeypatch.setenv("ONEPEDAL_PROGRESS", "1")
+    with _progress_bar(True, 8) as b:  # --quiet wins
+        b.advance(8)
+    assert capsys.readouterr().err == ""
+    with _progress_bar(False, 8) as b:
+        for _ in range(8):
+            b.advance(1)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("assumption study: 0/8 runs") and lines[-1].startswith("assumption study: 8/8 runs")
+    assert len(lines) == 9  # a line at each tenth: every run of 8
+
+
+def test_results_compare_with_equals(tmp_path):
+    r = onepedal.simulate("paper-speed", overrides={"sim.t_end": 5.0})
+    assert r == onepedal.simulate("paper-speed", overrides={"sim.t_end": 5.0})  # traces compare bit for bit
+    assert r != onepedal.simulate("paper-speed", overrides={"sim.t_end": 5.0, "tire.D": 0.6})
+    r.write(tmp_path)
+    assert onepedal.load_result(tmp_path) == r
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.7]}, overrides={"sim.t_end": 5.0})
+    assert b == onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.7]}, overrides={"sim.t_end": 5.0})
+    assert onepedal.load_batch(b.write(tmp_path / "b.parquet")) == b
+    # scenarios are equal when their keys are, wherever they were read from
+    assert onepedal.load_scenario(tmp_path / "scenario.toml") == r.scenario
+    assert onepedal.load_scenario(tmp_path / "scenario.toml") != onepedal.load_scenario("paper-speed")  # t_end
+
+
+def _edit_json(d, **kw):
+    p = d / "metrics.json"
+    p.write_text(json.dumps({**json.loads(p.read_text()), **kw}))
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda d: (d / "trace.csv").unlink(), r"trace.csv: no such file \(metrics.json says"),
+    (lambda d: _edit_json(d, status="bogus"), "status 'bogus' is not one of ok"),
+    (lambda d: _edit_json(d, t_end=1.0), "t_end = 1 s does not fit the scenario"),
+    (lambda d: _edit_json(d, t_end=1.0, status="diverged"), "the trace ends at 2 s, the run at t_end = 1 s"),
+    (lambda d: _edit_json(d, trace_file="../x.csv"), "trace_file '../x.csv' is not"),
+])
+def test_metrics_that_do_not_fit_the_run_are_refused(tmp_path, damage, message):
+    onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}).write(tmp_path)
+    damage(tmp_path)
+    with pytest.raises(onepedal.ResultError, match=message):
+        onepedal.load_result(tmp_path)
+
+
+def test_a_missing_profile_copy_is_found_at_load(tmp_path):
+    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
+    (tmp_path / "s.toml").write_text('[sim]\nt_end = 5.0\n[initial]\nv0 = 10.0\n[reference]\nkind = "speed"\n'
+                                     '[reference.speed]\ncsv = "v.csv"\n')
+    onepedal.simulate(tmp_path / "s.toml").write(tmp_path / "run")
+    (tmp_path / "run" / "profiles" / "reference.speed.csv").unlink()
+    with pytest.raises(onepedal.ScenarioError, match="reference.speed.csv"):
+        onepedal.load_result(tmp_path / "run")
+
+
+def test_load_batch_names_what_the_file_is_not(tmp_path):
+    with pytest.raises(onepedal.ResultError, match="is a directory"):
+        onepedal.load_batch(tmp_path)
+    (tmp_path / "s.toml").write_text('name = "x"\n[sim]\nt_end = 5.0\n')
+    with pytest.raises(onepedal.ResultError, match="not a batch table of this version; missing columns: status"):
+        onepedal.load_batch(tmp_path / "s.toml")
+
+
+def test_simulate_many_warns_as_each_run_alone():
+    names = ["paper-speed", "ice-to-dry"]
+    b = onepedal.simulate_many(names, controller="fc")
+    want = [f"scenarios[{i}] ({n}): {w}" for i, n in enumerate(names)
+            for w in onepedal.simulate(n, controller="fc", trace=False).warnings]
+    assert want and b.warnings == want
+
+
+def test_batch_warns_of_mu_usable_only_where_it_bounds_the_command():
+    """ice-to-dry's F_max follows the estimated friction (mu_source 'estimated'): neither the single run
+    nor a batch of it warns that mu_usable is above the road's friction."""
+    single = onepedal.simulate("ice-to-dry", trace=False)
+    assert not any("mu_usable" in w for w in single.warnings)
+    b = onepedal.simulate_batch("ice-to-dry", {"vehicle.mass": [1300.0, 1400.0]})
+    assert not any("mu_usable" in w for w in b.warnings), b.warnings
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.3, 0.6]}, overrides={"sim.t_end": 2.0})
+    assert any(w.startswith("1 of 2 runs had controller.mu_usable above") for w in b.warnings), b.warnings

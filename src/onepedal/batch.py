@@ -21,7 +21,8 @@ from . import _core
 from . import progress as _progress
 from .scenario import ScenarioError, c_params, compile_scenario, load_scenario, reference_constants
 from .schema import Scenario, range_text
-from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES, TIME_METRICS, TRACE_COLUMNS, tick_time, tick_times, time_grid
+from .simulate import (INTEGER_METRICS, METRICS, STATUS_NAMES, TIME_METRICS, TRACE_COLUMNS, _traces_equal, tick_time,
+                       tick_times, time_grid)
 
 __all__ = ["simulate_batch", "simulate_many", "prepare_batch", "BatchResult", "BATCH_KEYS"]
 
@@ -64,7 +65,7 @@ class _View:
         return val
 
 
-@dataclass
+@dataclass(eq=False)
 class BatchResult:
     """Metrics of N runs.
 
@@ -106,6 +107,28 @@ class BatchResult:
     def __len__(self) -> int:
         return len(self.status)
 
+    def __eq__(self, other: object) -> bool:
+        """Every column equal (NaN where the other has NaN), the same warnings, and equal traces."""
+        if not isinstance(other, BatchResult):
+            return NotImplemented
+
+        def same(a, b):
+            return (a is None) == (b is None) and (a is None or np.array_equal(np.asarray(a), np.asarray(b)))
+
+        def same_cols(a, b):
+            return list(a) == list(b) and all(np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f")
+                                              for k in a)
+
+        traces_same = (self.traces is None) == (other.traces is None) and (
+            self.traces is None or (len(self.traces) == len(other.traces) and
+                                    all(_traces_equal(x, y) for x, y in zip(self.traces, other.traces))))
+        return (same_cols(self.metrics, other.metrics) and same(self.status, other.status) and
+                np.array_equal(self.t_end, other.t_end) and same_cols(self.params, other.params) and
+                self.warnings == other.warnings and same(self.scenario, other.scenario) and
+                same(self.controller, other.controller) and traces_same)
+
+    __hash__ = None
+
     def __repr__(self) -> str:
         n = len(self)
         names = sorted(set(self.scenario.tolist())) if self.scenario is not None else []
@@ -123,8 +146,19 @@ class BatchResult:
 
         return pa.table(_batch_columns(self))
 
+    def to_pandas(self):
+        """Parameters and metrics as a pandas DataFrame, one row per run (pandas must be installed)."""
+        import pandas as pd
+
+        from .store import _batch_columns
+
+        return pd.DataFrame(_batch_columns(self))
+
     def write(self, path, fmt: str | None = None):
         """Write one row per run (varied parameters, scenario, controller, status, t_end, metrics).
+
+        The traces of a batch run with ``trace=True`` are not part of the table: write a run's trace
+        with ``onepedal.simulate(...).write(dir)``. Parquet also keeps the batch's warnings.
 
         Parameters
         ----------
@@ -342,10 +376,10 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     scenario : str, Path, Mapping or Scenario
         Base scenario.
     params : Mapping[str, array_like]
-        Dotted keys -> N values each, e.g. ``{"vehicle.mass": m, "tire.D": d}``. Scalar keys
-        of the tables in ``_VARIABLE_TABLES`` (vehicle, tire, powertrain, the stage tables
-        controller, sensor, estimator, actuator, driver, and initial) and ``road.grade_offset``
-        [deg] may vary; each value is checked against its range, and
+        Dotted keys -> N values each, e.g. ``{"vehicle.mass": m, "tire.D": d}``. The numeric
+        keys of vehicle, tire, powertrain, the stage tables (controller, sensor, estimator,
+        actuator, driver) and initial, and ``road.grade_offset`` [deg] may vary
+        (``onepedal.batch.BATCH_KEYS``); each value is checked against its range, and
         the combined checks of a single run (wheelbase, torque limits, road friction, total
         grade, tick grid) are applied to every run.
     controller : str, optional
@@ -429,7 +463,8 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     # varied keys the run never reads are named like a --set key (overrides included)
     warn = [w for w in scenario_warnings(sc, kind, overrides=list(sc._overrides or []) + list(arrays))
             if not w.startswith("controller.mu_usable")]
-    over = mu_u > mets["min_road_mu"] * (1 + 1e-12)
+    # as a single run's warning: with mu_source known or estimated, F_max does not follow mu_usable
+    over = (mu_u > mets["min_road_mu"] * (1 + 1e-12)) & (sc.controller.mu_source == "constant")
     if np.any(over):
         warn.append(f"{int(over.sum())} of {n} runs had controller.mu_usable above the least peak friction the road "
                     f"offered (metric min_road_mu): the controller may ask for more than the tire can carry")
@@ -462,8 +497,9 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
     scenarios : sequence
         Built-in names, TOML paths, mappings or Scenario objects; each is validated and
         compiled (bad input raises ScenarioError naming the index).
-    controller : {"fcts", "fc"}, optional
-        Overrides ``controller.kind`` of every scenario.
+    controller : str, optional
+        A registered controller (``onepedal.CONTROLLERS``) that overrides ``controller.kind`` of
+        every scenario.
     workers : int, optional
         Threads (default: all cores).
     trace : bool
@@ -475,15 +511,19 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
     Returns
     -------
     BatchResult
-        ``params["index"]`` is the position of each run in ``scenarios``.
+        ``params["index"]`` is the position of each run in ``scenarios``; ``warnings`` holds what
+        :func:`onepedal.simulate` warns of each run, as ``scenarios[i] (name): warning``.
     """
     _registered_only(controller)
-    compiled, names, kinds = [], [], []
+    from .checks import run_warnings, scenario_warnings
+
+    compiled, names, kinds, scs = [], [], [], []
     for i, s in enumerate(scenarios):
         try:
             sc = load_scenario(s)
             kinds.append(controller if controller is not None else sc.controller.kind)
             names.append(sc.name)
+            scs.append(sc)
             compiled.append(compile_scenario(sc, controller=kinds[-1], trace=trace))
         except ScenarioError as exc:
             raise ScenarioError(exc.problems, f"scenarios[{i}] ({exc.source})") from None
@@ -510,5 +550,10 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
     with ThreadPoolExecutor(workers) as ex, _progress.bar(n, f"{n} scenarios", progress) as bar:
         for done in ex.map(work, range(n)):
             bar.advance(done)
-    return BatchResult(_metric_columns(metrics), _status_names(status), t_end, {"index": np.arange(n)}, traces,
+    mets = _metric_columns(metrics)
+    warn = []  # what simulate() warns of each run
+    for i, (sc, kind) in enumerate(zip(scs, kinds)):
+        run_i = {k: v[i] for k, v in mets.items()}
+        warn += [f"scenarios[{i}] ({sc.name}): {w}" for w in scenario_warnings(sc, kind) + run_warnings(run_i, sc, kind)]
+    return BatchResult(mets, _status_names(status), t_end, {"index": np.arange(n)}, traces, warn,
                        scenario=np.array(names, dtype=str), controller=np.array(kinds, dtype=str))

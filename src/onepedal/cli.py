@@ -281,8 +281,8 @@ def _cmd_run(args) -> int:
     paths = res.write(out, fmt=args.format) if write else {}
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(res.metrics_json(), indent=2))
+    if args.json:  # what metrics.json holds, where one was written
+        sys.stdout.write(paths["metrics"].read_text() if paths else json.dumps(res.metrics_json(), indent=2) + "\n")
     elif not args.quiet:
         print("\n".join(_summary(res, paths)))
     if not res.ok:
@@ -366,6 +366,7 @@ EPILOG_PLOT = """examples:
   onepedal run paper-speed --out out/fcts && onepedal plot out/fcts          # -> out/fcts/plot.png
   onepedal run paper-speed --controller fc --out out/fc
   onepedal plot out/fcts out/fc --what tracking,friction --out out/fcts-vs-fc.png
+  onepedal plot out/wet out/dry --labels "mu 0.3,mu 0.9" --out out/roads.svg
   onepedal plot out/fcts --what slip,torque,energy --out out/fcts.pdf
 
 panels (--what, in this order): tracking (the signal against its reference, and the error), friction (the front
@@ -378,12 +379,23 @@ from the battery so far). One colour per run directory; a metrics-only run (--no
 def _cmd_plot(args) -> int:
     from .plots import PLOT_WHAT, plot_runs
 
-    what = [w.strip() for w in args.what.split(",") if w.strip()]
+    what = list(dict.fromkeys(w.strip() for w in args.what.split(",") if w.strip()))
     bad = [w for w in what if w not in PLOT_WHAT]
     if bad or not what:
         print(f"error: --what: unknown {', '.join(bad) or '(none given)'}; one or more of {', '.join(PLOT_WHAT)}",
               file=sys.stderr)
         return EXIT_BAD_INPUT
+    for d in args.run_dirs:
+        if not Path(d).is_dir():
+            why = "is a file" if Path(d).exists() else "does not exist"
+            print(f"error: RUN_DIR {d} {why}: give a directory written by onepedal run", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    labels = None
+    if args.labels is not None:
+        labels = [x.strip() for x in args.labels.split(",")]
+        if len(labels) != len(args.run_dirs):
+            print(f"error: --labels: {len(labels)} labels for {len(args.run_dirs)} run directories", file=sys.stderr)
+            return EXIT_BAD_INPUT
     out = Path(args.out) if args.out else (Path(args.run_dirs[0]) / "plot.png" if len(args.run_dirs) == 1
                                            else Path("plot.png"))
     problem = _out_dir_problem(out.parent)
@@ -401,7 +413,7 @@ def _cmd_plot(args) -> int:
               f"{', '.join(sorted(FigureCanvasAgg.get_supported_filetypes()))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        plot_runs(args.run_dirs, what, path=out, title=args.title)
+        plot_runs(args.run_dirs, what, path=out, labels=labels, title=args.title)
     except ValueError as exc:  # a run without a trace, too many runs (ResultError is a ValueError too)
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -533,6 +545,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "one run, plot.png for several)")
     s.add_argument("--what", default="tracking,friction,slip,torque,energy",
                    help="comma-separated panels (default: tracking,friction,slip,torque,energy)")
+    s.add_argument("--labels", default=None, help="comma-separated legend label per RUN_DIR (default: scenario "
+                   "[controller], with the directory's name where two would be the same)")
     s.add_argument("--title", default=None, help="figure title")
     s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
     s.set_defaults(func=_cmd_plot)

@@ -329,20 +329,10 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
         raise ValueError(f"gains must be 'tuned' or 'defaults', got {gains!r}")
     tuned = tuned_gains() if gains == "tuned" else {}
     res = CompareResult()
-    from .progress import enabled as _progress_enabled
+    from . import progress as _progress
 
-    show = _progress_enabled(progress)
     jobs = [(s, c) for s in scenarios for c in controllers]
-    bar = None
-    if show:
-        from rich.console import Console
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                       TimeElapsedColumn(), TimeRemainingColumn(), transient=True, console=Console(stderr=True))
-        bar.start()
-        task = bar.add_task("compare", total=len(jobs))
-    try:
+    with _progress.bar(len(jobs), "compare", progress) as bar:
         for s in scenarios:
             sc0 = load_scenario(s, overrides=overrides)
             n_ticks = int(round(sc0.sim.t_end / sc0.controller.sample_time))
@@ -350,8 +340,7 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
             sc = load_scenario(s, overrides={**(overrides or {}), "sim.trace_every": every})
             per = {}
             for c in controllers:
-                if bar is not None:
-                    bar.update(task, description=f"{s} / {c}")
+                bar.describe(f"{s} / {c}")
                 ctl = _controller(c, sc, tuned)
                 g = tuned.get(c, {}) if c != "mpc" else {}
                 r = simulate(load_scenario(s, overrides={**g, **(overrides or {}), "sim.trace_every": every})
@@ -369,12 +358,8 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
                 if traces and r.trace is not None:
                     per[c] = {"t": np.asarray(r.trace["t"]), "error": np.asarray(r.trace["error"]),
                               "mu_f": np.asarray(r.trace["mu_f"]), "_mu_usable": sc.controller.mu_usable}
-                if bar is not None:
-                    bar.advance(task)
+                bar.advance(1)
             if per:
                 res.traces[s] = per
             res.verdicts[s] = _verdict([r for r in res.rows if r["scenario"] == s])
-    finally:
-        if bar is not None:
-            bar.stop()
     return res

@@ -432,6 +432,27 @@ def api_records() -> list[str]:
         dataclasses.is_dataclass(obj) or issubclass(obj, BaseModel) or getattr(obj, "_is_protocol", False))]
 
 
+def _rst_to_md(text: str) -> str:
+    """A docstring's first line as Markdown: ``x`` and :role:`~a.b` as code spans."""
+    import re
+
+    text = re.sub(r":\w+:`~?([^`]+)`", lambda m: f"`{m.group(1)}`", text)
+    return text.replace("``", "`")
+
+
+def _data_comment(modname: str, name: str) -> str:
+    """The ``#:`` comment above ``name = ...`` in a module's source (what autodoc shows for data)."""
+    import importlib
+    import inspect
+    import re
+
+    src = inspect.getsource(importlib.import_module(modname))
+    m = re.search(rf"((?:^#:.*\n)+)^{re.escape(name)}\b[^=\n]*=", src, re.M)
+    if not m:
+        return ""
+    return " ".join(line[2:].strip() for line in m.group(1).splitlines())
+
+
 def api_reference() -> str:
     """docs/api.md: the autodoc directives of every name of :data:`API`."""
     import importlib
@@ -443,14 +464,24 @@ def api_reference() -> str:
              "Units are SI unless a name or a docstring says otherwise; scenario keys, their units and ranges "
              "are in [scenarios.md](scenarios.md), the command line in [cli.md](cli.md).", ""]
     current = None
-    for modname, n, obj in api_names():
+    entries = api_names()
+    for modname, n, obj in entries:
         if modname != current:
             if current is not None:
                 lines += ["```", ""]
             current = modname
             mod = importlib.import_module(modname)
             summary = (inspect.getdoc(mod) or "").strip().split("\n\n")[0].replace("\n", " ")
-            lines += [f"## `{modname}`", "", summary, "", "```{eval-rst}"]
+            # a table of the module's names: what a reader of this file (not the built page) sees first
+            table = ["| name | what |", "|---|---|"]
+            for m2, n2, o2 in entries:
+                if m2 == modname:
+                    doc = inspect.getdoc(o2) if (callable(o2) or inspect.isclass(o2)) else None
+                    if doc is None:
+                        doc = _data_comment(m2, n2)
+                    first = doc.strip().split("\n\n")[0].replace("\n", " ")
+                    table.append(f"| `{n2}` | {_cell(_rst_to_md(first))} |")
+            lines += [f"## `{modname}`", "", summary, ""] + table + ["", "```{eval-rst}"]
         full = f"{modname}.{n}"
         if inspect.isclass(obj) and issubclass(obj, BaseException):
             lines.append(f".. autoexception:: {full}")

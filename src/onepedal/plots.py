@@ -163,14 +163,27 @@ RUN_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", 
               "#bcbd22", "#17becf")
 
 
-def _labels(runs, labels):
+#: Axis label and title of the panels other than tracking (whose labels follow the mode).
+_PANEL_LABELS = {
+    "friction": ("front force [N]", "friction used: F_xf, the law's bound $\\pm$F_max (dash-dot), the road's limit (dotted)"),
+    "slip": ("slip [-]", "longitudinal slip, front (solid) and rear (dashed); dotted: the tire's peak slip"),
+    "torque": ("torque [N m]", "torque at the front hub (solid), the request (dashed), friction brakes as negative (dotted)"),
+    "energy": ("battery energy [Wh]", "energy drawn from the battery so far (negative: regenerated)"),
+}
+
+
+def _labels(runs, labels, dirs):
     if labels is not None:
         if len(labels) != len(runs):
             raise ValueError(f"labels: {len(labels)} labels for {len(runs)} runs")
         return list(labels)
     out = [f"{r.scenario.name} [{r.controller}]" for r in runs]
-    if len(set(out)) < len(out):  # the same scenario and controller twice: number them
-        out = [f"{lab} #{i + 1}" for i, lab in enumerate(out)]
+    if len(set(out)) < len(out):  # the same scenario and controller twice: name them by their folders
+        names = [d.name if d is not None else None for d in dirs]
+        if all(names) and len(set(names)) == len(names):
+            out = [f"{lab} {n}" for lab, n in zip(out, names)]
+        else:
+            out = [f"{lab} #{i + 1}" for i, lab in enumerate(out)]
     return out
 
 
@@ -196,7 +209,8 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
     path : str or Path, optional
         Write the figure there (format from the suffix: .png, .pdf, .svg, ...).
     labels : sequence of str, optional
-        Legend label per run (default: ``scenario [controller]``).
+        Legend label per run (default: ``scenario [controller]``, and the run directory's name
+        where two runs would have the same label).
     title : str, optional
         Figure title.
 
@@ -217,26 +231,30 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
 
     if isinstance(runs, (str, _P)) or hasattr(runs, "trace"):
         runs = [runs]
-    runs = [load_result(r) if isinstance(r, (str, _P)) else r for r in runs]
+    dirs = [_P(r) if isinstance(r, (str, _P)) else None for r in runs]
+    runs = [load_result(r) if d is not None else r for r, d in zip(runs, dirs)]
     if not runs:
         raise ValueError("runs: give at least one result or run directory")
     what = [w.strip() for w in ([what] if isinstance(what, str) else what)]
     bad = [w for w in what if w not in PLOT_WHAT]
     if bad or not what:
         raise ValueError(f"what: unknown {', '.join(bad) or '(none given)'}; one or more of {', '.join(PLOT_WHAT)}")
+    what = list(dict.fromkeys(what))  # a panel named twice is drawn once
     if len(runs) > len(RUN_COLORS):
         raise ValueError(f"runs: at most {len(RUN_COLORS)} on the same axes, got {len(runs)}")
-    empty = [i for i, r in enumerate(runs) if not r.trace or len(r.trace["t"]) == 0]
-    if empty:
-        raise ValueError(f"run {empty[0]} ({runs[empty[0]].scenario.name}) has no trace: it was run metrics-only "
-                         f"(--no-trace / trace=False); run it again with its trace")
-    labels = _labels(runs, labels)
+    for i, r in enumerate(runs):
+        if not r.trace or len(r.trace["t"]) == 0:
+            who = str(dirs[i]) if dirs[i] is not None else f"run {i} ({r.scenario.name})"
+            raise ValueError(f"{who} has no trace: it was run metrics-only (--no-trace / trace=False); run it again "
+                             f"with its trace")
+    labels = _labels(runs, labels, dirs)
     modes = {r.scenario.mode for r in runs}
     tracks = [r.scenario.reference.kind != "pedal" for r in runs]
-    mode = modes.pop() if len(modes) == 1 else "speed"  # mixed modes: compare speeds
+    mixed = len(modes) > 1
+    mode = "speed" if mixed else modes.pop()  # mixed modes: compare speeds
     rows = []
     for w in what:
-        rows += ["tracking", "error"] if w == "tracking" else [w]
+        rows += ["tracking", "error"] if w == "tracking" and any(tracks) else [w]
     plt = _plt()
     fig, axes = plt.subplots(len(rows), 1, figsize=(7.0, 1.2 + 2.0 * len(rows)), sharex=True, squeeze=False,
                              layout="constrained")
@@ -254,8 +272,8 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
                 a.plot(t, tr["x"], color=col, lw=1.3, label=lab)
                 if tracks[i]:
                     a.plot(t, tr["x_ref"], color=col, lw=0.9, ls=":")
-            e = ax["error"]
             if tracks[i]:
+                e = ax["error"]
                 # the run's own error where its mode is the panel's; with mixed modes, the speed error
                 err = tr["error"] if r.scenario.mode == mode else tr["v"] - tr["v_ref"]
                 e.plot(t, err * (KMH if mode == "speed" else 1.0), color=col, lw=1.1, label=lab)
@@ -288,23 +306,18 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
             a.plot(t, _cumulative(t, tr["P_batt"]) / 3.6e3, color=col, lw=1.2, label=lab)
     if "tracking" in ax:
         ax["tracking"].set_ylabel("speed [km/h]" if mode == "speed" else "position [m]")
-        ax["tracking"].set_title(("speed" if mode == "speed" else "position") + " (dotted: reference)")
+        ax["tracking"].set_title(("speed" if mode == "speed" else "position")
+                                 + (" (dotted: reference)" if any(tracks) else " (driven by the pedal: no reference)")
+                                 + ("; the runs' modes differ: the speed of every run" if mixed else ""))
+    if "error" in ax:
         ax["error"].set_ylabel("error [km/h]" if mode == "speed" else "error [m]")
-        ax["error"].set_title("tracking error " + ("v - v_ref" if mode == "speed" else "x - x_ref"))
-        if any(tracks):
-            ax["error"].axhline(0.0, color="0.5", lw=0.6)
-    if "friction" in ax:
-        ax["friction"].set_ylabel("front force [N]")
-        ax["friction"].set_title("friction used: F_xf, the law's bound $\\pm$F_max (dash-dot), the road's limit (dotted)")
-    if "slip" in ax:
-        ax["slip"].set_ylabel("slip [-]")
-        ax["slip"].set_title("longitudinal slip, front (solid) and rear (dashed); dotted: the tire's peak slip")
-    if "torque" in ax:
-        ax["torque"].set_ylabel("torque [N m]")
-        ax["torque"].set_title("torque at the front hub (solid), the request (dashed), friction brakes as negative (dotted)")
-    if "energy" in ax:
-        ax["energy"].set_ylabel("battery energy [Wh]")
-        ax["energy"].set_title("energy drawn from the battery so far (negative: regenerated)")
+        ax["error"].set_title(("speed error v - v_ref of every run (the position-mode runs' own error is x - x_ref)"
+                               if mixed else "tracking error " + ("v - v_ref" if mode == "speed" else "x - x_ref")))
+        ax["error"].axhline(0.0, color="0.5", lw=0.6)
+    for name, (ylabel, title_) in _PANEL_LABELS.items():
+        if name in ax:
+            ax[name].set_ylabel(ylabel)
+            ax[name].set_title(title_)
     for a in axes[:, 0]:
         if a.get_legend_handles_labels()[0]:
             a.legend(loc="best", fontsize=7)

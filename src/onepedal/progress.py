@@ -43,22 +43,59 @@ def enabled(progress: bool | None = None) -> bool:
 
 
 class _Null:
-    def advance(self, n: int = 1) -> None:  # noqa: D102 - a bar that shows nothing
+    """A bar that shows nothing."""
+
+    def advance(self, n: int = 1) -> None:
+        pass
+
+    def describe(self, text: str) -> None:
         pass
 
 
 class _Bar:
+    """rich's bar on a terminal."""
+
     def __init__(self, progress, task):
         self._p, self._t = progress, task
 
     def advance(self, n: int = 1) -> None:
         self._p.advance(self._t, n)
 
+    def describe(self, text: str) -> None:
+        self._p.update(self._t, description=text)
+
+
+class _Lines:
+    """Where a bar was asked for but stderr is no terminal (a CI log, a pipe): a line every tenth."""
+
+    def __init__(self, total: int, description: str, unit: str, completed: int):
+        import time
+
+        self.total, self.desc, self.unit, self.done = max(0, int(total)), description, unit, int(completed)
+        self._t0, self._next, self._clock = time.perf_counter(), 0, time.perf_counter
+        self._print()
+
+    def _print(self) -> None:
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        sp = self._clock() - self._t0
+        rate = f", {self.done / sp:,.0f} {self.unit}/s" if sp > 0 and self.done else ""
+        print(f"{self.desc}: {self.done}/{self.total} {self.unit} ({pct:.0f} %), {sp:.1f} s{rate}", file=sys.stderr,
+              flush=True)
+        self._next = self.done + max(1, -(-self.total // 10))
+
+    def advance(self, n: int = 1) -> None:
+        self.done += int(n)
+        if self.done >= self._next or self.done >= self.total:
+            self._print()
+
+    def describe(self, text: str) -> None:
+        self.desc = text
+
 
 @contextmanager
 def bar(total: int, description: str, progress: bool | None = None, unit: str = "runs",
         transient: bool = True, completed: int = 0) -> Iterator:
-    """A rich progress bar on stderr (a no-op one when :func:`enabled` says no).
+    """A progress bar on stderr: rich's on a terminal, a line every tenth elsewhere, none when off.
 
     Parameters
     ----------
@@ -67,27 +104,39 @@ def bar(total: int, description: str, progress: bool | None = None, unit: str = 
     description : str
         Text left of the bar.
     progress : bool, optional
-        See :func:`enabled`.
+        See :func:`enabled`; forced on (``True``, ``ONEPEDAL_PROGRESS=1``) where stderr is not a
+        terminal, the bar is a line at each tenth of the job, which a log keeps.
     unit : str
-        What a step is, shown after the count.
+        What a step is, shown after the count and in the rate (``runs/s``).
     transient : bool
-        Remove the bar when the job ends.
+        Remove rich's bar when the job ends.
     completed : int
         Steps already done (a resumed job).
 
     Yields
     ------
     object
-        With ``advance(n)``.
+        With ``advance(n)`` and ``describe(text)``.
     """
     if not enabled(progress):
         yield _Null()
+        return
+    stream = sys.stderr
+    if not (stream is not None and hasattr(stream, "isatty") and stream.isatty()):
+        yield _Lines(total, description, unit, completed)
         return
     from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TaskProgressColumn, TextColumn,
                                TimeElapsedColumn, TimeRemainingColumn)
 
+    class _Rate(TextColumn):
+        def render(self, t):  # steps per second so far
+            from rich.text import Text
+
+            sp = t.finished_speed or t.speed
+            return Text(f"{sp:,.0f} {unit}/s" if sp else f"- {unit}/s")
+
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn(unit),
-                  TaskProgressColumn(), TimeElapsedColumn(), TimeRemainingColumn(), transient=transient,
+                  TaskProgressColumn(), _Rate(""), TimeElapsedColumn(), TimeRemainingColumn(), transient=transient,
                   console=Console(stderr=True)) as p:
         yield _Bar(p, p.add_task(description, total=total, completed=completed))

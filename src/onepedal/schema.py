@@ -766,7 +766,17 @@ class Wind(_Base):
 
 
 class Scenario(_Base):
-    """A complete scenario: vehicle, controller, maneuver and run settings."""
+    """A complete scenario: vehicle, controller, maneuver and run settings.
+
+    Two scenarios are equal when every key is (where it was read from does not count).
+    """
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return self.model_dump() == other.model_dump()
+
+    __hash__ = None  # mutable, as every pydantic model
 
     name: str = StrictKey("custom", "convention", "scenario name", max_length=200)
     description: str = StrictKey("", "convention", "one-line purpose", max_length=1000)

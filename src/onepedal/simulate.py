@@ -22,7 +22,11 @@ METRICS: list[tuple[str, str, str]] = [tuple(m) for m in _core.metric_list()]
 STATUS_NAMES = {0: "ok", 1: "nonfinite", 2: "diverged", 3: "wheel_lift", 4: "bad_input", 5: "buffer"}
 
 
-@dataclass
+def _traces_equal(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
+    return list(a) == list(b) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+
+
+@dataclass(eq=False)
 class Result:
     """Outcome of one simulation.
 
@@ -57,6 +61,17 @@ class Result:
     def ok(self) -> bool:
         """True when the run reached ``sim.t_end``."""
         return self.status == "ok"
+
+    def __eq__(self, other: object) -> bool:
+        """Equal scenario keys, controller, status, t_end, metrics and warnings, and traces equal bit for bit
+        (NaN where the other has NaN)."""
+        if not isinstance(other, Result):
+            return NotImplemented
+        return (self.scenario == other.scenario and self.controller == other.controller and
+                self.status == other.status and self.t_end == other.t_end and self.metrics == other.metrics and
+                self.warnings == other.warnings and _traces_equal(self.trace, other.trace))
+
+    __hash__ = None
 
     def metrics_json(self) -> dict[str, Any]:
         """Flat metrics object as written to ``metrics.json``."""

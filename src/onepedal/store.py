@@ -22,9 +22,13 @@ import csv
 import json
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # annotations only: the package imports this module
+    from .batch import BatchResult
+    from .simulate import Result
 
 __all__ = ["load_result", "load_batch", "ResultError", "MAX_METRICS_BYTES"]
 
@@ -121,7 +125,9 @@ def write_run(res: Any, out_dir: str | Path, fmt: str = "csv") -> dict[str, Path
         if sp.exists() and sp not in paths.values():
             sp.unlink()
     paths["metrics"] = out / "metrics.json"  # last: a folder with metrics.json is complete
-    _write_text_atomic(paths["metrics"], json.dumps(res.metrics_json(), indent=2) + "\n")
+    data = res.metrics_json()
+    data["trace_file"] = paths["trace"].name if "trace" in paths else None  # load_result misses no trace
+    _write_text_atomic(paths["metrics"], json.dumps(data, indent=2) + "\n")
     return paths
 
 
@@ -159,8 +165,8 @@ def _read_trace(path: Path) -> dict[str, np.ndarray]:
             names = next(csv.reader(fh), [])
         try:
             arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
-        except ValueError as exc:
-            raise ResultError(f"{path}: {exc}") from None
+        except ValueError:
+            raise ResultError(f"{path}: {_first_bad_line(path, len(names))}") from None
         if arr.size and arr.shape[1] != len(names):
             raise ResultError(f"{path}: {arr.shape[1]} values a row under a header of {len(names)} names")
         cols = {n: arr[:, i].copy() for i, n in enumerate(names)} if arr.size else {n: np.empty(0) for n in names}
@@ -172,7 +178,21 @@ def _read_trace(path: Path) -> dict[str, np.ndarray]:
     return {n: cols[n] for n in want}
 
 
-def load_result(path: str | Path) -> Any:
+def _first_bad_line(path: Path, n_names: int) -> str:
+    """Where and why a numeric CSV does not parse (np.loadtxt's message is about its own options)."""
+    with open(path, newline="") as fh:
+        for lineno, row in enumerate(csv.reader(fh), start=1):
+            if lineno == 1:
+                continue
+            if len(row) != n_names:
+                return f"line {lineno} has {len(row)} values, the header names {n_names}"
+            for v in row:
+                if not _is_float(v):
+                    return f"line {lineno}: {v!r} is not a number"
+    return "not a table of numbers under one header row"
+
+
+def load_result(path: str | Path) -> Result:
     """Read a run directory back into a :class:`~onepedal.Result`.
 
     Parameters
@@ -209,28 +229,53 @@ def load_result(path: str | Path) -> Any:
     d = Path(path)
     if not d.is_dir():
         raise ResultError(f"{d}: not a directory (a run directory written by `onepedal run` or Result.write)")
+    from .scenario import compile_scenario
+    from .simulate import STATUS_NAMES
+
     data = _read_json(d / "metrics.json")
     names = [m[0] for m in METRICS]
     head = ("scenario", "mode", "controller", "status", "t_end", "warnings")
     missing = [k for k in head + tuple(names) if k not in data]
-    unknown = [k for k in data if k not in head and k not in names]
+    unknown = [k for k in data if k not in head and k not in names and k != "trace_file"]
     if missing or unknown:
         raise ResultError(f"{d / 'metrics.json'}: not this version's metrics"
                           + (f"; missing: {', '.join(missing)}" if missing else "")
                           + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
-    bad = [k for k in names if isinstance(data[k], bool) or not isinstance(data[k], (int, float))]
+    mj = d / "metrics.json"
+    bad = [k for k in names + ["t_end"] if isinstance(data[k], bool) or not isinstance(data[k], (int, float))]
     if bad:
-        raise ResultError(f"{d / 'metrics.json'}: not numbers: {', '.join(bad)}")
+        raise ResultError(f"{mj}: not numbers: {', '.join(bad)}")
+    if data["status"] not in STATUS_NAMES.values():
+        raise ResultError(f"{mj}: status {data['status']!r} is not one of {', '.join(STATUS_NAMES.values())}")
+    if not isinstance(data["warnings"], list):
+        raise ResultError(f"{mj}: warnings must be a list of sentences")
     sc_path = d / "scenario.toml"
     if not sc_path.is_file():
-        raise ResultError(f"{sc_path}: no such file (run directories of onepedal before 0.1.0's load_result have "
+        raise ResultError(f"{sc_path}: no such file (run directories written before load_result existed have "
                           f"none; run the scenario again to write one)")
     sc = load_scenario(sc_path)
+    compile_scenario(sc, trace=False)  # validated as when it ran: its CSV profiles are there and read
+    t_end, dt = float(data["t_end"]), sc.controller.sample_time
+    if not (0.0 <= t_end <= sc.sim.t_end + 0.5 * dt) or (data["status"] == "ok" and abs(t_end - sc.sim.t_end) > 0.5 * dt):
+        raise ResultError(f"{mj}: t_end = {t_end:g} s does not fit the scenario (sim.t_end = {sc.sim.t_end:g} s, "
+                          f"status {data['status']})")
     trace: dict[str, np.ndarray] = {}
-    for fname in ("trace.parquet", "trace.csv"):
-        if (d / fname).is_file():
+    named = data.get("trace_file", "absent")
+    if named not in ("absent", None, "trace.csv", "trace.parquet"):
+        raise ResultError(f"{mj}: trace_file {named!r} is not trace.csv, trace.parquet or null")
+    if named not in ("absent", None) and not (d / named).is_file():
+        raise ResultError(f"{d / named}: no such file (metrics.json says the run wrote its trace there)")
+    for fname in ([named] if named not in ("absent", None) else ["trace.parquet", "trace.csv"]):
+        if named is not None and (d / fname).is_file():
             trace = _read_trace(d / fname)
             break
+    if trace:
+        t = trace["t"]
+        every = max(1, sc.sim.trace_every)
+        if t.size == 0 or t[-1] > t_end + 1e-9 or t_end - t[-1] > every * dt * (1 + 1e-9):
+            last = f"{t[-1]:g} s" if t.size else "no row"
+            raise ResultError(f"{d / fname}: the trace ends at {last}, the run at t_end = {t_end:g} s "
+                              f"(metrics.json)")
     metrics = {k: (int(data[k]) if k in INTEGER_METRICS else float(data[k])) for k in names}
     return Result(sc, str(data["controller"]), str(data["status"]), float(data["t_end"]), metrics, trace,
                   [str(w) for w in data["warnings"]])
@@ -252,7 +297,7 @@ def _batch_columns(b: Any) -> dict[str, np.ndarray]:
     return cols
 
 
-def write_batch(b: Any, path: str | Path, fmt: str | None = None) -> Path:
+def write_batch(b: BatchResult, path: str | Path, fmt: str | None = None) -> Path:
     """Write a :class:`~onepedal.BatchResult` as one table, a row per run (see the module docstring).
 
     Parameters
@@ -296,7 +341,7 @@ def write_batch(b: Any, path: str | Path, fmt: str | None = None) -> Path:
     return path
 
 
-def load_batch(path: str | Path) -> Any:
+def load_batch(path: str | Path) -> BatchResult:
     """Read a batch table written by :meth:`onepedal.BatchResult.write` back into a BatchResult.
 
     Parameters
@@ -319,10 +364,22 @@ def load_batch(path: str | Path) -> Any:
     from .batch import BatchResult
     from .simulate import INTEGER_METRICS, METRICS
 
+    from .simulate import STATUS_NAMES
+
     path = Path(path)
+    if path.is_dir():
+        raise ResultError(f"{path}: is a directory; a batch table is one .csv or .parquet file (a run directory "
+                          f"loads with load_result)")
     if not path.is_file():
         raise ResultError(f"{path}: no such file")
     warnings: list[str] = []
+    metric_names = [m[0] for m in METRICS]
+
+    def require(columns) -> None:
+        missing = [k for k in ("status", "t_end", *metric_names) if k not in columns]
+        if missing:
+            raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
+
     if path.suffix.lower() in (".parquet", ".pq"):
         import pyarrow.parquet as pq
 
@@ -333,13 +390,18 @@ def load_batch(path: str | Path) -> Any:
         meta = (table.schema.metadata or {}).get(b"onepedal")
         if meta:
             warnings = list(json.loads(meta).get("warnings", []))
+        require(table.column_names)
         raw = {n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names}
     else:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        try:
+            with open(path, newline="") as fh:
+                rows = list(csv.reader(fh))
+        except (UnicodeDecodeError, csv.Error) as exc:
+            raise ResultError(f"{path}: not a CSV file ({exc})") from None
         if not rows:
             raise ResultError(f"{path}: empty file")
         names, body = rows[0], rows[1:]
+        require(names)
         short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
         if short:
             raise ResultError(f"{path}: line {short[0]} has another number of values than the header")
@@ -354,10 +416,9 @@ def load_batch(path: str | Path) -> Any:
             except ValueError:
                 bad = next(i for i, v in enumerate(vals) if not _is_float(v))
                 raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number") from None
-    metric_names = [m[0] for m in METRICS]
-    missing = [k for k in ("status", "t_end", *metric_names) if k not in raw]
-    if missing:
-        raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
+    bad = sorted(set(np.asarray(raw["status"], dtype=str).tolist()) - set(STATUS_NAMES.values()))
+    if bad:
+        raise ResultError(f"{path}: status {bad[0]!r} is not one of {', '.join(STATUS_NAMES.values())}")
     metrics = {k: (np.asarray(raw[k]).astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
                for k in metric_names}
     params = {k: (np.asarray(v).astype(np.int64) if k == "index" else np.asarray(v, dtype=float))

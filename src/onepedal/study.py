@@ -29,7 +29,6 @@ import functools
 import math
 import numbers
 import time
-from contextlib import nullcontext
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -604,17 +603,11 @@ def edge_flags(values: Mapping[str, float], ranges: Mapping[str, tuple[float, fl
 
 # --------------------------------------------------------------------------- the study
 
-def _progress_bar(quiet: bool):
-    """The study's bar: none when quiet, else as every long job (onepedal.progress: a terminal only)."""
-    from .progress import enabled
+def _progress_bar(quiet: bool, total: int):
+    """The study's bar: none when quiet, else as every long job's (onepedal.progress: a terminal only)."""
+    from .progress import bar
 
-    if quiet or not enabled(None):
-        return nullcontext(None)
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    return Progress(TextColumn("assumption study"), BarColumn(), TextColumn("{task.completed}/{task.total} runs"),
-                    TimeElapsedColumn(), transient=True, console=Console(stderr=True))
+    return bar(total, "assumption study", False if quiet else None)
 
 
 def _lhs(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
@@ -709,12 +702,8 @@ def assumption_study(budget: int = 1000, workers: int | None = None, seed: int =
         return new
 
     rng = np.random.default_rng(seed)
-    with _progress_bar(quiet) as bar:
-        task = bar.add_task("fit", total=4 * budget) if bar is not None else None
-
-        def prog(k):
-            if bar is not None:
-                bar.advance(task, k)
+    with _progress_bar(quiet, 4 * budget) as bar:
+        prog = bar.advance
 
         t0 = time.perf_counter()
         # 1. sensitivity: defaults, each continuous value at both ends, the other J_w reading, swapped split

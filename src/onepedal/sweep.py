@@ -690,9 +690,8 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     todo = [c for c in p.chunks if c.index not in done]
     if max_chunks is not None:
         todo = todo[: max(0, int(max_chunks))]
-    from .progress import enabled as _progress_enabled
+    from . import progress as _progress
 
-    show = _progress_enabled(progress)
     t0 = time.perf_counter()
     seconds: list[float] = []
     n_todo_runs = sum(c.stop - c.start for c in todo)
@@ -700,36 +699,18 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
 
     t_exec = [0.0, 0.0]
 
-    def finished(res: dict, bar, task) -> None:
+    def finished(res: dict, bar) -> None:
         _write_part(runs_dir, res)
         t_exec[1] = time.perf_counter()
         seconds.append(float(res["seconds"]))
-        if bar is not None:
-            bar.advance(task, len(res["columns"]["run_id"]))
+        bar.advance(len(res["columns"]["run_id"]))
 
     from contextlib import ExitStack
 
     with ExitStack() as stack:
-        bar = task = None
-        if show and todo:
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TaskProgressColumn, TextColumn,
-                                       TimeElapsedColumn, TimeRemainingColumn)
-
-            class _Rate(TextColumn):
-                def render(self, t):  # runs per second over the study so far
-                    from rich.text import Text
-
-                    sp = t.finished_speed or t.speed
-                    return Text(f"{sp:,.0f} runs/s" if sp else "- runs/s")
-
-            from rich.console import Console
-
-            # on stderr: stdout stays the summary's (and a pipe's)
-            bar = stack.enter_context(Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                               TaskProgressColumn(), _Rate(""), TimeElapsedColumn(),
-                                               TimeRemainingColumn(), transient=False,
-                                               console=Console(stderr=True)))
-            task = bar.add_task(f"{p.spec.name}", total=p.n_runs, completed=done_runs)
+        # on stderr: stdout stays the summary's (and a pipe's); kept when done, as the study's record
+        bar = stack.enter_context(_progress.bar(p.n_runs, p.spec.name, progress if todo else False,
+                                                transient=False, completed=done_runs))
         if not todo:
             pass
         elif dask:
@@ -744,11 +725,11 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
             t_exec[0] = time.perf_counter()
             futures = [client.submit(run_chunk, _task(p, c), pure=False) for c in todo]
             for fut in as_completed(futures):
-                finished(fut.result(), bar, task)
+                finished(fut.result(), bar)
         elif workers == 1 or len(todo) == 1:
             t_exec[0] = time.perf_counter()
             for c in todo:
-                finished(run_chunk(_task(p, c)), bar, task)
+                finished(run_chunk(_task(p, c)), bar)
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
@@ -761,7 +742,7 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
             t_exec[0] = time.perf_counter()
             futures = [ex.submit(run_chunk, _task(p, c)) for c in todo]
             for fut in cf_completed(futures):
-                finished(fut.result(), bar, task)
+                finished(fut.result(), bar)
     wall = time.perf_counter() - t0
     all_done = {int(f.name[5:11]) for f in runs_dir.glob("part-*.parquet")}
     summary: dict = {}
