@@ -130,9 +130,10 @@ def test_mixed_modes_compare_speed_errors(tmp_path):
 ])
 def test_bad_options_exit_2(run_dirs, tmp_path, capsys, monkeypatch, argv, message):
     monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in run_dirs[0].iterdir())
     assert main(["plot", str(run_dirs[0]), *argv]) == EXIT_BAD_INPUT
     assert message in capsys.readouterr().err
-    assert not list(tmp_path.glob("*.nope"))
+    assert list(tmp_path.iterdir()) == [] and sorted(p.name for p in run_dirs[0].iterdir()) == before
 
 
 def test_a_metrics_only_run_or_a_missing_dir_exits_2(tmp_path, capsys):

@@ -12,6 +12,7 @@ Named checks:
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -215,13 +216,52 @@ def test_progress_is_on_for_a_terminal_only(monkeypatch, env, tty, want):
     assert progress.enabled(True) is True and progress.enabled(False) is False
 
 
-def test_batch_shows_a_bar_on_a_terminal_and_nothing_in_a_pipe(monkeypatch, capsys):
-    """simulate_batch draws rich's bar on stderr by default on a terminal, and stays quiet in a pipe."""
+def _stderr_of(code: str, tty: bool, env: dict) -> str:
+    """stderr of ``python -c code`` with stderr a pseudo-terminal (tty) or a pipe."""
+    import os
+    import subprocess
+    import sys
+
+    full = {k: v for k, v in os.environ.items() if k not in ("CI", "ONEPEDAL_PROGRESS", "TERM")}
+    full.update(env, TERM="xterm", COLUMNS="120")
+    if not tty:
+        return subprocess.run([sys.executable, "-c", code], env=full, capture_output=True, text=True,
+                              timeout=120).stderr
+    import pty
+
+    master, slave = pty.openpty()
+    p = subprocess.Popen([sys.executable, "-c", code], env=full, stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    p.wait(timeout=120)
+    os.close(master)
+    return b"".join(chunks).decode(errors="replace")
+
+
+BATCH = ("import onepedal; onepedal.simulate_batch('paper-speed', {'tire.D': [0.5] * 400}, "
+         "overrides={'sim.t_end': 3.0}, workers=1, chunk=8)")
+
+
+@pytest.mark.parametrize("tty, env, shown", [(True, {}, True), (False, {}, False), (True, {"CI": "true"}, False)])
+def test_batch_draws_a_bar_on_a_terminal_and_nothing_in_a_pipe_or_ci(tty, env, shown):
+    """The default of simulate_batch, in a real pseudo-terminal, a pipe and a CI environment."""
+    err = _stderr_of(BATCH, tty, env)
+    assert ("paper-speed x 400" in err and "runs" in err) is shown, err[-500:]
+    if not shown:
+        assert err == ""
+
+
+def test_batch_and_many_take_the_progress_default(monkeypatch):
     import onepedal.progress as pg
 
-    monkeypatch.setenv("ONEPEDAL_PROGRESS", "0")
-    onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, overrides={"sim.t_end": 2.0})
-    assert capsys.readouterr().err == ""
     seen = []
     real = pg.bar
 
@@ -230,10 +270,10 @@ def test_batch_shows_a_bar_on_a_terminal_and_nothing_in_a_pipe(monkeypatch, caps
         return real(total, description, progress, **kw)
 
     monkeypatch.setattr(pg, "bar", spy)
-    monkeypatch.setenv("ONEPEDAL_PROGRESS", "1")
+    monkeypatch.setenv("ONEPEDAL_PROGRESS", "0")
     onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6, 0.7]}, overrides={"sim.t_end": 2.0}, workers=1)
-    onepedal.simulate_many(["paper-speed"], progress=None)
-    assert seen == [(3, True), (1, True)]
+    onepedal.simulate_many(["paper-speed"])
+    assert seen == [(3, False), (1, False)]
 
 
 def test_cli_reports_a_bad_result_dir_as_bad_input(tmp_path, capsys):
@@ -351,3 +391,93 @@ def test_batch_warns_of_mu_usable_only_where_it_bounds_the_command():
     assert not any("mu_usable" in w for w in b.warnings), b.warnings
     b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.3, 0.6]}, overrides={"sim.t_end": 2.0})
     assert any(w.startswith("1 of 2 runs had controller.mu_usable above") for w in b.warnings), b.warnings
+
+
+def test_writing_a_loaded_run_into_its_own_folder_keeps_it(tmp_path):
+    """load_result(d).write(d): the profile copy is both the source and the target; the run survives."""
+    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
+    (tmp_path / "s.toml").write_text('[sim]\nt_end = 5.0\n[initial]\nv0 = 10.0\n[reference]\nkind = "speed"\n'
+                                     '[reference.speed]\ncsv = "v.csv"\n')
+    r = onepedal.simulate(tmp_path / "s.toml")
+    d = tmp_path / "run"
+    r.write(d)
+    (d / "plot.png").write_bytes(b"mine")
+    onepedal.load_result(d).write(d)
+    back = onepedal.load_result(d)
+    assert back == onepedal.load_result(d) and back.metrics == r.metrics
+    assert (d / "plot.png").read_bytes() == b"mine"  # other files stay
+    assert sorted(p.name for p in d.iterdir()) == ["metrics.json", "plot.png", "profiles", "scenario.toml", "trace.csv"]
+
+
+def test_an_interrupted_write_never_pairs_one_runs_metrics_with_anothers_trace(tmp_path, monkeypatch):
+    import onepedal.store as store
+
+    a = onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0})
+    b = onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0, "tire.D": 0.6})
+    a.write(tmp_path)
+    real = Path.replace
+
+    def killed(self, target):  # the process dies as the trace moves in
+        if Path(target).name == "trace.csv":
+            raise KeyboardInterrupt
+        return real(self, target)
+
+    monkeypatch.setattr(Path, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        store.write_run(b, tmp_path)
+    monkeypatch.undo()
+    with pytest.raises(onepedal.ResultError, match="metrics.json: no such file"):
+        onepedal.load_result(tmp_path)  # incomplete, and says so
+    assert not list(tmp_path.glob(".onepedal-write-*"))  # the staging folder is gone
+
+
+def test_the_controller_given_is_the_one_the_saved_scenario_runs(tmp_path):
+    assert main(["run", "paper-speed", "--controller", "fc", "-q", "--set", "sim.t_end=3", "--out",
+                 str(tmp_path)]) == EXIT_OK
+    assert onepedal.load_scenario(tmp_path / "scenario.toml").controller.kind == "fc"
+    r = onepedal.simulate(tmp_path / "scenario.toml")
+    assert r.controller == "fc" and r.metrics == onepedal.load_result(tmp_path).metrics
+    assert onepedal.load_result(tmp_path) == onepedal.simulate("paper-speed", controller="fc",
+                                                               overrides={"sim.t_end": 3.0})
+
+
+def test_scenario_equality_compares_the_profile_file_not_its_spelling(tmp_path, monkeypatch):
+    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
+    rel = {"sim": {"t_end": 5.0}, "reference": {"kind": "speed", "speed": {"csv": "v.csv"}}}
+    absolute = {"sim": {"t_end": 5.0}, "reference": {"kind": "speed", "speed": {"csv": str(tmp_path / "v.csv")}}}
+    monkeypatch.chdir(tmp_path)
+    assert onepedal.load_scenario(rel) == onepedal.load_scenario(absolute)
+    (tmp_path / "w.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
+    other = {"sim": {"t_end": 5.0}, "reference": {"kind": "speed", "speed": {"csv": "w.csv"}}}
+    assert onepedal.load_scenario(rel) != onepedal.load_scenario(other)
+
+
+@pytest.mark.parametrize("edit, message", [
+    ({"plant_steps": 1.5}, "not a whole number: plant_steps"),
+    ({"t_end": float("inf")}, "t_end is not finite"),
+])
+def test_metrics_json_numbers_are_checked(tmp_path, edit, message):
+    onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}, trace=False).write(tmp_path)
+    _edit_json(tmp_path, **edit)
+    with pytest.raises(onepedal.ResultError, match=message):
+        onepedal.load_result(tmp_path)
+
+
+def test_batch_tables_from_other_tools(tmp_path):
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, overrides={"sim.t_end": 2.0})
+    text = b.write(tmp_path / "b.csv").read_text()
+    (tmp_path / "excel.csv").write_text("\ufeff" + text + "\n\n", encoding="utf-8")  # a BOM, blank lines at the end
+    assert onepedal.load_batch(tmp_path / "excel.csv").params["tire.D"].tolist() == [0.5, 0.6]
+    head, r1, r2 = text.splitlines()
+    (tmp_path / "gap.csv").write_text("\n".join([head, "," + r1.split(",", 1)[1], r2]) + "\n")
+    assert np.isnan(onepedal.load_batch(tmp_path / "gap.csv").params["tire.D"][0])  # an empty cell is missing
+    (tmp_path / "dup.csv").write_text("\n".join([head.replace("tire.D", "t_end", 1), r1, r2]) + "\n")
+    with pytest.raises(onepedal.ResultError, match="'t_end' appears more than once"):
+        onepedal.load_batch(tmp_path / "dup.csv")
+    (tmp_path / "int.csv").write_text(text.replace(f",{b.metrics['plant_steps'][0]},", ",1.5,", 1))
+    with pytest.raises(onepedal.ResultError, match="column 'plant_steps', run 0: 1.5 is not a whole number"):
+        onepedal.load_batch(tmp_path / "int.csv")
+    # the format comes from the file, not the suffix
+    assert onepedal.load_batch(b.write(tmp_path / "t.data", fmt="parquet")) == b
+    nameless = onepedal.BatchResult(b.metrics, b.status, b.t_end, b.params)
+    assert onepedal.load_batch(nameless.write(tmp_path / "n.csv")).scenario is None

@@ -369,7 +369,7 @@ EPILOG_PLOT = """examples:
   onepedal plot out/wet out/dry --labels "mu 0.3,mu 0.9" --out out/roads.svg
   onepedal plot out/fcts --what slip,torque,energy --out out/fcts.pdf
 
-panels (--what, in this order): tracking (the signal against its reference, and the error), friction (the front
+panels (--what, drawn in the order given): tracking (the signal against its reference, and the error), friction (the front
 tire force against the law's bound +-F_max and the road's limit +-mu_road*Fz_f), slip (front and rear, with the
 tire's peak slip), torque (the request against the torque at the hub, and the friction brakes), energy (drawn
 from the battery so far). One colour per run directory; a metrics-only run (--no-trace) has nothing to draw.

@@ -156,7 +156,7 @@ PLOT_WHAT = {
     "friction": "front tire force against the law's bound +-F_max and the road's limit +-mu_road*Fz_f",
     "slip": "front and rear longitudinal slip, with the tire's peak slip",
     "torque": "torque request after the limits against the torque at the hub, and the friction brakes",
-    "energy": "energy drawn from the battery so far (negative: regenerated into it), and its state of charge",
+    "energy": "energy drawn from the battery so far (negative: regenerated into it)",
 }
 #: Colour of the i-th run (matplotlib's tab10 cycle, so that tests can find each run's pixels).
 RUN_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",

@@ -9,6 +9,7 @@ generated from the models below.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, ClassVar, Dict, List, Literal, Optional, Tuple
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationInfo, field_validator, model_validator
@@ -768,13 +769,25 @@ class Wind(_Base):
 class Scenario(_Base):
     """A complete scenario: vehicle, controller, maneuver and run settings.
 
-    Two scenarios are equal when every key is (where it was read from does not count).
+    Two scenarios are equal when every key is, a CSV profile's path compared as the file it
+    names (where the scenario was read from does not count).
     """
+
+    def _canonical(self) -> dict:
+        d = self.model_dump()
+        for key in PROFILE_MODELS:
+            table, name = key.split(".")
+            p = d[table][name]
+            if p.get("csv"):
+                path = Path(p["csv"]).expanduser()
+                base = getattr(self, "_base_dir", None)
+                p["csv"] = str((Path(base) / path if base is not None and not path.is_absolute() else path).resolve())
+        return d
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
             return NotImplemented
-        return self.model_dump() == other.model_dump()
+        return self._canonical() == other._canonical()
 
     __hash__ = None  # mutable, as every pydantic model
 

@@ -33,7 +33,8 @@ class Result:
     Attributes
     ----------
     scenario : Scenario
-        The validated scenario that was run.
+        The validated scenario that was run (with ``controller.kind`` the registered controller
+        given to :func:`simulate`, if one was).
     controller : str
         The registered controller (``"fcts"``, ``"fc"``, ...), or ``"python:<class>"`` for a Python one.
     status : str
@@ -264,5 +265,8 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
     status = STATUS_NAMES.get(int(raw["status"]), str(raw["status"]))
     if status == "bad_input":  # the Python edge validates everything the core checks: a bug, never a result
         raise RuntimeError(f"the core refused the compiled scenario {sc.name!r} (bad_input): please report this")
+    if py is None and kind != sc.controller.kind:  # the scenario that ran: its controller.kind is the one given
+        sc = sc.model_copy(deep=True)
+        sc.controller.kind = kind
     return Result(sc, kind, status, tick_time(int(raw["k_end"]), c.config["dt_s"]), metrics, tr,
                   list(warn) + run_warnings(metrics, sc, kind))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -44,24 +45,22 @@ class ResultError(ValueError):
 
 # --------------------------------------------------------------------------- run directories
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def _csv_rows(path: Path, names: list[str], columns: list[np.ndarray]) -> None:
     """Write columns as CSV, each float as its shortest round-trip text (``repr``)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as fh:
+    with open(path, "w", newline="") as fh:
         fh.write(",".join(names) + "\n")
         data = np.column_stack([np.asarray(c, dtype=float) for c in columns]).tolist() if columns else []
         fh.writelines(",".join(map(repr, row)) + "\n" for row in data)
-    tmp.replace(path)
 
 
 def write_run(res: Any, out_dir: str | Path, fmt: str = "csv") -> dict[str, Path]:
     """Write a :class:`~onepedal.Result` as a run directory (see the module docstring).
+
+    Everything is first written into a folder inside ``out_dir``; then the earlier run's
+    ``metrics.json`` goes, the new files move in, and the new ``metrics.json`` comes last. A write
+    that is interrupted leaves either the earlier run whole or a folder without ``metrics.json``
+    (which :func:`load_result` refuses), never one run's metrics beside another's trace. Other
+    files in ``out_dir`` (a plot, notes) stay.
 
     Parameters
     ----------
@@ -76,7 +75,16 @@ def write_run(res: Any, out_dir: str | Path, fmt: str = "csv") -> dict[str, Path
     -------
     dict
         ``"scenario"``, ``"trace"`` (when there is one) and ``"metrics"`` -> path.
+
+    Raises
+    ------
+    FileNotFoundError
+        A CSV profile of the scenario is gone (nothing in ``out_dir`` is changed).
     """
+    import tempfile
+
+    import tomli_w
+
     from .scenario import _csv_path
     from .schema import PROFILE_MODELS
 
@@ -84,51 +92,68 @@ def write_run(res: Any, out_dir: str | Path, fmt: str = "csv") -> dict[str, Path
         raise ValueError(f"fmt: 'csv' or 'parquet', got {fmt!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
-    # the scenario, with its CSV profiles copied beside it (relative paths: the folder is self-contained)
-    import tomli_w
+    stage = Path(tempfile.mkdtemp(dir=out, prefix=".onepedal-write-"))
+    try:
+        data = res.scenario.model_dump(by_alias=True, exclude_none=True, mode="json")
+        # the controller that ran, so that `onepedal run DIR/scenario.toml` runs it again (not an MPC or a
+        # Python controller: those are not a controller.kind; metrics.json names them)
+        if res.controller in _registered_controllers():
+            data["controller"]["kind"] = res.controller
+        # CSV profiles copied beside it, with relative paths: the folder is self-contained
+        for key in PROFILE_MODELS:
+            table, name = key.split(".")
+            p = data[table][name]
+            if p.get("csv"):
+                src = _csv_path(p["csv"], res.scenario._base_dir)
+                if not src.is_file():
+                    raise FileNotFoundError(f"{table}.{name}.csv: {src} is gone; the run directory needs its "
+                                            f"profile (nothing was written)")
+                (stage / "profiles").mkdir(exist_ok=True)
+                shutil.copyfile(src, stage / "profiles" / f"{key}.csv")
+                p["csv"] = f"profiles/{key}.csv"
+        (stage / "scenario.toml").write_text(tomli_w.dumps(data))
+        trace_name = None
+        if res.trace:
+            names = list(res.trace)
+            if fmt == "parquet":
+                import pyarrow as pa
+                import pyarrow.parquet as pq
 
-    data = res.scenario.model_dump(by_alias=True, exclude_none=True, mode="json")
-    prof_dir = out / "profiles"
-    for key in PROFILE_MODELS:
-        stale = prof_dir / f"{key}.csv"
-        if stale.exists():
-            stale.unlink()
-    for key in PROFILE_MODELS:
-        table, name = key.split(".")
-        p = data[table][name]
-        if p.get("csv"):
-            src = _csv_path(p["csv"], res.scenario._base_dir)
-            prof_dir.mkdir(exist_ok=True)
-            shutil.copyfile(src, prof_dir / f"{key}.csv")
-            p["csv"] = f"profiles/{key}.csv"
-    if prof_dir.is_dir() and not any(prof_dir.iterdir()):
-        prof_dir.rmdir()
-    paths["scenario"] = out / "scenario.toml"
-    _write_text_atomic(paths["scenario"], tomli_w.dumps(data))
-    if res.trace:
-        names = list(res.trace)
-        if fmt == "parquet":
-            import pyarrow as pa
-            import pyarrow.parquet as pq
+                trace_name = "trace.parquet"
+                pq.write_table(pa.table({k: np.asarray(v) for k, v in res.trace.items()}), stage / trace_name)
+            else:
+                trace_name = "trace.csv"
+                _csv_rows(stage / trace_name, names, [res.trace[n] for n in names])
+        mdata = res.metrics_json()
+        mdata["trace_file"] = trace_name  # load_result misses no trace
+        (stage / "metrics.json").write_text(json.dumps(mdata, indent=2) + "\n")
+        # commit: the earlier run stops being complete, the files move in, metrics.json last
+        (out / "metrics.json").unlink(missing_ok=True)
+        for stale in ["trace.csv", "trace.parquet"] + [f"profiles/{k}.csv" for k in PROFILE_MODELS]:
+            (out / stale).unlink(missing_ok=True)
+        if (out / "profiles").is_dir() and not any((out / "profiles").iterdir()):
+            (out / "profiles").rmdir()
+        paths: dict[str, Path] = {}
+        if (stage / "profiles").is_dir():
+            (out / "profiles").mkdir(exist_ok=True)
+            for f in sorted((stage / "profiles").iterdir()):
+                f.replace(out / "profiles" / f.name)
+        paths["scenario"] = out / "scenario.toml"
+        (stage / "scenario.toml").replace(paths["scenario"])
+        if trace_name:
+            paths["trace"] = out / trace_name
+            (stage / trace_name).replace(paths["trace"])
+        paths["metrics"] = out / "metrics.json"
+        (stage / "metrics.json").replace(paths["metrics"])
+        return paths
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
-            paths["trace"] = out / "trace.parquet"
-            tmp = out / "trace.parquet.tmp"
-            pq.write_table(pa.table({k: np.asarray(v) for k, v in res.trace.items()}), tmp)
-            tmp.replace(paths["trace"])
-        else:
-            paths["trace"] = out / "trace.csv"
-            _csv_rows(paths["trace"], names, [res.trace[n] for n in names])
-    # a trace left by an earlier run in the same folder would not belong to these metrics
-    for stale in ("trace.csv", "trace.parquet"):
-        sp = out / stale
-        if sp.exists() and sp not in paths.values():
-            sp.unlink()
-    paths["metrics"] = out / "metrics.json"  # last: a folder with metrics.json is complete
-    data = res.metrics_json()
-    data["trace_file"] = paths["trace"].name if "trace" in paths else None  # load_result misses no trace
-    _write_text_atomic(paths["metrics"], json.dumps(data, indent=2) + "\n")
-    return paths
+
+def _registered_controllers() -> tuple:
+    from .stages import names
+
+    return names("controller")
 
 
 def _read_json(path: Path) -> dict:
@@ -245,6 +270,10 @@ def load_result(path: str | Path) -> Result:
     bad = [k for k in names + ["t_end"] if isinstance(data[k], bool) or not isinstance(data[k], (int, float))]
     if bad:
         raise ResultError(f"{mj}: not numbers: {', '.join(bad)}")
+    bad = [k for k in INTEGER_METRICS if not (isinstance(data[k], int) or (math.isfinite(data[k]) and
+                                                                           float(data[k]).is_integer()))]
+    if bad or not math.isfinite(data["t_end"]):
+        raise ResultError(f"{mj}: not a whole number: {', '.join(bad)}" if bad else f"{mj}: t_end is not finite")
     if data["status"] not in STATUS_NAMES.values():
         raise ResultError(f"{mj}: status {data['status']!r} is not one of {', '.join(STATUS_NAMES.values())}")
     if not isinstance(data["warnings"], list):
@@ -320,7 +349,16 @@ def write_batch(b: BatchResult, path: str | Path, fmt: str | None = None) -> Pat
         raise ValueError(f"fmt: 'csv' or 'parquet', got {fmt!r}")
     path.parent.mkdir(parents=True, exist_ok=True)
     cols = _batch_columns(b)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        _write_batch_file(b, cols, tmp, fmt)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _write_batch_file(b: Any, cols: dict, tmp: Path, fmt: str) -> None:
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -337,8 +375,12 @@ def write_batch(b: BatchResult, path: str | Path, fmt: str | None = None) -> Pat
             lists = [cols[k].tolist() for k in names]
             for row in zip(*lists):
                 w.writerow([v if k in text else repr(v) for k, v in zip(names, row)])
-    tmp.replace(path)
-    return path
+
+
+def _is_parquet(path: Path) -> bool:
+    """A Parquet file starts with the magic bytes PAR1 (whatever its suffix)."""
+    with open(path, "rb") as fh:
+        return fh.read(4) == b"PAR1"
 
 
 def load_batch(path: str | Path) -> BatchResult:
@@ -347,7 +389,9 @@ def load_batch(path: str | Path) -> BatchResult:
     Parameters
     ----------
     path : str or Path
-        A ``.csv`` file, or a ``.parquet`` / ``.pq`` file (needs pyarrow).
+        A CSV or a Parquet file (Parquet needs pyarrow); which one is read from the file itself,
+        not its suffix. A CSV may come from another tool: a byte-order mark, trailing blank lines
+        and empty cells (read as NaN in a column of floats) are accepted.
 
     Returns
     -------
@@ -359,12 +403,12 @@ def load_batch(path: str | Path) -> BatchResult:
     Raises
     ------
     ResultError
-        A missing column (status, t_end, a metric), a value that is not a number, a damaged file.
+        A missing or repeated column, a value that is not a number (or not a whole number in
+        an integer column such as ``plant_steps`` or ``index``), an unknown status, a damaged
+        file; the message names the file, the column and the line.
     """
     from .batch import BatchResult
-    from .simulate import INTEGER_METRICS, METRICS
-
-    from .simulate import STATUS_NAMES
+    from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES
 
     path = Path(path)
     if path.is_dir():
@@ -374,58 +418,86 @@ def load_batch(path: str | Path) -> BatchResult:
         raise ResultError(f"{path}: no such file")
     warnings: list[str] = []
     metric_names = [m[0] for m in METRICS]
+    integer_cols = set(INTEGER_METRICS) | {"index"}
 
     def require(columns) -> None:
+        dup = sorted({c for c in columns if list(columns).count(c) > 1})
+        if dup:
+            raise ResultError(f"{path}: the column {dup[0]!r} appears more than once")
         missing = [k for k in ("status", "t_end", *metric_names) if k not in columns]
         if missing:
             raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
 
-    if path.suffix.lower() in (".parquet", ".pq"):
+    raw: dict[str, np.ndarray] = {}
+    parquet = _is_parquet(path)
+    if not parquet and path.suffix.lower() in (".parquet", ".pq"):
+        raise ResultError(f"{path}: not a Parquet file (it does not start with PAR1)")
+    if parquet:
         import pyarrow.parquet as pq
 
         try:
             table = pq.read_table(path)
         except Exception as exc:  # pyarrow raises several types for a damaged file
-            raise ResultError(f"{path}: not a Parquet file ({exc})") from None
+            raise ResultError(f"{path}: not a readable Parquet file ({exc})") from None
         meta = (table.schema.metadata or {}).get(b"onepedal")
         if meta:
-            warnings = list(json.loads(meta).get("warnings", []))
+            try:
+                warnings = [str(w) for w in json.loads(meta)["warnings"]]
+            except (ValueError, KeyError, TypeError):
+                raise ResultError(f"{path}: the 'onepedal' metadata is not the batch writer's") from None
         require(table.column_names)
-        raw = {n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names}
+        for n in table.column_names:
+            col = table.column(n).to_numpy(zero_copy_only=False)
+            if n in _TEXT_COLUMNS:
+                raw[n] = np.asarray(col, dtype=str)
+                continue
+            try:
+                raw[n] = np.asarray(col, dtype=float)
+            except (TypeError, ValueError):
+                raise ResultError(f"{path}: column {n!r} is not numbers (type {table.schema.field(n).type})") from None
     else:
         try:
-            with open(path, newline="") as fh:
-                rows = list(csv.reader(fh))
+            with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a BOM as Excel writes it
+                rows = [r for r in csv.reader(fh)]
         except (UnicodeDecodeError, csv.Error) as exc:
             raise ResultError(f"{path}: not a CSV file ({exc})") from None
+        while rows and not any(c.strip() for c in rows[-1]):
+            rows.pop()  # trailing blank lines
         if not rows:
             raise ResultError(f"{path}: empty file")
-        names, body = rows[0], rows[1:]
+        names, body = [c.strip() for c in rows[0]], rows[1:]
         require(names)
         short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
         if short:
-            raise ResultError(f"{path}: line {short[0]} has another number of values than the header")
-        raw = {}
+            raise ResultError(f"{path}: line {short[0]} has {len(body[short[0] - 2])} values, the header names "
+                              f"{len(names)}")
         for j, n in enumerate(names):
-            vals = [r[j] for r in body]
+            vals = [r[j].strip() for r in body]
             if n in _TEXT_COLUMNS:
                 raw[n] = np.array(vals, dtype=str)
                 continue
-            try:
-                raw[n] = np.array([float(v) for v in vals], dtype=float)
-            except ValueError:
-                bad = next(i for i, v in enumerate(vals) if not _is_float(v))
-                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number") from None
-    bad = sorted(set(np.asarray(raw["status"], dtype=str).tolist()) - set(STATUS_NAMES.values()))
-    if bad:
-        raise ResultError(f"{path}: status {bad[0]!r} is not one of {', '.join(STATUS_NAMES.values())}")
-    metrics = {k: (np.asarray(raw[k]).astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
+            bad = next((i for i, v in enumerate(vals) if v and not _is_float(v)), None)
+            if bad is not None:
+                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number")
+            raw[n] = np.array([float(v) if v else math.nan for v in vals], dtype=float)
+    st = sorted(set(np.asarray(raw["status"], dtype=str).tolist()) - set(STATUS_NAMES.values()))
+    if st:
+        raise ResultError(f"{path}: status {st[0]!r} is not one of {', '.join(STATUS_NAMES.values())}")
+    for k in integer_cols & set(raw):
+        v = raw[k]
+        whole = np.isfinite(v) & (v == np.round(v)) & (np.abs(v) < 2.0 ** 53)
+        if not np.all(whole):
+            i = int(np.argmin(whole))
+            raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a whole number")
+    metrics = {k: (raw[k].astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
                for k in metric_names}
-    params = {k: (np.asarray(v).astype(np.int64) if k == "index" else np.asarray(v, dtype=float))
+    params = {k: (v.astype(np.int64) if k == "index" else np.asarray(v, dtype=float))
               for k, v in raw.items() if k not in metric_names and k not in _TEXT_COLUMNS and k != "t_end"}
 
-    def text(k):
-        return np.asarray(raw[k], dtype=str) if k in raw else None
+    def text(k):  # a column the writer filled with "" (a BatchResult without it) reads back as None
+        if k not in raw or (len(raw[k]) and not any(raw[k].tolist())):
+            return None
+        return np.asarray(raw[k], dtype=str)
 
     return BatchResult(metrics, text("status"), np.asarray(raw["t_end"], dtype=float), params, None, warnings,
                        scenario=text("scenario"), controller=text("controller"))
