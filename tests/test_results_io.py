@@ -481,3 +481,20 @@ def test_batch_tables_from_other_tools(tmp_path):
     assert onepedal.load_batch(b.write(tmp_path / "t.data", fmt="parquet")) == b
     nameless = onepedal.BatchResult(b.metrics, b.status, b.t_end, b.params)
     assert onepedal.load_batch(nameless.write(tmp_path / "n.csv")).scenario is None
+
+
+def test_the_trace_csv_without_pyarrow_holds_the_same_numbers(tmp_path, monkeypatch):
+    """pyarrow's CSV writer and reader where installed, Python's repr and numpy's loadtxt without: the
+    files may spell a number differently (30 / 30.0) but every value reads back to the same double."""
+    import sys
+
+    r = onepedal.simulate("paper-speed-sensors", overrides={"sim.t_end": 5.0})  # NaN, -0.0 and integers in it
+    r.write(tmp_path / "fast")
+    monkeypatch.setitem(sys.modules, "pyarrow", None)
+    monkeypatch.setitem(sys.modules, "pyarrow.csv", None)
+    r.write(tmp_path / "plain")
+    for a in ("fast", "plain"):
+        back = onepedal.load_result(tmp_path / a)  # read without pyarrow
+        assert back == r, a
+    monkeypatch.undo()
+    assert onepedal.load_result(tmp_path / "plain") == r  # read with pyarrow
