@@ -63,10 +63,16 @@ def test_metrics_only_run_loads_with_an_empty_trace(tmp_path):
     assert back.trace == {} and back.metrics == r.metrics
 
 
+def csv_scenario(d: Path, t_end: float = 5.0, profile: str = "t_s,v_mps\n0,10\n5,15\n") -> Path:
+    """A scenario ``d/s.toml`` whose reference speed is the CSV profile ``d/v.csv``."""
+    (d / "v.csv").write_text(profile)
+    (d / "s.toml").write_text(f'name = "mine"\nmode = "speed"\n[sim]\nt_end = {t_end}\n[initial]\nv0 = 10.0\n'
+                              '[reference]\nkind = "speed"\n[reference.speed]\ncsv = "v.csv"\n')
+    return d / "s.toml"
+
+
 def test_a_csv_profile_travels_with_the_run(tmp_path):
-    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n10,15\n")
-    (tmp_path / "s.toml").write_text('name = "mine"\nmode = "speed"\n[sim]\nt_end = 10.0\n[initial]\nv0 = 10.0\n'
-                                     '[reference]\nkind = "speed"\n[reference.speed]\ncsv = "v.csv"\n')
+    csv_scenario(tmp_path, 10.0, "t_s,v_mps\n0,10\n5,15\n10,15\n")
     r = onepedal.simulate(tmp_path / "s.toml")
     run = tmp_path / "run"
     r.write(run)
@@ -137,6 +143,11 @@ def test_batch_to_pandas_has_the_tables_columns():
     assert pd.api.types.is_integer_dtype(df["plant_steps"])
 
 
+def _edit_json(d, **kw):
+    p = d / "metrics.json"
+    p.write_text(json.dumps({**json.loads(p.read_text()), **kw}))
+
+
 @pytest.mark.parametrize("damage, message", [
     (lambda d: (d / "metrics.json").unlink(), "metrics.json: no such file"),
     (lambda d: (d / "metrics.json").write_text("{nope"), "not a JSON file"),
@@ -148,6 +159,13 @@ def test_batch_to_pandas_has_the_tables_columns():
     (lambda d: (d / "trace.csv").write_text("t,v\n0,1\n"), "missing: x"),
     (lambda d: (d / "trace.csv").write_text((d / "trace.csv").read_text().replace("\n0.0", "\nabc", 1)),
      "trace.csv"),
+    (lambda d: (d / "trace.csv").unlink(), r"trace.csv: no such file \(metrics.json says"),
+    (lambda d: _edit_json(d, status="bogus"), "status 'bogus' is not one of ok"),
+    (lambda d: _edit_json(d, t_end=1.0), "t_end = 1 s does not fit the scenario"),
+    (lambda d: _edit_json(d, t_end=1.0, status="diverged"), "the trace ends at 2 s, the run at t_end = 1 s"),
+    (lambda d: _edit_json(d, trace_file="../x.csv"), "trace_file '../x.csv' is not"),
+    (lambda d: _edit_json(d, plant_steps=1.5), "not a whole number: plant_steps"),
+    (lambda d: _edit_json(d, t_end=float("inf")), "t_end is not finite"),
 ])
 def test_damaged_run_directories_are_refused_naming_the_file(tmp_path, damage, message):
     onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}).write(tmp_path)
@@ -337,29 +355,8 @@ def test_results_compare_with_equals(tmp_path):
     assert onepedal.load_scenario(tmp_path / "scenario.toml") != onepedal.load_scenario("paper-speed")  # t_end
 
 
-def _edit_json(d, **kw):
-    p = d / "metrics.json"
-    p.write_text(json.dumps({**json.loads(p.read_text()), **kw}))
-
-
-@pytest.mark.parametrize("damage, message", [
-    (lambda d: (d / "trace.csv").unlink(), r"trace.csv: no such file \(metrics.json says"),
-    (lambda d: _edit_json(d, status="bogus"), "status 'bogus' is not one of ok"),
-    (lambda d: _edit_json(d, t_end=1.0), "t_end = 1 s does not fit the scenario"),
-    (lambda d: _edit_json(d, t_end=1.0, status="diverged"), "the trace ends at 2 s, the run at t_end = 1 s"),
-    (lambda d: _edit_json(d, trace_file="../x.csv"), "trace_file '../x.csv' is not"),
-])
-def test_metrics_that_do_not_fit_the_run_are_refused(tmp_path, damage, message):
-    onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}).write(tmp_path)
-    damage(tmp_path)
-    with pytest.raises(onepedal.ResultError, match=message):
-        onepedal.load_result(tmp_path)
-
-
 def test_a_missing_profile_copy_is_found_at_load(tmp_path):
-    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
-    (tmp_path / "s.toml").write_text('[sim]\nt_end = 5.0\n[initial]\nv0 = 10.0\n[reference]\nkind = "speed"\n'
-                                     '[reference.speed]\ncsv = "v.csv"\n')
+    csv_scenario(tmp_path)
     onepedal.simulate(tmp_path / "s.toml").write(tmp_path / "run")
     (tmp_path / "run" / "profiles" / "reference.speed.csv").unlink()
     with pytest.raises(onepedal.ScenarioError, match="reference.speed.csv"):
@@ -395,9 +392,7 @@ def test_batch_warns_of_mu_usable_only_where_it_bounds_the_command():
 
 def test_writing_a_loaded_run_into_its_own_folder_keeps_it(tmp_path):
     """load_result(d).write(d): the profile copy is both the source and the target; the run survives."""
-    (tmp_path / "v.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
-    (tmp_path / "s.toml").write_text('[sim]\nt_end = 5.0\n[initial]\nv0 = 10.0\n[reference]\nkind = "speed"\n'
-                                     '[reference.speed]\ncsv = "v.csv"\n')
+    csv_scenario(tmp_path)
     r = onepedal.simulate(tmp_path / "s.toml")
     d = tmp_path / "run"
     r.write(d)
@@ -450,17 +445,6 @@ def test_scenario_equality_compares_the_profile_file_not_its_spelling(tmp_path, 
     (tmp_path / "w.csv").write_text("t_s,v_mps\n0,10\n5,15\n")
     other = {"sim": {"t_end": 5.0}, "reference": {"kind": "speed", "speed": {"csv": "w.csv"}}}
     assert onepedal.load_scenario(rel) != onepedal.load_scenario(other)
-
-
-@pytest.mark.parametrize("edit, message", [
-    ({"plant_steps": 1.5}, "not a whole number: plant_steps"),
-    ({"t_end": float("inf")}, "t_end is not finite"),
-])
-def test_metrics_json_numbers_are_checked(tmp_path, edit, message):
-    onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0}, trace=False).write(tmp_path)
-    _edit_json(tmp_path, **edit)
-    with pytest.raises(onepedal.ResultError, match=message):
-        onepedal.load_result(tmp_path)
 
 
 def test_batch_tables_from_other_tools(tmp_path):
