@@ -10,9 +10,11 @@ A run directory (``Result.write``, ``onepedal run``) holds
 - ``trace.csv`` (one header row, every value written as the shortest text that reads back to
   the same double) or ``trace.parquet``; absent for a metrics-only run.
 
-:func:`load_result` reads it back into the same :class:`~onepedal.Result`: equal metrics,
-status, t_end and warnings, the same trace arrays bit for bit, and a scenario whose every key
-is the one that was run. A batch table (:meth:`~onepedal.BatchResult.write`) has one row per
+:func:`load_result` reads it back into the same :class:`~onepedal.Result` (``==`` holds): equal
+metrics, status, t_end and warnings, the same trace arrays bit for bit, and a scenario whose every
+key is the one that was run. The one difference: a CSV profile's path names the copy in
+``profiles/``, so a run with a CSV profile compares unequal to the original Result although its
+numbers are the same. A batch table (:meth:`~onepedal.BatchResult.write`) has one row per
 run: the varied parameters, then ``scenario``, ``controller``, ``status``, ``t_end`` and every
 metric; :func:`load_batch` reads it back into a :class:`~onepedal.BatchResult`.
 """
