@@ -133,8 +133,12 @@ def test_batch_csv_reads_without_pyarrow_columns_in_order(tmp_path):
     assert list(c.params["index"]) == [0, 1] and list(c.scenario) == ["paper-speed", "paper-position"]
 
 
-def test_batch_to_pandas_has_the_tables_columns():
+def test_to_pandas_of_a_run_and_a_batch():
     pd = pytest.importorskip("pandas")
+    r = onepedal.simulate("paper-speed", overrides={"sim.t_end": 2.0})
+    tr = r.to_pandas()
+    assert list(tr.columns) == [c[0] for c in onepedal.TRACE_COLUMNS] and len(tr) == len(r.trace["t"])
+    assert np.array_equal(tr["v"].to_numpy(), r.trace["v"])
     b = onepedal.simulate_many(["paper-speed", "paper-position"], controller="fcts", progress=False)
     header = list(b.to_table().column_names)
     df = b.to_pandas()
