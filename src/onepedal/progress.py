@@ -38,6 +38,10 @@ def enabled(progress: bool | None = None) -> bool:
         return forced.strip().lower() not in _OFF
     if os.environ.get("CI", "").strip().lower() not in _OFF or os.environ.get("TERM") == "dumb":
         return False
+    return _stderr_is_terminal()
+
+
+def _stderr_is_terminal() -> bool:
     stream = sys.stderr
     return bool(stream is not None and hasattr(stream, "isatty") and stream.isatty())
 
@@ -121,8 +125,7 @@ def bar(total: int, description: str, progress: bool | None = None, unit: str = 
     if not enabled(progress):
         yield _Null()
         return
-    stream = sys.stderr
-    if not (stream is not None and hasattr(stream, "isatty") and stream.isatty()):
+    if not _stderr_is_terminal():
         yield _Lines(total, description, unit, completed)
         return
     from rich.console import Console

@@ -321,16 +321,16 @@ def load_result(path: str | Path) -> Result:
         raise ResultError(f"{mj}: t_end = {t_end:g} s does not fit the scenario (sim.t_end = {sc.sim.t_end:g} s, "
                           f"status {data['status']})")
     trace: dict[str, np.ndarray] = {}
-    named = data.get("trace_file", "absent")
-    if named not in ("absent", None, "trace.csv", "trace.parquet"):
-        raise ResultError(f"{mj}: trace_file {named!r} is not trace.csv, trace.parquet or null")
-    if named not in ("absent", None) and not (d / named).is_file():
-        raise ResultError(f"{d / named}: no such file (metrics.json says the run wrote its trace there)")
-    for fname in ([named] if named not in ("absent", None) else ["trace.parquet", "trace.csv"]):
-        if named is not None and (d / fname).is_file():
-            trace = _read_trace(d / fname)
-            break
-    if trace:
+    if "trace_file" in data:  # null: a metrics-only run
+        fname = data["trace_file"]
+        if fname not in (None, "trace.csv", "trace.parquet"):
+            raise ResultError(f"{mj}: trace_file {fname!r} is not trace.csv, trace.parquet or null")
+        if fname is not None and not (d / fname).is_file():
+            raise ResultError(f"{d / fname}: no such file (metrics.json says the run wrote its trace there)")
+    else:  # a metrics.json that does not say: whichever trace is there
+        fname = next((f for f in ("trace.parquet", "trace.csv") if (d / f).is_file()), None)
+    if fname is not None:
+        trace = _read_trace(d / fname)
         t = trace["t"]
         every = max(1, sc.sim.trace_every)
         if t.size == 0 or t[-1] > t_end + 1e-9 or t_end - t[-1] > every * dt * (1 + 1e-9):
