@@ -212,11 +212,11 @@ def test_the_estimates_track_the_truth():
     assert loaded.sum() > 1000 and np.max(np.abs(tr["mu_hat"][loaded] / 0.5 - 1.0)) < 0.10
 
 
-def test_vehicle_sensors_need_the_observer_and_short_delays():
+def test_vehicle_sensors_need_the_observer_and_delays_that_fit():
     with pytest.raises(ScenarioError, match="estimator.kind"):
         load_scenario("paper-speed", {"sensor.kind": "vehicle"})
     with pytest.raises(ScenarioError, match="sensor.wheel_delay"):
-        load_scenario("paper-speed", {**REAL, "sensor.wheel_delay": 0.5, "controller.sample_time": 0.005})
+        load_scenario("paper-speed", {**REAL, "sensor.wheel_delay": 0.5, "controller.sample_time": 0.0005})
     # the ideal loop ignores the sensors' keys, and says so when one is set
     w = onepedal.simulate("paper-speed", overrides={"sensor.acc_noise_density": 0.01, "sim.t_end": 5.0}, trace=False).warnings
     assert any("sensor.acc_noise_density is set but has no effect" in x for x in w)
@@ -261,12 +261,12 @@ def test_the_powertrain_model_tells_the_accelerometer_bias_from_the_grade(tmp_pa
 
 
 def test_the_powertrain_models_keys_warn_when_it_is_off(tmp_path):
-    o = {"estimator.model_force_noise": 50.0, "sim.t_end": 2.0}
+    o = {"estimator.model_force_noise_density": 7.0, "sim.t_end": 2.0}
     w = onepedal.simulate(str(_cruise(tmp_path)), overrides=o, trace=False).warnings
-    assert any("estimator.model_force_noise is set but has no effect: estimator 'observer' with "
+    assert any("estimator.model_force_noise_density is set but has no effect: estimator 'observer' with "
                "estimator.powertrain_model = false does not read it" in x for x in w), w
     w = onepedal.simulate(str(_cruise(tmp_path, powertrain_model=True)), overrides=o, trace=False).warnings
-    assert not any("model_force_noise" in x for x in w), w
+    assert not any("model_force_noise_density" in x for x in w), w
 
 
 def test_keys_of_a_disabled_feature_warn_and_stay_out_of_the_papers_open_values():

@@ -3,6 +3,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -114,10 +115,16 @@ op_real op_fmu_input_start(int32_t kind, int32_t i)
 
 /* ---- messages ---- */
 
-static int32_t fail(op_fmu *m, const char *fmt, const char *a, double x, double y)
+#if defined(__GNUC__) || defined(__clang__)
+__attribute__((format(printf, 2, 3)))
+#endif
+static int32_t fail(op_fmu *m, const char *fmt, ...)
 {
-    /* one message format per call site: %s for a name, %g for up to two numbers */
-    snprintf(m->msg, sizeof m->msg, fmt, a ? a : "", x, y);
+    /* printf-like: the format attribute has the compiler check every call's arguments */
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(m->msg, sizeof m->msg, fmt, ap);
+    va_end(ap);
     if (m->log) m->log(m->log_env, 3, "logStatusError", m->msg);
     return OP_ERR_BAD_INPUT;
 }
@@ -210,7 +217,7 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
     for (i = 0; i < OP_N_SLOTS; ++i) slot_n[i] = slot_at[i] = slot_by[i] = 0;
     for (i = 0; i < OP_N_SLOTS; ++i) slot_at[i] = -1;
     op_loop_init(&m->loop);
-    if (!path || !(fp = fopen(path, "r"))) return fail(m, "cannot open the FMU's scenario %s", path, 0, 0);
+    if (!path || !(fp = fopen(path, "r"))) return fail(m, "cannot open the FMU's scenario %s", path);
     /* first pass: the knot count, so that the signals take one allocation of the size they need */
     while (fgets(line, sizeof line, fp)) {
         char *p = line, *t = token(&p);
@@ -218,13 +225,13 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
         if (t && strcmp(t, "signal") == 0 && token(&p) && token(&p) && inum(&p, &n, 1, OP_FMU_MAX_KNOTS)) used += n;
         if (used > OP_FMU_MAX_KNOTS) {
             fclose(fp);
-            return fail(m, "%s: more than %g knots in all", path, OP_FMU_MAX_KNOTS, 0);
+            return fail(m, "%s: more than %d knots in all", path, (int)OP_FMU_MAX_KNOTS);
         }
     }
     m->knots = (op_real *)calloc((size_t)(2 * (used > 0 ? used : 1)), sizeof(op_real));
     if (!m->knots) {
         fclose(fp);
-        return fail(m, "%s: out of memory for the signals", path, 0, 0);
+        return fail(m, "%s: out of memory for the signals", path);
     }
     rewind(fp);
     used = 0;
@@ -252,7 +259,7 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
             if (!inum(&p, &r, 0, OP_N_ROLES - 1) || !(name = token(&p))) goto bad;
             if (op_loop_set_stage(&m->loop, r, name) != OP_OK) {
                 fclose(fp);
-                return fail(m, "the FMU's scenario names a stage '%s' this build does not register", name, 0, 0);
+                return fail(m, "the FMU's scenario names a stage '%s' this build does not register", name);
             }
             strncpy(m->stage_name[r], name, sizeof m->stage_name[r] - 1);
         } else if (strcmp(t, "param") == 0) {
@@ -307,7 +314,7 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
             }
             if (g->index < 0) {
                 fclose(fp);
-                return fail(m, "the FMU's scenario writes '%s', which this build does not have", name, 0, 0);
+                return fail(m, "the FMU's scenario writes '%s', which this build does not have", name);
             }
             ++m->n_targets;
         } else if (strcmp(t, "rule") == 0) {
@@ -338,9 +345,9 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
     fclose(fp);
     if (version != 1 || !got_kind || cur_left > 0 || slot_at[OP_SLOT_REF] < 0 || slot_at[OP_SLOT_GRADE] < 0 ||
         slot_at[OP_SLOT_WIND] < 0 || slot_at[OP_SLOT_AERO] < 0 || slot_at[OP_SLOT_MU] < 0)
-        return fail(m, "%s: incomplete (version, kind and the five signals are needed)", path, 0, 0);
+        return fail(m, "%s: incomplete (version, kind and the five signals are needed)", path);
     for (r = 0; r < OP_N_ROLES; ++r) {
-        if (!m->loop.stage[r]) return fail(m, "%s: no stage for the role %s", path, 0, 0);
+        if (!m->loop.stage[r]) return fail(m, "%s: no stage for the role %s", path, op_role_name(r));
     }
     /* the signals: knots interleaved (s, y) in the file, split here into the core's arrays */
     sig[OP_SLOT_REF] = &m->prof.ref.sig;
@@ -352,7 +359,7 @@ int32_t op_fmu_load(op_fmu *m, const char *path)
     {
         /* rearrange in place into [s of every slot ...][y of every slot ...] per slot: copy through a scratch */
         op_real *split = (op_real *)calloc((size_t)(2 * (used > 0 ? used : 1)), sizeof(op_real));
-        if (!split) return fail(m, "%s: out of memory for the signals", path, 0, 0);
+        if (!split) return fail(m, "%s: out of memory for the signals", path);
         for (i = 0; i < OP_N_SLOTS; ++i) {
             int32_t j, a = slot_at[i], n = slot_n[i];
             if (a < 0) {
@@ -431,7 +438,7 @@ int32_t op_fmu_get(op_fmu *m, uint32_t vr, op_real *v)
     } else if (ip >= 0) {
         *v = m->P[ip];
     } else {
-        return fail(m, "no variable with value reference %s%g", "", (double)vr, 0);
+        return fail(m, "no variable with value reference %g", (double)vr);
     }
     return OP_OK;
 }
@@ -474,14 +481,14 @@ int32_t op_fmu_set(op_fmu *m, uint32_t vr, op_real v)
         }
         return OP_OK;
     }
-    if (ip < 0) return fail(m, "value reference %s%g is not an input or a parameter", "", (double)vr, 0);
+    if (ip < 0) return fail(m, "value reference %g is not an input or a parameter", (double)vr);
     {
         const op_fmu_param *q = &m->par[ip];
         const op_real old = m->P[ip];
         if (m->mode == OP_FMU_STEP && !q->tunable)
-            return fail(m, "%s is a fixed parameter: set it before the initialization ends", q->name, 0, 0);
+            return fail(m, "%s is a fixed parameter: set it before the initialization ends", q->name);
         if (m->mode == OP_FMU_TERMINATED || m->mode == OP_FMU_FAILED)
-            return fail(m, "%s: the FMU is terminated or failed", q->name, 0, 0);
+            return fail(m, "%s: the FMU is terminated or failed", q->name);
         if (!in_range(q, v)) return range_error(m, q, v);
         if (q->locked && v != q->start) {
             snprintf(m->msg, sizeof m->msg, "%s: cannot change in this FMU (%s)", q->name, q->why);
@@ -493,7 +500,7 @@ int32_t op_fmu_set(op_fmu *m, uint32_t vr, op_real v)
             if (apply(m) != OP_OK || op_loop_check(&m->loop) != OP_OK) {
                 m->P[ip] = old;
                 (void)apply(m);
-                return fail(m, "%s: the loop refuses %g (a cross-field check of its stage)", q->name, v, 0);
+                return fail(m, "%s: the loop refuses %g (a cross-field check of its stage)", q->name, v);
             }
         }
     }
@@ -551,14 +558,12 @@ static int32_t check_profiles(op_fmu *m)
     for (i = 0; i < m->prof.mu_scale.n; ++i) {
         const op_real mu = m->vp.D_f * m->prof.mu_scale.y[i];
         if (!(mu > 0.0 && mu <= 1.5 * (1 + 1e-12)))
-            return fail(m, "road friction: tire.D times the road's scale reaches %s%g, outside the allowed range (0, 1.5]",
-                        "", mu, 0);
+            return fail(m, "road friction: tire.D times the road's scale reaches %g, outside the allowed range (0, 1.5]", mu);
     }
     for (i = 0; i < m->prof.grade_rad.n; ++i) {
         const op_real g = m->prof.grade_rad.y[i] + m->prof.grade_offset_rad;
         if (fabs(g) > 45.0 * OP_PI / 180.0 * (1 + 1e-12))
-            return fail(m, "road.grade plus road.grade_offset reaches %s%g deg; |grade| must be at most 45 deg", "",
-                        g * 180.0 / OP_PI, 0);
+            return fail(m, "road.grade plus road.grade_offset reaches %g deg; |grade| must be at most 45 deg", g * 180.0 / OP_PI);
     }
     return OP_OK;
 }
@@ -595,7 +600,7 @@ static int32_t check_vehicle(op_fmu *m)
     const op_vehicle_params *vp = &m->vp;
     if (!(vp->m_kg > 0.0) || !(vp->r_w_m > 0.0) || !(vp->J_w_kgm2 > 0.0) || !(vp->v_slip_eps_mps > 0.0) ||
         !(vp->v_roll_eps_mps > 0.0) || !(vp->D_f > 0.0) || !(vp->B_f > 0.0))
-        return fail(m, "the vehicle's parameters are outside the core's preconditions%s", "", 0, 0);
+        return fail(m, "the vehicle's parameters are outside the core's preconditions");
     return OP_OK;
 }
 
@@ -670,9 +675,14 @@ int32_t op_fmu_start(op_fmu *m, op_real t0_s)
     int32_t st;
     if (check_rules(m) != OP_OK || apply(m) != OP_OK || check_vehicle(m) != OP_OK || check_profiles(m) != OP_OK)
         return OP_ERR_BAD_INPUT;
-    if (op_loop_check(&m->loop) != OP_OK)
-        return fail(m, "a stage refuses its parameters (a cross-field check: see the stage's docs)%s", "", 0, 0);
-    if (fabs(t0_s) > 0.0) return fail(m, "the scenario starts at t = 0, not %s%g s", "", t0_s, 0);
+    {
+        int32_t role = -1;
+        const char *why = 0;
+        if (op_loop_check_why(&m->loop, &role, &why) != OP_OK)
+            return fail(m, "the %s stage refuses its parameters: %s", role >= 0 ? op_role_name(role) : "loop's",
+                        why ? why : "a stage is missing");
+    }
+    if (fabs(t0_s) > 0.0) return fail(m, "the scenario starts at t = 0, not %g s", t0_s);
     m->time_s = 0.0;
     m->k = 0;
     m->stepped = 0;
@@ -680,9 +690,9 @@ int32_t op_fmu_start(op_fmu *m, op_real t0_s)
     if (m->kind == OP_FMU_CLOSED_LOOP) {
         op_real row[OP_N_TRACE];
         if (op_sim_begin(&m->sim, &m->vp, &m->pt, &m->loop, &m->cfg, &m->prof, m->x0) != OP_OK)
-            return fail(m, "the core refuses the run's parameters%s", "", 0, 0);
+            return fail(m, "the core refuses the run's parameters");
         st = op_sim_tick(&m->sim, row);
-        if (st != OP_OK) return fail(m, "t = 0: %s", status_text(st), 0, 0);
+        if (st != OP_OK) return fail(m, "t = 0: %s", status_text(st));
         cl_outputs(m, row);
     } else if (m->kind == OP_FMU_PLANT) {
         op_plant_run_begin(&m->plant, &m->vp, &m->pt, &m->cfg, m->x0);
@@ -694,12 +704,13 @@ int32_t op_fmu_start(op_fmu *m, op_real t0_s)
         st = op_plant_run_eval(&m->plant);
         plant_outputs(m);
         plant_status(m, st);
-        if (st != OP_OK) return fail(m, "t = 0: %s", status_text(st), 0, 0);
+        if (st != OP_OK) return fail(m, "t = 0: %s", status_text(st));
     } else {
         op_loop_reset(&m->loop);
         op_ref_reset(&m->prof.ref, &m->rs);
         op_cursor_reset(&m->cur.pedal);
         m->T_applied_Nm = 0.0;
+        memset(&m->io, 0, sizeof m->io); /* no brake applied before the first step */
         /* no command before the first step: doStep(t, h) computes the one held over [t, t + h) */
     }
     m->mode = OP_FMU_STEP;
@@ -709,7 +720,7 @@ int32_t op_fmu_start(op_fmu *m, op_real t0_s)
 static int32_t check_time(op_fmu *m, op_real t_s)
 {
     if (fabs(t_s - m->time_s) > 1e-9 * (1.0 + fabs(t_s)))
-        return fail(m, "doStep at t = %s%g s, but the FMU is at %g s", "", t_s, m->time_s);
+        return fail(m, "doStep at t = %g s, but the FMU is at %g s", t_s, m->time_s);
     return OP_OK;
 }
 
@@ -717,8 +728,8 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
 {
     const op_real dt = m->cfg.dt_s;
     int32_t st;
-    if (m->mode != OP_FMU_STEP) return fail(m, "doStep outside step mode%s", "", 0, 0);
-    if (!(h_s > 0.0) || !isfinite(h_s)) return fail(m, "doStep with a step of %s%g s (must be > 0)", "", h_s, 0);
+    if (m->mode != OP_FMU_STEP) return fail(m, "doStep outside step mode");
+    if (!(h_s > 0.0) || !isfinite(h_s)) return fail(m, "doStep with a step of %g s (must be > 0)", h_s);
     if (check_time(m, t_s) != OP_OK) return OP_ERR_BAD_INPUT;
     if (m->kind == OP_FMU_CLOSED_LOOP) {
         const op_real nr = h_s / dt;
@@ -726,18 +737,16 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
         int32_t i;
         op_real row[OP_N_TRACE];
         if (n < 1 || fabs(nr - (op_real)n) > 1e-6)
-            return fail(m, "the communication step %s%g s must be a whole number of controller.sample_time (%g s)", "",
-                        h_s, dt);
+            return fail(m, "the communication step %g s must be a whole number of controller.sample_time (%g s)", h_s, dt);
         if (m->k + n > m->cfg.n_steps)
-            return fail(m, "the scenario ends at t = %s%g s (sim.t_end); this step would pass it by %g s", "",
-                        (op_real)m->cfg.n_steps * dt, (op_real)(m->k + n - m->cfg.n_steps) * dt);
+            return fail(m, "the scenario ends at t = %g s (sim.t_end); this step would pass it by %g s", (op_real)m->cfg.n_steps * dt, (op_real)(m->k + n - m->cfg.n_steps) * dt);
         for (i = 0; i < n; ++i) {
             op_sim_advance(&m->sim);
             st = op_sim_tick(&m->sim, row);
             if (st != OP_OK) {
                 m->y[OP_FMU_N_CL_OUT - 1] = (op_real)st;
                 m->mode = OP_FMU_FAILED;
-                return fail(m, "%s: the run stopped at t = %g s", status_text(st), (op_real)(m->k + i + 1) * dt, 0);
+                return fail(m, "%s: the run stopped at t = %g s", status_text(st), (op_real)(m->k + i + 1) * dt);
             }
             cl_outputs(m, row);
         }
@@ -758,7 +767,7 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
         }
         if (!isfinite(u[OP_FMU_PI_torque_request]) || !isfinite(u[OP_FMU_PI_brake_f]) || !isfinite(u[OP_FMU_PI_brake_r]) ||
             u[OP_FMU_PI_brake_f] < 0.0 || u[OP_FMU_PI_brake_r] < 0.0)
-            return fail(m, "t = %s%g s: torque_request must be finite and brake_f, brake_r finite and >= 0", "", t_s, 0);
+            return fail(m, "t = %g s: torque_request must be finite and brake_f, brake_r finite and >= 0", t_s);
         if (!m->stepped && m->cfg.torque_steady_init) op_plant_run_start_torque(pr, u[OP_FMU_PI_torque_request]);
         if (fabs(h_s - pr->dt_s) > 1e-12 * h_s) {
             /* another communication step: the exact powertrain table for it (any step is integrated) */
@@ -780,7 +789,7 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
         plant_status(m, st);
         if (st != OP_OK) {
             m->mode = OP_FMU_FAILED;
-            return fail(m, "%s: the plant stopped at t = %g s", status_text(st), m->time_s, 0);
+            return fail(m, "%s: the plant stopped at t = %g s", status_text(st), m->time_s);
         }
         return OP_OK;
     }
@@ -793,7 +802,7 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
         op_real T_req;
         int32_t limited;
         if (fabs(h_s - dt) > 1e-9 * dt)
-            return fail(m, "the controller's communication step is its sample time %s%g s, not %g s", "", dt, h_s);
+            return fail(m, "the controller's communication step is its sample time %g s, not %g s", dt, h_s);
         tr.t_s = (op_real)k * dt;
         tr.x_m = u[OP_FMU_CI_x];
         tr.v_mps = u[OP_FMU_CI_v];
@@ -806,6 +815,7 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
         tr.Fx_r_N = u[OP_FMU_CI_Fx_r_free];
         tr.Fz_f_N = u[OP_FMU_CI_Fz_f];
         tr.mu_peak = u[OP_FMU_CI_mu_road];
+        tr.T_brake_r_Nm = m->io.ao.T_brake_r_Nm; /* the brakes this controller applies (its own output) */
         tr.mu_hat = NAN;
         tr.mu_conf = NAN;
         if (m->ref_from_inputs) {
@@ -816,7 +826,7 @@ int32_t op_fmu_step(op_fmu *m, op_real t_s, op_real h_s)
             di.ref = 0;
         } else {
             if (k > m->cfg.n_steps)
-                return fail(m, "the scenario's reference ends at t = %s%g s (sim.t_end)", "", (op_real)m->cfg.n_steps * dt, 0);
+                return fail(m, "the scenario's reference ends at t = %g s (sim.t_end)", (op_real)m->cfg.n_steps * dt);
             op_ref_eval(&m->prof.ref, &m->rs, tr.t_s, (op_real)(k + 1) * dt, last, k + 1 == m->cfg.n_steps, &di.x_ref_m,
                         &di.v_ref_mps, &di.a_ref_mps2);
             di.pedal = m->prof.pedal.n > 0 ? op_signal_eval(&m->prof.pedal, &m->cur.pedal, tr.t_s, last) : NAN;

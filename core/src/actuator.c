@@ -23,10 +23,12 @@ op_real op_torque_limit(const op_torque_limit_params *p, op_real T_req_Nm, op_re
     return T_req_Nm;
 }
 
-static int32_t check_(const void *pv)
+static int32_t check_(const void *pv, const char **why)
 {
     const op_torque_limit_params *p = (const op_torque_limit_params *)pv;
-    return p->T_min_Nm < p->T_max_Nm ? OP_OK : OP_ERR_BAD_INPUT;
+    if (p->T_min_Nm < p->T_max_Nm) return OP_OK;
+    if (why) *why = "powertrain.torque_min: must be below powertrain.torque_max";
+    return OP_ERR_BAD_INPUT;
 }
 static void reset_(const void *p, void *s)
 {

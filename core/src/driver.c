@@ -69,12 +69,14 @@ op_real op_pedal_regen_fade(const op_pedal_map_params *p, op_real T_Nm, op_real 
     return op_pedal_regen_fade_to(p, T_Nm, v_wheel_mps, 0.0);
 }
 
-static int32_t map_check_(const void *pv)
+static int32_t map_check_(const void *pv, const char **why)
 {
     const op_pedal_map_params *p = (const op_pedal_map_params *)pv;
     /* the bands must fit inside [0, 1] at every speed */
     const op_real lo = p->p0_lo < p->p0_hi ? p->p0_lo : p->p0_hi, hi = p->p0_lo < p->p0_hi ? p->p0_hi : p->p0_lo;
-    return lo - p->deadband > 0.0 && hi + p->deadband < 1.0 ? OP_OK : OP_ERR_BAD_INPUT;
+    if (lo - p->deadband > 0.0 && hi + p->deadband < 1.0) return OP_OK;
+    if (why) *why = "driver.coast_low: the coast points driver.coast_low and driver.coast_high plus driver.deadband must fit inside (0, 1) at every speed";
+    return OP_ERR_BAD_INPUT;
 }
 
 static void map_reset_(const void *p, void *sv)
@@ -167,7 +169,10 @@ const op_stage op_pedal_map_stage = {
 static const op_field k_driver_fields[] = {OP_PEDAL_MAP_FIELDS(OP_STAGE_MAP_FIELD) OP_PEDAL_DRIVER_FIELDS(OP_STAGE_FIELD)};
 #undef OP_PARAMS_TYPE
 
-static int32_t drv_check_(const void *pv) { return map_check_(&((const op_pedal_driver_params *)pv)->map); }
+static int32_t drv_check_(const void *pv, const char **why)
+{
+    return map_check_(&((const op_pedal_driver_params *)pv)->map, why);
+}
 
 static void drv_reset_(const void *pv, void *sv)
 {

@@ -15,6 +15,7 @@ void op_fcts_reset(const op_fcts_params *p, op_fcts_state *s)
     /* C atan(B s) = pi/2; a curve with C <= 1 rises for ever: no peak to keep the wheel from */
     s->slip_peak = p->C_model > 1.0 ? tan(0.5 * OP_PI / p->C_model) / p->B_model : INFINITY;
     s->slip_prev = NAN;
+    s->slip_rate = 0.0;
     s->share = 1.0;
 }
 
@@ -51,7 +52,10 @@ void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input
          * bounded command of Eqs 29/38 cannot keep the wheel past it (docs/model.md, slip feedback).
          * It acts on the slip predicted slip_lead ahead (the torque lags the request), and comes back
          * at most at 1/slip_recovery per second, so a weak road is not tried again at every tick. */
-        const op_real rate = isfinite(s->slip_prev) ? (slip - s->slip_prev) / in->dt_s : 0.0;
+        const op_real rate = s->slip_rate = isfinite(s->slip_prev)
+                                                ? op_ctrl_rate_filter(s->slip_rate, (slip - s->slip_prev) / in->dt_s,
+                                                                      in->dt_s, p->slip_rate_tau_s)
+                                                : 0.0;
         const op_real away = slip >= 0.0 ? rate : -rate; /* growth of |slip| */
         const op_real pred = fabs(slip) + (away > 0.0 ? away * p->slip_lead_s : 0.0);
         op_real share = op_fcts_capacity_share(pred, p->slip_start, s->slip_peak);

@@ -19,7 +19,7 @@ void op_friction_reset(const op_friction_params *p, op_friction_state *s)
     s->P = s->P0;
     s->dt_lam = -1.0;
     s->inv_lam = 1.0;
-    s->inv_dt = 0.0;
+    s->win_s = s->win_omega0_radps = s->win_F_Ns = s->win_Fz_Ns = s->win_fFz_Ns = 0.0;
     s->inv_r = 1.0 / p->r_w_m;
     s->r_per_veps = p->r_w_m / p->v_roll_eps_mps;
 }
@@ -36,34 +36,43 @@ void op_friction_update(const op_friction_params *p, op_friction_state *s, op_re
     const op_real slip = slip_of(p, omega_f_radps, v_mps);
     const op_real dt = t_s - s->t_prev_s;
     if (s->have_prev && dt > 0.0) {
-        /* the tick's mean torque, slip and load against its mean wheel acceleration (Eq. 3) */
+        /* the tick's mean torque, slip and load (trapezoids) into the window's integrals */
         const op_real T = 0.5 * (T_hub_Nm + s->T_prev_Nm);
-        op_real wdot, w, Fz, u, roll, Fx, sm, f;
-        /* forgetting per elapsed time: the variance grows while the fit cannot update. Ticks have one
-         * length up to the rounding of t = k dt: exp and 1/dt once (the divisions are this function's
-         * cost: it runs every tick) */
-        if (fabs(dt - s->dt_lam) > 1e-9 * dt) {
-            s->dt_lam = dt;
-            s->inv_lam = exp(dt / p->memory_s);
-            s->inv_dt = 1.0 / dt;
-        }
-        wdot = (omega_f_radps - s->omega_prev_radps) * s->inv_dt;
-        w = 0.5 * (omega_f_radps + s->omega_prev_radps);
-        Fz = 0.5 * (Fz_f_N + s->Fz_prev_N);
-        u = s->r_per_veps * w;
-        roll = p->r_w_m * p->f_roll * Fz * cos_grade * (u / sqrt(1.0 + u * u));
-        Fx = (T - p->J_w_kgm2 * wdot - roll) * s->inv_r;
-        sm = 0.5 * (slip + s->slip_prev);
-        f = op_sin_c_atan(p->C_model, p->B_model * sm, 0);
-        s->P *= s->inv_lam;
-        if (s->P > s->P0) s->P = s->P0;
-        if (Fz > 0.0 && fabs(f) >= p->min_excitation && fabs(v_mps) >= p->min_speed_mps && isfinite(Fx)) {
-            const op_real mu_x = Fx / Fz;
-            op_real K;
-            if (fabs(mu_x - s->theta * f) > p->jump) s->P = s->P0; /* a step: forget the old road */
-            K = s->P * f / (1.0 + s->P * f * f);
-            s->theta += K * (mu_x - s->theta * f);
-            s->P *= 1.0 - K * f;
+        const op_real w = 0.5 * (omega_f_radps + s->omega_prev_radps);
+        const op_real Fz = 0.5 * (Fz_f_N + s->Fz_prev_N);
+        const op_real u = s->r_per_veps * w;
+        const op_real roll = p->r_w_m * p->f_roll * Fz * cos_grade * (u / sqrt(1.0 + u * u));
+        const op_real f = op_sin_c_atan(p->C_model, p->B_model * 0.5 * (slip + s->slip_prev), 0);
+        if (s->win_s <= 0.0) s->win_omega0_radps = s->omega_prev_radps;
+        s->win_s += dt;
+        s->win_F_Ns += dt * (T - roll) * s->inv_r;
+        s->win_Fz_Ns += dt * Fz;
+        s->win_fFz_Ns += dt * f * Fz;
+        if (s->win_s >= p->window_s * (1.0 - 1e-9)) {
+            /* a full window: one sample of Eq. 3 over it (the wheel's acceleration over the window, so
+             * the encoder's noise is not differentiated per tick) */
+            const op_real Tw = s->win_s;
+            const op_real Fzm = s->win_Fz_Ns / Tw;
+            const op_real fw = Fzm > 0.0 ? s->win_fFz_Ns / s->win_Fz_Ns : 0.0;
+            const op_real Fx = s->win_F_Ns / Tw - p->J_w_kgm2 * (omega_f_radps - s->win_omega0_radps) / Tw * s->inv_r;
+            const op_real wgt = Tw / p->window_s; /* a longer window averages more */
+            /* forgetting per elapsed time: the variance grows while the fit cannot update. Windows have
+             * one length up to the rounding of t = k dt: exp once */
+            if (fabs(Tw - s->dt_lam) > 1e-9 * Tw) {
+                s->dt_lam = Tw;
+                s->inv_lam = exp(Tw / p->memory_s);
+            }
+            s->P *= s->inv_lam;
+            if (s->P > s->P0) s->P = s->P0;
+            if (Fzm > 0.0 && fabs(fw) >= p->min_excitation && fabs(v_mps) >= p->min_speed_mps && isfinite(Fx)) {
+                const op_real mu_x = Fx / Fzm;
+                op_real K;
+                if (fabs(mu_x - s->theta * fw) > p->jump) s->P = s->P0; /* a step: forget the old road */
+                K = s->P * fw * wgt / (1.0 + s->P * fw * fw * wgt);
+                s->theta += K * (mu_x - s->theta * fw);
+                s->P *= 1.0 - K * fw;
+            }
+            s->win_s = s->win_F_Ns = s->win_Fz_Ns = s->win_fFz_Ns = 0.0;
         }
     }
     s->have_prev = 1;
@@ -85,10 +94,12 @@ void op_friction_step(const op_friction_params *p, op_friction_state *s, const o
                        &out->mu_hat, &out->mu_conf);
 }
 
-static int32_t check_(const void *pv)
+static int32_t check_(const void *pv, const char **why)
 {
     const op_friction_params *p = (const op_friction_params *)pv;
-    return p->mu_lo < p->mu_hi ? OP_OK : OP_ERR_BAD_INPUT;
+    if (p->mu_lo < p->mu_hi) return OP_OK;
+    if (why) *why = "estimator.mu_lo: must be below estimator.mu_hi";
+    return OP_ERR_BAD_INPUT;
 }
 static void reset_(const void *p, void *s) { op_friction_reset((const op_friction_params *)p, (op_friction_state *)s); }
 static void step_(const void *p, void *s, const op_meas *in, op_knowledge *out)

@@ -72,13 +72,38 @@ op_real op_field_get(const op_field *f, const void *params)
 
 void op_loop_init(op_loop *L) { memset(L, 0, sizeof *L); }
 
+void *op_loop_state(op_loop *L, int32_t role)
+{
+    switch (role) {
+    case OP_ROLE_SENSOR: return &L->states.sensor;
+    case OP_ROLE_ESTIMATOR: return &L->states.estimator;
+    case OP_ROLE_CONTROLLER: return &L->states.controller;
+    case OP_ROLE_ACTUATOR: return &L->states.actuator;
+    case OP_ROLE_DRIVER: return &L->states.driver;
+    default: return 0;
+    }
+}
+
+size_t op_loop_state_capacity(int32_t role)
+{
+    op_loop_states *z = 0;
+    switch (role) {
+    case OP_ROLE_SENSOR: return sizeof z->sensor;
+    case OP_ROLE_ESTIMATOR: return sizeof z->estimator;
+    case OP_ROLE_CONTROLLER: return sizeof z->controller;
+    case OP_ROLE_ACTUATOR: return sizeof z->actuator;
+    case OP_ROLE_DRIVER: return sizeof z->driver;
+    default: return 0;
+    }
+}
+
 int32_t op_loop_set_stage(op_loop *L, int32_t role, const char *name)
 {
     const op_stage *st = op_stage_find(role, name);
     if (!st) return OP_ERR_BAD_INPUT;
     L->stage[role] = st;
     memset(&L->params[role], 0, sizeof L->params[role]);
-    memset(&L->state[role], 0, sizeof L->state[role]);
+    memset(op_loop_state(L, role), 0, op_loop_state_capacity(role));
     return OP_OK;
 }
 
@@ -92,30 +117,43 @@ int32_t op_loop_set(op_loop *L, int32_t role, const char *field, op_real v)
     return OP_OK;
 }
 
-int32_t op_loop_check(const op_loop *L)
+int32_t op_loop_check_why(const op_loop *L, int32_t *role, const char **why)
 {
     int32_t r, i;
+    const char *w = 0;
+    if (role) *role = -1;
+    if (why) *why = 0;
     for (r = 0; r < OP_N_ROLES; ++r) {
         const op_stage *st = L->stage[r];
+        if (role) *role = r;
         if (!st || st->role != r || !st->reset) return OP_ERR_BAD_INPUT;
         if ((r == OP_ROLE_SENSOR && !st->sensor) || (r == OP_ROLE_ESTIMATOR && !st->estimator) ||
             (r == OP_ROLE_CONTROLLER && !st->controller) || (r == OP_ROLE_ACTUATOR && !st->actuator) ||
             (r == OP_ROLE_DRIVER && !st->driver))
             return OP_ERR_BAD_INPUT;
-        if (st->params_size > sizeof L->params[r] || st->state_size > sizeof L->state[r]) return OP_ERR_BAD_INPUT;
+        if (st->params_size > sizeof L->params[r] || st->state_size > op_loop_state_capacity(r)) return OP_ERR_BAD_INPUT;
         for (i = 0; i < st->n_fields; ++i) {
-            if (!op_field_ok(&st->fields[i], op_field_get(&st->fields[i], &L->params[r]))) return OP_ERR_BAD_INPUT;
+            if (!op_field_ok(&st->fields[i], op_field_get(&st->fields[i], &L->params[r]))) {
+                if (why) *why = st->fields[i].key; /* the key: its range is in the field table */
+                return OP_ERR_BAD_INPUT;
+            }
         }
-        if (st->check && st->check(&L->params[r]) != OP_OK) return OP_ERR_BAD_INPUT;
+        if (st->check && st->check(&L->params[r], &w) != OP_OK) {
+            if (why) *why = w;
+            return OP_ERR_BAD_INPUT;
+        }
     }
+    if (role) *role = -1;
     return OP_OK;
 }
+
+int32_t op_loop_check(const op_loop *L) { return op_loop_check_why(L, 0, 0); }
 
 void op_loop_reset(op_loop *L)
 {
     int32_t r;
     for (r = 0; r < OP_N_ROLES; ++r) {
-        if (L->stage[r]) L->stage[r]->reset(&L->params[r], &L->state[r]);
+        if (L->stage[r]) L->stage[r]->reset(&L->params[r], op_loop_state(L, r));
     }
 }
 
@@ -125,13 +163,13 @@ void op_loop_tick(op_loop *L, const op_truth *truth, op_real T_motor_Nm, op_driv
     op_ctrl_input *in = &io->in;
     op_ctrl_output *c = &io->c;
     op_act_input *ai = &io->ai;
-    L->stage[OP_ROLE_SENSOR]->sensor(&L->params[OP_ROLE_SENSOR], &L->state[OP_ROLE_SENSOR], truth, &io->meas);
-    L->stage[OP_ROLE_ESTIMATOR]->estimator(&L->params[OP_ROLE_ESTIMATOR], &L->state[OP_ROLE_ESTIMATOR], &io->meas,
+    L->stage[OP_ROLE_SENSOR]->sensor(&L->params[OP_ROLE_SENSOR], op_loop_state(L, OP_ROLE_SENSOR), truth, &io->meas);
+    L->stage[OP_ROLE_ESTIMATOR]->estimator(&L->params[OP_ROLE_ESTIMATOR], op_loop_state(L, OP_ROLE_ESTIMATOR), &io->meas,
                                            &in->k);
     /* the driver: the reference passed on, or a demand (a one-pedal map reads the pedal profile) */
     di->k = in->k;
     io->dr.hold = 0;
-    L->stage[OP_ROLE_DRIVER]->driver(&L->params[OP_ROLE_DRIVER], &L->state[OP_ROLE_DRIVER], di, &io->dr);
+    L->stage[OP_ROLE_DRIVER]->driver(&L->params[OP_ROLE_DRIVER], op_loop_state(L, OP_ROLE_DRIVER), di, &io->dr);
     in->x_ref_m = io->dr.x_ref_m;
     in->v_ref_mps = io->dr.v_ref_mps;
     in->a_ref_mps2 = io->dr.a_ref_mps2;
@@ -141,7 +179,7 @@ void op_loop_tick(op_loop *L, const op_truth *truth, op_real T_motor_Nm, op_driv
     in->dt_s = di->dt_s;
     c->T_rear_Nm = 0.0; /* a law for the driven axle only */
     c->Fmax_r_N = NAN;
-    L->stage[OP_ROLE_CONTROLLER]->controller(&L->params[OP_ROLE_CONTROLLER], &L->state[OP_ROLE_CONTROLLER], in, c);
+    L->stage[OP_ROLE_CONTROLLER]->controller(&L->params[OP_ROLE_CONTROLLER], op_loop_state(L, OP_ROLE_CONTROLLER), in, c);
     ai->T_req_Nm = c->T_req_Nm;
     ai->omega_f_radps = truth->omega_f_radps;
     ai->T_hub_Nm = T_motor_Nm;
@@ -152,17 +190,17 @@ void op_loop_tick(op_loop *L, const op_truth *truth, op_real T_motor_Nm, op_driv
     ai->Fmax_r_N = c->Fmax_r_N;
     ai->hold = io->dr.hold;
     io->ao.T_brake_f_Nm = io->ao.T_brake_r_Nm = 0.0; /* an actuator without brakes */
-    L->stage[OP_ROLE_ACTUATOR]->actuator(&L->params[OP_ROLE_ACTUATOR], &L->state[OP_ROLE_ACTUATOR], ai, &io->ao);
+    L->stage[OP_ROLE_ACTUATOR]->actuator(&L->params[OP_ROLE_ACTUATOR], op_loop_state(L, OP_ROLE_ACTUATOR), ai, &io->ao);
 }
 
 void op_loop_restart_actuator(op_loop *L, op_tick_io *io, op_real T_motor_Nm)
 {
     const op_stage *act = L->stage[OP_ROLE_ACTUATOR];
     /* its limits at the start do not depend on the hub torque: the same request */
-    if (act->reset) act->reset(&L->params[OP_ROLE_ACTUATOR], &L->state[OP_ROLE_ACTUATOR]);
+    if (act->reset) act->reset(&L->params[OP_ROLE_ACTUATOR], op_loop_state(L, OP_ROLE_ACTUATOR));
     io->ai.T_hub_Nm = T_motor_Nm;
     io->ao.T_brake_f_Nm = io->ao.T_brake_r_Nm = 0.0;
-    act->actuator(&L->params[OP_ROLE_ACTUATOR], &L->state[OP_ROLE_ACTUATOR], &io->ai, &io->ao);
+    act->actuator(&L->params[OP_ROLE_ACTUATOR], op_loop_state(L, OP_ROLE_ACTUATOR), &io->ai, &io->ao);
 }
 
 int32_t op_loop_limited(const op_tick_io *io, op_real mu_peak, op_real Fz_f_N)

@@ -33,10 +33,18 @@ op_real op_motor_battery_power(const op_motor_params *p, op_real T_hub_Nm, op_re
     return (P > 0.0 ? P / p->eta : P * p->eta) + p->P_aux_W;
 }
 
-static int32_t check_(const void *pv)
+static int32_t check_(const void *pv, const char **why)
 {
     const op_motor_params *p = (const op_motor_params *)pv;
-    return p->T_min_Nm < p->T_max_Nm && p->T_brake_hold_Nm <= p->T_brake_max_Nm ? OP_OK : OP_ERR_BAD_INPUT;
+    if (!(p->T_min_Nm < p->T_max_Nm)) {
+        if (why) *why = "powertrain.torque_min: must be below powertrain.torque_max";
+        return OP_ERR_BAD_INPUT;
+    }
+    if (!(p->T_brake_hold_Nm <= p->T_brake_max_Nm)) {
+        if (why) *why = "actuator.brake_hold: must be at most actuator.brake_torque_max";
+        return OP_ERR_BAD_INPUT;
+    }
+    return OP_OK;
 }
 
 static void reset_(const void *pv, void *sv)

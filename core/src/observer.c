@@ -22,6 +22,8 @@ void op_observer_reset(const op_observer_params *p, op_observer_state *s)
     s->x_m = p->x0_m;
     s->gnss_x_prev = NAN;
     s->t0_s = 0.0;
+    s->t_brake_s = -INFINITY;
+    s->wheel_used = 0;
     {
         const op_real L = p->lf_m + p->lr_m, r = p->fr.r_w_m;
         s->ka = 0.5 * p->rho_kgpm3 * p->cd * p->area_m2;
@@ -86,7 +88,14 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
             if (p->use_model) s->P[8] += p->bias_walk * p->bias_walk * dt;
             s->x_m += dt * s->x[0];
         }
-        update(s, h_v, v_rear - s->x[0], p->wheel_noise_mps * p->wheel_noise_mps);
+        /* the rear wheel is a speed measurement while it rolls freely (op_observer.h): not while its
+         * brakes act and wheel_settle after, nor beyond the innovation gate */
+        if (isfinite(in->T_brake_r_Nm) && in->T_brake_r_Nm > p->free_wheel_torque_Nm) s->t_brake_s = in->t_s;
+        s->wheel_used = 0;
+        if (dt > 0.0 && in->t_s - s->t_brake_s > p->wheel_settle_s) {
+            update(s, h_v, v_rear - s->x[0], 0.5 * p->wheel_density * p->wheel_density / dt); /* density^2 / (2 dt) */
+            s->wheel_used = 1;
+        }
     }
     if (isfinite(in->x_m) && in->x_m != s->gnss_x_prev) {
         /* a new GNSS fix, gnss_delay old: compare with the estimate that far back */
@@ -111,8 +120,8 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
         const op_real z = am - um + s->kw * am;
         const op_real h_m[3] = {0.0, s->kw, 1.0 + s->kw};
         const op_real sa = p->acc_density * p->acc_density * 0.5 / dt; /* the reading's own noise per sample */
-        update(s, h_m, z - (h_m[1] * s->x[1] + h_m[2] * s->x[2]),
-               (p->model_force_std_N / m) * (p->model_force_std_N / m) + sa);
+        const op_real sm = p->model_force_density / m;
+        update(s, h_m, z - (h_m[1] * s->x[1] + h_m[2] * s->x[2]), 0.5 * sm * sm / dt + sa);
         sg = s->x[1] / p->g_mps2;
         sg = sg > 1.0 ? 1.0 : (sg < -1.0 ? -1.0 : sg);
         cg = sqrt(1.0 - sg * sg);
@@ -137,20 +146,35 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     out->Fx_r_N = -p->fr.f_roll * Fzr * cg * (u / sqrt(1.0 + u * u)); /* the free rear wheel rolls */
     out->Fz_f_N = Fzf;
     out->mu_peak = NAN; /* the road's friction is not measured */
+    out->T_brake_r_Nm = in->T_brake_r_Nm;
     if (in->t_s - s->t0_s >= p->warmup_s) {
-        /* the fit reads the filtered speed: not before the filter has settled from its first guess */
-        op_friction_update(&p->fr, &s->fr, in->t_s, in->omega_f_radps, s->x[0], in->T_hub_Nm, Fzf, cg, &out->mu_hat,
-                           &out->mu_conf);
+        /* the fit reads the filtered speed: not before the filter has settled from its first guess, and
+         * not while the speed is too uncertain to tell the slip (it holds; its confidence says so) */
+        const op_real vs = fabs(s->x[0]) > p->fr.v_slip_eps_mps ? fabs(s->x[0]) : p->fr.v_slip_eps_mps;
+        const op_real q = sqrt(s->P[0] > 0.0 ? s->P[0] : 0.0) / vs / p->fit_slip_std;
+        if (q <= 1.0) {
+            op_friction_update(&p->fr, &s->fr, in->t_s, in->omega_f_radps, s->x[0], in->T_hub_Nm, Fzf, cg,
+                               &out->mu_hat, &out->mu_conf);
+        } else {
+            /* no sample: the window restarts when the speed is known again, the variance forgets */
+            s->fr.have_prev = 0;
+            s->fr.win_s = s->fr.win_F_Ns = s->fr.win_Fz_Ns = s->fr.win_fFz_Ns = 0.0;
+            out->mu_hat = s->fr.theta < p->fr.mu_lo ? p->fr.mu_lo : (s->fr.theta > p->fr.mu_hi ? p->fr.mu_hi : s->fr.theta);
+            out->mu_conf = 1.0 - s->fr.P / s->fr.P0;
+        }
+        out->mu_conf /= 1.0 + q * q;
     } else {
         out->mu_hat = s->fr.theta;
         out->mu_conf = 0.0;
     }
 }
 
-static int32_t check_(const void *pv)
+static int32_t check_(const void *pv, const char **why)
 {
     const op_observer_params *p = (const op_observer_params *)pv;
-    return p->fr.mu_lo < p->fr.mu_hi ? OP_OK : OP_ERR_BAD_INPUT;
+    if (p->fr.mu_lo < p->fr.mu_hi) return OP_OK;
+    if (why) *why = "estimator.mu_lo: must be below estimator.mu_hi";
+    return OP_ERR_BAD_INPUT;
 }
 static void reset_(const void *p, void *s) { op_observer_reset((const op_observer_params *)p, (op_observer_state *)s); }
 static void step_(const void *p, void *s, const op_meas *in, op_knowledge *out)

@@ -71,6 +71,7 @@ static void tc_reset_(const void *pv, void *sv)
     op_pid_reset(&((const op_pid_tc_params *)pv)->pid, &s->pid);
     s->I_cut_Nm = 0.0;
     s->slip_prev = NAN;
+    s->slip_rate = 0.0;
 }
 
 static void tc_step_(const void *pv, void *sv, const op_ctrl_input *in, op_ctrl_output *out)
@@ -79,7 +80,9 @@ static void tc_step_(const void *pv, void *sv, const op_ctrl_input *in, op_ctrl_
     op_pid_tc_state *s = (op_pid_tc_state *)sv;
     const op_real slip = op_tire_slip_i(p->pid.model.r_w_m * in->k.omega_f_radps, in->k.v_mps, p->v_slip_eps_mps, 0, 0);
     const op_real as = fabs(slip);
-    const op_real rate = isfinite(s->slip_prev) ? (as - s->slip_prev) / in->dt_s : 0.0;
+    const op_real rate = s->slip_rate = isfinite(s->slip_prev) ? op_ctrl_rate_filter(s->slip_rate, (as - s->slip_prev) /
+                                                                      in->dt_s, in->dt_s, p->slip_rate_tau_s)
+                                                               : 0.0;
     op_real T, excess, cut;
     s->slip_prev = as;
     op_pid_step(&p->pid, &s->pid, in, out);

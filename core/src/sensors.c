@@ -67,7 +67,9 @@ void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s)
     s->gnss_v_mps = NAN;
     s->grade_last = NAN;
     s->sin_last = 0.0;
+    /* densities to a per-sample std: one-sided white noise up to half the sample rate */
     s->acc_sigma = p->acc_density * sqrt(0.5 * (p->acc_rate_hz > 0.0 ? p->acc_rate_hz : 1.0 / p->dt_s));
+    s->torque_sigma = p->torque_density * sqrt(0.5 * (p->torque_rate_hz > 0.0 ? p->torque_rate_hz : 1.0 / p->dt_s));
 }
 
 /* Encoder reading of a wheel at omega over a sample window of window_s: the time spanned by the
@@ -108,7 +110,10 @@ static int due(int64_t *count, op_real *next_s, op_real rate_hz, op_real t)
 /* A delay in ticks. */
 static int32_t lag(op_real delay_s, op_real dt) { return dt > 0.0 ? (int32_t)floor(delay_s / dt + 0.5) : 0; }
 
-/* The sample `lag` ticks back (0: this tick), the oldest held one while the line fills. */
+int32_t op_sensors_delay_ticks(op_real delay_s, op_real dt_s) { return lag(delay_s, dt_s); }
+
+/* The sample `lag` ticks back (0: this tick), the oldest held one while the line fills (the start of
+ * the run; the check refuses a lag the line cannot hold, so none is ever shortened). */
 static int32_t back(const op_sensors_state *s, int32_t lag)
 {
     if (lag > s->n - 1) lag = s->n - 1;
@@ -149,7 +154,7 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     }
     if (due(&s->count[2], &s->next_s[2], p->torque_rate_hz, in->t_s)) {
         j = back(s, lag(p->torque_delay_s, dt));
-        s->hold[3] = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, p->torque_noise_Nm);
+        s->hold[3] = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, s->torque_sigma);
     }
     out->omega_f_radps = s->hold[0];
     out->omega_r_radps = s->hold[1];
@@ -163,6 +168,7 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     }
     out->x_m = s->gnss_x_m;
     out->v_mps = s->gnss_v_mps;
+    out->T_brake_r_Nm = in->T_brake_r_Nm; /* the brake system knows its own pressure */
     /* what no sensor of the car gives */
     out->grade_rad = NAN;
     out->Fa_N = NAN;
@@ -173,13 +179,19 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     out->mu_conf = NAN;
 }
 
-static int32_t check_(const void *pv)
+static int32_t check_(const void *pv, const char **why)
 {
     const op_sensors_params *p = (const op_sensors_params *)pv;
-    /* the delay lines hold OP_SENSOR_MAX_DELAY ticks at 10 ms: 0.5 s needs 50 */
-    return p->wheel_delay_s <= 0.5 && p->acc_delay_s <= 0.5 && p->torque_delay_s <= 0.5 && p->gnss_delay_s <= 0.5
-               ? OP_OK
-               : OP_ERR_BAD_INPUT;
+    /* every delay fits in the line at this tick (it is refused, never shortened) */
+    const int32_t m = OP_SENSOR_MAX_DELAY - 1;
+    const char *bad = 0;
+    if (lag(p->gnss_delay_s, p->dt_s) > m) bad = "sensor.gnss_delay: more controller ticks than the sensor's delay line holds";
+    if (lag(p->torque_delay_s, p->dt_s) > m) bad = "sensor.torque_delay: more controller ticks than the sensor's delay line holds";
+    if (lag(p->acc_delay_s, p->dt_s) > m) bad = "sensor.acc_delay: more controller ticks than the sensor's delay line holds";
+    if (lag(p->wheel_delay_s, p->dt_s) > m) bad = "sensor.wheel_delay: more controller ticks than the sensor's delay line holds";
+    if (!bad) return OP_OK;
+    if (why) *why = bad;
+    return OP_ERR_BAD_INPUT;
 }
 static void reset_(const void *p, void *s) { op_sensors_reset((const op_sensors_params *)p, (op_sensors_state *)s); }
 static void step_(const void *p, void *s, const op_truth *in, op_meas *out)

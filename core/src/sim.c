@@ -326,6 +326,7 @@ void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr)
     tr->Fx_r_N = o->Fx_r_N + o->Fbrk_r_Nm / pr->pm.vp.r_w_m;
     tr->Fz_f_N = o->Fz_f_N;
     tr->mu_peak = pr->pm.vp.D_f * pr->env.mu_scale;
+    tr->T_brake_r_Nm = fabs(o->Fbrk_r_Nm);
     tr->mu_hat = NAN; /* estimates come from an estimator stage */
     tr->mu_conf = NAN;
 }

@@ -144,8 +144,14 @@ void to_loop(op_loop &L, const nb::dict &d) {
         const op_stage *st = L.stage[r];
         fill_fields(&L.params[r], st->fields, st->n_fields, sd, "loop." + role + " (" + kind + ")", "kind");
     }
-    if (op_loop_check(&L) != OP_OK)
-        throw nb::value_error("loop: the stages' own checks failed (e.g. actuator T_min_Nm must be below T_max_Nm)");
+    {
+        int32_t role = -1;
+        const char *why = 0;
+        if (op_loop_check_why(&L, &role, &why) != OP_OK)
+            throw nb::value_error((std::string("loop: the ") + (role >= 0 ? op_role_name(role) : "loop") +
+                                   " stage refuses its parameters: " + (why ? why : "a stage is missing"))
+                                      .c_str());
+    }
 }
 
 nb::dict field_dict(const op_field &f) {
@@ -596,7 +602,7 @@ NB_MODULE(_core, m) {
         op_pedal_map_params p;
         std::memset(&p, 0, sizeof p);
         fill_fields(&p, op_pedal_map_stage.fields, op_pedal_map_stage.n_fields, d, "pedal-map", "kind");
-        if (op_pedal_map_stage.check(&p) != OP_OK) throw nb::value_error("pedal-map: the bands do not fit in [0, 1]");
+        if (op_pedal_map_stage.check(&p, 0) != OP_OK) throw nb::value_error("pedal-map: the bands do not fit in [0, 1]");
         return p;
     };
     m.def("pedal_coast_point", [pedal_params](const nb::dict &d, double v) {
@@ -642,6 +648,7 @@ NB_MODULE(_core, m) {
     m.def("vehicle_fields", &vehicle_fields);
     m.def("powertrain_fields", &powertrain_fields);
     m.attr("NX") = OP_NX;
+    m.attr("SENSOR_MAX_DELAY_TICKS") = OP_SENSOR_MAX_DELAY - 1;
 
     // ---- per-step functions (debugging and tests only) ----
     m.def("tire_mu", [](double B, double C, double D, double scale, double slip) {
@@ -731,7 +738,7 @@ NB_MODULE(_core, m) {
         in.T_dem_Nm = opt("T_dem_Nm", NAN);
         op_ctrl_output o;
         op_loop_reset(&L);
-        st->controller(&L.params[OP_ROLE_CONTROLLER], &L.state[OP_ROLE_CONTROLLER], &in, &o);
+        st->controller(&L.params[OP_ROLE_CONTROLLER], op_loop_state(&L, OP_ROLE_CONTROLLER), &in, &o);
         nb::dict d;
         d["T_req_Nm"] = o.T_req_Nm; d["Fxf_cmd_N"] = o.Fxf_cmd_N; d["Fmax_N"] = o.Fmax_N;
         d["F_N"] = o.F_N; d["gain_N"] = o.gain_N; d["error"] = o.error; d["saturated"] = o.saturated;

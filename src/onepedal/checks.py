@@ -66,12 +66,13 @@ _SETTING_ONLY = {
     "controller.slip_lead": ("controller", "fcts", "slip_feedback", ("capacity",)),
     "controller.slip_recovery": ("controller", "fcts", "slip_feedback", ("capacity",)),
     "controller.model_B_factor": ("controller", "fcts", "slip_feedback", ("capacity",)),
+    "controller.slip_rate_filter": ("controller", "fcts", "slip_feedback", ("capacity",)),
     "controller.model_C_factor": ("controller", "fcts", "slip_feedback", ("capacity",)),
     "controller.release_slip": ("controller", "fcts", "slip_feedback", ("release",)),
     "controller.mu_margin": ("controller", "fcts", "mu_source", ("known", "estimated")),
     "estimator.bias_walk": ("estimator", "observer", "powertrain_model", (True,)),
     "estimator.bias_prior_std": ("estimator", "observer", "powertrain_model", (True,)),
-    "estimator.model_force_noise": ("estimator", "observer", "powertrain_model", (True,)),
+    "estimator.model_force_noise_density": ("estimator", "observer", "powertrain_model", (True,)),
     "estimator.model_slip_gate": ("estimator", "observer", "powertrain_model", (True,)),
 }
 

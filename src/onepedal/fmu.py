@@ -277,9 +277,12 @@ def _rules() -> list[tuple]:
           "powertrain.torque_min must be below powertrain.torque_max"),
          (2, "actuator.brake_hold", "actuator.brake_torque_max", 0.0,
           "actuator.brake_hold must be at most actuator.brake_torque_max")]
+    from . import _core
+
+    most = int(_core.SENSOR_MAX_DELAY_TICKS)
     for k in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
-        r.append((3, f"sensor.{k}", "controller.sample_time", 63 + 1e-9,
-                  f"sensor.{k} must be at most 63 controller ticks (the sensor's delay line)"))
+        r.append((3, f"sensor.{k}", "controller.sample_time", most + 0.5 - 1e-9,
+                  f"sensor.{k} must be at most {most} controller ticks (the sensor's delay line)"))
     return r
 
 

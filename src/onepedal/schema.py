@@ -237,9 +237,15 @@ class Sensor(_Base):
     mount_pitch: float = P(0.0, "rad", -0.2, 0.2, "assumption: mounted level", "accelerometer mounting pitch")
     torque_gain_error: float = P(0.02, "-", -0.5, 0.5, "assumption: an inverter's torque estimate to 2 %",
                                  "relative error of the motor torque estimate")
-    torque_noise: float = P(5.0, "N*m", 0.0, 1000.0, "assumption: about 0.2 % of the 2500 N*m range",
-                            "noise of the torque estimate, standard deviation")
-    wheel_rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the wheel speeds arrive every controller tick",
+    torque_noise_density: float = P(0.7071067811865476, "N*m/sqrt(Hz)", 0.0, 100.0,
+                                    "assumption: about 0.2 % of the 2500 N*m range per sample at 100 Hz (5 N*m: "
+                                    "0.71 N*m/sqrt(Hz))",
+                                    "noise density of the torque estimate, one-sided, white up to half the sample "
+                                    "rate: std per sample density * sqrt(rate / 2), the rate sensor.torque_rate or "
+                                    "the controller's")
+    wheel_rate: float = P(100.0, "Hz", 0.0, 1e5, "assumption: the ABS unit times the encoders' edges over 10 ms and "
+                          "sends the wheel speeds every 10 ms, whatever the controller's tick (at a tick of 10 ms or "
+                          "longer: every tick)",
                           "wheel speed sample rate, held in between (0: every tick)")
     wheel_delay: float = P(0.01, "s", 0.0, 0.5, "assumption: one 10 ms bus cycle", "wheel speed delay")
     acc_rate: float = P(0.0, "Hz", 0.0, 1e5, "assumption: the accelerometer arrives every controller tick",
@@ -268,9 +274,15 @@ class Estimator(_Base):
     mu_prior_std: float = P(0.5, "-", 0.0, 10.0, "assumption: the prior says little (roads range 0.1-1.2)",
                             "friction estimator: standard deviation of the prior", lo_open=True)
     mu_noise: float = P(0.05, "-", 0.0, 10.0,
-                        "assumption: the torque-implied friction of one tick, from a torque estimate and a differentiated "
-                        "wheel speed, is good to about 0.05",
-                        "friction estimator: standard deviation of one tick's torque-implied friction", lo_open=True)
+                        "assumption: the torque-implied friction of one estimator.fit_window, from a torque estimate and "
+                        "the wheel speed's change over the window, is good to about 0.05",
+                        "friction estimator: standard deviation of one window's torque-implied friction", lo_open=True)
+    fit_window: float = P(0.01, "s", 0.0, 1.0,
+                          "assumption: one 10 ms bus cycle; the fit then sees the same samples at any controller tick "
+                          "up to 10 ms (a longer tick is a window of its own, weighted by its length)",
+                          "friction estimator: the fit's samples are means over this time (Eq. 3 over the window: the "
+                          "wheel's acceleration is its speed change over the window, not differentiated per tick)",
+                          lo_open=True)
     memory: float = P(0.3, "s", 0.0, 1e3, "assumption: a friction drop must show within a few tenths of a second",
                       "friction estimator: forgetting time constant of the fit", lo_open=True)
     min_excitation: float = P(0.05, "-", 0.0, 1.0,
@@ -278,7 +290,7 @@ class Estimator(_Base):
                               "friction estimator: least |sin(C atan(B slip))| that updates the fit")
     min_speed: float = P(1.0, "m/s", 0.0, 100.0, "assumption: slip is ill defined near standstill (tire.v_slip_eps 0.1 m/s)",
                          "friction estimator: least speed that updates the fit")
-    jump: float = P(0.2, "-", 0.0, 10.0, "assumption: four mu_noise, far beyond one tick's noise, below a dry-to-wet step",
+    jump: float = P(0.2, "-", 0.0, 10.0, "assumption: four mu_noise, far beyond one window's noise, below a dry-to-wet step",
                     "friction estimator: a residual above this restarts the fit from the prior variance", lo_open=True)
     mu_lo: float = P(0.05, "-", 0.0, 1.5, "assumption: no road carries less than ice on ice (about 0.05)",
                      "friction estimator: least mu_hat reported", lo_open=True)
@@ -301,16 +313,34 @@ class Estimator(_Base):
                                        "tells the bias no better than it is",
                                        "observer: measure the accelerometer's bias with the powertrain model (Eqs 1, 3 "
                                        "with the torque estimate); false: the bias reads as grade")
-    model_force_noise: float = P(100.0, "N", 0.0, 1e5,
-                                 "assumption: the torque estimate's 2 % of a few hundred N*m over r_w, an unknown wind "
-                                 "of a few m/s, a mass known to a few %: about 100 N",
-                                 "observer: standard deviation of the powertrain model's net force", lo_open=True)
+    model_force_noise_density: float = P(14.142135623730951, "N/sqrt(Hz)", 0.0, 1e4,
+                                         "assumption: the torque estimate's 2 % of a few hundred N*m over r_w, an unknown "
+                                         "wind of a few m/s, a mass known to a few %: about 100 N per sample at 100 Hz",
+                                         "observer: noise density of the powertrain model's net force (a variance "
+                                         "density^2 / (2 dt) per tick)", lo_open=True)
     model_slip_gate: float = P(0.03, "-", 0.0, 1.0,
                                "assumption: well below the tire's peak slip (0.069 for B 25, C 1.5), where the wheel "
                                "rolls with the car",
                                "observer: largest |slip_f| at which the powertrain model is used", lo_open=True)
-    wheel_speed_noise: float = P(0.02, "m/s", 0.0, 10.0, "assumption: the rear wheels' speed through sensor.teeth encoders and the rear slip",
-                                 "observer: noise of r omega_r as a speed measurement", lo_open=True)
+    wheel_speed_noise_density: float = P(0.0028284271247461905, "m/s/sqrt(Hz)", 0.0, 1.0,
+                                         "assumption: the rear wheels' speed through sensor.teeth encoders and the rear "
+                                         "slip, 0.02 m/s per sample at 100 Hz",
+                                         "observer: noise density of r omega_r as a speed measurement (a variance "
+                                         "density^2 / (2 dt) per tick)", lo_open=True)
+    free_wheel_torque: float = P(20.0, "N*m", 0.0, 1e4,
+                                 "assumption: about the rear axle's rolling resistance torque; on ice (D 0.15) 20 N*m "
+                                 "of brake slips the wheel by about 0.3 % of the speed",
+                                 "observer: above this rear friction-brake torque the rear wheel is not a speed "
+                                 "measurement (the brake system's own pressure)")
+    wheel_settle: float = P(0.3, "s", 0.0, 10.0,
+                            "assumption: a released wheel spins back up to the car's speed within a few tenths of a "
+                            "second (an ABS cycle is about 0.1 s)",
+                            "observer: the rear wheel is used again this long after its brakes release")
+    fit_slip_std: float = P(0.01, "-", 0.0, 1.0,
+                            "assumption: a seventh of the tire's peak slip (0.069 for B 25, C 1.5): beyond it the slip "
+                            "the fit reads is more speed error than slip",
+                            "observer: the friction fit holds while the slip's standard deviation (the speed's over "
+                            "|v|) is above this; mu_conf falls with it", lo_open=True)
     gnss_position_gain: float = P(0.2, "-", 0.0, 1.0, "assumption: a fix moves the integrated position a fifth of the way",
                                   "observer: share of a GNSS position innovation taken per fix")
     warmup: float = P(0.5, "s", 0.0, 100.0, "assumption: the speed filter settles from its first guess within half a second",
@@ -455,6 +485,13 @@ class Controller(_Base):
     slip_lead: float = P(0.067, "s", 0.0, 1.0,
                          "assumption: 2 zeta / omega_n of the default powertrain lag (Eq. 10), the time a torque change takes",
                          "the capacity feedback acts on the slip predicted this far ahead")
+    slip_rate_filter: float = P(0.05, "s", 0.0, 1.0,
+                                "measured (docs/model.md, off the design point): below the powertrain's lag (0.067 s); "
+                                "smooths the steps a 10 Hz GNSS fix puts in the estimated speed (a slip step of 0.002 "
+                                "reads as 0.04/s), which at 0.01 s cut liftoff-ice's braking by 11 % with the car's "
+                                "sensors; ideal sensing is the same at 0.01-0.1 s",
+                                "time constant of the low-pass on the slip's rate (capacity slip feedback, pid-tc)",
+                                lo_open=True)
     slip_recovery: float = P(1.0, "s", 0.0, 100.0,
                              "assumption: slow against the wheel's slip dynamics (ms) and the torque lag (67 ms), so a weak "
                              "road is not tried again at every tick; fast enough to use a dry road again within a second",
@@ -851,11 +888,17 @@ class Scenario(_Base):
         if need is not None and self.estimator.kind not in need:
             problems.append(("estimator.kind", f"sensor.kind = '{self.sensor.kind}' does not measure grade, forces or "
                              f"loads: it needs estimator.kind one of {', '.join(sorted(need))}, got '{self.estimator.kind}'"))
-        for key in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
-            key, val = f"sensor.{key}", getattr(self.sensor, key)
-            if val / dt > 63 + 1e-9:
-                problems.append((key, f"{val:g} s is {val / dt:g} controller ticks; the sensor's delay line holds at most 63 "
-                                 f"(allowed range [0, {63 * dt:g}] s at controller.sample_time = {dt:g} s)"))
+        # the delays of the sensor that reads them (an unused stage's keys are not checked against the tick)
+        if self.sensor.kind == "vehicle":
+            from . import _core
+
+            most = int(_core.SENSOR_MAX_DELAY_TICKS)
+            for key in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
+                key, val = f"sensor.{key}", getattr(self.sensor, key)
+                if math.floor(val / dt + 0.5) > most:
+                    problems.append((key, f"{val:g} s is {val / dt:g} controller ticks; the sensor's delay line holds at "
+                                     f"most {most} (allowed range [0, {most * dt:g}] s at controller.sample_time = "
+                                     f"{dt:g} s)"))
         if self.estimator.mu_lo >= self.estimator.mu_hi:
             problems.append(("estimator.mu_lo", f"{self.estimator.mu_lo:g} must be below estimator.mu_hi "
                              f"({self.estimator.mu_hi:g})"))

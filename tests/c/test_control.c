@@ -43,6 +43,7 @@ static op_fcts_params table1_fcts(void)
     p.slip_start = 0.6;
     p.release_slip = 0.08;
     p.slip_lead_s = 0.067;
+    p.slip_rate_tau_s = 0.05;
     p.slip_recovery_s = 1.0;
     p.B_model = 25.0;
     p.C_model = 1.5;
@@ -499,7 +500,7 @@ static void test_friction_estimator(void)
     op_knowledge kn;
     memset(&p, 0, sizeof p);
     p.r_w_m = 0.282; p.J_w_kgm2 = 3.264; p.f_roll = 0.015; p.v_roll_eps_mps = 0.1; p.v_slip_eps_mps = 0.1;
-    p.B_model = 25.0; p.C_model = 1.5; p.mu_prior = 0.5; p.mu_prior_std = 0.5; p.mu_noise = 0.05;
+    p.B_model = 25.0; p.C_model = 1.5; p.mu_prior = 0.5; p.mu_prior_std = 0.5; p.mu_noise = 0.05; p.window_s = 0.01;
     p.memory_s = 0.3; p.min_excitation = 0.2; p.min_speed_mps = 1.0; p.jump = 0.2; p.mu_lo = 0.05; p.mu_hi = 1.5;
     op_friction_reset(&p, &s);
     /* a loaded tire (slip 0.03: f = 0.90) on D = 1.0: the estimate is D */
@@ -581,7 +582,7 @@ static void test_vehicle_sensors(void)
         int held_a = 0, held_T = 0;
         double a_prev = NAN, T_prev = NAN;
         sensors_params(&p);
-        p.acc_density = 0.007; p.torque_noise_Nm = 5.0; p.acc_rate_hz = 25.0; p.torque_rate_hz = 50.0;
+        p.acc_density = 0.007; p.torque_density = 0.7; p.acc_rate_hz = 25.0; p.torque_rate_hz = 50.0;
         op_sensors_reset(&p, &s);
         for (k = 0; k < 100; ++k) {
             tr.t_s = 0.01 * k;
@@ -600,7 +601,7 @@ static void test_vehicle_sensors(void)
         op_meas m1, m2;
         int same = 1, differ = 0;
         sensors_params(&p);
-        p.acc_density = 0.007; p.encoder_jitter_s = 2e-6; p.torque_noise_Nm = 5.0; p.seed = 11;
+        p.acc_density = 0.007; p.encoder_jitter_s = 2e-6; p.torque_density = 0.7; p.seed = 11;
         op_sensors_reset(&p, &s1);
         op_sensors_reset(&p, &s2);
         for (k = 0; k < 100; ++k) {
@@ -628,6 +629,54 @@ static void test_vehicle_sensors(void)
         }
         CHECK(differ > 95);
     }
+}
+
+/* Delays as long as a car has them: GNSS 0.3 s and a 50 ms bus at a 1 ms tick come out exactly that many
+ * ticks late (the line holds OP_SENSOR_MAX_DELAY - 1 = 511), and the stage's check refuses one tick more,
+ * naming the key, instead of shortening it. */
+static void test_sensor_long_delays(void)
+{
+    op_sensors_params p;
+    op_sensors_state s;
+    op_truth tr;
+    op_meas m;
+    const char *why = 0;
+    int k, checked = 0;
+    sensors_params(&p);
+    p.dt_s = 0.001;
+    p.gnss_delay_s = 0.3;
+    p.acc_delay_s = 0.05;
+    p.wheel_delay_s = p.torque_delay_s = 0.0;
+    p.gnss_rate_hz = 10.0;
+    CHECK(op_sensors_stage.check(&p, &why) == OP_OK);
+    op_sensors_reset(&p, &s);
+    memset(&tr, 0, sizeof tr);
+    for (k = 0; k <= 2000; ++k) {
+        tr.t_s = 0.001 * k;
+        tr.x_m = (double)k; /* the position names the tick */
+        tr.v_mps = 0.0;
+        tr.a_mps2 = (double)k;
+        op_sensors_step(&p, &s, &tr, &m);
+        if (k >= 600 && k % 100 == 0) { /* a fix every 0.1 s, the truth of 300 ticks before */
+            CHECK_NEAR(m.x_m, (double)(k - 300), 1e-12);
+            ++checked;
+        }
+        if (k >= 50) CHECK_NEAR(m.a_mps2, (double)(k - 50), 1e-12); /* accelerometer 50 ticks late */
+    }
+    CHECK_EQ_INT(checked, 15);
+    /* 511 ticks fit, 512 do not: refused with the key, at any delay of any channel */
+    p.gnss_delay_s = 0.511;
+    CHECK(op_sensors_stage.check(&p, &why) == OP_OK);
+    p.gnss_delay_s = 0.512;
+    CHECK(op_sensors_stage.check(&p, &why) == OP_ERR_BAD_INPUT);
+    CHECK(why && strncmp(why, "sensor.gnss_delay:", 18) == 0);
+    p.gnss_delay_s = 0.1;
+    p.wheel_delay_s = 0.6;
+    CHECK(op_sensors_stage.check(&p, &why) == OP_ERR_BAD_INPUT);
+    CHECK(why && strncmp(why, "sensor.wheel_delay:", 19) == 0);
+    /* the same delay at a 10 ms tick is 60 ticks: fine */
+    p.dt_s = 0.01;
+    CHECK(op_sensors_stage.check(&p, &why) == OP_OK);
 }
 
 /* The sensors' normal numbers: mean 0, variance 1, the tails of a normal law, over 200,000 draws. */
@@ -706,10 +755,11 @@ static void test_observer(void)
         p.m_kg = mass; p.lf_m = 1.2; p.lr_m = 1.5; p.h_cg_m = 0.5; p.h_a_m = 0.6; p.cd = 0.3; p.area_m2 = 2.2;
         p.rho_kgpm3 = 1.2; p.g_mps2 = g;
         p.acc_density = 0.007; p.grade_walk = 0.3; p.bias_walk = 1e-3; p.bias_prior_std = 0.1;
-        p.use_model = use; p.model_force_std_N = 50.0; p.model_slip_gate = 0.05; p.wheel_noise_mps = 0.02;
+        p.use_model = use; p.model_force_density = 7.0; p.model_slip_gate = 0.05; p.wheel_density = 0.0028;
+        p.free_wheel_torque_Nm = 20.0; p.wheel_settle_s = 0.3; p.fit_slip_std = 0.01;
         p.warmup_s = 1e9;
         p.fr.r_w_m = r; p.fr.J_w_kgm2 = J; p.fr.f_roll = f_roll; p.fr.v_roll_eps_mps = 0.1; p.fr.v_slip_eps_mps = 0.1;
-        p.fr.mu_prior = 0.5; p.fr.mu_prior_std = 0.5; p.fr.mu_noise = 0.05; p.fr.memory_s = 0.3; p.fr.mu_lo = 0.05;
+        p.fr.mu_prior = 0.5; p.fr.mu_prior_std = 0.5; p.fr.mu_noise = 0.05; p.fr.window_s = 0.01; p.fr.memory_s = 0.3; p.fr.mu_lo = 0.05;
         p.fr.mu_hi = 1.5; p.fr.B_model = 25.0; p.fr.C_model = 1.5;
         op_observer_reset(&p, &s);
         memset(&m, 0, sizeof m);
@@ -804,7 +854,7 @@ static void test_brakes(void)
     p.P_regen_W = 50e3; p.eta = 0.9; p.cap_kWh = 40.0; p.soc0 = 1.0; p.soc_taper = 0.9; p.P_aux_W = 0.0;
     p.v_regen_min_mps = 1.0; p.T_brake_max_Nm = 4000.0; p.brake_front_share = 0.7; p.brake_lag_s = 0.05;
     p.T_brake_hold_Nm = 3000.0; p.v_brake_hold_mps = 0.05; p.brake_hold_ramp_s = 0.5; p.r_w_m = 0.282;
-    CHECK(op_motor_stage.check(&p) == OP_OK);
+    CHECK(op_motor_stage.check(&p, 0) == OP_OK);
     memset(&in, 0, sizeof in);
     in.dt_s = 0.01; in.omega_f_radps = in.omega_r_radps = 50.0;
     in.Fmax_f_N = in.Fmax_r_N = NAN;
@@ -875,7 +925,7 @@ static void test_brakes(void)
     CHECK_NEAR(out.T_brake_f_Nm, 2100.0 * (1.0 - a), 1e-6); /* released through the lag */
     /* brake_hold beyond what the brakes give is refused */
     p.T_brake_hold_Nm = 5000.0;
-    CHECK(op_motor_stage.check(&p) == OP_ERR_BAD_INPUT);
+    CHECK(op_motor_stage.check(&p, 0) == OP_ERR_BAD_INPUT);
     printf("brakes: blending, bounds, lag, fade and hold checked\n");
 }
 
@@ -940,7 +990,7 @@ static void test_pedal_hold(void)
     p.p0_lo = 0.15; p.p0_hi = 0.3; p.v_coast_mps = 30.0; p.deadband = 0.02; p.gamma_drive = 1.5; p.gamma_regen = 1.0;
     p.v_fade_mps = 2.0; p.a_creep_mps2 = 0.3; p.v_creep_mps = 1.5; p.v_hold_mps = 0.3; p.w_hold_radps = 3.0;
     p.jerk_max_mps3 = 2.5;
-    CHECK(op_pedal_map_stage.check(&p) == OP_OK);
+    CHECK(op_pedal_map_stage.check(&p, 0) == OP_OK);
     op_pedal_map_stage.reset(&p, &s);
     memset(&in, 0, sizeof in);
     in.dt_s = 0.01; in.pedal = 0.0; in.k.grade_rad = th; in.k.v_mps = 0.1; in.k.x_m = 5.0;
@@ -983,6 +1033,7 @@ int main(void)
     test_friction_estimator();
     test_vehicle_sensors();
     test_gauss();
+    test_sensor_long_delays();
     test_acc_noise_density();
     test_observer();
     test_motor();

@@ -128,6 +128,15 @@ op_real op_inverse_torque(const op_ctrl_model *m, op_real Fxf_cmd_N, op_real Fz_
 op_real op_inverse_torque_c(const op_ctrl_model *m, op_real Fxf_cmd_N, op_real Fz_f_N,
                             op_real cos_grade, op_real omega_f_radps, op_real a_cmd_mps2);
 
+/** A rate low-passed at a time constant: rate += a (raw - rate), a = min(1, dt / tau) (forward Euler of
+ *  tau d(rate)/dt = raw - rate; a tick at least tau long takes the raw rate as it is). The tuning is the
+ *  time constant, so a shorter tick does not let more differentiated noise through. */
+static inline op_real op_ctrl_rate_filter(op_real rate, op_real raw, op_real dt_s, op_real tau_s)
+{
+    const op_real a = dt_s >= tau_s ? 1.0 : dt_s / tau_s;
+    return rate + a * (raw - rate);
+}
+
 #ifdef __cplusplus
 }
 #endif

@@ -26,6 +26,7 @@ extern "C" {
     X(real, slip_start, "controller.slip_start", "-", 0.0, 1.0, OP_OPEN_LO | OP_OPEN_HI, "", "slip, as a share of the model's peak slip, where the capacity starts to fall") \
     X(real, release_slip, "controller.release_slip", "-", 0.0, 1.0, OP_OPEN_LO, "", "|slip| above which the release rule asks for no force") \
     X(real, slip_lead_s, "controller.slip_lead", "s", 0.0, 1.0, 0, "", "the capacity acts on the slip predicted this far ahead (the powertrain's lag)") \
+    X(real, slip_rate_tau_s, "controller.slip_rate_filter", "s", 0.0, 1.0, OP_OPEN_LO, "", "time constant of the low-pass on the slip's rate (the prediction's; not differentiated noise per tick)") \
     X(real, slip_recovery_s, "controller.slip_recovery", "s", 0.0, 100.0, OP_OPEN_LO, "", "time the capacity takes to come back from 0 to 1 once the slip is low again") \
     X(real, B_model, "tire.B*controller.model_B_factor", "-", 0.0, 200.0, OP_OPEN_LO, "", "model Magic Formula B (peak slip of the capacity)") \
     X(real, C_model, "tire.C*controller.model_C_factor", "-", 0.0, 4.0, OP_OPEN_LO, "", "model Magic Formula C (C <= 1: no peak, the capacity feedback never acts)") \
@@ -41,6 +42,7 @@ typedef struct {
     op_real slip_peak;  /**< the model's peak slip tan(pi/(2C))/B, set by reset; +inf for C <= 1 [-] */
     op_real slip_prev;  /**< slip of the previous tick (NaN before the first) [-] */
     op_real share;      /**< capacity share of the previous tick [-] */
+    op_real slip_rate;  /**< the slip's rate, low-passed at slip_rate_tau_s [1/s] */
 } op_fcts_state;
 
 /** Front slip the controller computes from what it knows (the plant's slip definition, Eq. 8

@@ -3,11 +3,15 @@
  * @brief Stage `friction` (estimator): the measurements passed on, plus an estimate of the front
  *        axle's peak friction mu_max from the slip and the force the hub torque implies.
  *
- * Per tick, over the last tick: the front force the torque implies,
+ * Per window of `window_s` (a physical time, the same at any tick: the ticks are gathered until the
+ * window is full, a tick longer than it is a window of its own), the means over the window of the
+ * front force the torque implies,
  *   F_x = (T_hub - J_w d(omega_f)/dt - r_w f_roll F_zf s(omega_f)) / r_w      (Eq. 3 solved for F_x),
- * its friction mu_x = F_x / F_zf, and the regressor f = sin(C atan(B sigma)) of the model tire's
- * shape at the mean slip of the tick. Recursive least squares with exponential forgetting fits
- * mu_x = mu_max f (one parameter: the Magic Formula's D). The fit updates only with enough
+ * (the wheel's acceleration as the change of omega_f over the whole window, not differentiated per
+ * tick), its friction mu_x = mean F_x / mean F_zf, and the regressor f = mean(F_zf sin(C atan(B sigma)))
+ * / mean F_zf of the model tire's shape at each tick's mean slip (trapezoids). Recursive least squares
+ * with exponential forgetting (memory_s) fits mu_x = mu_max f (one parameter: the Magic Formula's D),
+ * each window weighted by its length over window_s (mu_noise is the noise of one window's mu_x). The fit updates only with enough
  * excitation (|f| >= min_excitation, speed >= min_speed, load > 0): otherwise its variance grows
  * and the confidence falls. A residual larger than `jump` (a friction step, far beyond the noise)
  * restarts the variance at the prior's, so the next samples decide alone. On both sides of the peak
@@ -15,7 +19,8 @@
  * to the model factors; with a wrong B the low-slip samples are biased (the slope B C D does not
  * separate B from D) and the near-peak samples, which dominate the fit by their larger f, are not.
  *
- * Outputs: knowledge mu_hat (clamped to [mu_lo, mu_hi]) and mu_conf = 1 - P/P0 in [0, 1].
+ * Outputs: knowledge mu_hat (clamped to [mu_lo, mu_hi]) and mu_conf = 1 - P/P0 in [0, 1], held
+ * between windows.
  */
 #ifndef ONEPEDAL_OP_FRICTION_H
 #define ONEPEDAL_OP_FRICTION_H
@@ -36,7 +41,8 @@ extern "C" {
     X(real, C_model, "tire.C*estimator.model_C_factor", "-", 0.0, 4.0, OP_OPEN_LO, "", "model Magic Formula C") \
     X(real, mu_prior, "estimator.mu_prior", "-", 0.0, 1.5, OP_OPEN_LO, "", "mu_hat before the first update")  \
     X(real, mu_prior_std, "estimator.mu_prior_std", "-", 0.0, 10.0, OP_OPEN_LO, "", "standard deviation of the prior (sets P0)") \
-    X(real, mu_noise, "estimator.mu_noise", "-", 0.0, 10.0, OP_OPEN_LO, "", "standard deviation of one tick's mu_x") \
+    X(real, mu_noise, "estimator.mu_noise", "-", 0.0, 10.0, OP_OPEN_LO, "", "standard deviation of one window's mu_x") \
+    X(real, window_s, "estimator.fit_window", "s", 0.0, 1.0, OP_OPEN_LO, "", "the fit's samples are means over this time (ticks gathered until it is full)") \
     X(real, memory_s, "estimator.memory", "s", 0.0, 1e3, OP_OPEN_LO, "", "forgetting time constant of the fit")  \
     X(real, min_excitation, "estimator.min_excitation", "-", 0.0, 1.0, 0, "", "least |sin(C atan(B sigma))| that updates the fit") \
     X(real, min_speed_mps, "estimator.min_speed", "m/s", 0.0, 100.0, 0, "", "least speed that updates the fit (slip is ill defined near standstill)") \
@@ -49,10 +55,13 @@ typedef struct { OP_FRICTION_FIELDS(OP_STAGE_MEMBER) } op_friction_params;
 typedef struct {
     int32_t have_prev;  /**< 1 after the first sample */
     op_real t_prev_s, omega_prev_radps, T_prev_Nm, slip_prev, Fz_prev_N; /**< last sample */
+    op_real win_s;      /**< time gathered in the open window [s] */
+    op_real win_omega0_radps; /**< omega_f at the window's start */
+    op_real win_F_Ns, win_Fz_Ns, win_fFz_Ns; /**< integrals over the window: (T - roll) / r, F_zf, f F_zf */
     op_real theta;      /**< the fit's mu_max */
     op_real P;          /**< its variance (in units of mu_noise^2) */
     op_real P0;         /**< the prior's */
-    op_real dt_lam, inv_lam, inv_dt; /**< the last tick length, 1 / its forgetting factor exp(-dt/memory), 1 / it */
+    op_real dt_lam, inv_lam;         /**< the last window's length, 1 / its forgetting factor exp(-T/memory) */
     op_real inv_r, r_per_veps;       /**< 1 / r_w, r_w / v_roll_eps (set by reset) */
 } op_friction_state;
 

@@ -28,32 +28,50 @@
 extern "C" {
 #endif
 
-/** The registry: X(prefix) per stage kind, with types prefix_params,
- *  prefix_state and descriptor prefix_stage. Order = listing order. */
-#define OP_STAGE_LIST(X)   \
-    X(op_ideal_sensor)     \
-    X(op_sensors)          \
-    X(op_ideal_estimator)  \
-    X(op_friction)         \
-    X(op_observer)         \
-    X(op_fcts)             \
-    X(op_fc)               \
-    X(op_raw)              \
-    X(op_pid)              \
-    X(op_pid_tc)           \
-    X(op_smc)              \
-    X(op_torque_limit)     \
-    X(op_motor)            \
-    X(op_reference_driver) \
-    X(op_pedal_map)        \
+/** The registry, one list per role: X(prefix) per stage kind, with types prefix_params,
+ *  prefix_state and descriptor prefix_stage. Order = listing order. A stage goes in the list
+ *  of its role (its state lives in that role's storage of the loop). */
+#define OP_SENSOR_STAGES(X) \
+    X(op_ideal_sensor)      \
+    X(op_sensors)
+#define OP_ESTIMATOR_STAGES(X) \
+    X(op_ideal_estimator)      \
+    X(op_friction)             \
+    X(op_observer)
+#define OP_CONTROLLER_STAGES(X) \
+    X(op_fcts)                  \
+    X(op_fc)                    \
+    X(op_raw)                   \
+    X(op_pid)                   \
+    X(op_pid_tc)                \
+    X(op_smc)
+#define OP_ACTUATOR_STAGES(X) \
+    X(op_torque_limit)        \
+    X(op_motor)
+#define OP_DRIVER_STAGES(X)  \
+    X(op_reference_driver)   \
+    X(op_pedal_map)          \
     X(op_pedal_driver)
+/** Every stage kind of every role. */
+#define OP_STAGE_LIST(X) OP_SENSOR_STAGES(X) OP_ESTIMATOR_STAGES(X) OP_CONTROLLER_STAGES(X) \
+    OP_ACTUATOR_STAGES(X) OP_DRIVER_STAGES(X)
 
 #define OP_PARAMS_UNION_MEMBER(prefix) prefix##_params prefix;
 #define OP_STATE_UNION_MEMBER(prefix) prefix##_state prefix;
 /** Storage for the params of any registered stage (no heap). */
 typedef union { op_real align_; OP_STAGE_LIST(OP_PARAMS_UNION_MEMBER) } op_stage_params;
-/** Storage for the state of any registered stage. */
+/** Storage for the state of any registered stage (what a loop of one stage per role does not need:
+ *  see ::op_loop_states). */
 typedef union { op_real align_; OP_STAGE_LIST(OP_STATE_UNION_MEMBER) } op_stage_state;
+/** The state of each role, each as large as the largest stage of that role (the sensor's delay
+ *  lines are not paid five times). */
+typedef struct {
+    union { op_real align_; OP_SENSOR_STAGES(OP_STATE_UNION_MEMBER) } sensor;
+    union { op_real align_; OP_ESTIMATOR_STAGES(OP_STATE_UNION_MEMBER) } estimator;
+    union { op_real align_; OP_CONTROLLER_STAGES(OP_STATE_UNION_MEMBER) } controller;
+    union { op_real align_; OP_ACTUATOR_STAGES(OP_STATE_UNION_MEMBER) } actuator;
+    union { op_real align_; OP_DRIVER_STAGES(OP_STATE_UNION_MEMBER) } driver;
+} op_loop_states;
 #undef OP_PARAMS_UNION_MEMBER
 #undef OP_STATE_UNION_MEMBER
 
@@ -61,8 +79,13 @@ typedef union { op_real align_; OP_STAGE_LIST(OP_STATE_UNION_MEMBER) } op_stage_
 typedef struct {
     const op_stage *stage[OP_N_ROLES];  /**< NULL until set */
     op_stage_params params[OP_N_ROLES];
-    op_stage_state state[OP_N_ROLES];
+    op_loop_states states;              /**< per role: use ::op_loop_state */
 } op_loop;
+
+/** The state storage of a role (NULL out of range). */
+void *op_loop_state(op_loop *L, int32_t role);
+/** Bytes of the state storage of a role (0 out of range). */
+size_t op_loop_state_capacity(int32_t role);
 
 /** Registered stage kinds (all roles). */
 int32_t op_stage_count(void);
@@ -90,6 +113,9 @@ int32_t op_loop_set_stage(op_loop *L, int32_t role, const char *name);
 int32_t op_loop_set(op_loop *L, int32_t role, const char *field, op_real v);
 /** Every role has a stage of that role, every field is in range and each stage's own check passes. */
 int32_t op_loop_check(const op_loop *L);
+/** op_loop_check, telling what failed: @p role the role (-1: none), @p why a static sentence (the key
+ *  and the reason; NULL when the structure itself is wrong). Either pointer may be NULL. */
+int32_t op_loop_check_why(const op_loop *L, int32_t *role, const char **why);
 /** Reset the state of every stage (start of a run). */
 void op_loop_reset(op_loop *L);
 

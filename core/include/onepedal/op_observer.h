@@ -9,8 +9,18 @@
  *   prediction, dv/dt = a_meas - s - b, with its noise density (white up to half the tick rate:
  *   a velocity variance density^2 dt / 2 per tick); s and b are random walks (grade_walk, bias_walk).
  *   Measurements:
- *   - the free-rolling rear wheels, v = r omega_r, and, where present, the GNSS speed (compared with
- *     the estimate gnss_delay back);
+ *   - the rear wheels, v = r omega_r, while they roll freely, and, where present, the GNSS speed
+ *     (compared with the estimate gnss_delay back). A wheel speed is a vehicle speed only while the
+ *     wheel carries no torque: as production ABS/ESC reference-speed estimators do (Kobayashi, Cheok
+ *     and Watanabe, "Estimation of absolute vehicle speed using fuzzy logic rule-based Kalman filter",
+ *     ACC 1995: the wheel measurement is dropped while slip is detected and the accelerometer carries
+ *     the estimate), the rear wheel is not used while its brakes act (the brake system's own pressure,
+ *     above free_wheel_torque) and for wheel_settle after. (An innovation gate was tried and
+ *     dropped: it also rejects the wheel when the grade changes faster than the filter's walk, and the
+ *     estimate then drifts.) The speed's variance grows meanwhile with the accelerometer's noise and
+ *     the grade's walk;
+ *   - noise as densities (white up to half the tick rate: a variance density^2 / (2 dt) per sample),
+ *     so the filter weighs a second of samples the same at any tick;
  *   - the powertrain model (estimator.powertrain_model): with the wheels rolling with the car
  *     (d omega/dt = (dv/dt)/r, |slip_f| <= model_slip_gate), Eqs 1 and 3 give the specific force
  *     the accelerometer should read, u = (T_hub/r - rolling resistance - aero) / m minus the wheels'
@@ -23,7 +33,11 @@
  * - Position: the integral of the speed from initial.x0, pulled towards each GNSS fix (delay-compensated).
  * - Aero force 0.5 rho Cd A v|v| (no wind is known), axle loads of Eqs 4-5 at the estimated grade,
  *   aero force and acceleration, the free rear wheel's rolling resistance as its force.
- * - mu_hat and mu_conf: the friction fit of op_friction.h on the estimated speed and front load.
+ * - mu_hat and mu_conf: the friction fit of op_friction.h on the estimated speed and front load. The
+ *   fit does not update while the speed is too uncertain to tell the slip (sqrt(P_vv) / |v| above
+ *   fit_slip_std): mu_hat holds its last value and mu_conf is the fit's own times
+ *   1 / (1 + (slip std / fit_slip_std)^2), so a controller sees that the estimate is not being
+ *   confirmed.
  */
 #ifndef ONEPEDAL_OP_OBSERVER_H
 #define ONEPEDAL_OP_OBSERVER_H
@@ -50,9 +64,12 @@ extern "C" {
     X(real, bias_walk, "estimator.bias_walk", "m/s^2/sqrt(s)", 0.0, 100.0, OP_OPEN_LO, "", "random walk of the accelerometer's bias") \
     X(real, bias_prior_std, "estimator.bias_prior_std", "m/s^2", 0.0, 10.0, OP_OPEN_LO, "", "standard deviation of the bias before the first sample") \
     X(int, use_model, "estimator.powertrain_model", "-", 0, 1, 0, "false,true", "measure the bias with the powertrain model") \
-    X(real, model_force_std_N, "estimator.model_force_noise", "N", 0.0, 1e5, OP_OPEN_LO, "", "standard deviation of the powertrain model's net force (torque estimate, unknown wind and mass)") \
+    X(real, model_force_density, "estimator.model_force_noise_density", "N/sqrt(Hz)", 0.0, 1e4, OP_OPEN_LO, "", "noise density of the powertrain model's net force (torque estimate, unknown wind and mass)") \
     X(real, model_slip_gate, "estimator.model_slip_gate", "-", 0.0, 1.0, OP_OPEN_LO, "", "largest |slip_f| at which the powertrain model is used (the wheel rolls with the car)") \
-    X(real, wheel_noise_mps, "estimator.wheel_speed_noise", "m/s", 0.0, 10.0, OP_OPEN_LO, "", "noise of r omega_r as a speed measurement") \
+    X(real, wheel_density, "estimator.wheel_speed_noise_density", "m/s/sqrt(Hz)", 0.0, 1.0, OP_OPEN_LO, "", "noise density of r omega_r as a speed measurement") \
+    X(real, free_wheel_torque_Nm, "estimator.free_wheel_torque", "N*m", 0.0, 1e4, 0, "", "above this rear brake torque the rear wheel is not a speed measurement") \
+    X(real, wheel_settle_s, "estimator.wheel_settle", "s", 0.0, 10.0, 0, "", "the rear wheel is used again this long after its brakes release") \
+    X(real, fit_slip_std, "estimator.fit_slip_std", "-", 0.0, 1.0, OP_OPEN_LO, "", "the friction fit holds while the slip's standard deviation from the speed's is above this") \
     X(real, gnss_speed_noise_mps, "sensor.gnss_speed_noise", "m/s", 0.0, 10.0, 0, "", "GNSS speed noise the filter assumes") \
     X(real, gnss_delay_s, "sensor.gnss_delay", "s", 0.0, 0.5, 0, "", "GNSS latency the filter compensates")  \
     X(real, gnss_pos_gain, "estimator.gnss_position_gain", "-", 0.0, 1.0, 0, "", "share of a GNSS position innovation taken per fix") \
@@ -73,6 +90,8 @@ typedef struct {
     op_real t0_s;          /**< time of the first sample */
     op_real ka, c_lt, kf, kr, kfs, krs; /**< model constants, set by reset: 0.5 rho Cd A; m h / L; m g lr / L, m g lf / L; m h g / L twice */
     op_real kw;            /**< 2 J / (r^2 m): the wheels' share of the acceleration */
+    op_real t_brake_s;     /**< last time the rear brakes acted above free_wheel_torque (-inf: never) */
+    int32_t wheel_used;    /**< 1 when the last tick used the rear wheel */
     op_friction_state fr;  /**< the friction fit */
 } op_observer_state;
 

@@ -57,6 +57,7 @@ void op_pid_step(const op_pid_params *p, op_pid_state *s, const op_ctrl_input *i
     X(real, Kp_slip_Nm, "controller.tc_kp", "N*m", 0.0, 1e6, 0, "", "torque cut per unit of slip beyond the target") \
     X(real, Ki_slip_Nmps, "controller.tc_ki", "N*m/s", 0.0, 1e7, 0, "", "rate of the cut's integral per unit of slip beyond the target") \
     X(real, lead_s, "controller.tc_lead", "s", 0.0, 1.0, 0, "", "the slip is predicted this far ahead (the powertrain's lag)") \
+    X(real, slip_rate_tau_s, "controller.slip_rate_filter", "s", 0.0, 1.0, OP_OPEN_LO, "", "time constant of the low-pass on the slip's rate") \
     X(real, v_slip_eps_mps, "tire.v_slip_eps", "m/s", 0.0, 2.0, OP_OPEN_LO, "", "slip regularisation speed (the plant's slip definition)")
 
 typedef struct {
@@ -68,6 +69,7 @@ typedef struct {
     op_pid_state pid;
     op_real I_cut_Nm; /**< the cut's integral (>= 0) */
     op_real slip_prev;/**< |slip| at the last tick (NaN before the first) */
+    op_real slip_rate;/**< d|slip|/dt, low-passed at slip_rate_tau_s [1/s] */
 } op_pid_tc_state;
 
 extern const op_stage op_pid_tc_stage;

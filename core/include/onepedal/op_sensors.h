@@ -10,7 +10,8 @@
  *   accelerometer on a slope also measures), a constant bias and white noise given as a density
  *   (one-sided, white up to half the sample rate f: std per sample density sqrt(f / 2), f the
  *   accelerometer's rate or, at rate 0, the controller's).
- * - A motor torque estimate: the hub torque times (1 + gain error) plus white noise.
+ * - A motor torque estimate: the hub torque times (1 + gain error) plus white noise given as a density
+ *   (std per sample density sqrt(f / 2), as the accelerometer's).
  * - Optionally GNSS position and speed at their own rate, `gnss_delay_s` late, with white noise.
  * - Every sensor has its own sample rate (held in between; 0: every tick) and delay.
  * Not measured (NaN): grade, aero force, rear-axle force, front load, the road's friction.
@@ -27,8 +28,11 @@
 extern "C" {
 #endif
 
-/** Longest delay line of the stage, in controller ticks (every delay / dt must fit). */
-#define OP_SENSOR_MAX_DELAY 64
+/** Length of the stage's delay line in controller ticks: a channel can be at most
+ *  OP_SENSOR_MAX_DELAY - 1 ticks late (0.511 s at a 1 ms tick, 5.11 s at 10 ms; GNSS latencies of
+ *  0.1-0.3 s and bus delays of 10-50 ms fit at any tick from 1 ms). The check refuses a longer
+ *  delay; nothing shortens one. 7 doubles a tick: 28 KB of state. */
+#define OP_SENSOR_MAX_DELAY 512
 
 #define OP_SENSORS_FIELDS(X)                                                                                 \
     X(int, seed, "sensor.seed", "-", 0, 2147483647.0, 0, "", "seed of the noise generator")                    \
@@ -43,7 +47,7 @@ extern "C" {
     X(real, acc_bias_mps2, "sensor.acc_bias", "m/s^2", -5.0, 5.0, 0, "", "accelerometer bias")               \
     X(real, mount_pitch_rad, "sensor.mount_pitch", "rad", -0.2, 0.2, 0, "", "accelerometer mounting pitch")  \
     X(real, torque_gain_err, "sensor.torque_gain_error", "-", -0.5, 0.5, 0, "", "relative error of the motor torque estimate") \
-    X(real, torque_noise_Nm, "sensor.torque_noise", "N*m", 0.0, 1000.0, 0, "", "noise of the torque estimate, standard deviation") \
+    X(real, torque_density, "sensor.torque_noise_density", "N*m/sqrt(Hz)", 0.0, 100.0, 0, "", "noise density of the torque estimate (white up to half the sample rate)") \
     X(real, wheel_rate_hz, "sensor.wheel_rate", "Hz", 0.0, 1e5, 0, "", "wheel speed sample rate, held in between (0: every tick)") \
     X(real, wheel_delay_s, "sensor.wheel_delay", "s", 0.0, 0.5, 0, "", "wheel speed delay")                  \
     X(real, acc_rate_hz, "sensor.acc_rate", "Hz", 0.0, 1e5, 0, "", "accelerometer sample rate, held in between (0: every tick)") \
@@ -71,12 +75,15 @@ typedef struct {
     op_real hold[4];                        /**< the held samples: omega_f, omega_r, a, T */
     op_real gnss_x_m, gnss_v_mps;           /**< the last fix (held) */
     op_real acc_sigma;                      /**< the accelerometer's noise per sample (from its density and rate) */
+    op_real torque_sigma;                   /**< the torque estimate's noise per sample (from its density and rate) */
 } op_sensors_state;
 
 extern const op_stage op_sensors_stage;
 
 void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s);
 void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_truth *in, op_meas *out);
+/** Ticks a delay of @p delay_s is at a tick of @p dt_s (rounded to the nearest tick). */
+int32_t op_sensors_delay_ticks(op_real delay_s, op_real dt_s);
 /** A standard normal number from the stage's generator (inversion of the normal law, Acklam's quantile). */
 op_real op_sensors_gauss(op_sensors_state *s);
 

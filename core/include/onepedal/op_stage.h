@@ -101,6 +101,7 @@ typedef struct {
     X(Fx_r_N, "N", "rear axle longitudinal force less its friction brake's B_r/r: the free-rolling resistance (not measurable: ideal sensing only)") \
     X(Fz_f_N, "N", "front axle load (not measurable: ideal sensing only)")           \
     X(mu_peak, "-", "peak friction the road offers the front tire, D*mu_scale (not measurable: ideal sensing only)") \
+    X(T_brake_r_Nm, "N*m", "magnitude of the rear friction brakes' torque (>= 0; the brake system's own pressure sensor)") \
     X(mu_hat, "-", "estimated peak friction of the front axle (an estimator's output; NaN without one)") \
     X(mu_conf, "-", "confidence of mu_hat in [0, 1] (an estimator's output; NaN without one)")
 
@@ -206,8 +207,10 @@ typedef struct {
     int32_t n_fields;
     size_t params_size;    /**< sizeof the params struct */
     size_t state_size;     /**< sizeof the state struct */
-    /** Cross-field check beyond the ranges (NULL: none); OP_OK or OP_ERR_BAD_INPUT. */
-    int32_t (*check)(const void *params);
+    /** Cross-field check beyond the ranges, the tick included (NULL: none); OP_OK or OP_ERR_BAD_INPUT.
+     *  On a refusal it sets *why (when why is not NULL) to a static sentence that names the scenario key
+     *  and the reason ("sensor.gnss_delay: longer than the delay line holds at this tick"). */
+    int32_t (*check)(const void *params, const char **why);
     void (*reset)(const void *params, void *state);
     op_sensor_step_fn sensor;
     op_estimator_step_fn estimator;

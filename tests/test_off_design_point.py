@@ -1,0 +1,157 @@
+"""Off the design point: the tick is a parameter, delays as long as a car has them, a braked rear wheel.
+
+Named scenarios, named checks. Each failed on the code before the change it names: a 1 ms tick
+refused with the ideal sensor, the wheel spinning for 29 s at 1 ms with the car's sensors, the
+observer taking a braked rear wheel for the car's speed.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import onepedal
+from onepedal import _core
+from onepedal.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from onepedal.scenario import ScenarioError, load_scenario
+
+TICKS = (0.001, 0.002, 0.005, 0.01, 0.02)
+
+
+def _run(name, dt, **over):
+    o = {"controller.sample_time": dt}
+    o.update(over)
+    return onepedal.simulate(name, overrides=o)
+
+
+def _deceleration(r, t0=1.2, t1=7.9):
+    t, v = r.trace["t"], r.trace["v"]
+    i0, i1 = np.searchsorted(t, t0), np.searchsorted(t, t1)
+    return -(v[i1] - v[i0]) / (t[i1] - t[i0])
+
+
+# --------------------------------------------------------------------------- the tick
+
+@pytest.mark.parametrize("name", ["paper-speed", "paper-position"])
+def test_ideal_sensing_converges_with_the_tick(name):
+    """Every default runs at 1-20 ms, and Table 2-3's metrics stay within 1 % of the 1 ms run."""
+    runs = {dt: _run(name, dt) for dt in TICKS}
+    ref = runs[0.001].metrics
+    for dt, r in runs.items():
+        assert r.ok, (dt, r.status)
+        for key in ("tracking_error_integral", "max_abs_error"):
+            assert r.metrics[key] == pytest.approx(ref[key], rel=0.01), (dt, key)
+        assert r.metrics["time_past_peak_slip"] == 0.0
+
+
+def test_a_key_of_an_unused_stage_is_not_checked_against_the_tick():
+    """The ideal sensor never reads sensor.gnss_delay: a 1 ms tick runs with its default 0.1 s (100 ticks)."""
+    r = _run("paper-speed", 0.001)
+    assert r.ok
+    assert not any("gnss_delay" in w for w in r.warnings)
+
+
+def test_cli_runs_a_built_in_at_one_millisecond(tmp_path, capsys):
+    """`onepedal run paper-speed --set controller.sample_time=0.001` was refused (exit 2)."""
+    code = main(["run", "paper-speed", "--set", "controller.sample_time=0.001", "--out", str(tmp_path / "o"),
+                 "--json", "--no-trace"])
+    assert code == EXIT_OK
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert m["status"] == "ok" if "status" in m else True
+
+
+def test_car_sensors_hold_at_every_tick():
+    """paper-speed-sensors with every default: no time past the peak slip at any tick where 10 ms has none
+    (29 s at 1 ms before), and mu_hat no worse than at 10 ms plus 0.1 (1.0 at 1 ms before)."""
+    runs = {dt: _run("paper-speed-sensors", dt) for dt in TICKS}
+    at10 = runs[0.01].metrics
+    assert at10["time_past_peak_slip"] == 0.0
+    for dt, r in runs.items():
+        assert r.ok, dt
+        assert r.metrics["time_past_peak_slip"] == 0.0, dt
+        assert r.metrics["mu_hat_max_abs_error"] <= at10["mu_hat_max_abs_error"] + 0.1, dt
+        assert r.metrics["tracking_error_integral"] == pytest.approx(at10["tracking_error_integral"], rel=0.03), dt
+
+
+def test_friction_fit_sees_windows_not_ticks():
+    """The fit's samples are means over estimator.fit_window: at 1 ms mu_hat no longer swings between its
+    bounds (1.05 -> 0.05 -> 0.82 within 50 ms before); its largest change over any 50 ms of the cruise is small."""
+    r = _run("paper-speed-sensors", 0.001)
+    t, mu = r.trace["t"], r.trace["mu_hat"]
+    keep = (t > 1.0) & (t < 19.0)  # the first cruise, before the 2.5 m/s^2 acceleration
+    m = mu[keep]
+    n = 50  # 50 ms at 1 ms
+    swing = max(float(np.max(m[i:i + n]) - np.min(m[i:i + n])) for i in range(0, len(m) - n, n))
+    assert swing < 0.2
+    assert np.min(mu[t > 1.0]) > 0.05  # never on the floor
+
+
+# --------------------------------------------------------------------------- delays
+
+def test_vehicle_sensor_delays_as_long_as_a_car_has_them():
+    """GNSS 0.3 s and CAN 50 ms at a 1 ms tick: accepted (the line holds 511 ticks)."""
+    assert _core.SENSOR_MAX_DELAY_TICKS == 511
+    r = _run("paper-speed-sensors", 0.001, **{"sensor.gnss_delay": 0.3, "sensor.wheel_delay": 0.05,
+                                              "sensor.acc_delay": 0.05, "sensor.torque_delay": 0.05,
+                                              "sim.t_end": 5.0})
+    assert r.ok
+
+
+@pytest.mark.parametrize("key", ["sensor.gnss_delay", "sensor.wheel_delay", "sensor.acc_delay", "sensor.torque_delay"])
+def test_a_delay_beyond_the_line_is_refused_naming_key_and_range(key):
+    """0.5 s at 0.5 ms is 1000 ticks: refused with the key and the allowed range, never shortened."""
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("paper-speed-sensors", {"controller.sample_time": 0.0005, "sim.t_end": 1.0, key: 0.5})
+    msg = str(e.value)
+    assert key in msg and "511" in msg and "allowed range [0, 0.2555] s" in msg
+
+
+def test_the_core_refuses_what_the_schema_refuses():
+    """The C check of the vehicle sensor refuses the same delay, naming the key (a run built without
+    the schema: the binding's compile step)."""
+    from onepedal.scenario import compile_scenario
+
+    sc = load_scenario("paper-speed-sensors", {"controller.sample_time": 0.001, "sim.t_end": 1.0,
+                                               "sensor.gnss_delay": 0.5})
+    c = compile_scenario(sc)
+    c.loop["sensor"]["dt_s"] = 0.0005  # 1000 ticks of the sensor: past the schema, straight into the core
+    with pytest.raises(ValueError, match="sensor.gnss_delay: more controller ticks than the sensor's delay line"):
+        _core.run(c.vehicle, c.powertrain, c.loop, c.config, c.profiles, c.x0, None)
+
+
+# --------------------------------------------------------------------------- a braked rear wheel
+
+_CAR = {"sensor.kind": "vehicle", "estimator.kind": "observer"}
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.001])
+def test_liftoff_on_ice_with_the_cars_sensors(dt):
+    """liftoff-ice with the car's sensors and the observer: at most 0.1 s past the peak slip (0.36 s before),
+    deceleration within 10 % of the ideal-sensing run (0.676 against 1.38 m/s^2 before), the speed estimate
+    within 0.2 m/s (1.47 before), mu_hat never near its floor (0.05 by 3 s before; the road is 0.15)."""
+    ideal = _run("liftoff-ice", dt)
+    car = _run("liftoff-ice", dt, **_CAR)
+    assert car.ok and ideal.ok
+    assert car.metrics["time_past_peak_slip"] <= 0.1
+    assert _deceleration(car) == pytest.approx(_deceleration(ideal), rel=0.10)
+    assert car.metrics["speed_estimate_max_abs_error"] < 0.2
+    assert np.nanmin(car.trace["mu_hat"][car.trace["t"] > 1.0]) > 0.1
+
+
+def test_the_braked_wheel_is_what_the_observer_must_not_trust():
+    """Sensitivity of the check above: an observer that takes the rear wheel whatever its brake does
+    (estimator.free_wheel_torque at its top) loses the speed, as the old one did."""
+    car = _run("liftoff-ice", 0.01, **_CAR, **{"estimator.free_wheel_torque": 1e4})
+    assert car.metrics["speed_estimate_max_abs_error"] > 0.5
+
+
+def test_the_fit_holds_while_the_speed_is_uncertain():
+    """Dead reckoning on the accelerometer alone (no GNSS, the rear wheel braked): the friction fit stops
+    updating once the slip's standard deviation passes estimator.fit_slip_std, and mu_conf says so."""
+    car = _run("liftoff-ice", 0.01, **_CAR, **{"sensor.gnss_rate": 0.0, "estimator.fit_slip_std": 0.002})
+    t, conf, mu = car.trace["t"], car.trace["mu_conf"], car.trace["mu_hat"]
+    late = t > 6.0
+    assert np.all(conf[late] < 0.5)  # the speed is not known well enough to confirm the estimate
+    assert np.ptp(mu[late]) < 1e-12  # and the estimate holds
+    assert np.min(mu[t > 1.0]) > 0.1
