@@ -155,3 +155,20 @@ def test_the_fit_holds_while_the_speed_is_uncertain():
     assert np.all(conf[late] < 0.5)  # the speed is not known well enough to confirm the estimate
     assert np.ptp(mu[late]) < 1e-12  # and the estimate holds
     assert np.min(mu[t > 1.0]) > 0.1
+
+
+# --------------------------------------------------------------------------- the position estimate
+
+@pytest.mark.parametrize("dt", [0.01, 0.001])
+def test_position_estimate_has_a_column_and_a_metric(dt):
+    """x_hat is a trace column and position_estimate_max_abs_error its metric: on paper-position-sensors the
+    GNSS-corrected position is unbiased and within 1.5 m (with the latency compensation's sign flipped, a
+    mutant no test caught before: mean -4.5 m, max 7.6 m)."""
+    r = _run("paper-position-sensors", dt)
+    e = r.trace["x_hat"] - r.trace["x"]
+    assert r.metrics["position_estimate_max_abs_error"] == pytest.approx(float(np.max(np.abs(e))), rel=1e-12)
+    assert r.metrics["position_estimate_max_abs_error"] < 1.5
+    assert abs(float(np.mean(e))) < 0.2
+    ideal = _run("paper-position", dt)
+    assert ideal.metrics["position_estimate_max_abs_error"] == 0.0
+    assert np.array_equal(ideal.trace["x_hat"], ideal.trace["x"])

@@ -208,6 +208,7 @@ void op_trace_row_loop(op_real *row, const op_tick_io *io, op_real T_req_Nm, int
     row[OP_TR_mu_hat] = in->k.mu_hat;
     row[OP_TR_mu_conf] = in->k.mu_conf;
     row[OP_TR_v_hat] = in->k.v_mps;
+    row[OP_TR_x_hat] = in->k.x_m;
     row[OP_TR_a_hat] = in->k.a_mps2;
     row[OP_TR_grade_hat] = in->k.grade_rad;
     row[OP_TR_Fz_f_hat] = in->k.Fz_f_N;
@@ -406,7 +407,7 @@ op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertra
     a->road_mu_min = INFINITY;
     /* friction estimation: the last drop of the road's friction and how long mu_hat took to find it */
     a->road_mu_prev = NAN;
-    a->mu_err_max = a->slip_after = a->v_err_max = 0.0;
+    a->mu_err_max = a->slip_after = a->v_err_max = a->x_err_max = 0.0;
     /* one-pedal driving: the furthest point reached and the largest roll back from it; the pedal's
      * travel; the body's jerk */
     a->x0 = a->x_last = a->x_far = x0[OP_X];
@@ -495,6 +496,7 @@ op_status op_sim_tick(op_sim *s, op_real *row)
             }
         }
         if (fabs(in->k.v_mps - y[OP_V]) > a->v_err_max) a->v_err_max = fabs(in->k.v_mps - y[OP_V]);
+        if (fabs(in->k.x_m - y[OP_X]) > a->x_err_max) a->x_err_max = fabs(in->k.x_m - y[OP_X]);
         if (isfinite(in->k.mu_hat)) {
             a->estimating = 1;
             if (fabs(in->k.mu_hat - road_mu) > a->mu_err_max) a->mu_err_max = fabs(in->k.mu_hat - road_mu);
@@ -555,6 +557,7 @@ void op_sim_metrics(const op_sim *s, op_real M[OP_N_METRICS])
     M[OP_M_min_road_mu] = isfinite(a->road_mu_min) ? a->road_mu_min : s->plant.pm.vp.D_f;
     M[OP_M_mu_hat_max_abs_error] = a->mu_err_max;
     M[OP_M_speed_estimate_max_abs_error] = a->v_err_max;
+    M[OP_M_position_estimate_max_abs_error] = a->x_err_max;
     /* a time metric is a tick count times dt, as the others */
     M[OP_M_friction_drop_detect_time] =
         !a->dropped || !a->estimating ? 0.0 : (op_real)((a->detected ? a->k_detect : s->k_end) - a->k_drop) * dt;

@@ -526,6 +526,45 @@ static void test_friction_estimator(void)
     CHECK(kn.v_mps == 20.0 && kn.Fz_f_N == 5000.0);
 }
 
+/* The friction fit's samples are windows of a physical length: exact readings of a loaded tire (slip 0.03)
+ * for 1 s, from a prior well off, at ticks of 1, 10, 20 and 40 ms (the last two longer than the 10 ms
+ * window, each tick a window of its own weighted by its length) leave the same confidence: the information
+ * per second is the tick's business, not the fit's. */
+static void test_friction_fit_window(void)
+{
+    const double dts[4] = {0.001, 0.01, 0.02, 0.04};
+    double conf[4];
+    int d;
+    for (d = 0; d < 4; ++d) {
+        op_friction_params p;
+        op_friction_state s;
+        op_knowledge kn;
+        const double v = 20.0, Fz = 5000.0, slip = 0.03, D = 0.8;
+        const double w = (v / (1.0 - slip)) / 0.282;
+        long i, n = (long)(1.0 / dts[d] + 0.5);
+        memset(&p, 0, sizeof p);
+        p.r_w_m = 0.282; p.J_w_kgm2 = 3.264; p.f_roll = 0.015; p.v_roll_eps_mps = 0.1; p.v_slip_eps_mps = 0.1;
+        p.B_model = 25.0; p.C_model = 1.5; p.mu_prior = 0.5; p.mu_prior_std = 0.5; p.mu_noise = 0.5;
+        p.window_s = 0.01; p.memory_s = 1e3; p.min_excitation = 0.05; p.min_speed_mps = 1.0; p.jump = 10.0;
+        p.mu_lo = 0.05; p.mu_hi = 1.5;
+        op_friction_reset(&p, &s);
+        for (i = 0; i <= n; ++i) {
+            op_meas m;
+            const double f = sin(p.C_model * atan(p.B_model * slip)), u = p.r_w_m * w / p.v_roll_eps_mps;
+            memset(&m, 0, sizeof m);
+            m.t_s = dts[d] * i;
+            m.v_mps = v;
+            m.omega_f_radps = w;
+            m.Fz_f_N = Fz;
+            m.T_hub_Nm = p.r_w_m * D * f * Fz + p.r_w_m * p.f_roll * Fz * (u / sqrt(1.0 + u * u));
+            op_friction_step(&p, &s, &m, &kn);
+        }
+        CHECK_NEAR(kn.mu_hat, D, 1e-3 + 0.3 * (1.0 - kn.mu_conf)); /* exact data: the fit goes to D */
+        conf[d] = 1.0 - kn.mu_conf; /* P / P0 */
+    }
+    for (d = 0; d < 4; ++d) CHECK_NEAR(conf[d], conf[1], 0.1 * conf[1]);
+}
+
 /* Stage `vehicle` (sensor): exact encoders without noise, a delay line, a held GNSS fix, unmeasured
  * channels NaN, and the same seed giving the same noise. */
 static void sensors_params(op_sensors_params *p)
@@ -677,6 +716,35 @@ static void test_sensor_long_delays(void)
     /* the same delay at a 10 ms tick is 60 ticks: fine */
     p.dt_s = 0.01;
     CHECK(op_sensors_stage.check(&p, &why) == OP_OK);
+    /* noise as densities: per sample, density sqrt(rate / 2) at the tick's rate, whatever the tick */
+    {
+        const double dts[2] = {0.01, 0.001};
+        int d;
+        for (d = 0; d < 2; ++d) {
+            double sT = 0.0, sT2 = 0.0, sa = 0.0, sa2 = 0.0;
+            const long n = 40000;
+            long j;
+            sensors_params(&p);
+            p.dt_s = dts[d];
+            p.wheel_delay_s = p.acc_delay_s = p.torque_delay_s = 0.0;
+            p.gnss_rate_hz = 0.0;
+            p.torque_density = 0.7;
+            p.acc_density = 0.007;
+            op_sensors_reset(&p, &s);
+            memset(&tr, 0, sizeof tr);
+            for (j = 0; j < n; ++j) {
+                tr.t_s = dts[d] * j;
+                tr.T_hub_Nm = 100.0;
+                op_sensors_step(&p, &s, &tr, &m);
+                sT += m.T_hub_Nm - 100.0;
+                sT2 += (m.T_hub_Nm - 100.0) * (m.T_hub_Nm - 100.0);
+                sa += m.a_mps2;
+                sa2 += m.a_mps2 * m.a_mps2;
+            }
+            CHECK_NEAR(sqrt(sT2 / n - (sT / n) * (sT / n)), 0.7 * sqrt(0.5 / dts[d]), 0.02 * 0.7 * sqrt(0.5 / dts[d]));
+            CHECK_NEAR(sqrt(sa2 / n - (sa / n) * (sa / n)), 0.007 * sqrt(0.5 / dts[d]), 0.02 * 0.007 * sqrt(0.5 / dts[d]));
+        }
+    }
 }
 
 /* The sensors' normal numbers: mean 0, variance 1, the tails of a normal law, over 200,000 draws. */
@@ -734,6 +802,88 @@ static void test_acc_noise_density(void)
             CHECK_NEAR(sqrt(sum2 / n - (sum / n) * (sum / n)), want, 0.02 * want); /* > 4 standard errors */
         }
     }
+}
+
+/* Stage `observer` with a braked rear wheel: the car cruises at 10 m/s (accelerometer exact), the rear
+ * wheel reads 8 m/s while its brakes carry 100 N*m and for 0.2 s after they release (it spins back up), then
+ * 10 m/s again. The wheel is not taken for the car's speed while braked nor within wheel_settle after. */
+static void test_observer_braked_wheel(void)
+{
+    op_observer_params p;
+    op_observer_state s;
+    op_meas m;
+    op_knowledge k;
+    const double r = 0.282, v = 10.0;
+    double worst = 0.0;
+    long i;
+    memset(&p, 0, sizeof p);
+    p.m_kg = 1346.0; p.lf_m = 1.2; p.lr_m = 1.5; p.h_cg_m = 0.5; p.h_a_m = 0.6; p.cd = 0.3; p.area_m2 = 2.2;
+    p.rho_kgpm3 = 1.2; p.g_mps2 = 9.81;
+    p.acc_density = 0.007; p.grade_walk = 0.2; p.bias_walk = 1e-3; p.bias_prior_std = 0.05;
+    p.use_model = 0; p.model_force_density = 14.0; p.model_slip_gate = 0.03; p.wheel_density = 0.0028;
+    p.free_wheel_torque_Nm = 20.0; p.wheel_settle_s = 0.3; p.fit_slip_std = 0.01; p.warmup_s = 1e9;
+    p.fr.r_w_m = r; p.fr.J_w_kgm2 = 3.264; p.fr.f_roll = 0.015; p.fr.v_roll_eps_mps = 0.1; p.fr.v_slip_eps_mps = 0.1;
+    p.fr.mu_prior = 0.5; p.fr.mu_prior_std = 0.5; p.fr.mu_noise = 0.05; p.fr.window_s = 0.01; p.fr.memory_s = 0.3;
+    p.fr.mu_lo = 0.05; p.fr.mu_hi = 1.5; p.fr.B_model = 25.0; p.fr.C_model = 1.5;
+    op_observer_reset(&p, &s);
+    memset(&m, 0, sizeof m);
+    for (i = 0; i <= 400; ++i) { /* 4 s at 10 ms: braked from 1 s to 2 s, the wheel slow until 2.2 s */
+        const double t = 0.01 * i;
+        const int braked = t >= 1.0 && t < 2.0, slow = t >= 1.0 && t < 2.2;
+        m.t_s = t;
+        m.omega_f_radps = v / r;
+        m.omega_r_radps = (slow ? 8.0 : v) / r;
+        m.a_mps2 = 0.0;
+        m.T_hub_Nm = 50.0;
+        m.T_brake_r_Nm = braked ? 100.0 : 0.0;
+        m.x_m = m.v_mps = NAN;
+        op_observer_step(&p, &s, &m, &k);
+        if (fabs(k.v_mps - v) > worst) worst = fabs(k.v_mps - v);
+        if (t > 1.05 && t < 2.2) CHECK(!s.wheel_used);
+    }
+    CHECK(worst < 0.01);
+    CHECK(s.wheel_used); /* and the wheel is used again once it rolls */
+}
+
+/* The observer's tuning is physical: the same readings at 10 ms and at 1 ms leave the filter as sure of the
+ * speed and of the bias (its variances after 5 s agree within 15 %), the wheel's and the powertrain model's
+ * noise being densities. */
+static void test_observer_tick_independent(void)
+{
+    double Pv[2], Pb[2];
+    int d;
+    for (d = 0; d < 2; ++d) {
+        const double dt = d == 0 ? 0.01 : 0.001;
+        op_observer_params p;
+        op_observer_state s;
+        op_meas m;
+        op_knowledge k;
+        long i, n = (long)(5.0 / dt + 0.5);
+        memset(&p, 0, sizeof p);
+        p.m_kg = 1346.0; p.lf_m = 1.2; p.lr_m = 1.5; p.h_cg_m = 0.5; p.h_a_m = 0.6; p.cd = 0.3; p.area_m2 = 2.2;
+        p.rho_kgpm3 = 1.2; p.g_mps2 = 9.81;
+        p.acc_density = 0.007; p.grade_walk = 0.2; p.bias_walk = 1e-3; p.bias_prior_std = 0.05;
+        p.use_model = 1; p.model_force_density = 14.0; p.model_slip_gate = 0.03; p.wheel_density = 0.0028;
+        p.free_wheel_torque_Nm = 20.0; p.wheel_settle_s = 0.3; p.fit_slip_std = 0.01; p.warmup_s = 1e9;
+        p.fr.r_w_m = 0.282; p.fr.J_w_kgm2 = 3.264; p.fr.f_roll = 0.015; p.fr.v_roll_eps_mps = 0.1;
+        p.fr.v_slip_eps_mps = 0.1; p.fr.mu_prior = 0.5; p.fr.mu_prior_std = 0.5; p.fr.mu_noise = 0.05;
+        p.fr.window_s = 0.01; p.fr.memory_s = 0.3; p.fr.mu_lo = 0.05; p.fr.mu_hi = 1.5; p.fr.B_model = 25.0;
+        p.fr.C_model = 1.5;
+        op_observer_reset(&p, &s);
+        memset(&m, 0, sizeof m);
+        for (i = 0; i <= n; ++i) {
+            m.t_s = dt * i;
+            m.omega_f_radps = m.omega_r_radps = 10.0 / 0.282;
+            m.a_mps2 = 0.0;
+            m.T_hub_Nm = 100.0;
+            m.x_m = m.v_mps = NAN;
+            op_observer_step(&p, &s, &m, &k);
+        }
+        Pv[d] = sqrt(s.P[0]);
+        Pb[d] = sqrt(s.P[8]);
+    }
+    CHECK_NEAR(Pv[1], Pv[0], 0.15 * Pv[0]);
+    CHECK_NEAR(Pb[1], Pb[0], 0.15 * Pb[0]);
 }
 
 /* Stage `observer`: on readings the model's own plant produces (a constant torque up a 3 % grade,
@@ -1034,6 +1184,9 @@ int main(void)
     test_vehicle_sensors();
     test_gauss();
     test_sensor_long_delays();
+    test_friction_fit_window();
+    test_observer_braked_wheel();
+    test_observer_tick_independent();
     test_acc_noise_density();
     test_observer();
     test_motor();

@@ -59,6 +59,7 @@ extern "C" {
     X(mu_hat, "-", "the estimator's peak friction of the front axle (NaN without a friction estimator)") \
     X(mu_conf, "-", "confidence of mu_hat in [0, 1] (NaN without a friction estimator)")       \
     X(v_hat, "m/s", "speed the controller knows (the estimator's; v with ideal sensing)")       \
+    X(x_hat, "m", "position the controller knows (the estimator's; x with ideal sensing)")     \
     X(a_hat, "m/s^2", "acceleration the controller knows")                                       \
     X(grade_hat, "rad", "road slope the controller knows")                                       \
     X(Fz_f_hat, "N", "front load the controller knows")                                          \
@@ -102,6 +103,7 @@ enum {
     X(time_past_peak_slip, "s", "time with |slip_f| beyond the Magic Formula's peak slip tan(pi/(2C))/B (wheel spinning up or locking)") \
     X(min_road_mu, "-", "least peak friction the road offered the front tire over the run, D*mu_scale")     \
     X(speed_estimate_max_abs_error, "m/s", "max |v_hat - v|: the speed the controller knew against the plant's (0 with ideal sensing)") \
+    X(position_estimate_max_abs_error, "m", "max |x_hat - x|: the position the controller knew against the plant's (0 with ideal sensing)") \
     X(mu_hat_max_abs_error, "-", "max |mu_hat - mu_road| over the ticks with an estimate (0 without a friction estimator)") \
     X(friction_drop_detect_time, "s", "time from the last drop of the road's peak friction by more than 20% within a tick to mu_hat within 20% of the new value (the rest of the run if never; 0 without a drop or an estimator)") \
     X(peak_slip_after_drop, "-", "max |slip_f| from the last drop of the road's peak friction by more than 20% on (0 without a drop)") \
@@ -248,7 +250,7 @@ typedef struct {
     op_real prev[7];   /**< |e|, |T|, |T w|, max(Tw,0), max(-Tw,0), battery power, regen power at the previous tick */
     op_real prev_e2, prev_dT2, integ[7], e2, dT2;
     int64_t n_sat, n_above, n_past_peak, n_jerk; /**< tick counts of the time metrics (time = count * dt) */
-    op_real slip_peak, road_mu_min, road_mu_prev, mu_err_max, slip_after, v_err_max;
+    op_real slip_peak, road_mu_min, road_mu_prev, mu_err_max, slip_after, v_err_max, x_err_max;
     op_real x0, x_last, x_far, rollback, pedal_prev, pedal_travel, a_prev, jerk2, E_brake, P_brake_left, plant_steps;
     int32_t dropped, detected, estimating, k_drop, k_detect;
     op_real M[OP_N_METRICS]; /**< the maxima and finals recorded so far */
