@@ -136,9 +136,15 @@ def test_batch_counts_the_runs_that_spin():
     b = onepedal.simulate_batch("paper-speed", {"tire.D": np.linspace(0.2, 1.0, 9)})
     spins = int(np.sum(b.metrics["time_past_peak_slip"] > 0))
     assert spins >= 1
-    assert any(w.startswith(f"{spins} of 9 runs") for w in b.warnings)
+    assert any(w.startswith(f"{spins} of 9 runs: the front wheel past") for w in b.warnings)
     over = int(np.sum(0.45 > b.metrics["min_road_mu"]))
-    assert any(w.startswith(f"{over} of 9 runs had controller.mu_usable") for w in b.warnings)
+    assert any(w.startswith(f"{over} of 9 runs: controller.mu_usable") for w in b.warnings)
+    # and per run, as a single run would warn: the flag columns
+    assert np.array_equal(b.flags["past_peak_slip"], b.metrics["time_past_peak_slip"] > 0)
+    assert np.array_equal(b.flags["mu_usable_above_road"], 0.45 > b.metrics["min_road_mu"])
+    for i in range(9):
+        r = onepedal.simulate("paper-speed", overrides={"tire.D": float(np.linspace(0.2, 1.0, 9)[i])}, trace=False)
+        assert any("past the tire's peak slip" in w for w in r.warnings) == bool(b.flags["past_peak_slip"][i])
 
 
 def test_validate_warns_when_mu_usable_exceeds_the_road(capsys):

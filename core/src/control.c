@@ -125,7 +125,15 @@ void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op
     out->error = 0.0;
     out->saturated = 0;
     out->T_req_Nm = T;
-    out->Fxf_cmd_N = T / m->r_w_m; /* the force the demand implies at steady rolling */
+    {
+        /* the tire force the demand asks for: op_inverse_torque_c inverted, with the acceleration that force
+         * produces (T is affine in F: T = F (r + J / (m r)) + roll - J F_N / (m r)), so that |Fxf_cmd| <= F_max
+         * exactly when lo <= T <= hi below */
+        const op_real u = m->r_w_m * in->k.omega_f_radps / m->v_roll_eps_mps;
+        const op_real roll = m->r_w_m * m->f_roll * d.Fz_f_N * g->cos_grade * (u / sqrt(1.0 + u * u));
+        const op_real jr = m->J_w_kgm2 / (m->m_kg * m->r_w_m);
+        out->Fxf_cmd_N = (T - roll + jr * d.F_N) / (m->r_w_m + jr);
+    }
     out->T_rear_Nm = 0.0;
     out->Fmax_r_N = NAN;
     if (isfinite(Fmax_N)) {

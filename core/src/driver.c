@@ -130,8 +130,10 @@ void op_pedal_map_tick(const op_pedal_map_params *p, op_pedal_map_state *s, cons
     }
     s->have = 1;
     s->T_prev_Nm = T;
-    /* the inverter's regen fades with the motor's speed, at once (after the jerk limit) */
-    T_out = s->hold ? T : op_pedal_regen_fade_to(p, T, p->r_w_m * in->k.omega_f_radps, T_grade);
+    /* the regen fades near standstill, at once (after the jerk limit): with the vehicle's speed and direction as
+     * the driver stage knows them, never a locked or reversed wheel's (a front wheel locked on ice turning
+     * backwards made the faded regen a drive torque with the pedal released) */
+    T_out = s->hold ? T : op_pedal_regen_fade_to(p, T, v, T_grade);
     out->x_ref_m = out->v_ref_mps = out->a_ref_mps2 = NAN; /* no reference: the pedal decides */
     out->demand = 1;
     out->T_dem_Nm = T_out;

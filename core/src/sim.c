@@ -136,6 +136,7 @@ static void record_metrics(op_real *M, op_metrics_acc *acc, int32_t k, op_real d
     if (fabs(o->slip_f) > M[OP_M_max_abs_slip_front]) M[OP_M_max_abs_slip_front] = fabs(o->slip_f);
     if (fabs(o->slip_r) > M[OP_M_max_abs_slip_rear]) M[OP_M_max_abs_slip_rear] = fabs(o->slip_r);
     M[OP_M_final_error] = e;
+    if (k == 0) M[OP_M_initial_error] = e;
     M[OP_M_final_speed] = y[OP_V];
 }
 
@@ -179,6 +180,7 @@ void op_trace_row_plant(op_real *row, op_real t_s, const op_plant_run *pr)
     row[OP_TR_omega_f] = y[OP_WF];
     row[OP_TR_omega_r] = y[OP_WR];
     row[OP_TR_torque] = y[OP_T];
+    row[OP_TR_torque_rate] = y[OP_DT];
     row[OP_TR_Fx_f] = o->Fx_f_N;
     row[OP_TR_Fx_r] = o->Fx_r_N;
     row[OP_TR_Fz_f] = o->Fz_f_N;

@@ -10,6 +10,8 @@ from . import stages as _stages
 from .simulate import Result, simulate
 from .batch import BatchResult, simulate_batch, simulate_many
 from .store import ResultError, load_batch, load_result
+from . import invariants
+from .invariants import check
 
 #: Metrics of every run, as (name, unit, description), in the C core's order (op_sim.h).
 METRICS = _simulate.METRICS
@@ -25,4 +27,4 @@ CONTROLLERS = {name: st.summary for name, st in STAGES["controller"].items()}
 
 __all__ = ["simulate", "simulate_batch", "simulate_many", "BatchResult", "Result", "load_result", "load_batch",
            "ResultError", "Scenario", "ScenarioError", "load_scenario", "list_scenarios", "CONTROLLERS", "STAGES",
-           "METRICS", "TRACE_COLUMNS", "__version__"]
+           "METRICS", "TRACE_COLUMNS", "check", "invariants", "__version__"]

@@ -82,12 +82,15 @@ class BatchResult:
     traces : list of dict, optional
         Per run, column name -> array (only when run with ``trace=True``).
     warnings : list of str
-        Counts of runs a user would want to know about (usable friction above the
-        road's, the wheel past its peak slip), and warnings of the base scenario.
+        Counts of runs a user would want to know about (one line per flag that some run has),
+        and warnings of the base scenario.
     scenario : ndarray of str, optional
         The scenario's name, per run.
     controller : ndarray of str, optional
         The controller, per run.
+    flags : dict, optional
+        Flag name -> boolean array, per run (``onepedal.checks.FLAGS``: what a single run would warn
+        about); columns ``flag_<name>`` of the batch table.
     """
 
     metrics: dict[str, np.ndarray]
@@ -98,6 +101,7 @@ class BatchResult:
     warnings: list = field(default_factory=list)
     scenario: np.ndarray | None = None
     controller: np.ndarray | None = None
+    flags: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> np.ndarray:
@@ -125,7 +129,7 @@ class BatchResult:
         return (same_cols(self.metrics, other.metrics) and same(self.status, other.status) and
                 np.array_equal(self.t_end, other.t_end) and same_cols(self.params, other.params) and
                 self.warnings == other.warnings and same(self.scenario, other.scenario) and
-                same(self.controller, other.controller) and traces_same)
+                same(self.controller, other.controller) and same_cols(self.flags, other.flags) and traces_same)
 
     __hash__ = None
 
@@ -402,7 +406,7 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     -------
     BatchResult
     """
-    from .checks import scenario_warnings
+    from .checks import flag_warnings, run_flags, scenario_warnings
 
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise ScenarioError([f"workers must be an integer >= 1, got {workers!r}"], "simulate_batch")
@@ -463,17 +467,11 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
     # varied keys the run never reads are named like a --set key (overrides included)
     warn = [w for w in scenario_warnings(sc, kind, overrides=list(sc._overrides or []) + list(arrays))
             if not w.startswith("controller.mu_usable")]
-    # as a single run's warning: with mu_source known or estimated, F_max does not follow mu_usable
-    over = (mu_u > mets["min_road_mu"] * (1 + 1e-12)) & (sc.controller.mu_source == "constant")
-    if np.any(over):
-        warn.append(f"{int(over.sum())} of {n} runs had controller.mu_usable above the least peak friction the road "
-                    f"offered (metric min_road_mu): the controller may ask for more than the tire can carry")
-    past = mets["time_past_peak_slip"] > 0
-    if np.any(past):
-        warn.append(f"{int(past.sum())} of {n} runs had the front wheel past the tire's peak slip (metric "
-                    f"time_past_peak_slip > 0): it spun up or locked")
+    # what a single run warns about, per run (the same decision from the same metrics: checks.run_flags)
+    flags = run_flags(mets, mu_u, sc.controller.mu_source)
+    warn += flag_warnings(flags, n)
     return BatchResult(mets, names, t_end, {k: v.copy() for k, v in arrays.items()}, traces, warn,
-                       scenario=np.full(n, sc.name).astype(str), controller=np.full(n, kind).astype(str))
+                       scenario=np.full(n, sc.name).astype(str), controller=np.full(n, kind).astype(str), flags=flags)
 
 
 def _metric_columns(metrics: np.ndarray) -> dict[str, np.ndarray]:
@@ -515,7 +513,7 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
         :func:`onepedal.simulate` warns of each run, as ``scenarios[i] (name): warning``.
     """
     _registered_only(controller)
-    from .checks import run_warnings, scenario_warnings
+    from .checks import run_flags, run_warnings, scenario_warnings
 
     compiled, names, kinds, scs = [], [], [], []
     for i, s in enumerate(scenarios):
@@ -555,5 +553,8 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
     for i, (sc, kind) in enumerate(zip(scs, kinds)):
         run_i = {k: v[i] for k, v in mets.items()}
         warn += [f"scenarios[{i}] ({sc.name}): {w}" for w in scenario_warnings(sc, kind) + run_warnings(run_i, sc, kind)]
+    per_run = [run_flags({k: v[i:i + 1] for k, v in mets.items()}, sc.controller.mu_usable, sc.controller.mu_source)
+               for i, sc in enumerate(scs)]
+    flags = {name: np.concatenate([f[name] for f in per_run]) for name in per_run[0]}
     return BatchResult(mets, _status_names(status), t_end, {"index": np.arange(n)}, traces, warn,
-                       scenario=np.array(names, dtype=str), controller=np.array(kinds, dtype=str))
+                       scenario=np.array(names, dtype=str), controller=np.array(kinds, dtype=str), flags=flags)

@@ -13,7 +13,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-__all__ = ["scenario_warnings", "run_warnings", "road_mu_range", "unused_keys", "peak_slip"]
+__all__ = ["scenario_warnings", "run_warnings", "road_mu_range", "unused_keys", "peak_slip", "FLAGS", "run_flags",
+           "flag_warnings"]
 
 
 def peak_slip(B: float, C: float) -> float:
@@ -231,8 +232,15 @@ def _default(table: str, key: str) -> Any:
 
 
 def run_warnings(metrics: dict, sc: Any, controller: str | None = None) -> list[str]:
-    """Warnings from a finished run's metrics (the wheel past the tire's peak slip)."""
+    """Warnings from a finished run's metrics (the wheel past the tire's peak slip, a reference that does not
+    start where the car does)."""
     out = []
+    e0 = float(metrics.get("initial_error", 0.0))
+    if abs(e0) > INITIAL_ERROR_TOL:
+        what, unit = ("v(0) - v_ref(0)", "m/s") if sc.mode == "speed" else ("x(0) - x_ref(0)", "m")
+        out.append(f"the reference does not start where the car does: {what} = {e0:.6g} {unit} (initial.v0 = "
+                   f"{sc.initial.v0:g} m/s, initial.x0 = {sc.initial.x0:g} m); the first seconds measure a catch-up, "
+                   f"not the tracking (metric initial_error)")
     t_past = float(metrics.get("time_past_peak_slip", 0.0))
     if t_past > 0.0:
         sp = peak_slip(sc.tire.B, sc.tire.C)
@@ -244,4 +252,60 @@ def run_warnings(metrics: dict, sc: Any, controller: str | None = None) -> list[
         out.append(f"the front wheel was past the tire's peak slip ({sp:.3g}) for {t_past:g} s, peak |slip_f| "
                    f"{metrics['max_abs_slip_front']:.3g}: it spun up or locked (least road friction "
                    f"{metrics['min_road_mu']:.3g}, {fmax})")
+    return out
+
+
+#: Per-run flags of a finished run, decided from its metrics alone (so that a batch, a sweep and a single
+#: run flag the same runs): name -> what a flagged run did. Batch and sweep tables have a column
+#: ``flag_<name>`` (1: flagged) per flag; a single run's warnings say the same in a sentence.
+FLAGS = {
+    "mu_usable_above_road": "controller.mu_usable above the least peak friction the road offered (metric min_road_mu), "
+                            "with controller.mu_source = 'constant': the controller may ask for more than the tire "
+                            "can carry",
+    "past_peak_slip": "the front wheel past the tire's peak slip (metric time_past_peak_slip > 0): it spun up or locked",
+    "initial_error": "the reference does not start where the car does (metric initial_error): the first seconds "
+                     "measure a catch-up, not the tracking",
+}
+
+#: |initial_error| above this (m/s or m) is flagged: far above the rounding of v_ref(0) = initial.v0.
+INITIAL_ERROR_TOL = 1e-6
+
+
+def run_flags(metrics: Any, mu_usable: Any, mu_source: str) -> dict:
+    """The flags of runs from their metrics (:data:`FLAGS`).
+
+    Parameters
+    ----------
+    metrics : Mapping
+        Metric name -> value or array of values (``Result.metrics``, ``BatchResult.metrics``).
+    mu_usable : float or array_like
+        ``controller.mu_usable`` of each run.
+    mu_source : str
+        ``controller.mu_source`` (the flag on mu_usable applies to 'constant' only: otherwise F_max follows
+        the road's friction or its estimate).
+
+    Returns
+    -------
+    dict
+        Flag name -> boolean array (one value per run).
+    """
+    t_past = np.atleast_1d(np.asarray(metrics["time_past_peak_slip"], dtype=float))
+    n = t_past.shape[0]
+    mu_min = np.atleast_1d(np.asarray(metrics["min_road_mu"], dtype=float))
+    mu_u = np.broadcast_to(np.asarray(mu_usable, dtype=float), (n,))
+    e0 = np.atleast_1d(np.asarray(metrics["initial_error"], dtype=float))
+    return {
+        "mu_usable_above_road": (mu_u > mu_min * (1 + 1e-12)) & (mu_source == "constant"),
+        "past_peak_slip": t_past > 0.0,
+        "initial_error": np.abs(e0) > INITIAL_ERROR_TOL,
+    }
+
+
+def flag_warnings(flags: dict, n: int) -> list:
+    """One summary line per flag that some run has: ``"12 of 4096 runs: <what>"``."""
+    out = []
+    for name, what in FLAGS.items():
+        k = int(np.count_nonzero(flags.get(name, ())))
+        if k:
+            out.append(f"{k} of {n} runs: {what} (column flag_{name})")
     return out

@@ -15,6 +15,7 @@ EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_CHECK = 4
 
 EPILOG_MAIN = """examples:
   onepedal list                                  # built-in scenarios, controllers, drive cycles
@@ -44,6 +45,10 @@ with --json the metrics go to stdout and files are written only when --out is gi
 warnings (a usable friction above the road's, keys with no effect, a wheel past its
 peak slip) go to stderr and into metrics.json. a bad scenario exits 2 and writes
 nothing; a run that diverges exits 3 and keeps the results up to the stop.
+--check checks the run's physical invariants (onepedal.invariants: finite values, x the
+integral of v, |mu| within the road's peak, the law's bound, a released pedal never drives,
+time past the peak slip per friction change, every metric against the trace) and prints one
+line per invariant to stderr; a violated invariant exits 4, after the results are written.
 """
 EPILOG_LIST = """examples:
   onepedal list
@@ -277,7 +282,16 @@ def _cmd_run(args) -> int:
             return EXIT_BAD_INPUT
     sc = load_scenario(args.scenario, _parse_sets(args.set))
     # simulate validates and compiles first: bad input raises before anything is written
-    res = simulate(sc, controller=args.controller, trace=write and not args.no_trace)
+    res = simulate(sc, controller=args.controller, trace=(write and not args.no_trace) or args.check)
+    report = None
+    if args.check:  # on the trace in memory (written only where asked for)
+        import dataclasses
+
+        from .invariants import check
+
+        report = check(res)
+        if args.no_trace:
+            res = dataclasses.replace(res, trace={})
     paths = res.write(out, fmt=args.format) if write else {}
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -285,10 +299,17 @@ def _cmd_run(args) -> int:
         sys.stdout.write(paths["metrics"].read_text() if paths else json.dumps(res.metrics_json(), indent=2) + "\n")
     elif not args.quiet:
         print("\n".join(_summary(res, paths)))
+    if report is not None:
+        for line in report.lines():
+            print(f"check: {line}", file=sys.stderr)
     if not res.ok:
         print(f"run stopped early: {res.status} at t = {res.t_end:g} s (results up to then were written)",
               file=sys.stderr)
         return EXIT_DIVERGED
+    if report is not None and not report.ok:
+        print(f"check: {len(report.violations)} invariant{'s' * (len(report.violations) != 1)} violated",
+              file=sys.stderr)
+        return EXIT_CHECK
     return EXIT_OK
 
 
@@ -449,6 +470,8 @@ def _cmd_sweep(args) -> int:
         st = ", ".join(f"{k} {v}" for k, v in s.get("status", {}).items())
         print(f"{res.n_runs} runs in {res.n_chunks} chunks ({res.chunks_done_now} run now, {res.wall_s:.1f} s); "
               f"status: {st}")
+        for w in s.get("warnings", []):
+            print(f"warning: {w}", file=sys.stderr)
         for ctl, d in s.get("controllers", {}).items():
             q = d["quantiles"]
             line = "; ".join(f"{m} p5 {v['p5']:.4g} p50 {v['p50']:.4g} p95 {v['p95']:.4g}"
@@ -511,6 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-trace", action="store_true", help="metrics only")
     s.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
+    s.add_argument("--check", action="store_true",
+                   help="check the run's physical invariants (onepedal.invariants); exit 4 if one is violated")
     s.set_defaults(func=_cmd_run)
 
     s = sub.add_parser("compare", help="league table of controllers on scenarios", epilog=EPILOG_COMPARE,

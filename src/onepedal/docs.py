@@ -288,6 +288,7 @@ def cli_reference() -> str:
          "Every command prints its examples with `--help`. Exit codes: "
          f"`{cli.EXIT_OK}` ok, `{cli.EXIT_BAD_INPUT}` bad input (scenario, key, value, file: nothing is written), "
          f"`{cli.EXIT_DIVERGED}` the run diverged or stopped early (results up to then are written), "
+         f"`{cli.EXIT_CHECK}` `run --check` found a physical invariant violated (results are written), "
          f"`{cli.EXIT_ERROR}` unexpected error.", "",
          "Scenario keys, units, ranges and defaults: [scenarios.md](scenarios.md).", "",
          "```text", parser.format_help().rstrip(), "```", ""]

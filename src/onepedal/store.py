@@ -15,8 +15,8 @@ metrics, status, t_end and warnings, the same trace arrays bit for bit, and a sc
 key is the one that was run. The one difference: a CSV profile's path names the copy in
 ``profiles/``, so a run with a CSV profile compares unequal to the original Result although its
 numbers are the same. A batch table (:meth:`~onepedal.BatchResult.write`) has one row per
-run: the varied parameters, then ``scenario``, ``controller``, ``status``, ``t_end`` and every
-metric; :func:`load_batch` reads it back into a :class:`~onepedal.BatchResult`.
+run: the varied parameters, then ``scenario``, ``controller``, ``status``, ``t_end``, every
+metric and one ``flag_<name>`` column (0 or 1) per flag of ``onepedal.checks.FLAGS``; :func:`load_batch` reads it back into a :class:`~onepedal.BatchResult`.
 """
 from __future__ import annotations
 
@@ -355,6 +355,8 @@ def _batch_columns(b: Any) -> dict[str, np.ndarray]:
     cols["t_end"] = np.asarray(b.t_end, dtype=float)
     for k, v in b.metrics.items():
         cols[k] = np.asarray(v, dtype=np.int64 if k in INTEGER_METRICS else float)
+    for k, v in (b.flags or {}).items():
+        cols[f"flag_{k}"] = np.asarray(v, dtype=np.int64)
     return cols
 
 
@@ -523,8 +525,17 @@ def load_batch(path: str | Path) -> BatchResult:
             raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a whole number")
     metrics = {k: (raw[k].astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
                for k in metric_names}
+    flag_cols = [k for k in raw if k.startswith("flag_")]
+    for k in flag_cols:
+        v = raw[k]
+        ok = np.isfinite(v) & ((v == 0) | (v == 1))
+        if not np.all(ok):
+            i = int(np.argmin(ok))
+            raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a flag (0 or 1)")
+    flags = {k[len("flag_"):]: raw[k] == 1 for k in flag_cols}
     params = {k: (v.astype(np.int64) if k == "index" else np.asarray(v, dtype=float))
-              for k, v in raw.items() if k not in metric_names and k not in _TEXT_COLUMNS and k != "t_end"}
+              for k, v in raw.items() if k not in metric_names and k not in _TEXT_COLUMNS and k != "t_end"
+              and not k.startswith("flag_")}
 
     def text(k):  # a column the writer filled with "" (a BatchResult without it) reads back as None
         if k not in raw or (len(raw[k]) and not any(raw[k].tolist())):
@@ -532,7 +543,7 @@ def load_batch(path: str | Path) -> BatchResult:
         return np.asarray(raw[k], dtype=str)
 
     return BatchResult(metrics, text("status"), np.asarray(raw["t_end"], dtype=float), params, None, warnings,
-                       scenario=text("scenario"), controller=text("controller"))
+                       scenario=text("scenario"), controller=text("controller"), flags=flags)
 
 
 def _is_float(v: str) -> bool:

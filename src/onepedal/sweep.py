@@ -469,6 +469,8 @@ def run_chunk(task: dict) -> dict:
         cols[k] = v
     for m in task["metrics"]:
         cols[m] = np.asarray(res.metrics[m], dtype=float)
+    for name, v in res.flags.items():  # what a single run would warn about (onepedal.checks.FLAGS)
+        cols[f"flag_{name}"] = np.asarray(v, dtype=np.int64)
     cols["status"] = np.asarray(res.status, dtype=object)
     cols["t_end"] = np.asarray(res.t_end, dtype=float)
     return {"index": task["index"], "columns": cols, "seconds": time.perf_counter() - t0}
@@ -598,15 +600,22 @@ def _write_json(path: Path, obj: dict) -> None:
 
 
 def summarize(table) -> dict:
-    """Failure counts by status and metric quantiles (5 %, 50 %, 95 %) per controller, over the ok runs."""
+    """Failure counts by status, flag counts with their warnings, and metric quantiles (5 %, 50 %, 95 %) per
+    controller over the ok runs."""
     import pyarrow.compute as pc
 
-    out: dict = {"runs": table.num_rows, "status": {}, "controllers": {}}
+    from .checks import flag_warnings
+
+    out: dict = {"runs": table.num_rows, "status": {}, "flags": {}, "warnings": [], "controllers": {}}
     st = table.column("status").to_pylist()
     for s in sorted(set(st)):
         out["status"][s] = st.count(s)
+    flag_cols = [c for c in table.column_names if c.startswith("flag_")]
+    flags = {c[len("flag_"):]: table.column(c).to_numpy(zero_copy_only=False) == 1 for c in flag_cols}
+    out["flags"] = {k: int(np.count_nonzero(v)) for k, v in flags.items()}
+    out["warnings"] = flag_warnings(flags, table.num_rows)
     skip = {"run_id", "scenario", "controller", "seed", "status", "t_end"}
-    metric_cols = [c for c in table.column_names if c not in skip and "." not in c]
+    metric_cols = [c for c in table.column_names if c not in skip and "." not in c and not c.startswith("flag_")]
     for ctl in sorted(set(table.column("controller").to_pylist())):
         sub = table.filter(pc.and_(pc.equal(table.column("controller"), ctl), pc.equal(table.column("status"), "ok")))
         q = {}

@@ -246,6 +246,8 @@ def sweep_report(out: Any, *, x: str | None = None, y: str | None = None, by: st
             f"{man['runs_per_block']}), sampler {html.escape(man['spec']['sampler'])}, seed {man['spec']['seed']}; "
             f"status: {st}. onepedal {html.escape(man['onepedal'])}, commit {html.escape(str(man['git_commit']))}, "
             f"spec hash {man['spec_hash'][:12]}.</p>"]
+    for w in summ.get("warnings", []):
+        body.append(f"<p><b>warning:</b> {html.escape(w)}</p>")
     for f in figures:
         body.append(f'<h2>{f.stem}</h2><img src="{f.name}" style="max-width:100%">')
     body.append(f"<h2>worst runs by {html.escape(by)}</h2><table border=1 cellpadding=3><tr><th>run</th><th>controller"

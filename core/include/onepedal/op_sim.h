@@ -36,6 +36,7 @@ extern "C" {
     X(torque_request, "N*m", "torque request after the actuator limits, held over the tick") \
     X(torque_request_raw, "N*m", "torque from the inverse dynamics before the limits") \
     X(torque, "N*m", "torque at the front hub (powertrain output, Eq. 10)")            \
+    X(torque_rate, "N*m/s", "rate of the hub torque dT/dt (the powertrain's second state; metric torque_rate_rms)") \
     X(Fx_f, "N", "front axle longitudinal force")                                      \
     X(Fx_r, "N", "rear axle longitudinal force")                                       \
     X(Fz_f, "N", "front axle load")                                                    \
@@ -112,6 +113,7 @@ enum {
     X(jerk_rms, "m/s^3", "RMS of the body's jerk (a(k) - a(k-1))/dt over the ticks after the first (the wheels start with zero slip: the first interval's jump is the initial condition, not a jerk felt)") \
     X(plant_steps, "-", "accepted plant integration steps (cost of the run; an integer)")     \
     X(final_error, "m/s or m", "e at the last tick")                                           \
+    X(initial_error, "m/s or m", "e at the first tick: v(0) - v_ref(0) (speed) or x(0) - x_ref(0) (position); not 0 when the reference does not start where the car does") \
     X(final_speed, "m/s", "v at the last tick")                                                \
     X(distance, "m", "x(t_end) - x(0)")
 
