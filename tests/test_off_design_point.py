@@ -148,13 +148,26 @@ def test_the_braked_wheel_is_what_the_observer_must_not_trust():
 
 def test_the_fit_holds_while_the_speed_is_uncertain():
     """Dead reckoning on the accelerometer alone (no GNSS, the rear wheel braked): the friction fit stops
-    updating once the slip's standard deviation passes estimator.fit_slip_std, and mu_conf says so."""
+    updating once the slip's standard deviation passes estimator.fit_slip_std, mu_conf says so, and F_max
+    falls back towards controller.mu_fallback (never above mu_hat): no wheel past its peak."""
     car = _run("liftoff-ice", 0.01, **_CAR, **{"sensor.gnss_rate": 0.0, "estimator.fit_slip_std": 0.002})
     t, conf, mu = car.trace["t"], car.trace["mu_conf"], car.trace["mu_hat"]
     late = t > 6.0
-    assert np.all(conf[late] < 0.5)  # the speed is not known well enough to confirm the estimate
+    assert np.all(conf[late] < 0.3)  # the speed is not known well enough to confirm the estimate
     assert np.ptp(mu[late]) < 1e-12  # and the estimate holds
     assert np.min(mu[t > 1.0]) > 0.1
+    # F_max = mu_margin * the blend of mu_hat and mu_fallback by mu_conf / mu_confidence_min
+    sc = car.scenario.controller
+    w = conf[late] / sc.mu_confidence_min
+    want = sc.mu_margin * (w * mu[late] + (1 - w) * np.minimum(sc.mu_fallback, mu[late]))
+    got = car.trace["Fx_max"][late] / car.trace["Fz_f_hat"][late]
+    assert np.max(np.abs(got - want)) < 0.02 * 0.15  # the capacity feedback may take a little more off
+    assert np.all(got <= want + 1e-9)
+    assert car.metrics["time_past_peak_slip"] == 0.0
+    # the fallback off (mu_confidence_min 0): F_max is mu_margin mu_hat as before
+    off = _run("liftoff-ice", 0.01, **_CAR, **{"sensor.gnss_rate": 0.0, "estimator.fit_slip_std": 0.002,
+                                               "controller.mu_confidence_min": 0.0})
+    assert np.max(off.trace["Fx_max"][late] / off.trace["Fz_f_hat"][late]) > np.max(got) + 0.001
 
 
 # --------------------------------------------------------------------------- the position estimate
@@ -172,3 +185,57 @@ def test_position_estimate_has_a_column_and_a_metric(dt):
     ideal = _run("paper-position", dt)
     assert ideal.metrics["position_estimate_max_abs_error"] == 0.0
     assert np.array_equal(ideal.trace["x_hat"], ideal.trace["x"])
+
+
+# --------------------------------------------------------------------------- studies warn as runs do
+
+def test_a_reference_that_does_not_start_at_v0_is_warned_in_every_front_end():
+    """v_ref(0) != initial.v0: nobody warned before; now the single run, the batch (a flag per run and a
+    summary line) and the metric initial_error say so."""
+    sc = {"initial": {"v0": 10.0}, "sim": {"t_end": 5.0},
+          "reference": {"kind": "speed", "speed": {"base": 15.0}}}
+    r = onepedal.simulate(sc)
+    assert r.metrics["initial_error"] == pytest.approx(-5.0)
+    assert any("the reference does not start where the car does: v(0) - v_ref(0) = -5 m/s" in w for w in r.warnings)
+    b = onepedal.simulate_batch(sc, {"initial.v0": [10.0, 15.0]})
+    assert list(b.flags["initial_error"]) == [True, False]
+    assert any(w.startswith("1 of 2 runs: the reference does not start where the car does") for w in b.warnings)
+    ok = onepedal.simulate("paper-speed")  # an acceleration reference starts at v0 by construction
+    assert ok.metrics["initial_error"] == 0.0 and not any("does not start" in w for w in ok.warnings)
+
+
+def test_sweep_tables_carry_the_flags_and_the_summary_warns(tmp_path, capsys):
+    """A sweep over tire.D with FCTS at the paper's mu_usable 0.45: the runs on D < 0.45 are flagged in the
+    Parquet table and summary.json warns with their count (the robustness example said nothing before)."""
+    import tomli_w
+
+    from onepedal.cli import main as cli_main
+    from onepedal.sweep import load_sweep
+
+    spec = {"name": "flags", "scenarios": ["paper-speed"], "controllers": ["fcts"], "sampler": "grid",
+            "overrides": {"sim.t_end": 30.0}, "params": {"tire.D": {"values": [0.3, 0.4, 0.6, 0.9]}}}
+    p = tmp_path / "spec.toml"
+    p.write_text(tomli_w.dumps(spec))
+    assert cli_main(["sweep", str(p), "--out", str(tmp_path / "s"), "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    t = load_sweep(tmp_path / "s")
+    flags = t.column("flag_mu_usable_above_road").to_pylist()
+    D = t.column("tire.D").to_pylist()
+    assert flags == [int(d < 0.45) for d in D]
+    summ = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summ["flags"]["mu_usable_above_road"] == 2
+    assert any(w.startswith("2 of 4 runs: controller.mu_usable above") for w in summ["warnings"])
+    assert "warning: 2 of 4 runs: controller.mu_usable above" in err
+
+
+def test_a_batch_table_with_a_bad_flag_is_refused(tmp_path):
+    b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.3, 0.6]}, overrides={"sim.t_end": 2.0})
+    path = b.write(tmp_path / "b.csv")
+    text = path.read_text().splitlines()
+    head = text[0].split(",")
+    j = head.index("flag_past_peak_slip")
+    row = text[1].split(",")
+    row[j] = "2"
+    path.write_text("\n".join([text[0], ",".join(row)] + text[2:]) + "\n")
+    with pytest.raises(onepedal.ResultError, match="column 'flag_past_peak_slip', run 0: 2.0 is not a flag"):
+        onepedal.load_batch(path)

@@ -128,9 +128,12 @@ def test_batch_csv_reads_without_pyarrow_columns_in_order(tmp_path):
     with open(path) as fh:
         header = next(csv.reader(fh))
     assert header[:5] == ["index", "scenario", "controller", "status", "t_end"]
-    assert header[5:] == [m[0] for m in onepedal.METRICS]
+    from onepedal.checks import FLAGS
+
+    assert header[5:] == [m[0] for m in onepedal.METRICS] + [f"flag_{k}" for k in FLAGS]
     c = onepedal.load_batch(path)
     assert list(c.params["index"]) == [0, 1] and list(c.scenario) == ["paper-speed", "paper-position"]
+    assert c == b and set(c.flags) == set(FLAGS)
 
 
 def test_to_pandas_of_a_run_and_a_batch():
@@ -391,7 +394,8 @@ def test_batch_warns_of_mu_usable_only_where_it_bounds_the_command():
     b = onepedal.simulate_batch("ice-to-dry", {"vehicle.mass": [1300.0, 1400.0]})
     assert not any("mu_usable" in w for w in b.warnings), b.warnings
     b = onepedal.simulate_batch("paper-speed", {"tire.D": [0.3, 0.6]}, overrides={"sim.t_end": 2.0})
-    assert any(w.startswith("1 of 2 runs had controller.mu_usable above") for w in b.warnings), b.warnings
+    assert any(w.startswith("1 of 2 runs: controller.mu_usable above") for w in b.warnings), b.warnings
+    assert list(b.flags["mu_usable_above_road"]) == [True, False]
 
 
 def test_writing_a_loaded_run_into_its_own_folder_keeps_it(tmp_path):

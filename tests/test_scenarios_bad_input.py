@@ -179,12 +179,17 @@ CASES = {
                              ["road.friction.csv", "f.csv:3", "(0, 1.5]"]),
     "csv-not-utf8": ("[road.grade]\ncsv = \"g.csv\"\n", {"g.csv": b"t_s,deg\n0,1\n1,\xff\n"},
                      ["road.grade.csv", "not UTF-8"]),
+    "csv-utf16": ("[road.grade]\ncsv = \"g.csv\"\n", {"g.csv": "t_s,deg\n0,1\n1,2\n".encode("utf-16")},
+                  ["road.grade.csv", "UTF-16 text", "save it as UTF-8 CSV"]),
+    "csv-nul-byte": ("[road.grade]\ncsv = \"g.csv\"\n", {"g.csv": b"t_s,deg\n0,1\x00\n1,2\n"},
+                     ["road.grade.csv", "g.csv:2", "not a number"]),
     "csv-too-large": ("[road.grade]\ncsv = \"g.csv\"\n", {"g.csv": ("sparse", MAX_CSV_BYTES + 1)},
                       ["road.grade.csv", "larger than the limit", str(MAX_CSV_BYTES)]),
     "csv-is-a-directory": ("[road.grade]\ncsv = \".\"\n", {}, ["road.grade.csv", "not a file"]),
     # ---- scenario files
     "toml-too-large": (None, {"s.toml": ("sparse", MAX_SCENARIO_BYTES + 1)}, ["larger than the limit", "1 MiB"]),
     "toml-not-utf8": (None, {"s.toml": b"name = \"\xff\"\n"}, ["not UTF-8"]),
+    "toml-utf16": (None, {"s.toml": "name = \"x\"\n".encode("utf-16")}, ["UTF-16 text", "save it as UTF-8"]),
     "toml-missing": (None, {}, ["file not found"]),
 }
 BAD = CASES

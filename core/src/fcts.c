@@ -45,7 +45,17 @@ void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input
     /* the friction F_max trusts: constant (the paper), the road's (oracle) or the estimate; an
      * estimate not there yet (NaN) leaves mu_usable, the prior */
     if (p->mu_source == 1 && isfinite(in->k.mu_peak)) mu = p->mu_margin * in->k.mu_peak;
-    if (p->mu_source == 2 && isfinite(in->k.mu_hat)) mu = p->mu_margin * in->k.mu_hat;
+    if (p->mu_source == 2 && isfinite(in->k.mu_hat)) {
+        /* an estimate its estimator does not confirm (mu_conf low: a friction step just restarted the fit, or
+         * the speed is too uncertain to tell the slip) blends towards the safe mu_fallback, never above mu_hat */
+        op_real m = in->k.mu_hat;
+        if (p->mu_conf_min > 0.0 && isfinite(in->k.mu_conf) && in->k.mu_conf < p->mu_conf_min) {
+            const op_real w = in->k.mu_conf > 0.0 ? in->k.mu_conf / p->mu_conf_min : 0.0;
+            const op_real safe = p->mu_fallback < m ? p->mu_fallback : m;
+            m = w * m + (1.0 - w) * safe;
+        }
+        mu = p->mu_margin * m;
+    }
     if (p->slip_feedback != 0) slip = op_fcts_known_slip(p, &in->k);
     if (p->slip_feedback == 1) {
         /* slip feedback inside the law: the capacity itself falls as the tire nears its peak, so the

@@ -71,6 +71,8 @@ _SETTING_ONLY = {
     "controller.model_C_factor": ("controller", "fcts", "slip_feedback", ("capacity",)),
     "controller.release_slip": ("controller", "fcts", "slip_feedback", ("release",)),
     "controller.mu_margin": ("controller", "fcts", "mu_source", ("known", "estimated")),
+    "controller.mu_confidence_min": ("controller", "fcts", "mu_source", ("estimated",)),
+    "controller.mu_fallback": ("controller", "fcts", "mu_source", ("estimated",)),
     "estimator.bias_walk": ("estimator", "observer", "powertrain_model", (True,)),
     "estimator.bias_prior_std": ("estimator", "observer", "powertrain_model", (True,)),
     "estimator.model_force_noise_density": ("estimator", "observer", "powertrain_model", (True,)),

@@ -273,6 +273,8 @@ def _metrics_match_trace(r):
     out = []
 
     def close(name, want, rel=4 * n * _EPS + 1e-12, abs_=1e-12):
+        if name not in M:  # a metric this result does not have (an older run directory)
+            return
         got = float(M[name])
         if not abs(got - want) <= rel * abs(want) + abs_:
             out.append(f"metric {name} = {got:.10g}, the trace gives {want:.10g}")
@@ -287,10 +289,12 @@ def _metrics_match_trace(r):
     close("max_abs_slip_rear", float(np.max(np.abs(tr["slip_r"]))))
     close("distance", float(tr["x"][-1] - tr["x"][0]))
     t_end = float(tr["t"][-1])
-    close("torque_rate_rms", math.sqrt(float(_trap(tr["torque_rate"] ** 2, dt)[-1]) / t_end) if t_end > 0 else 0.0)
+    if "torque_rate" in tr:
+        close("torque_rate_rms", math.sqrt(float(_trap(tr["torque_rate"] ** 2, dt)[-1]) / t_end) if t_end > 0 else 0.0)
     close("rms_error", math.sqrt(float(_trap(e * e, dt)[-1]) / t_end) if t_end > 0 else 0.0)
     close("speed_estimate_max_abs_error", float(np.max(np.abs(tr["v_hat"] - tr["v"]))))
-    close("position_estimate_max_abs_error", float(np.max(np.abs(tr["x_hat"] - tr["x"]))))
+    if "x_hat" in tr:
+        close("position_estimate_max_abs_error", float(np.max(np.abs(tr["x_hat"] - tr["x"]))))
     has = np.isfinite(tr["mu_hat"])
     close("mu_hat_max_abs_error", float(np.max(np.abs(tr["mu_hat"][has] - tr["mu_road"][has]))) if np.any(has) else 0.0)
     B, C = sc.tire.B, sc.tire.C

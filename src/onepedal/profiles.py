@@ -260,6 +260,9 @@ def read_series_csv_lines(path: str | Path, value_column: str | None = None,
         raise CsvError(f"{p}: cannot read the file: {exc.strerror or exc}") from None
     if raw.startswith(b"\xef\xbb\xbf"):
         raise CsvError(f"{p}:1: starts with a UTF-8 byte-order mark; save it as plain UTF-8")
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise CsvError(f"{p}: UTF-16 text (it starts with the byte-order mark {raw[:2].hex(' ').upper()}, as "
+                       f"Excel's 'Unicode text' writes it); save it as UTF-8 CSV")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -116,6 +116,9 @@ def _read_toml(path: Path) -> dict:
     if raw.startswith(b"\xef\xbb\xbf"):
         raw = raw[3:]  # a BOM is harmless in TOML
     try:
+        if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+            raise ScenarioError([f"UTF-16 text (it starts with the byte-order mark {raw[:2].hex(' ').upper()}); "
+                                 f"save it as UTF-8"], str(path))
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError([f"not UTF-8 text ({exc.reason} at byte {exc.start})"], str(path)) from None

@@ -471,6 +471,16 @@ class Controller(_Base):
         "(estimator.kind = \"friction\")")
     mu_margin: float = P(0.9, "-", 0.0, 1.0, "paper Sec. 4 (mu_usable 0.45 is 0.9 of D = 0.5)",
                          "share of the known or estimated peak friction that F_max uses", lo_open=True)
+    mu_confidence_min: float = P(0.3, "-", 0.0, 1.0,
+                                 "assumption: below 0.3 the fit's variance is above 70 % of its prior's (a friction "
+                                 "step just restarted it) or the speed is too uncertain to tell the slip; measured "
+                                 "(docs/model.md, off the design point): the built-in scenarios move by at most 0.6 % "
+                                 "from 0 to 0.5",
+                                 "FCTS with mu_source = 'estimated': below this mu_conf the estimate blends "
+                                 "linearly towards controller.mu_fallback (0: mu_hat as it is)")
+    mu_fallback: float = P(0.1, "-", 0.0, 1.5, "assumption: ice, the least a road is taken to offer",
+                           "FCTS with mu_source = 'estimated': the friction F_max falls back to while the estimate "
+                           "is not confirmed (never above mu_hat)", lo_open=True)
     slip_feedback: Literal["off", "capacity", "release"] = Key(
         "off", "paper (no slip feedback)",
         "FCTS slip feedback: off = the paper's law; capacity = F_max falls linearly from slip_start times the "

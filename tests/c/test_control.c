@@ -40,6 +40,8 @@ static op_fcts_params table1_fcts(void)
     p.e_scale = 1.0;
     p.edot_scale_mps = 1.0;
     p.mu_margin = 0.9;
+    p.mu_conf_min = 0.3;
+    p.mu_fallback = 0.1;
     p.slip_start = 0.6;
     p.release_slip = 0.08;
     p.slip_lead_s = 0.067;
@@ -218,6 +220,51 @@ static op_ctrl_input cruise_input(void)
     in.a_ref_mps2 = 0.0;
     in.dt_s = 0.01;
     return in;
+}
+
+/* FCTS with an estimated friction: F_max = mu_margin mu_hat F_zf while the estimate is confirmed; below
+ * mu_confidence_min it blends linearly towards min(mu_hat, mu_fallback) (the safe value), reached at conf 0. */
+static void test_fcts_fallback(void)
+{
+    op_fcts_params p = table1_fcts();
+    op_fcts_state st;
+    op_ctrl_output out;
+    const double confs[5] = {1.0, 0.3, 0.15, 0.0, NAN};
+    int i;
+    p.mu_source = 2;
+    p.mu_margin = 0.9;
+    p.mu_conf_min = 0.3;
+    p.mu_fallback = 0.1;
+    p.model.fz_source = OP_FZ_IDEAL;
+    for (i = 0; i < 5; ++i) {
+        op_ctrl_input in = cruise_input();
+        const double c = confs[i];
+        const double want = i == 0 || i == 1 || i == 4 ? 0.8 : (c / 0.3) * 0.8 + (1.0 - c / 0.3) * 0.1;
+        in.k.mu_hat = 0.8;
+        in.k.mu_conf = c;
+        op_fcts_reset(&p, &st);
+        op_fcts_step(&p, &st, &in, &out);
+        CHECK_NEAR(out.Fmax_N, 0.9 * want * 5000.0, 1e-9);
+    }
+    /* never above mu_hat: a low estimate stays low */
+    {
+        op_ctrl_input in = cruise_input();
+        in.k.mu_hat = 0.05;
+        in.k.mu_conf = 0.0;
+        op_fcts_reset(&p, &st);
+        op_fcts_step(&p, &st, &in, &out);
+        CHECK_NEAR(out.Fmax_N, 0.9 * 0.05 * 5000.0, 1e-9);
+    }
+    /* mu_confidence_min 0: the estimate as it is */
+    {
+        op_ctrl_input in = cruise_input();
+        p.mu_conf_min = 0.0;
+        in.k.mu_hat = 0.8;
+        in.k.mu_conf = 0.0;
+        op_fcts_reset(&p, &st);
+        op_fcts_step(&p, &st, &in, &out);
+        CHECK_NEAR(out.Fmax_N, 0.9 * 0.8 * 5000.0, 1e-9);
+    }
 }
 
 static void test_ctrl_step(void)
@@ -1184,6 +1231,7 @@ int main(void)
     test_vehicle_sensors();
     test_gauss();
     test_sensor_long_delays();
+    test_fcts_fallback();
     test_friction_fit_window();
     test_observer_braked_wheel();
     test_observer_tick_independent();

@@ -21,6 +21,8 @@ extern "C" {
     X(int, mu_source, "controller.mu_source", "-", 0, 2, 0, "constant,known,estimated",                 \
       "friction of F_max: constant = mu_usable; known = mu_margin times the road's peak friction (an oracle, the upper bound of estimation); estimated = mu_margin times the estimator's mu_hat") \
     X(real, mu_margin, "controller.mu_margin", "-", 0.0, 1.0, OP_OPEN_LO, "", "share of the known or estimated peak friction F_max uses") \
+    X(real, mu_conf_min, "controller.mu_confidence_min", "-", 0.0, 1.0, 0, "", "below this mu_conf an estimated friction blends towards mu_fallback (0: never)") \
+    X(real, mu_fallback, "controller.mu_fallback", "-", 0.0, 1.5, OP_OPEN_LO, "", "the friction F_max falls back to while the estimate is not confirmed") \
     X(int, slip_feedback, "controller.slip_feedback", "-", 0, 2, 0, "off,capacity,release",            \
       "off = the paper's law; capacity = F_max falls linearly from slip_start times the model's peak slip to 0 at the peak slip; release = no force while |slip| > release_slip (the crude rule, for comparison)") \
     X(real, slip_start, "controller.slip_start", "-", 0.0, 1.0, OP_OPEN_LO | OP_OPEN_HI, "", "slip, as a share of the model's peak slip, where the capacity starts to fall") \
