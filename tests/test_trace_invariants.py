@@ -585,6 +585,13 @@ def check_metrics(d: dict, r) -> None:
         assert abs(M[name] - want) <= 2 * n * EPS * abs(want) + 1e-300, (name, M[name], want)
     want = math.sqrt(_trap_seq(e * e, dt) / tr["t"][-1])
     assert M["rms_error"] == pytest.approx(want, rel=2 * n * EPS + 1e-15), ("rms_error", M["rms_error"], want)
+    # the powertrain's torque rate (its second state, trace column torque_rate): the trapezoid of its square
+    want = math.sqrt(_trap_seq(tr["torque_rate"] ** 2, dt) / tr["t"][-1])
+    assert M["torque_rate_rms"] == pytest.approx(want, rel=2 * n * EPS + 1e-15), ("torque_rate_rms", want)
+    # the first tick's error, and the estimates' largest errors against the plant's truth
+    assert M["initial_error"] == e[0]
+    assert M["speed_estimate_max_abs_error"] == np.max(np.abs(tr["v_hat"] - v))
+    assert M["position_estimate_max_abs_error"] == np.max(np.abs(tr["x_hat"] - tr["x"]))
     # time metrics: dt times a count of ticks 0..n-1 (a state held over the tick that follows)
     B, C = sc.tire.B, sc.tire.C
     peak = math.tan(0.5 * math.pi / C) / B if C > 1 else math.inf   # Magic Formula peak: C atan(B s) = pi/2

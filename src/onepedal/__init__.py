@@ -27,4 +27,4 @@ CONTROLLERS = {name: st.summary for name, st in STAGES["controller"].items()}
 
 __all__ = ["simulate", "simulate_batch", "simulate_many", "BatchResult", "Result", "load_result", "load_batch",
            "ResultError", "Scenario", "ScenarioError", "load_scenario", "list_scenarios", "CONTROLLERS", "STAGES",
-           "METRICS", "TRACE_COLUMNS", "check", "invariants", "__version__"]
+           "METRICS", "TRACE_COLUMNS", "check", "__version__"]

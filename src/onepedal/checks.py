@@ -304,7 +304,20 @@ def run_flags(metrics: Any, mu_usable: Any, mu_source: str) -> dict:
 
 
 def flag_warnings(flags: dict, n: int) -> list:
-    """One summary line per flag that some run has: ``"12 of 4096 runs: <what>"``."""
+    """One summary line per flag that some run has: ``"12 of 4096 runs: <what>"``.
+
+    Parameters
+    ----------
+    flags : dict
+        Flag name -> boolean array (:func:`run_flags`).
+    n : int
+        Runs in all.
+
+    Returns
+    -------
+    list of str
+        In the order of :data:`FLAGS`, one line per flag with at least one run.
+    """
     out = []
     for name, what in FLAGS.items():
         k = int(np.count_nonzero(flags.get(name, ())))

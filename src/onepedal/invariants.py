@@ -172,11 +172,13 @@ def _x_ref_integral_of_v_ref(r):
     want = xr[0] + _trap(vr, dt)
     # the reference is integrated exactly (op_signal.h); the trapezoid on the ticks errs where the profile
     # bends inside a tick, by at most dt^2 |jump of a_ref| / 8, and where v_ref itself steps, by at most
-    # dt |step| / 2 (a step: the part of the tick's change of v_ref that its acceleration does not explain)
+    # dt (|step| + dt |a_ref|) / 2 (a step: the part of the tick's change of v_ref that its acceleration does
+    # not explain; the ramp may go on within the tick before it)
     ar = tr["a_ref"]
     da = np.abs(np.diff(ar))
+    amax = np.maximum(np.abs(ar[1:]), np.abs(ar[:-1]))
     step = np.maximum(0.0, np.abs(np.diff(vr)) - dt * np.minimum(np.abs(ar[1:]), np.abs(ar[:-1])))
-    per_tick = dt * dt * da / 4.0 + dt * step / 2.0 * (1 + 1e-9)
+    per_tick = dt * dt * da / 4.0 + np.where(step > 0.0, dt * (step + dt * amax) / 2.0 * (1 + 1e-9), 0.0)
     tol = np.concatenate([[0.0], np.cumsum(per_tick)]) + 1e-9 * (1.0 + np.abs(xr)) + 1e-9
     bad = np.abs(xr - want) > tol
     if np.any(bad):
@@ -218,11 +220,11 @@ def _released_pedal_never_drives(r):
     if not _full_trace(r) or not np.any(np.isfinite(r.trace["pedal"])):
         return None
     tr = r.trace
-    # "drives": what the request asks the tire to push the car with. A law that says which force it asks for
-    # (Fx_f_cmd: FCTS) may add the torque that spins a locked wheel back up (its inertia, no tire force);
-    # otherwise the torque request itself
-    t, v = tr["t"], tr["v"]
-    T = np.where(np.isfinite(tr["Fx_f_cmd"]), tr["Fx_f_cmd"] * sc.vehicle.wheel_radius, tr["torque_request"])
+    # "drives": a torque request beyond the ramp that also asks the tire to push the car. A law that says which
+    # tire force it asks for (Fx_f_cmd: FCTS) may add the torque that spins a locked wheel back up (its
+    # inertia, no tire force): that is not driving
+    t, v, T = tr["t"], tr["v"], tr["torque_request"]
+    pushes = np.where(np.isfinite(tr["Fx_f_cmd"]), tr["Fx_f_cmd"] * np.sign(v) > 0.0, True)
     released = np.isfinite(tr["pedal"]) & (tr["pedal"] <= 1e-12)
     fast = np.abs(v) > sc.driver.creep_speed + RELEASED_PEDAL_MARGIN_MPS
     if not np.any(released & fast):
@@ -238,7 +240,7 @@ def _released_pedal_never_drives(r):
                  float(T[k - 1]) if k > 0 else 0.0)
         ramp[k:end] = np.maximum(0.0, T0 - rate * (t[k:end] - t[k - 1 if k > 0 else 0])) + 1e-6 * (1.0 + abs(T0))
     forward = np.sign(v)
-    bad = released & fast & (T * forward > ramp)
+    bad = released & fast & (T * forward > ramp) & pushes
     if np.any(bad):
         i = int(np.argmax(np.where(bad, T * forward - ramp, -np.inf)))
         return [f"with the pedal released above the creep speed the request drives beyond the tip-out ramp: "
