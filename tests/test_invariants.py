@@ -115,8 +115,11 @@ def test_released_pedal_sees_a_drive():
     r = onepedal.simulate("liftoff-ice")
     assert onepedal.check(r).ok
     late = r.trace["t"] > 3.0
-    bad = _broken(r, Fx_f_cmd=lambda a: np.where(late, 200.0, a))
+    bad = _broken(r, Fx_f_cmd=lambda a: np.where(late, 200.0, a), torque_request=lambda a: np.where(late, 60.0, a))
     assert "released_pedal_never_drives" in onepedal.check(bad).violations
+    # a torque that spins a locked wheel back up with no tire force asked (Fx_f_cmd 0) is not driving
+    spin = _broken(r, Fx_f_cmd=lambda a: np.where(late, 0.0, a), torque_request=lambda a: np.where(late, 60.0, a))
+    assert "released_pedal_never_drives" not in onepedal.check(spin).violations
 
 
 def test_peak_slip_time_sees_a_long_spin():
