@@ -107,6 +107,15 @@ def test_a_delay_beyond_the_line_is_refused_naming_key_and_range(key):
     assert key in msg and "511" in msg and "allowed range [0, 0.2555] s" in msg
 
 
+def test_the_stated_range_is_the_range():
+    """The message's allowed range is exact: 511 ticks are accepted, 511.2 refused (not rounded to 511)."""
+    load_scenario("paper-speed-sensors", {"controller.sample_time": 0.0005, "sim.t_end": 1.0,
+                                          "sensor.gnss_delay": 0.2555})
+    with pytest.raises(ScenarioError, match="allowed range"):
+        load_scenario("paper-speed-sensors", {"controller.sample_time": 0.0005, "sim.t_end": 1.0,
+                                              "sensor.gnss_delay": 0.2556})
+
+
 def test_the_core_refuses_what_the_schema_refuses():
     """The C check of the vehicle sensor refuses the same delay, naming the key (a run built without
     the schema: the binding's compile step)."""
@@ -239,3 +248,17 @@ def test_a_batch_table_with_a_bad_flag_is_refused(tmp_path):
     path.write_text("\n".join([text[0], ",".join(row)] + text[2:]) + "\n")
     with pytest.raises(onepedal.ResultError, match="column 'flag_past_peak_slip', run 0: 2.0 is not a flag"):
         onepedal.load_batch(path)
+
+
+def test_run_flags_decide_as_the_single_run_warns():
+    """The flags' thresholds: any time past the peak slip, mu_usable above the least road friction with a
+    constant mu_source only, an initial error beyond rounding."""
+    from onepedal.checks import run_flags
+
+    m = {"time_past_peak_slip": np.array([0.0, 0.01, 2.0]), "min_road_mu": np.array([0.5, 0.44, 0.5]),
+         "initial_error": np.array([0.0, 1e-9, -0.5])}
+    f = run_flags(m, 0.45, "constant")
+    assert list(f["past_peak_slip"]) == [False, True, True]
+    assert list(f["mu_usable_above_road"]) == [False, True, False]
+    assert list(f["initial_error"]) == [False, False, True]
+    assert not np.any(run_flags(m, 0.45, "estimated")["mu_usable_above_road"])

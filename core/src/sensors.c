@@ -182,13 +182,14 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
 static int32_t check_(const void *pv, const char **why)
 {
     const op_sensors_params *p = (const op_sensors_params *)pv;
-    /* every delay fits in the line at this tick (it is refused, never shortened) */
-    const int32_t m = OP_SENSOR_MAX_DELAY - 1;
+    /* every delay fits in the line at this tick: at most OP_SENSOR_MAX_DELAY - 1 ticks (a delay is taken to
+     * the nearest tick; one above the line is refused, never shortened) */
+    const op_real most = (op_real)(OP_SENSOR_MAX_DELAY - 1) * p->dt_s * (1.0 + 1e-9);
     const char *bad = 0;
-    if (lag(p->gnss_delay_s, p->dt_s) > m) bad = "sensor.gnss_delay: more controller ticks than the sensor's delay line holds";
-    if (lag(p->torque_delay_s, p->dt_s) > m) bad = "sensor.torque_delay: more controller ticks than the sensor's delay line holds";
-    if (lag(p->acc_delay_s, p->dt_s) > m) bad = "sensor.acc_delay: more controller ticks than the sensor's delay line holds";
-    if (lag(p->wheel_delay_s, p->dt_s) > m) bad = "sensor.wheel_delay: more controller ticks than the sensor's delay line holds";
+    if (p->gnss_delay_s > most) bad = "sensor.gnss_delay: more controller ticks than the sensor's delay line holds";
+    if (p->torque_delay_s > most) bad = "sensor.torque_delay: more controller ticks than the sensor's delay line holds";
+    if (p->acc_delay_s > most) bad = "sensor.acc_delay: more controller ticks than the sensor's delay line holds";
+    if (p->wheel_delay_s > most) bad = "sensor.wheel_delay: more controller ticks than the sensor's delay line holds";
     if (!bad) return OP_OK;
     if (why) *why = bad;
     return OP_ERR_BAD_INPUT;

@@ -27,7 +27,8 @@ EPILOG_MAIN = """examples:
 
 commands: list, show, validate, run, plot, compare, export-fmu, sweep, sweep-report, reproduce;
 'onepedal CMD --help' for each.
-exit codes: 0 ok, 2 bad input (scenario, key, value, file), 3 run diverged/stopped early
+exit codes: 0 ok, 2 bad input (scenario, key, value, file), 3 run diverged/stopped early,
+4 run --check found a physical invariant violated
 (results up to then are written), 1 unexpected error.
 scenario keys, units, ranges and defaults: docs/scenarios.md"""
 EPILOG_RUN = """examples:

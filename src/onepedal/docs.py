@@ -167,6 +167,9 @@ _CONSISTENCY = [
     "Road friction: `tire.D` times every scale (or every `mu` value) of `road.friction` in (0, 1.5].",
     "Grade: the grade profile plus `road.grade_offset` within [-45, 45] deg (checked on its knots).",
     "A profile gives `segments` or `csv`, not both.",
+    "With `sensor.kind = \"vehicle\"`: each of `sensor.wheel_delay`, `acc_delay`, `torque_delay`, `gnss_delay` at "
+    "most 511 controller ticks (0.511 s at 1 ms; the sensor's delay line), taken to the nearest tick. The ideal "
+    "sensor does not read them: they are not checked against the tick.",
 ]
 
 

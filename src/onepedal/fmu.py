@@ -281,7 +281,7 @@ def _rules() -> list[tuple]:
 
     most = int(_core.SENSOR_MAX_DELAY_TICKS)
     for k in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
-        r.append((3, f"sensor.{k}", "controller.sample_time", most + 0.5 - 1e-9,
+        r.append((3, f"sensor.{k}", "controller.sample_time", most * (1 + 1e-9),
                   f"sensor.{k} must be at most {most} controller ticks (the sensor's delay line)"))
     return r
 

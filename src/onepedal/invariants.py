@@ -63,11 +63,14 @@ class CheckReport:
         Invariants that did not apply (no full trace, the run stopped, nothing to check).
     violations : dict
         Invariant name -> list of sentences.
+    why_skipped : str
+        Why the skipped ones were skipped (no trace at every tick, a run that stopped, nothing to check).
     """
 
     checked: list = field(default_factory=list)
     skipped: list = field(default_factory=list)
     violations: dict = field(default_factory=dict)
+    why_skipped: str = "does not apply to this run"
 
     @property
     def ok(self) -> bool:
@@ -83,7 +86,7 @@ class CheckReport:
             elif name in self.checked:
                 out.append(f"{name}: ok")
             else:
-                out.append(f"{name}: skipped (does not apply to this run)")
+                out.append(f"{name}: skipped ({self.why_skipped})")
         return out
 
     def __str__(self) -> str:
@@ -348,6 +351,11 @@ def check(result: Any, names: Any = None) -> CheckReport:
         For a name that is not an invariant, naming the known ones.
     """
     rep = CheckReport()
+    if not _full_trace(result):
+        rep.why_skipped = ("does not apply to this run, or needs the run's trace at every tick (sim.trace_every = 1, "
+                           "a trace kept)")
+    elif not result.ok:
+        rep.why_skipped = f"does not apply to this run, or needs the whole run (it stopped: {result.status})"
     for name in (list(names) if names is not None else list(INVARIANTS)):
         if name not in INVARIANTS:
             raise KeyError(f"no invariant {name!r}; known: {', '.join(INVARIANTS)}")

@@ -267,7 +267,9 @@ class Estimator(_Base):
 
     kind: EstimatorKind = Key("ideal", "paper (no estimation)",
                               "registered estimator (onepedal list, docs/stages.md); ideal: the measurements unchanged; "
-                              "friction: they too, plus mu_hat, an RLS fit of the front axle's peak friction")
+                              "friction: they too, plus mu_hat, an RLS fit of the front axle's peak friction; "
+                              "observer: speed, acceleration, grade and position from what a car measures (Kalman "
+                              "filter), model loads and forces, and mu_hat (needed by sensor.kind = \"vehicle\")")
     mu_prior: float = P(0.5, "-", 0.0, 1.5, "assumption: the paper's low-friction road (D = 0.5); the capacity slip "
                         "feedback guards the ticks before the first update", "friction estimator: mu_hat before the first update",
                         lo_open=True)
@@ -905,7 +907,7 @@ class Scenario(_Base):
             most = int(_core.SENSOR_MAX_DELAY_TICKS)
             for key in ("wheel_delay", "acc_delay", "torque_delay", "gnss_delay"):
                 key, val = f"sensor.{key}", getattr(self.sensor, key)
-                if math.floor(val / dt + 0.5) > most:
+                if val > most * dt * (1 + 1e-9):
                     problems.append((key, f"{val:g} s is {val / dt:g} controller ticks; the sensor's delay line holds at "
                                      f"most {most} (allowed range [0, {most * dt:g}] s at controller.sample_time = "
                                      f"{dt:g} s)"))

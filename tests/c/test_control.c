@@ -750,10 +750,10 @@ static void test_sensor_long_delays(void)
         if (k >= 50) CHECK_NEAR(m.a_mps2, (double)(k - 50), 1e-12); /* accelerometer 50 ticks late */
     }
     CHECK_EQ_INT(checked, 15);
-    /* 511 ticks fit, 512 do not: refused with the key, at any delay of any channel */
+    /* 511 ticks fit, a little more does not (not rounded back to 511): refused with the key */
     p.gnss_delay_s = 0.511;
     CHECK(op_sensors_stage.check(&p, &why) == OP_OK);
-    p.gnss_delay_s = 0.512;
+    p.gnss_delay_s = 0.5112;
     CHECK(op_sensors_stage.check(&p, &why) == OP_ERR_BAD_INPUT);
     CHECK(why && strncmp(why, "sensor.gnss_delay:", 18) == 0);
     p.gnss_delay_s = 0.1;
