@@ -130,10 +130,17 @@ void op_pedal_map_tick(const op_pedal_map_params *p, op_pedal_map_state *s, cons
     }
     s->have = 1;
     s->T_prev_Nm = T;
-    /* the regen fades near standstill, at once (after the jerk limit): with the vehicle's speed and direction as
-     * the driver stage knows them, never a locked or reversed wheel's (a front wheel locked on ice turning
-     * backwards made the faded regen a drive torque with the pedal released) */
-    T_out = s->hold ? T : op_pedal_regen_fade_to(p, T, v, T_grade);
+    /* the inverter's regen fades with the rotor's speed, at once (after the jerk limit), in the direction the
+     * vehicle moves as the driver stage knows it: a rotor locked or turning against the car gives no regen (a
+     * front wheel locked on ice turning backwards made the faded regen a drive torque with the pedal
+     * released, and regen on a reversed rotor would be motoring it) */
+    {
+        const op_real w = p->r_w_m * in->k.omega_f_radps;
+        const op_real w_dir = v >= 0.0 ? (w > 0.0 ? w : 0.0) : (w < 0.0 ? w : 0.0);
+        /* the fade ends at the grade's torque only where the car itself comes to rest, not where a locked
+         * rotor is slow at speed (that would drive uphill with the pedal released) */
+        T_out = s->hold ? T : op_pedal_regen_fade_to(p, T, w_dir, fabs(v) < p->v_fade_mps ? T_grade : 0.0);
+    }
     out->x_ref_m = out->v_ref_mps = out->a_ref_mps2 = NAN; /* no reference: the pedal decides */
     out->demand = 1;
     out->T_dem_Nm = T_out;

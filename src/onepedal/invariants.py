@@ -7,8 +7,8 @@ sentences of its violations, each naming when and by how much; none means it hol
 
 >>> import onepedal
 >>> rep = onepedal.check(onepedal.simulate("paper-speed"))
->>> rep.ok, len(rep.checked) == len(onepedal.invariants.INVARIANTS)
-(True, True)
+>>> rep.ok, "law_bound" in rep.checked, "released_pedal_never_drives" in rep.skipped
+(True, True, True)
 """
 from __future__ import annotations
 

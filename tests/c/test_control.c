@@ -851,6 +851,21 @@ static void test_acc_noise_density(void)
     }
 }
 
+/* The observer with the scenario defaults of docs/scenarios.md (the paper's car), the friction fit off. */
+static void observer_defaults(op_observer_params *p, int use_model)
+{
+    memset(p, 0, sizeof *p);
+    p->m_kg = 1346.0; p->lf_m = 1.2; p->lr_m = 1.5; p->h_cg_m = 0.5; p->h_a_m = 0.6; p->cd = 0.3; p->area_m2 = 2.2;
+    p->rho_kgpm3 = 1.2; p->g_mps2 = 9.81;
+    p->acc_density = 0.007; p->grade_walk = 0.2; p->bias_walk = 1e-3; p->bias_prior_std = 0.05;
+    p->use_model = use_model; p->model_force_density = 14.0; p->model_slip_gate = 0.03; p->wheel_density = 0.0028;
+    p->free_wheel_torque_Nm = 20.0; p->wheel_settle_s = 0.3; p->fit_slip_std = 0.01; p->warmup_s = 1e9;
+    p->fr.r_w_m = 0.282; p->fr.J_w_kgm2 = 3.264; p->fr.f_roll = 0.015; p->fr.v_roll_eps_mps = 0.1;
+    p->fr.v_slip_eps_mps = 0.1; p->fr.mu_prior = 0.5; p->fr.mu_prior_std = 0.5; p->fr.mu_noise = 0.05;
+    p->fr.window_s = 0.01; p->fr.memory_s = 0.3; p->fr.mu_lo = 0.05; p->fr.mu_hi = 1.5; p->fr.B_model = 25.0;
+    p->fr.C_model = 1.5;
+}
+
 /* Stage `observer` with a braked rear wheel: the car cruises at 10 m/s (accelerometer exact), the rear
  * wheel reads 8 m/s while its brakes carry 100 N*m and for 0.2 s after they release (it spins back up), then
  * 10 m/s again. The wheel is not taken for the car's speed while braked nor within wheel_settle after. */
@@ -863,15 +878,7 @@ static void test_observer_braked_wheel(void)
     const double r = 0.282, v = 10.0;
     double worst = 0.0;
     long i;
-    memset(&p, 0, sizeof p);
-    p.m_kg = 1346.0; p.lf_m = 1.2; p.lr_m = 1.5; p.h_cg_m = 0.5; p.h_a_m = 0.6; p.cd = 0.3; p.area_m2 = 2.2;
-    p.rho_kgpm3 = 1.2; p.g_mps2 = 9.81;
-    p.acc_density = 0.007; p.grade_walk = 0.2; p.bias_walk = 1e-3; p.bias_prior_std = 0.05;
-    p.use_model = 0; p.model_force_density = 14.0; p.model_slip_gate = 0.03; p.wheel_density = 0.0028;
-    p.free_wheel_torque_Nm = 20.0; p.wheel_settle_s = 0.3; p.fit_slip_std = 0.01; p.warmup_s = 1e9;
-    p.fr.r_w_m = r; p.fr.J_w_kgm2 = 3.264; p.fr.f_roll = 0.015; p.fr.v_roll_eps_mps = 0.1; p.fr.v_slip_eps_mps = 0.1;
-    p.fr.mu_prior = 0.5; p.fr.mu_prior_std = 0.5; p.fr.mu_noise = 0.05; p.fr.window_s = 0.01; p.fr.memory_s = 0.3;
-    p.fr.mu_lo = 0.05; p.fr.mu_hi = 1.5; p.fr.B_model = 25.0; p.fr.C_model = 1.5;
+    observer_defaults(&p, 0);
     op_observer_reset(&p, &s);
     memset(&m, 0, sizeof m);
     for (i = 0; i <= 400; ++i) { /* 4 s at 10 ms: braked from 1 s to 2 s, the wheel slow until 2.2 s */
@@ -906,16 +913,7 @@ static void test_observer_tick_independent(void)
         op_meas m;
         op_knowledge k;
         long i, n = (long)(5.0 / dt + 0.5);
-        memset(&p, 0, sizeof p);
-        p.m_kg = 1346.0; p.lf_m = 1.2; p.lr_m = 1.5; p.h_cg_m = 0.5; p.h_a_m = 0.6; p.cd = 0.3; p.area_m2 = 2.2;
-        p.rho_kgpm3 = 1.2; p.g_mps2 = 9.81;
-        p.acc_density = 0.007; p.grade_walk = 0.2; p.bias_walk = 1e-3; p.bias_prior_std = 0.05;
-        p.use_model = 1; p.model_force_density = 14.0; p.model_slip_gate = 0.03; p.wheel_density = 0.0028;
-        p.free_wheel_torque_Nm = 20.0; p.wheel_settle_s = 0.3; p.fit_slip_std = 0.01; p.warmup_s = 1e9;
-        p.fr.r_w_m = 0.282; p.fr.J_w_kgm2 = 3.264; p.fr.f_roll = 0.015; p.fr.v_roll_eps_mps = 0.1;
-        p.fr.v_slip_eps_mps = 0.1; p.fr.mu_prior = 0.5; p.fr.mu_prior_std = 0.5; p.fr.mu_noise = 0.05;
-        p.fr.window_s = 0.01; p.fr.memory_s = 0.3; p.fr.mu_lo = 0.05; p.fr.mu_hi = 1.5; p.fr.B_model = 25.0;
-        p.fr.C_model = 1.5;
+        observer_defaults(&p, 1);
         op_observer_reset(&p, &s);
         memset(&m, 0, sizeof m);
         for (i = 0; i <= n; ++i) {
