@@ -262,3 +262,18 @@ def test_run_flags_decide_as_the_single_run_warns():
     assert list(f["mu_usable_above_road"]) == [False, True, False]
     assert list(f["initial_error"]) == [False, False, True]
     assert not np.any(run_flags(m, 0.45, "estimated")["mu_usable_above_road"])
+
+
+def test_a_profile_feature_shorter_than_a_tick_is_warned():
+    """A reference pulse between two segments 10 ms apart at a 20 ms tick (the campaign's one x_ref finding),
+    and a friction patch shorter than the tick: warned, naming the key; a long one is not."""
+    sc = {"controller": {"sample_time": 0.02}, "initial": {"v0": 10.0}, "sim": {"t_end": 4.0},
+          "reference": {"kind": "speed", "speed": {"base": 10.0, "segments": [
+              {"start": 1.0, "end": 2.31, "value": 12.0}, {"start": 2.32, "end": 3.0, "value": 8.0}]}},
+          "road": {"friction": {"segments": [{"start": 1.0, "end": 1.01, "value": 0.5}]}}}
+    w = onepedal.simulate(sc, trace=False).warnings
+    assert any(x.startswith("reference.speed: between segments.0 and segments.1 the profile is at its base for "
+                            "0.01 s, less than one controller tick (0.02 s)") for x in w), w
+    assert any(x.startswith("road.friction.segments.0 lasts 0.01 s, less than one controller tick") for x in w), w
+    ok = onepedal.simulate("paper-speed", trace=False).warnings
+    assert not any("controller tick" in x for x in ok)

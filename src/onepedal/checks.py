@@ -223,6 +223,35 @@ def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterabl
     for t in _changed_reference_tables(sc):
         if t in unused and t not in seen:
             out.append(f"{t} is given but has no effect: reference.kind = '{sc.reference.kind}' does not read it")
+    out += _sub_tick_warnings(sc)
+    return out
+
+
+def _sub_tick_warnings(sc: Any) -> list[str]:
+    """Time profiles with a feature shorter than a controller tick: the loop samples signals at the ticks (the
+    environment is held over a tick), so a segment or a gap between two segments shorter than one may be seen
+    once or not at all."""
+    from .schema import PROFILE_MODELS
+
+    dt = sc.controller.sample_time
+    out = []
+    for key in PROFILE_MODELS:
+        table, name = key.split(".")
+        if table == "reference" and name != sc.reference.kind:
+            continue  # a profile the run does not read (warned about above)
+        p = getattr(getattr(sc, table), name)
+        if getattr(p, "by", "time") != "time" or getattr(p, "csv", None) or not getattr(p, "segments", None):
+            continue
+        segs = sorted(enumerate(p.segments), key=lambda s: s[1].start)
+        for i, s in segs:
+            if s.end - s.start < dt * (1 - 1e-9):
+                out.append(f"{key}.segments.{i} lasts {s.end - s.start:g} s, less than one controller tick "
+                           f"({dt:g} s): the loop samples the profile at the ticks and may miss it")
+        for (i, a), (j, b) in zip(segs, segs[1:]):
+            gap = b.start - a.end
+            if 0.0 < gap < dt * (1 - 1e-9):
+                out.append(f"{key}: between segments.{i} and segments.{j} the profile is at its base for {gap:g} s, "
+                           f"less than one controller tick ({dt:g} s): the loop may not see it")
     return out
 
 

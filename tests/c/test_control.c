@@ -904,6 +904,10 @@ static void test_observer_braked_wheel(void)
  * noise being densities. */
 static void test_observer_tick_independent(void)
 {
+    int quiet;
+    /* twice: with the accelerometer's noise, and with almost none (then the powertrain model's own density
+     * alone sets how much its samples weigh) */
+    for (quiet = 0; quiet < 2; ++quiet) {
     double Pv[2], Pb[2];
     int d;
     for (d = 0; d < 2; ++d) {
@@ -914,6 +918,7 @@ static void test_observer_tick_independent(void)
         op_knowledge k;
         long i, n = (long)(5.0 / dt + 0.5);
         observer_defaults(&p, 1);
+        if (quiet) p.acc_density = 1e-5;
         op_observer_reset(&p, &s);
         memset(&m, 0, sizeof m);
         for (i = 0; i <= n; ++i) {
@@ -929,6 +934,7 @@ static void test_observer_tick_independent(void)
     }
     CHECK_NEAR(Pv[1], Pv[0], 0.15 * Pv[0]);
     CHECK_NEAR(Pb[1], Pb[0], 0.15 * Pb[0]);
+    }
 }
 
 /* Stage `observer`: on readings the model's own plant produces (a constant torque up a 3 % grade,
