@@ -899,6 +899,54 @@ static void test_observer_braked_wheel(void)
     CHECK(s.wheel_used); /* and the wheel is used again once it rolls */
 }
 
+/* One step of the observer in closed form: from its reset (P = diag(1, 1, bias_prior^2)), the prediction over
+ * dt (F = [[1, -dt, -dt], [0, 1, 0], [0, 0, 1]], Q = diag(acc^2 dt / 2, grade_walk^2 dt, bias_walk^2 dt)) and the
+ * powertrain model's update (h = [0, k, 1 + k], R = (density / m)^2 / (2 dt) + acc^2 / (2 dt)), the rear wheel
+ * braked (not a measurement): the bias variance after the step is the scalar Kalman update's, at 10 and 1 ms. */
+static void test_observer_model_update_closed_form(void)
+{
+    int d;
+    for (d = 0; d < 2; ++d) {
+        const double dt = d == 0 ? 0.01 : 0.001;
+        op_observer_params p;
+        op_observer_state s;
+        op_meas m;
+        op_knowledge k;
+        double P[9], h[3], Ph[3], S, R, kk, sm, want;
+        int i;
+        observer_defaults(&p, 1);
+        op_observer_reset(&p, &s);
+        memset(&m, 0, sizeof m);
+        m.omega_f_radps = m.omega_r_radps = 10.0 / 0.282;
+        m.T_hub_Nm = 100.0;
+        m.T_brake_r_Nm = 100.0; /* the rear wheel is braked: no wheel update */
+        m.x_m = m.v_mps = NAN;
+        m.t_s = 0.0;
+        op_observer_step(&p, &s, &m, &k); /* the first sample only starts the filter */
+        m.t_s = dt;
+        op_observer_step(&p, &s, &m, &k);
+        /* the prediction from P0 = diag(1, 1, b2) */
+        {
+            const double b2 = p.bias_prior_std * p.bias_prior_std;
+            memset(P, 0, sizeof P);
+            P[0] = 1.0 + dt * dt * (1.0 + b2) + 0.5 * p.acc_density * p.acc_density * dt;
+            P[1] = P[3] = -dt;
+            P[2] = P[6] = -dt * b2;
+            P[4] = 1.0 + p.grade_walk * p.grade_walk * dt;
+            P[8] = b2 + p.bias_walk * p.bias_walk * dt;
+        }
+        kk = 2.0 * p.fr.J_w_kgm2 / (p.fr.r_w_m * p.fr.r_w_m * p.m_kg);
+        h[0] = 0.0; h[1] = kk; h[2] = 1.0 + kk;
+        sm = p.model_force_density / p.m_kg;
+        R = 0.5 * sm * sm / dt + 0.5 * p.acc_density * p.acc_density / dt;
+        for (i = 0; i < 3; ++i) Ph[i] = P[3 * i] * h[0] + P[3 * i + 1] * h[1] + P[3 * i + 2] * h[2];
+        S = h[0] * Ph[0] + h[1] * Ph[1] + h[2] * Ph[2] + R;
+        want = P[8] - Ph[2] * Ph[2] / S;
+        CHECK_NEAR(s.P[8], want, 1e-12 * want);
+        CHECK(!s.wheel_used);
+    }
+}
+
 /* The observer's tuning is physical: the same readings at 10 ms and at 1 ms leave the filter as sure of the
  * speed and of the bias (its variances after 5 s agree within 15 %), the wheel's and the powertrain model's
  * noise being densities. */
@@ -1239,6 +1287,7 @@ int main(void)
     test_friction_fit_window();
     test_observer_braked_wheel();
     test_observer_tick_independent();
+    test_observer_model_update_closed_form();
     test_acc_noise_density();
     test_observer();
     test_motor();
