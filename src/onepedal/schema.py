@@ -331,7 +331,7 @@ class Estimator(_Base):
                                          "density^2 / (2 dt) per tick)", lo_open=True)
     free_wheel_torque: float = P(20.0, "N*m", 0.0, 1e4,
                                  "assumption: about the rear axle's rolling resistance torque; on ice (D 0.15) 20 N*m "
-                                 "of brake slips the wheel by about 0.3 % of the speed",
+                                 "of brake slips the wheel by about 0.2 % of the speed (slope B C D)",
                                  "observer: above this rear friction-brake torque the rear wheel is not a speed "
                                  "measurement (the brake system's own pressure)")
     wheel_settle: float = P(0.3, "s", 0.0, 10.0,
