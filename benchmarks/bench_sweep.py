@@ -1,4 +1,4 @@
-"""Benchmark of `onepedal sweep` (issue: robustness studies at scale). Writes benchmarks/results_sweep.json.
+"""Benchmark of `onepedal sweep` (robustness studies at scale). Writes benchmarks/results_sweep.json.
 
 Measures, on this machine, with the same runs everywhere (paper-speed, 4 varied keys, Monte Carlo):
 1. the sweep against simulate_batch on the same N runs (the machinery's overhead), both on all cores;

@@ -1,4 +1,4 @@
-"""Issue 11's number: a 10,000-run study over sensor seeds and road friction against the 10,000-run
+"""The seed study: a 10,000-run study over sensor seeds and road friction against the 10,000-run
 batch of benchmarks/run.py (workload b), measured interleaved in one process.
 
     .venv/bin/python benchmarks/seed_study.py [--n 10000] [--rounds 2] [--out PATH]

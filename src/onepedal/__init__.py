@@ -7,9 +7,9 @@ from .scenario import ScenarioError, list_scenarios, load_scenario
 from .schema import Scenario
 from . import simulate as _simulate
 from . import stages as _stages
-from .simulate import Result, simulate
-from .batch import BatchResult, simulate_batch, simulate_many
-from .store import ResultError, load_batch, load_result
+from .simulate import Result, load_result, simulate
+from .batch import BatchResult, load_batch, simulate_batch, simulate_many
+from .store import ResultError
 from . import invariants
 from .invariants import check
 

@@ -9,7 +9,11 @@ a thread pool; the core releases the GIL, so threads run in parallel.
 """
 from __future__ import annotations
 
+import csv
+import json
+import math
 import os
+from pathlib import Path
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -24,7 +28,7 @@ from .schema import Scenario, range_text
 from .simulate import (INTEGER_METRICS, METRICS, STATUS_NAMES, TIME_METRICS, TRACE_COLUMNS, _traces_equal, tick_time,
                        tick_times, time_grid)
 
-__all__ = ["simulate_batch", "simulate_many", "prepare_batch", "BatchResult", "BATCH_KEYS"]
+__all__ = ["simulate_batch", "simulate_many", "prepare_batch", "BatchResult", "BATCH_KEYS", "load_batch"]
 
 #: Top-level tables whose scalar keys a batch may vary (besides road.grade_offset).
 _VARIABLE_TABLES = ("vehicle", "tire", "powertrain", "controller", "sensor", "estimator", "actuator", "driver",
@@ -558,3 +562,132 @@ def simulate_many(scenarios: Sequence[Any], *, controller: str | None = None, wo
     flags = {name: np.concatenate([f[name] for f in per_run]) for name in per_run[0]}
     return BatchResult(mets, _status_names(status), t_end, {"index": np.arange(n)}, traces, warn,
                        scenario=np.array(names, dtype=str), controller=np.array(kinds, dtype=str), flags=flags)
+
+
+def load_batch(path: str | Path) -> BatchResult:
+    """Read a batch table written by :meth:`onepedal.BatchResult.write` back into a BatchResult.
+
+    Parameters
+    ----------
+    path : str or Path
+        A CSV or a Parquet file (Parquet needs pyarrow); which one is read from the file itself,
+        not its suffix. A CSV may come from another tool: a byte-order mark, trailing blank lines
+        and empty cells (read as NaN in a column of floats) are accepted.
+
+    Returns
+    -------
+    BatchResult
+        Metrics, status, t_end, scenario and controller per run; ``params`` holds every other
+        column (the varied keys). Parquet also keeps the batch's warnings; CSV has no place
+        for them (``warnings`` is empty).
+
+    Raises
+    ------
+    ResultError
+        A missing or repeated column, a value that is not a number (or not a whole number in
+        an integer column such as ``plant_steps`` or ``index``), an unknown status, a damaged
+        file; the message names the file, the column and the line.
+    """
+    from .batch import BatchResult
+    from .records import INTEGER_METRICS, METRICS, STATUS_NAMES
+
+    path = Path(path)
+    if path.is_dir():
+        raise ResultError(f"{path}: is a directory; a batch table is one .csv or .parquet file (a run directory "
+                          f"loads with load_result)")
+    if not path.is_file():
+        raise ResultError(f"{path}: no such file")
+    warnings: list[str] = []
+    metric_names = [m[0] for m in METRICS]
+    integer_cols = set(INTEGER_METRICS) | {"index"}
+
+    def require(columns) -> None:
+        dup = sorted({c for c in columns if list(columns).count(c) > 1})
+        if dup:
+            raise ResultError(f"{path}: the column {dup[0]!r} appears more than once")
+        missing = [k for k in ("status", "t_end", *metric_names) if k not in columns]
+        if missing:
+            raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
+
+    raw: dict[str, np.ndarray] = {}
+    parquet = _is_parquet(path)
+    if not parquet and path.suffix.lower() in (".parquet", ".pq"):
+        raise ResultError(f"{path}: not a Parquet file (it does not start with PAR1)")
+    if parquet:
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:  # pyarrow raises several types for a damaged file
+            raise ResultError(f"{path}: not a readable Parquet file ({exc})") from None
+        meta = (table.schema.metadata or {}).get(b"onepedal")
+        if meta:
+            try:
+                warnings = [str(w) for w in json.loads(meta)["warnings"]]
+            except (ValueError, KeyError, TypeError):
+                raise ResultError(f"{path}: the 'onepedal' metadata is not the batch writer's") from None
+        require(table.column_names)
+        for n in table.column_names:
+            col = table.column(n).to_numpy(zero_copy_only=False)
+            if n in _TEXT_COLUMNS:
+                raw[n] = np.asarray(col, dtype=str)
+                continue
+            try:
+                raw[n] = np.asarray(col, dtype=float)
+            except (TypeError, ValueError):
+                raise ResultError(f"{path}: column {n!r} is not numbers (type {table.schema.field(n).type})") from None
+    else:
+        try:
+            with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a BOM as Excel writes it
+                rows = [r for r in csv.reader(fh)]
+        except (UnicodeDecodeError, csv.Error) as exc:
+            raise ResultError(f"{path}: not a CSV file ({exc})") from None
+        while rows and not any(c.strip() for c in rows[-1]):
+            rows.pop()  # trailing blank lines
+        if not rows:
+            raise ResultError(f"{path}: empty file")
+        names, body = [c.strip() for c in rows[0]], rows[1:]
+        require(names)
+        short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
+        if short:
+            raise ResultError(f"{path}: line {short[0]} has {len(body[short[0] - 2])} values, the header names "
+                              f"{len(names)}")
+        for j, n in enumerate(names):
+            vals = [r[j].strip() for r in body]
+            if n in _TEXT_COLUMNS:
+                raw[n] = np.array(vals, dtype=str)
+                continue
+            bad = next((i for i, v in enumerate(vals) if v and not _is_float(v)), None)
+            if bad is not None:
+                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number")
+            raw[n] = np.array([float(v) if v else math.nan for v in vals], dtype=float)
+    st = sorted(set(np.asarray(raw["status"], dtype=str).tolist()) - set(STATUS_NAMES.values()))
+    if st:
+        raise ResultError(f"{path}: status {st[0]!r} is not one of {', '.join(STATUS_NAMES.values())}")
+    for k in integer_cols & set(raw):
+        v = raw[k]
+        whole = np.isfinite(v) & (v == np.round(v)) & (np.abs(v) < 2.0 ** 53)
+        if not np.all(whole):
+            i = int(np.argmin(whole))
+            raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a whole number")
+    metrics = {k: (raw[k].astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
+               for k in metric_names}
+    flag_cols = [k for k in raw if k.startswith("flag_")]
+    for k in flag_cols:
+        v = raw[k]
+        ok = np.isfinite(v) & ((v == 0) | (v == 1))
+        if not np.all(ok):
+            i = int(np.argmin(ok))
+            raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a flag (0 or 1)")
+    flags = {k[len("flag_"):]: raw[k] == 1 for k in flag_cols}
+    params = {k: (v.astype(np.int64) if k == "index" else np.asarray(v, dtype=float))
+              for k, v in raw.items() if k not in metric_names and k not in _TEXT_COLUMNS and k != "t_end"
+              and not k.startswith("flag_")}
+
+    def text(k):  # a column the writer filled with "" (a BatchResult without it) reads back as None
+        if k not in raw or (len(raw[k]) and not any(raw[k].tolist())):
+            return None
+        return np.asarray(raw[k], dtype=str)
+
+    return BatchResult(metrics, text("status"), np.asarray(raw["t_end"], dtype=float), params, None, warnings,
+                       scenario=text("scenario"), controller=text("controller"), flags=flags)

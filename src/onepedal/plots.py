@@ -227,7 +227,7 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
     from pathlib import Path as _P
 
     from .checks import peak_slip
-    from .store import load_result
+    from .simulate import load_result
 
     if isinstance(runs, (str, _P)) or hasattr(runs, "trace"):
         runs = [runs]

@@ -1,4 +1,4 @@
-"""The report's section on what the tire-road contact allows (issue: the unavoidable error).
+"""The report's section on what the tire-road contact allows (the unavoidable error).
 
 Every number here is a bound from :mod:`onepedal.bounds` (C traction limits of the
 plant's own equations); every sentence is decided from those numbers, and the
@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from . import bounds
-from .report import KMH, _fmt  # the report's number format (report imports this module lazily)
+from .report_data import KMH, _fmt  # the report's number format
 from .scenario import load_scenario
 
 __all__ = ["bound_rows", "bound_blocks", "load_split_finding", "ROBUST_GRID"]

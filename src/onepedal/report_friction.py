@@ -1,4 +1,4 @@
-"""The report's section beyond the paper: friction estimation and slip feedback (issue 11).
+"""The report's section beyond the paper: friction estimation and slip feedback.
 
 The built-in ice steps (dry road turning to ice while accelerating and while braking with regen)
 run under five loops: the paper's law, the crude release rule, the capacity slip feedback (no
@@ -87,7 +87,7 @@ def friction_figure(runs: dict, path: Path) -> Path:
     ax[0, 0].legend(loc="upper left", fontsize=7)
     ax[1, 0].legend(loc="upper right", fontsize=7)
     ax[2, 0].legend(loc="upper right", fontsize=7)
-    fig.suptitle("Beyond the paper: a dry road turning to ice (issue 11)")
+    fig.suptitle("Beyond the paper: a dry road turning to ice")
     return _save(fig, path)
 
 

@@ -1,4 +1,4 @@
-"""The report's section beyond the paper: FCTS against the baselines industry and research use (issue 13).
+"""The report's section beyond the paper: FCTS against the baselines industry and research use.
 
 The league table of ``onepedal compare`` on the paper's two maneuvers, every controller with the gains of
 the one tuning procedure (tools/tune_baselines.py, trained on other scenarios), the MPC's solve time per

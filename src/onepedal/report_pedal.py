@@ -1,4 +1,4 @@
-"""The report's section beyond the paper: one-pedal driving (issue 12).
+"""The report's section beyond the paper: one-pedal driving.
 
 The lift-off on ice (liftoff-ice) under the production map without friction awareness (`raw`) and
 under FCTS as the arbiter, and every built-in drive cycle driven with the one pedal by the pedal
@@ -100,7 +100,7 @@ def pedal_figure(runs: dict, path: Path) -> Path:
     ax[2].set_xlabel("t [s]")
     for a in ax:
         a.legend(loc="best", fontsize=7)
-    fig.suptitle("Beyond the paper: one-pedal lift-off on ice (issue 12)")
+    fig.suptitle("Beyond the paper: one-pedal lift-off on ice")
     return _save(fig, path)
 
 

@@ -1,6 +1,7 @@
 """Run scenarios through the C core and wrap the answer in a :class:`Result`."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -11,15 +12,11 @@ from . import _core
 from .scenario import Compiled, compile_scenario, load_scenario
 from .schema import Scenario
 
-__all__ = ["simulate", "Result", "TRACE_COLUMNS", "METRICS", "STATUS_NAMES", "run_compiled", "metrics_for_json",
+__all__ = ["simulate", "Result", "load_result", "TRACE_COLUMNS", "METRICS", "STATUS_NAMES", "run_compiled", "metrics_for_json",
            "tick_time", "time_grid"]
 
-#: Trace columns (name, unit, description), in the C core's order.
-TRACE_COLUMNS: list[tuple[str, str, str]] = [tuple(c) for c in _core.trace_columns()]
-#: Metrics (name, unit, description), in the C core's order.
-METRICS: list[tuple[str, str, str]] = [tuple(m) for m in _core.metric_list()]
-#: Run status codes of the core.
-STATUS_NAMES = {0: "ok", 1: "nonfinite", 2: "diverged", 3: "wheel_lift", 4: "bad_input", 5: "buffer"}
+# the run's records (columns, metrics, status codes) live below the results and their files
+from .records import INTEGER_METRICS, METRICS, STATUS_NAMES, TIME_METRICS, TRACE_COLUMNS  # noqa: E402,F401
 
 
 def _traces_equal(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
@@ -123,10 +120,6 @@ class Result:
         return f"{head}\n  {body}, peak_mu_front {m['peak_mu_front']:.4g}, torque_integral {m['torque_integral']:.4g} N*m*s"
 
 
-#: Metrics that count something (written as integers).
-INTEGER_METRICS = frozenset(name for name, _, desc in METRICS if "an integer" in desc)
-#: Metrics that are a number of ticks times dt [s] (written without float noise).
-TIME_METRICS = frozenset(name for name, unit, _ in METRICS if unit == "s")
 
 
 def tick_time(k: int, dt: float) -> float:
@@ -270,3 +263,95 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
         sc.controller.kind = kind
     return Result(sc, kind, status, tick_time(int(raw["k_end"]), c.config["dt_s"]), metrics, tr,
                   list(warn) + run_warnings(metrics, sc, kind))
+
+
+def load_result(path: str | Path) -> Result:
+    """Read a run directory back into a :class:`~onepedal.Result`.
+
+    Parameters
+    ----------
+    path : str or Path
+        Directory written by ``onepedal run`` or :meth:`onepedal.Result.write`.
+
+    Returns
+    -------
+    Result
+        The metrics, status, t_end and warnings of ``metrics.json``, the trace (empty for a
+        metrics-only run) and the scenario of ``scenario.toml``, validated as when it ran.
+
+    Raises
+    ------
+    ResultError
+        A file is missing, damaged, or from a version with other metrics or trace columns;
+        the message names the file and what is wrong.
+    ScenarioError
+        ``scenario.toml`` is not a valid scenario (it was edited).
+
+    Examples
+    --------
+    >>> import onepedal, tempfile
+    >>> r = onepedal.simulate("paper-speed", controller="fc", trace=False)
+    >>> d = tempfile.mkdtemp()
+    >>> _ = r.write(d)
+    >>> onepedal.load_result(d).metrics == r.metrics
+    True
+    """
+    from .store import ResultError, _read_json, _read_trace
+
+    d = Path(path)
+    if not d.is_dir():
+        raise ResultError(f"{d}: not a directory (a run directory written by `onepedal run` or Result.write)")
+    from .scenario import compile_scenario
+    from .records import STATUS_NAMES
+
+    data = _read_json(d / "metrics.json")
+    names = [m[0] for m in METRICS]
+    head = ("scenario", "mode", "controller", "status", "t_end", "warnings")
+    missing = [k for k in head + tuple(names) if k not in data]
+    unknown = [k for k in data if k not in head and k not in names and k != "trace_file"]
+    if missing or unknown:
+        raise ResultError(f"{d / 'metrics.json'}: not this version's metrics"
+                          + (f"; missing: {', '.join(missing)}" if missing else "")
+                          + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    mj = d / "metrics.json"
+    bad = [k for k in names + ["t_end"] if isinstance(data[k], bool) or not isinstance(data[k], (int, float))]
+    if bad:
+        raise ResultError(f"{mj}: not numbers: {', '.join(bad)}")
+    bad = [k for k in INTEGER_METRICS if not (isinstance(data[k], int) or (math.isfinite(data[k]) and
+                                                                           float(data[k]).is_integer()))]
+    if bad or not math.isfinite(data["t_end"]):
+        raise ResultError(f"{mj}: not a whole number: {', '.join(bad)}" if bad else f"{mj}: t_end is not finite")
+    if data["status"] not in STATUS_NAMES.values():
+        raise ResultError(f"{mj}: status {data['status']!r} is not one of {', '.join(STATUS_NAMES.values())}")
+    if not isinstance(data["warnings"], list):
+        raise ResultError(f"{mj}: warnings must be a list of sentences")
+    sc_path = d / "scenario.toml"
+    if not sc_path.is_file():
+        raise ResultError(f"{sc_path}: no such file (run directories written before load_result existed have "
+                          f"none; run the scenario again to write one)")
+    sc = load_scenario(sc_path)
+    compile_scenario(sc, trace=False)  # validated as when it ran: its CSV profiles are there and read
+    t_end, dt = float(data["t_end"]), sc.controller.sample_time
+    if not (0.0 <= t_end <= sc.sim.t_end + 0.5 * dt) or (data["status"] == "ok" and abs(t_end - sc.sim.t_end) > 0.5 * dt):
+        raise ResultError(f"{mj}: t_end = {t_end:g} s does not fit the scenario (sim.t_end = {sc.sim.t_end:g} s, "
+                          f"status {data['status']})")
+    trace: dict[str, np.ndarray] = {}
+    if "trace_file" in data:  # null: a metrics-only run
+        fname = data["trace_file"]
+        if fname not in (None, "trace.csv", "trace.parquet"):
+            raise ResultError(f"{mj}: trace_file {fname!r} is not trace.csv, trace.parquet or null")
+        if fname is not None and not (d / fname).is_file():
+            raise ResultError(f"{d / fname}: no such file (metrics.json says the run wrote its trace there)")
+    else:  # a metrics.json that does not say: whichever trace is there
+        fname = next((f for f in ("trace.parquet", "trace.csv") if (d / f).is_file()), None)
+    if fname is not None:
+        trace = _read_trace(d / fname)
+        t = trace["t"]
+        every = max(1, sc.sim.trace_every)
+        if t.size == 0 or t[-1] > t_end + 1e-9 or t_end - t[-1] > every * dt * (1 + 1e-9):
+            last = f"{t[-1]:g} s" if t.size else "no row"
+            raise ResultError(f"{d / fname}: the trace ends at {last}, the run at t_end = {t_end:g} s "
+                              f"(metrics.json)")
+    metrics = {k: (int(data[k]) if k in INTEGER_METRICS else float(data[k])) for k in names}
+    return Result(sc, str(data["controller"]), str(data["status"]), float(data["t_end"]), metrics, trace,
+                  [str(w) for w in data["warnings"]])

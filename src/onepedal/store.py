@@ -10,13 +10,13 @@ A run directory (``Result.write``, ``onepedal run``) holds
 - ``trace.csv`` (one header row, every value written as the shortest text that reads back to
   the same double) or ``trace.parquet``; absent for a metrics-only run.
 
-:func:`load_result` reads it back into the same :class:`~onepedal.Result` (``==`` holds): equal
+:func:`~onepedal.load_result` reads it back into the same :class:`~onepedal.Result` (``==`` holds): equal
 metrics, status, t_end and warnings, the same trace arrays bit for bit, and a scenario whose every
 key is the one that was run. The one difference: a CSV profile's path names the copy in
 ``profiles/``, so a run with a CSV profile compares unequal to the original Result although its
 numbers are the same. A batch table (:meth:`~onepedal.BatchResult.write`) has one row per
 run: the varied parameters, then ``scenario``, ``controller``, ``status``, ``t_end``, every
-metric and one ``flag_<name>`` column (0 or 1) per flag of ``onepedal.checks.FLAGS``; :func:`load_batch` reads it back into a :class:`~onepedal.BatchResult`.
+metric and one ``flag_<name>`` column (0 or 1) per flag of ``onepedal.checks.FLAGS``; :func:`~onepedal.load_batch` reads it back into a :class:`~onepedal.BatchResult`.
 """
 from __future__ import annotations
 
@@ -25,15 +25,14 @@ import json
 import math
 import shutil
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:  # annotations only: the package imports this module
-    from .batch import BatchResult
-    from .simulate import Result
-
-__all__ = ["load_result", "load_batch", "ResultError", "MAX_METRICS_BYTES"]
+# The run directory's and the batch table's files. The loaders that build a Result or a BatchResult from
+# them are beside those classes (onepedal.simulate.load_result, onepedal.batch.load_batch): this module
+# reads and writes files and knows no result class.
+__all__ = ["write_run", "write_batch", "ResultError", "MAX_METRICS_BYTES"]
 
 #: Largest metrics.json read back [bytes] (a real one is about 3 kB).
 MAX_METRICS_BYTES = 1024 * 1024
@@ -186,7 +185,7 @@ def _read_json(path: Path) -> dict:
 
 
 def _read_trace(path: Path) -> dict[str, np.ndarray]:
-    from .simulate import TRACE_COLUMNS
+    from .records import TRACE_COLUMNS
 
     want = [c[0] for c in TRACE_COLUMNS]
     if path.suffix == ".parquet":
@@ -249,103 +248,10 @@ def _first_bad_line(path: Path, n_names: int) -> str:
     return "not a table of numbers under one header row"
 
 
-def load_result(path: str | Path) -> Result:
-    """Read a run directory back into a :class:`~onepedal.Result`.
-
-    Parameters
-    ----------
-    path : str or Path
-        Directory written by ``onepedal run`` or :meth:`onepedal.Result.write`.
-
-    Returns
-    -------
-    Result
-        The metrics, status, t_end and warnings of ``metrics.json``, the trace (empty for a
-        metrics-only run) and the scenario of ``scenario.toml``, validated as when it ran.
-
-    Raises
-    ------
-    ResultError
-        A file is missing, damaged, or from a version with other metrics or trace columns;
-        the message names the file and what is wrong.
-    ScenarioError
-        ``scenario.toml`` is not a valid scenario (it was edited).
-
-    Examples
-    --------
-    >>> import onepedal, tempfile
-    >>> r = onepedal.simulate("paper-speed", controller="fc", trace=False)
-    >>> d = tempfile.mkdtemp()
-    >>> _ = r.write(d)
-    >>> onepedal.load_result(d).metrics == r.metrics
-    True
-    """
-    from .scenario import load_scenario
-    from .simulate import INTEGER_METRICS, METRICS, Result
-
-    d = Path(path)
-    if not d.is_dir():
-        raise ResultError(f"{d}: not a directory (a run directory written by `onepedal run` or Result.write)")
-    from .scenario import compile_scenario
-    from .simulate import STATUS_NAMES
-
-    data = _read_json(d / "metrics.json")
-    names = [m[0] for m in METRICS]
-    head = ("scenario", "mode", "controller", "status", "t_end", "warnings")
-    missing = [k for k in head + tuple(names) if k not in data]
-    unknown = [k for k in data if k not in head and k not in names and k != "trace_file"]
-    if missing or unknown:
-        raise ResultError(f"{d / 'metrics.json'}: not this version's metrics"
-                          + (f"; missing: {', '.join(missing)}" if missing else "")
-                          + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
-    mj = d / "metrics.json"
-    bad = [k for k in names + ["t_end"] if isinstance(data[k], bool) or not isinstance(data[k], (int, float))]
-    if bad:
-        raise ResultError(f"{mj}: not numbers: {', '.join(bad)}")
-    bad = [k for k in INTEGER_METRICS if not (isinstance(data[k], int) or (math.isfinite(data[k]) and
-                                                                           float(data[k]).is_integer()))]
-    if bad or not math.isfinite(data["t_end"]):
-        raise ResultError(f"{mj}: not a whole number: {', '.join(bad)}" if bad else f"{mj}: t_end is not finite")
-    if data["status"] not in STATUS_NAMES.values():
-        raise ResultError(f"{mj}: status {data['status']!r} is not one of {', '.join(STATUS_NAMES.values())}")
-    if not isinstance(data["warnings"], list):
-        raise ResultError(f"{mj}: warnings must be a list of sentences")
-    sc_path = d / "scenario.toml"
-    if not sc_path.is_file():
-        raise ResultError(f"{sc_path}: no such file (run directories written before load_result existed have "
-                          f"none; run the scenario again to write one)")
-    sc = load_scenario(sc_path)
-    compile_scenario(sc, trace=False)  # validated as when it ran: its CSV profiles are there and read
-    t_end, dt = float(data["t_end"]), sc.controller.sample_time
-    if not (0.0 <= t_end <= sc.sim.t_end + 0.5 * dt) or (data["status"] == "ok" and abs(t_end - sc.sim.t_end) > 0.5 * dt):
-        raise ResultError(f"{mj}: t_end = {t_end:g} s does not fit the scenario (sim.t_end = {sc.sim.t_end:g} s, "
-                          f"status {data['status']})")
-    trace: dict[str, np.ndarray] = {}
-    if "trace_file" in data:  # null: a metrics-only run
-        fname = data["trace_file"]
-        if fname not in (None, "trace.csv", "trace.parquet"):
-            raise ResultError(f"{mj}: trace_file {fname!r} is not trace.csv, trace.parquet or null")
-        if fname is not None and not (d / fname).is_file():
-            raise ResultError(f"{d / fname}: no such file (metrics.json says the run wrote its trace there)")
-    else:  # a metrics.json that does not say: whichever trace is there
-        fname = next((f for f in ("trace.parquet", "trace.csv") if (d / f).is_file()), None)
-    if fname is not None:
-        trace = _read_trace(d / fname)
-        t = trace["t"]
-        every = max(1, sc.sim.trace_every)
-        if t.size == 0 or t[-1] > t_end + 1e-9 or t_end - t[-1] > every * dt * (1 + 1e-9):
-            last = f"{t[-1]:g} s" if t.size else "no row"
-            raise ResultError(f"{d / fname}: the trace ends at {last}, the run at t_end = {t_end:g} s "
-                              f"(metrics.json)")
-    metrics = {k: (int(data[k]) if k in INTEGER_METRICS else float(data[k])) for k in names}
-    return Result(sc, str(data["controller"]), str(data["status"]), float(data["t_end"]), metrics, trace,
-                  [str(w) for w in data["warnings"]])
-
-
 # --------------------------------------------------------------------------- batch tables
 
 def _batch_columns(b: Any) -> dict[str, np.ndarray]:
-    from .simulate import INTEGER_METRICS
+    from .records import INTEGER_METRICS
 
     n = len(b.status)
     cols: dict[str, np.ndarray] = dict(b.params)
@@ -360,7 +266,7 @@ def _batch_columns(b: Any) -> dict[str, np.ndarray]:
     return cols
 
 
-def write_batch(b: BatchResult, path: str | Path, fmt: str | None = None) -> Path:
+def write_batch(b: Any, path: str | Path, fmt: str | None = None) -> Path:
     """Write a :class:`~onepedal.BatchResult` as one table, a row per run (see the module docstring).
 
     Parameters
@@ -415,135 +321,6 @@ def _is_parquet(path: Path) -> bool:
     """A Parquet file starts with the magic bytes PAR1 (whatever its suffix)."""
     with open(path, "rb") as fh:
         return fh.read(4) == b"PAR1"
-
-
-def load_batch(path: str | Path) -> BatchResult:
-    """Read a batch table written by :meth:`onepedal.BatchResult.write` back into a BatchResult.
-
-    Parameters
-    ----------
-    path : str or Path
-        A CSV or a Parquet file (Parquet needs pyarrow); which one is read from the file itself,
-        not its suffix. A CSV may come from another tool: a byte-order mark, trailing blank lines
-        and empty cells (read as NaN in a column of floats) are accepted.
-
-    Returns
-    -------
-    BatchResult
-        Metrics, status, t_end, scenario and controller per run; ``params`` holds every other
-        column (the varied keys). Parquet also keeps the batch's warnings; CSV has no place
-        for them (``warnings`` is empty).
-
-    Raises
-    ------
-    ResultError
-        A missing or repeated column, a value that is not a number (or not a whole number in
-        an integer column such as ``plant_steps`` or ``index``), an unknown status, a damaged
-        file; the message names the file, the column and the line.
-    """
-    from .batch import BatchResult
-    from .simulate import INTEGER_METRICS, METRICS, STATUS_NAMES
-
-    path = Path(path)
-    if path.is_dir():
-        raise ResultError(f"{path}: is a directory; a batch table is one .csv or .parquet file (a run directory "
-                          f"loads with load_result)")
-    if not path.is_file():
-        raise ResultError(f"{path}: no such file")
-    warnings: list[str] = []
-    metric_names = [m[0] for m in METRICS]
-    integer_cols = set(INTEGER_METRICS) | {"index"}
-
-    def require(columns) -> None:
-        dup = sorted({c for c in columns if list(columns).count(c) > 1})
-        if dup:
-            raise ResultError(f"{path}: the column {dup[0]!r} appears more than once")
-        missing = [k for k in ("status", "t_end", *metric_names) if k not in columns]
-        if missing:
-            raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
-
-    raw: dict[str, np.ndarray] = {}
-    parquet = _is_parquet(path)
-    if not parquet and path.suffix.lower() in (".parquet", ".pq"):
-        raise ResultError(f"{path}: not a Parquet file (it does not start with PAR1)")
-    if parquet:
-        import pyarrow.parquet as pq
-
-        try:
-            table = pq.read_table(path)
-        except Exception as exc:  # pyarrow raises several types for a damaged file
-            raise ResultError(f"{path}: not a readable Parquet file ({exc})") from None
-        meta = (table.schema.metadata or {}).get(b"onepedal")
-        if meta:
-            try:
-                warnings = [str(w) for w in json.loads(meta)["warnings"]]
-            except (ValueError, KeyError, TypeError):
-                raise ResultError(f"{path}: the 'onepedal' metadata is not the batch writer's") from None
-        require(table.column_names)
-        for n in table.column_names:
-            col = table.column(n).to_numpy(zero_copy_only=False)
-            if n in _TEXT_COLUMNS:
-                raw[n] = np.asarray(col, dtype=str)
-                continue
-            try:
-                raw[n] = np.asarray(col, dtype=float)
-            except (TypeError, ValueError):
-                raise ResultError(f"{path}: column {n!r} is not numbers (type {table.schema.field(n).type})") from None
-    else:
-        try:
-            with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a BOM as Excel writes it
-                rows = [r for r in csv.reader(fh)]
-        except (UnicodeDecodeError, csv.Error) as exc:
-            raise ResultError(f"{path}: not a CSV file ({exc})") from None
-        while rows and not any(c.strip() for c in rows[-1]):
-            rows.pop()  # trailing blank lines
-        if not rows:
-            raise ResultError(f"{path}: empty file")
-        names, body = [c.strip() for c in rows[0]], rows[1:]
-        require(names)
-        short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
-        if short:
-            raise ResultError(f"{path}: line {short[0]} has {len(body[short[0] - 2])} values, the header names "
-                              f"{len(names)}")
-        for j, n in enumerate(names):
-            vals = [r[j].strip() for r in body]
-            if n in _TEXT_COLUMNS:
-                raw[n] = np.array(vals, dtype=str)
-                continue
-            bad = next((i for i, v in enumerate(vals) if v and not _is_float(v)), None)
-            if bad is not None:
-                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number")
-            raw[n] = np.array([float(v) if v else math.nan for v in vals], dtype=float)
-    st = sorted(set(np.asarray(raw["status"], dtype=str).tolist()) - set(STATUS_NAMES.values()))
-    if st:
-        raise ResultError(f"{path}: status {st[0]!r} is not one of {', '.join(STATUS_NAMES.values())}")
-    for k in integer_cols & set(raw):
-        v = raw[k]
-        whole = np.isfinite(v) & (v == np.round(v)) & (np.abs(v) < 2.0 ** 53)
-        if not np.all(whole):
-            i = int(np.argmin(whole))
-            raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a whole number")
-    metrics = {k: (raw[k].astype(np.int64) if k in INTEGER_METRICS else np.asarray(raw[k], dtype=float))
-               for k in metric_names}
-    flag_cols = [k for k in raw if k.startswith("flag_")]
-    for k in flag_cols:
-        v = raw[k]
-        ok = np.isfinite(v) & ((v == 0) | (v == 1))
-        if not np.all(ok):
-            i = int(np.argmin(ok))
-            raise ResultError(f"{path}: column {k!r}, run {i}: {float(v[i])!r} is not a flag (0 or 1)")
-    flags = {k[len("flag_"):]: raw[k] == 1 for k in flag_cols}
-    params = {k: (v.astype(np.int64) if k == "index" else np.asarray(v, dtype=float))
-              for k, v in raw.items() if k not in metric_names and k not in _TEXT_COLUMNS and k != "t_end"
-              and not k.startswith("flag_")}
-
-    def text(k):  # a column the writer filled with "" (a BatchResult without it) reads back as None
-        if k not in raw or (len(raw[k]) and not any(raw[k].tolist())):
-            return None
-        return np.asarray(raw[k], dtype=str)
-
-    return BatchResult(metrics, text("status"), np.asarray(raw["t_end"], dtype=float), params, None, warnings,
-                       scenario=text("scenario"), controller=text("controller"), flags=flags)
 
 
 def _is_float(v: str) -> bool:

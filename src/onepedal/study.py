@@ -35,8 +35,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .batch import BATCH_KEYS, simulate_batch
-from .report import (CONTROLLERS, MANEUVERS, MARGIN_MIN, PAPER, QUANTITY_OF, TABLE_ROWS, UNIT_CANDIDATES, _fmt,
-                     _ratio, check_workers, verdict_lower)
+from .report_data import (CONTROLLERS, MANEUVERS, MARGIN_MIN, PAPER, QUANTITY_OF, TABLE_ROWS, UNIT_CANDIDATES,
+                          _fmt, _ratio, check_workers, verdict_lower)
 from .scenario import load_scenario
 
 __all__ = ["OPEN_VALUES", "JW_KEY", "JW_READINGS", "LOAD_SPLITS", "CONSTRAINTS", "N_SENSITIVITY_SETS",

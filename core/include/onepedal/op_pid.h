@@ -1,7 +1,7 @@
 /**
  * @file op_pid.h
  * @brief Stage `pid` (controller): the longitudinal PID of the open driving stacks and the commercial
- *        longitudinal-driver blocks, as a baseline for FCTS (issue 13).
+ *        longitudinal-driver blocks, as a baseline for FCTS.
  *
  * Speed loop: e = v_ref - v, commanded acceleration a_c = a_ref + Kp e + I (feed-forward of the
  * reference acceleration), then the force m a_c plus the modelled resistances (rear rolling, aero, and

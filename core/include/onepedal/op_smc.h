@@ -1,7 +1,7 @@
 /**
  * @file op_smc.h
  * @brief Stage `smc` (controller): sliding mode control with a boundary layer on the longitudinal model,
- *        a baseline for FCTS (issue 13), after the boundary-layer design of Slotine and Li, Applied
+ *        a baseline for FCTS, after the boundary-layer design of Slotine and Li, Applied
  *        Nonlinear Control (Prentice Hall, 1991), ch. 7.
  *
  * Speed mode: e = v - v_ref, integral sliding variable s = e + lambda int e; the equivalent control
