@@ -588,8 +588,7 @@ def load_batch(path: str | Path) -> BatchResult:
         an integer column such as ``plant_steps`` or ``index``), an unknown status, a damaged
         file; the message names the file, the column and the line.
     """
-    from .batch import BatchResult
-    from .records import INTEGER_METRICS, METRICS, STATUS_NAMES
+    from .store import _TEXT_COLUMNS, ResultError, read_batch_table
 
     path = Path(path)
     if path.is_dir():
@@ -597,7 +596,6 @@ def load_batch(path: str | Path) -> BatchResult:
                           f"loads with load_result)")
     if not path.is_file():
         raise ResultError(f"{path}: no such file")
-    warnings: list[str] = []
     metric_names = [m[0] for m in METRICS]
     integer_cols = set(INTEGER_METRICS) | {"index"}
 
@@ -609,58 +607,7 @@ def load_batch(path: str | Path) -> BatchResult:
         if missing:
             raise ResultError(f"{path}: not a batch table of this version; missing columns: {', '.join(missing)}")
 
-    raw: dict[str, np.ndarray] = {}
-    parquet = _is_parquet(path)
-    if not parquet and path.suffix.lower() in (".parquet", ".pq"):
-        raise ResultError(f"{path}: not a Parquet file (it does not start with PAR1)")
-    if parquet:
-        import pyarrow.parquet as pq
-
-        try:
-            table = pq.read_table(path)
-        except Exception as exc:  # pyarrow raises several types for a damaged file
-            raise ResultError(f"{path}: not a readable Parquet file ({exc})") from None
-        meta = (table.schema.metadata or {}).get(b"onepedal")
-        if meta:
-            try:
-                warnings = [str(w) for w in json.loads(meta)["warnings"]]
-            except (ValueError, KeyError, TypeError):
-                raise ResultError(f"{path}: the 'onepedal' metadata is not the batch writer's") from None
-        require(table.column_names)
-        for n in table.column_names:
-            col = table.column(n).to_numpy(zero_copy_only=False)
-            if n in _TEXT_COLUMNS:
-                raw[n] = np.asarray(col, dtype=str)
-                continue
-            try:
-                raw[n] = np.asarray(col, dtype=float)
-            except (TypeError, ValueError):
-                raise ResultError(f"{path}: column {n!r} is not numbers (type {table.schema.field(n).type})") from None
-    else:
-        try:
-            with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a BOM as Excel writes it
-                rows = [r for r in csv.reader(fh)]
-        except (UnicodeDecodeError, csv.Error) as exc:
-            raise ResultError(f"{path}: not a CSV file ({exc})") from None
-        while rows and not any(c.strip() for c in rows[-1]):
-            rows.pop()  # trailing blank lines
-        if not rows:
-            raise ResultError(f"{path}: empty file")
-        names, body = [c.strip() for c in rows[0]], rows[1:]
-        require(names)
-        short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
-        if short:
-            raise ResultError(f"{path}: line {short[0]} has {len(body[short[0] - 2])} values, the header names "
-                              f"{len(names)}")
-        for j, n in enumerate(names):
-            vals = [r[j].strip() for r in body]
-            if n in _TEXT_COLUMNS:
-                raw[n] = np.array(vals, dtype=str)
-                continue
-            bad = next((i for i, v in enumerate(vals) if v and not _is_float(v)), None)
-            if bad is not None:
-                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number")
-            raw[n] = np.array([float(v) if v else math.nan for v in vals], dtype=float)
+    raw, warnings = read_batch_table(path, require)
     st = sorted(set(np.asarray(raw["status"], dtype=str).tolist()) - set(STATUS_NAMES.values()))
     if st:
         raise ResultError(f"{path}: status {st[0]!r} is not one of {', '.join(STATUS_NAMES.values())}")

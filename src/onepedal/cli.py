@@ -496,12 +496,8 @@ def _cmd_sweep_report(args) -> int:
     return EXIT_OK
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="onepedal", description="Friction-aware longitudinal control of electric vehicles.",
-                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG_MAIN)
-    p.add_argument("--version", action="version", version=_version())
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
-
+def _add_scenario_commands(sub) -> None:
+    """Add the commands on one scenario: list, show, validate, run."""
     s = sub.add_parser("list", help="built-in scenarios, controllers and drive cycles", epilog=EPILOG_LIST,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("--json", action="store_true", help="machine-readable output")
@@ -539,6 +535,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="check the run's physical invariants (onepedal.invariants); exit 4 if one is violated")
     s.set_defaults(func=_cmd_run)
 
+
+def _add_tool_commands(sub) -> None:
+    """Add the commands that compare, export and draw: compare, export-fmu, plot."""
     s = sub.add_parser("compare", help="league table of controllers on scenarios", epilog=EPILOG_COMPARE,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("scenarios", nargs="*", help="built-in names or TOML files (default: every tracking built-in)")
@@ -577,6 +576,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
     s.set_defaults(func=_cmd_plot)
 
+
+def _add_study_commands(sub) -> None:
+    """Add the studies: sweep, sweep-report, reproduce."""
     s = sub.add_parser("sweep", help="run a robustness study (a sweep spec) into a Parquet dataset", epilog=EPILOG_SWEEP,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("spec", help="sweep spec (TOML; docs/sweeps.md)")
@@ -632,6 +634,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="value sets to evaluate, exactly; 4 simulations each (default: 1000)")
     s.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     s.set_defaults(func=_cmd_reproduce)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="onepedal", description="Friction-aware longitudinal control of electric vehicles.",
+                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG_MAIN)
+    p.add_argument("--version", action="version", version=_version())
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+
+    _add_scenario_commands(sub)
+    _add_tool_commands(sub)
+    _add_study_commands(sub)
     for action in sub._choices_actions:  # each command's --help starts with its one-line summary
         cmd = sub.choices[action.dest]
         cmd.description = cmd.description or (action.help[:1].upper() + action.help[1:] + ".")

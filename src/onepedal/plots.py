@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -195,6 +195,56 @@ def _cumulative(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     return out
 
 
+def _draw_run(ax: dict, r: Any, lab: str, col: Any, mode: str, tracks: bool) -> None:
+    """One run's curves on every panel of :func:`plot_runs` (its color, its label)."""
+    from .checks import peak_slip
+
+    tr = r.trace
+    t = tr["t"]
+    if "tracking" in ax:
+        a = ax["tracking"]
+        if mode == "speed":
+            a.plot(t, tr["v"] * KMH, color=col, lw=1.3, label=lab)
+            if tracks:
+                a.plot(t, tr["v_ref"] * KMH, color=col, lw=0.9, ls=":")
+        else:
+            a.plot(t, tr["x"], color=col, lw=1.3, label=lab)
+            if tracks:
+                a.plot(t, tr["x_ref"], color=col, lw=0.9, ls=":")
+        if tracks:
+            e = ax["error"]
+            # the run's own error where its mode is the panel's; with mixed modes, the speed error
+            err = tr["error"] if r.scenario.mode == mode else tr["v"] - tr["v_ref"]
+            e.plot(t, err * (KMH if mode == "speed" else 1.0), color=col, lw=1.1, label=lab)
+    if "friction" in ax:
+        a = ax["friction"]
+        a.plot(t, tr["Fx_f"], color=col, lw=1.2, label=lab)
+        lim = tr["mu_road"] * tr["Fz_f"]
+        a.plot(t, lim, color=col, lw=0.8, ls=":")
+        a.plot(t, -lim, color=col, lw=0.8, ls=":")
+        if np.isfinite(tr["Fx_max"]).any():
+            a.plot(t, tr["Fx_max"], color=col, lw=0.8, ls="-.")
+            a.plot(t, -tr["Fx_max"], color=col, lw=0.8, ls="-.")
+    if "slip" in ax:
+        a = ax["slip"]
+        a.plot(t, tr["slip_f"], color=col, lw=1.2, label=lab)
+        a.plot(t, tr["slip_r"], color=col, lw=0.8, ls="--")
+        sp = peak_slip(r.scenario.tire.B, r.scenario.tire.C)
+        if np.isfinite(sp):
+            for s in (1, -1):
+                a.axhline(s * sp, color=col, lw=0.7, ls=":")
+    if "torque" in ax:
+        a = ax["torque"]
+        a.plot(t, tr["torque"], color=col, lw=1.2, label=lab)
+        a.plot(t, tr["torque_request"], color=col, lw=0.8, ls="--")
+        brakes = tr["brake_f"] + tr["brake_r"]
+        if np.any(brakes != 0):
+            a.plot(t, -brakes, color=col, lw=0.8, ls=":")
+    if "energy" in ax:
+        a = ax["energy"]
+        a.plot(t, _cumulative(t, tr["P_batt"]) / 3.6e3, color=col, lw=1.2, label=lab)
+
+
 def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
     """Draw runs on shared axes: one panel row per item of ``what``, one colour per run.
 
@@ -226,7 +276,6 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
     """
     from pathlib import Path as _P
 
-    from .checks import peak_slip
     from .simulate import load_result
 
     if isinstance(runs, (str, _P)) or hasattr(runs, "trace"):
@@ -260,50 +309,7 @@ def plot_runs(runs, what=tuple(PLOT_WHAT), path=None, labels=None, title=None):
                              layout="constrained")
     ax = dict(zip(rows, axes[:, 0]))
     for i, (r, lab) in enumerate(zip(runs, labels)):
-        tr, col = r.trace, RUN_COLORS[i]
-        t = tr["t"]
-        if "tracking" in ax:
-            a = ax["tracking"]
-            if mode == "speed":
-                a.plot(t, tr["v"] * KMH, color=col, lw=1.3, label=lab)
-                if tracks[i]:
-                    a.plot(t, tr["v_ref"] * KMH, color=col, lw=0.9, ls=":")
-            else:
-                a.plot(t, tr["x"], color=col, lw=1.3, label=lab)
-                if tracks[i]:
-                    a.plot(t, tr["x_ref"], color=col, lw=0.9, ls=":")
-            if tracks[i]:
-                e = ax["error"]
-                # the run's own error where its mode is the panel's; with mixed modes, the speed error
-                err = tr["error"] if r.scenario.mode == mode else tr["v"] - tr["v_ref"]
-                e.plot(t, err * (KMH if mode == "speed" else 1.0), color=col, lw=1.1, label=lab)
-        if "friction" in ax:
-            a = ax["friction"]
-            a.plot(t, tr["Fx_f"], color=col, lw=1.2, label=lab)
-            lim = tr["mu_road"] * tr["Fz_f"]
-            a.plot(t, lim, color=col, lw=0.8, ls=":")
-            a.plot(t, -lim, color=col, lw=0.8, ls=":")
-            if np.isfinite(tr["Fx_max"]).any():
-                a.plot(t, tr["Fx_max"], color=col, lw=0.8, ls="-.")
-                a.plot(t, -tr["Fx_max"], color=col, lw=0.8, ls="-.")
-        if "slip" in ax:
-            a = ax["slip"]
-            a.plot(t, tr["slip_f"], color=col, lw=1.2, label=lab)
-            a.plot(t, tr["slip_r"], color=col, lw=0.8, ls="--")
-            sp = peak_slip(r.scenario.tire.B, r.scenario.tire.C)
-            if np.isfinite(sp):
-                for s in (1, -1):
-                    a.axhline(s * sp, color=col, lw=0.7, ls=":")
-        if "torque" in ax:
-            a = ax["torque"]
-            a.plot(t, tr["torque"], color=col, lw=1.2, label=lab)
-            a.plot(t, tr["torque_request"], color=col, lw=0.8, ls="--")
-            brakes = tr["brake_f"] + tr["brake_r"]
-            if np.any(brakes != 0):
-                a.plot(t, -brakes, color=col, lw=0.8, ls=":")
-        if "energy" in ax:
-            a = ax["energy"]
-            a.plot(t, _cumulative(t, tr["P_batt"]) / 3.6e3, color=col, lw=1.2, label=lab)
+        _draw_run(ax, r, lab, RUN_COLORS[i], mode, tracks[i])
     if "tracking" in ax:
         ax["tracking"].set_ylabel("speed [km/h]" if mode == "speed" else "position [m]")
         ax["tracking"].set_title(("speed" if mode == "speed" else "position")

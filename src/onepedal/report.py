@@ -36,7 +36,7 @@ __all__ = ["reproduce", "PAPER", "PAPER_TEXT", "UNIT_CANDIDATES", "QUANTITIES", 
 
 from .report_data import (APPROX_TOL, CONTROLLERS, FLOOR_TRACKING, KMH, MANEUVERS, MARGIN_FACTOR,  # noqa: F401
                           MARGIN_MIN, MU_TOL, OSC_MIN_CHANGES, OSC_THRESHOLD, PAPER, PAPER_TEXT, QUANTITIES,
-                          QUANTITY_OF, REFINEMENTS, ROW_LABELS, SI_UNITS, TABLE_ROWS, UNIT_CANDIDATES, _check_int,
+                          QUANTITY_OF, REFINEMENTS, ROW_LABELS, SI_UNITS, TABLE_ROWS, UNIT_CANDIDATES,
                           _fmt, _fmt_u, _ratio, check_workers, verdict_lower)
 
 FIT_SEED = 1
@@ -720,20 +720,8 @@ def _power_ceiling_text(units: dict) -> str:
             "the unit is chosen from FCTS, and in it the paper's FC power values are not reachable by this powertrain.")
 
 
-def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool) -> ReportData:
-    t0 = time.perf_counter()
-    runs = {(m, c): simulate(m, controller=c) for m in MANEUVERS for c in CONTROLLERS}
-    for (m, c), r in runs.items():
-        if not r.ok:
-            raise RuntimeError(f"{m}/{c} stopped early: {r.status} at t = {r.t_end:g} s")
-    metrics = {m: {c: runs[(m, c)].metrics for c in CONTROLLERS} for m in MANEUVERS}
-    units, unit_cands = choose_units(metrics)
-    floors = paper_floors()
-    floors_2x = {m: physical_floors(load_scenario(m), **{k: 2 * v for k, v in FLOOR_TRACKING[m].items() if k != "text"})
-                 for m in MANEUVERS}
-    acc = numerical_accuracy(runs)
-    mu_tol = max(MU_TOL, MARGIN_FACTOR * max(acc[k].get("peak_mu_front", 0.0) for k in acc))
-    figs = {k: trace_figures(r, mu_tol) for k, r in runs.items()}
+def _paper_tables(metrics: dict, units: dict) -> dict:
+    """Tables 2-3 beside ours: per maneuver, a row per metric in the paper's and our units."""
     tables = {}
     for m in MANEUVERS:
         rows = []
@@ -751,6 +739,11 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
                          "conv_fcts": ours["fcts"] * fac, "conv_fc": ours["fc"] * fac,
                          "ratio_paper": p["fc"] / p["fcts"], "ratio_ours": ours["fc"] / ours["fcts"]})
         tables[m] = rows
+    return tables
+
+
+def _extra_rows(metrics: dict, figs: dict) -> list:
+    """The metrics and trace quantities the paper does not tabulate, per maneuver and controller."""
     extras = []
     for m in MANEUVERS:
         e_unit = SI_UNITS[m]["max_abs_error"]
@@ -782,17 +775,11 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         for k, label, unit, fac in trace_rows:
             extras.append({"maneuver": m, "metric": k, "label": label, "unit": unit, "source": "trace", "factor": fac,
                            "fcts": figs[(m, "fcts")][k] * fac, "fc": figs[(m, "fc")][k] * fac})
-    from .report_bounds import bound_rows, load_split_finding
+    return extras
 
-    if not quiet:
-        print("bounds: reachability and linear programs of the tire-road limits ...", flush=True)
-    unav = {"rows": bound_rows(runs, MANEUVERS), "split": load_split_finding(PAPER["paper-speed"]["max_abs_error"]["fcts"] * KMH)}
-    # variants that answer the obvious reviewer questions without a fit
-    variants = {}
-    for name in variant_names():
-        variants[name] = {m: {c: simulate(m, controller=c, overrides=variant_overrides(name, m), trace=False).metrics
-                              for c in CONTROLLERS} for m in MANEUVERS}
-    figs_dir = out / "figures"
+
+def _paper_figures(runs: dict, figs_dir: Path) -> dict:
+    """Figs. 8-13 of the paper redrawn from our runs."""
     figures = {}
     for m, (fa, fb, fc_) in zip(MANEUVERS, (("fig08_speed_maneuver", "fig09_speed_tracking", "fig10_speed_inputs"),
                                             ("fig11_position_maneuver", "fig12_position_tracking",
@@ -807,6 +794,37 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         figures[fc_] = plots.fig_inputs(rr, figs_dir / f"{fc_}.png", f"Fig. {int(num) + 2}: control inputs ({sc.mode})",
                                         sc.controller.mu_usable, sc.tire.D,
                                         (sc.powertrain.torque_max, sc.powertrain.torque_min))
+    return figures
+
+
+def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool) -> ReportData:
+    t0 = time.perf_counter()
+    runs = {(m, c): simulate(m, controller=c) for m in MANEUVERS for c in CONTROLLERS}
+    for (m, c), r in runs.items():
+        if not r.ok:
+            raise RuntimeError(f"{m}/{c} stopped early: {r.status} at t = {r.t_end:g} s")
+    metrics = {m: {c: runs[(m, c)].metrics for c in CONTROLLERS} for m in MANEUVERS}
+    units, unit_cands = choose_units(metrics)
+    floors = paper_floors()
+    floors_2x = {m: physical_floors(load_scenario(m), **{k: 2 * v for k, v in FLOOR_TRACKING[m].items() if k != "text"})
+                 for m in MANEUVERS}
+    acc = numerical_accuracy(runs)
+    mu_tol = max(MU_TOL, MARGIN_FACTOR * max(acc[k].get("peak_mu_front", 0.0) for k in acc))
+    figs = {k: trace_figures(r, mu_tol) for k, r in runs.items()}
+    tables = _paper_tables(metrics, units)
+    extras = _extra_rows(metrics, figs)
+    from .report_bounds import bound_rows, load_split_finding
+
+    if not quiet:
+        print("bounds: reachability and linear programs of the tire-road limits ...", flush=True)
+    unav = {"rows": bound_rows(runs, MANEUVERS), "split": load_split_finding(PAPER["paper-speed"]["max_abs_error"]["fcts"] * KMH)}
+    # variants that answer the obvious reviewer questions without a fit
+    variants = {}
+    for name in variant_names():
+        variants[name] = {m: {c: simulate(m, controller=c, overrides=variant_overrides(name, m), trace=False).metrics
+                              for c in CONTROLLERS} for m in MANEUVERS}
+    figs_dir = out / "figures"
+    figures = _paper_figures(runs, figs_dir)
     from .report_friction import friction_figure, friction_rows, friction_runs
 
     fruns = friction_runs()
@@ -997,8 +1015,8 @@ def _floor_premise_text(d: ReportData) -> str:
                 f"still misses it ({_fmt(v['max_abs_error'] * KMH, 4)} km/h)."))
 
 
-def _blocks(d: ReportData) -> list[tuple]:
-    """The report as a list of blocks: ('h', level, text), ('p', text), ('table', header, rows), ('img', key, caption)."""
+def _tables_blocks(d: ReportData) -> list[tuple]:
+    """The introduction, Tables 2-3 beside ours, and the inference of their units."""
     B: list[tuple] = []
     B.append(("h", 1, "onepedal: reproduction of Sazgar & Keymasi-Khalaji, FCTS vs FC"))
     B.append(("p", f"Both paper maneuvers (120 s, mu_max = D = 0.5, mu_usable = 0.45, controller step "
@@ -1059,6 +1077,12 @@ def _blocks(d: ReportData) -> list[tuple]:
                 + ("The chosen units stay the same: the FCTS distance alone picks them." if same else
                    "The choice would then change to " + "; ".join(f"{q} in {u}" for q, u in chosen2.items()) + "."))
         B.append(("p", "The floors assume the paper's stated tracking errors. " + txt))
+    return B
+
+
+def _accuracy_blocks(d: ReportData) -> list[tuple]:
+    """The numerical accuracy and margins, the further figures of merit, the bounds."""
+    B: list[tuple] = []
     B.append(("h", 2, "Numerical accuracy and the margin of every claim"))
     acc_rows = []
     for m in MANEUVERS:
@@ -1078,6 +1102,12 @@ def _blocks(d: ReportData) -> list[tuple]:
     from .report_bounds import bound_blocks
 
     B += bound_blocks(d.unavoidable["rows"], d.unavoidable["split"], PAPER)
+    return B
+
+
+def _claims_blocks(d: ReportData) -> list[tuple]:
+    """The figures, the discussion, the claims, the paper against itself, the variants."""
+    B: list[tuple] = []
     B.append(("h", 2, "Figures"))
     captions = {
         "fig08_speed_maneuver": "Speed maneuver definition (paper Fig. 8)",
@@ -1119,6 +1149,12 @@ def _blocks(d: ReportData) -> list[tuple]:
                              _fmt_u(mm["max_abs_error"], su["max_abs_error"])])
     B.append(("table", ["variant", "maneuver", "controller", "int |e| dt", "int |T| dt", "int |T omega_f| dt",
                         "max |e|"], rows))
+    return B
+
+
+def _beyond_blocks(d: ReportData) -> list[tuple]:
+    """The sections beyond the paper, the assumptions, the fit, reproducibility."""
+    B: list[tuple] = []
     if d.friction:
         from .report_friction import friction_blocks
 
@@ -1154,6 +1190,11 @@ def _blocks(d: ReportData) -> list[tuple]:
                    f"steps, no random input). Metrics of every run: metrics.json, metrics.csv; figures as PNG in "
                    f"figures/."))
     return B
+
+
+def _blocks(d: ReportData) -> list[tuple]:
+    """The report as a list of blocks: ('h', level, text), ('p', text), ('table', header, rows), ('img', key, caption)."""
+    return _tables_blocks(d) + _accuracy_blocks(d) + _claims_blocks(d) + _beyond_blocks(d)
 
 
 def _md_table(header, rows) -> str:

@@ -323,6 +323,65 @@ def _is_parquet(path: Path) -> bool:
         return fh.read(4) == b"PAR1"
 
 
+def read_batch_table(path: Path, require) -> tuple:
+    """The raw columns of a batch table (CSV or Parquet, told by the file's magic) and the warnings its Parquet
+    metadata keeps; ``require(names)`` checks the header first. Text columns as str, the rest as float."""
+    warnings: list = []
+    raw: dict[str, np.ndarray] = {}
+    parquet = _is_parquet(path)
+    if not parquet and path.suffix.lower() in (".parquet", ".pq"):
+        raise ResultError(f"{path}: not a Parquet file (it does not start with PAR1)")
+    if parquet:
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(path)
+        except Exception as exc:  # pyarrow raises several types for a damaged file
+            raise ResultError(f"{path}: not a readable Parquet file ({exc})") from None
+        meta = (table.schema.metadata or {}).get(b"onepedal")
+        if meta:
+            try:
+                warnings = [str(w) for w in json.loads(meta)["warnings"]]
+            except (ValueError, KeyError, TypeError):
+                raise ResultError(f"{path}: the 'onepedal' metadata is not the batch writer's") from None
+        require(table.column_names)
+        for n in table.column_names:
+            col = table.column(n).to_numpy(zero_copy_only=False)
+            if n in _TEXT_COLUMNS:
+                raw[n] = np.asarray(col, dtype=str)
+                continue
+            try:
+                raw[n] = np.asarray(col, dtype=float)
+            except (TypeError, ValueError):
+                raise ResultError(f"{path}: column {n!r} is not numbers (type {table.schema.field(n).type})") from None
+    else:
+        try:
+            with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a BOM as Excel writes it
+                rows = [r for r in csv.reader(fh)]
+        except (UnicodeDecodeError, csv.Error) as exc:
+            raise ResultError(f"{path}: not a CSV file ({exc})") from None
+        while rows and not any(c.strip() for c in rows[-1]):
+            rows.pop()  # trailing blank lines
+        if not rows:
+            raise ResultError(f"{path}: empty file")
+        names, body = [c.strip() for c in rows[0]], rows[1:]
+        require(names)
+        short = [i + 2 for i, r in enumerate(body) if len(r) != len(names)]
+        if short:
+            raise ResultError(f"{path}: line {short[0]} has {len(body[short[0] - 2])} values, the header names "
+                              f"{len(names)}")
+        for j, n in enumerate(names):
+            vals = [r[j].strip() for r in body]
+            if n in _TEXT_COLUMNS:
+                raw[n] = np.array(vals, dtype=str)
+                continue
+            bad = next((i for i, v in enumerate(vals) if v and not _is_float(v)), None)
+            if bad is not None:
+                raise ResultError(f"{path}: column {n!r}, line {bad + 2}: {vals[bad]!r} is not a number")
+            raw[n] = np.array([float(v) if v else math.nan for v in vals], dtype=float)
+    return raw, warnings
+
+
 def _is_float(v: str) -> bool:
     try:
         float(v)

@@ -615,6 +615,219 @@ def _lhs(n: int, d: int, rng: np.random.Generator) -> np.ndarray:
     return u / n
 
 
+def _sensitivity_rows(sens: list, names: list, rng_ranges: dict) -> tuple:
+    """The sensitivity table from the sensitivity stage's sets (defaults, each value at both ends, the other J_w
+    reading, the swapped split); with the swapped-split record."""
+    default_rec = sens[0]
+    cols = sensitivity_columns()
+    def effects(lo_rec, hi_rec):
+        eff = {}
+        for col in cols:
+            s, c, metric = col.split("/")
+            m = f"paper-{s}"
+            a, b, ref = (x["results"][m][c] for x in (lo_rec, hi_rec, default_rec))
+            ok = all(x["status"] == "ok" for x in (a, b, ref)) and ref[metric] != 0
+            eff[col] = 100.0 * (b[metric] - a[metric]) / abs(ref[metric]) if ok else float("nan")
+        return eff
+
+    sens_rows = []
+    for i, k in enumerate(names):
+        lo_rec, hi_rec = sens[1 + 2 * i], sens[2 + 2 * i]
+        sens_rows.append({"key": k, "label": OPEN_VALUES[k][0], "range": rng_ranges[k], "kind": "range",
+                          "effects": effects(lo_rec, hi_rec),
+                          "diverged": [x["index"] for x in (lo_rec, hi_rec) if not x["completed"]]})
+    jw_rec, swap_rec = sens[-2], sens[-1]
+    lo_jw, hi_jw = sorted((default_rec, jw_rec), key=lambda x: x["values"][JW_KEY])
+    sens_rows.append({"key": JW_KEY, "label": "J_w reading [kg m^2] (two-way choice)",
+                      "range": (lo_jw["values"][JW_KEY], hi_jw["values"][JW_KEY]), "kind": "choice",
+                      "effects": effects(lo_jw, hi_jw),
+                      "diverged": [x["index"] for x in (lo_jw, hi_jw) if not x["completed"]]})
+    split = lambda k: LOAD_SPLITS[k]["vehicle.lr"] / (LOAD_SPLITS[k]["vehicle.lf"] + LOAD_SPLITS[k]["vehicle.lr"])
+    sens_rows.append({"key": "load_split", "label": "Table 1 misprint check: l_r/L printed -> swapped",
+                      "range": (split("printed"), split("swapped")), "kind": "check",
+                      "effects": effects(default_rec, swap_rec),
+                      "diverged": [x["index"] for x in (default_rec, swap_rec) if not x["completed"]]})
+
+    return sens_rows, swap_rec
+
+
+def _binding_rows(cands: list, best: dict | None, default_rec: dict) -> list:
+    """Which of the paper's claims bind: each constraint, how many sets break it and whether it rules out a set
+    closer than the best."""
+    binding = []
+    for con in CONSTRAINTS:
+        cid = con["id"]
+        if cid.endswith("/completed"):
+            continue
+        without = min((r for r in cands if r["completed"] and set(r["violations"]) <= {cid}),
+                      key=lambda r: r["distance"], default=None)
+        n_break = sum(cid in r["violations"] for r in cands)
+        better = [r for r in cands if r["completed"] and cid in r["violations"] and best is not None
+                  and r["distance"] < best["distance"]]
+        # it binds where it rules out a set closer than the best (alone or with other claims)
+        binds = bool(better) or (best is None and n_break > 0)
+        binding.append({"id": cid, "text": con["text"], "source": con["source"], "n_break": n_break,
+                        "n_break_better": len(better), "binds": bool(binds),
+                        "distance_without": None if without is None else without["distance"],
+                        "margin_best": None if best is None else best["margins"].get(cid),
+                        "value_best": None if best is None else _con_value(best["results"], cid),
+                        "value_defaults": _con_value(default_rec["results"], cid),
+                        "cell_defaults": _con_cell(default_rec["results"], cid, cid not in default_rec["violations"]),
+                        "cell_best": None if best is None else _con_cell(best["results"], cid, True),
+                        "holds_defaults": cid not in default_rec["violations"]})
+    return binding
+
+
+def _by_reading(records: list, readings: list) -> dict:
+    """The best set of each J_w reading."""
+    by_reading = {}
+    for lab, jw in readings:
+        sub = [r for r in records if r["values"][JW_KEY] == jw]
+        b = select_best([r for r in sub])
+        by_reading[lab] = {"value": jw, "n_sets": sum(_candidate(r) for r in sub),
+                           "n_feasible": sum(_candidate(r) and r["feasible"] for r in sub),
+                           "best_index": None if b is None else b["index"],
+                           "best_distance": None if b is None else b["distance"],
+                           "best_values": None if b is None else b["values"]}
+    return by_reading
+
+
+def _holdout_rows(records: list, holdout_train: dict, post: list, names: list, default_rec: dict) -> list:
+    """Fit on one maneuver, predict the other: per maneuver trained on."""
+    holdout = []
+    for j, train in enumerate(MANEUVERS):
+        test = [m for m in MANEUVERS if m != train][0]
+        tr, pred = holdout_train[train], post[1 + j]
+        floor = select_best(records, maneuver=test, stages=("sensitivity", "global"))
+        own = [k for k in names if AFFECTS[k] <= {(test, c) for c in CONTROLLERS}]
+        holdout.append({"train": train, "test": test, "train_index": None if tr is None else tr["index"],
+                        "train_distance": None if tr is None else tr["maneuver_distance"][train],
+                        "predict_index": pred["index"], "predict_values": pred["values"], "reset_to_defaults": own,
+                        "test_distance": pred["maneuver_distance"][test],
+                        "test_distance_defaults": default_rec["maneuver_distance"][test],
+                        "test_distance_fitted": None if floor is None else floor["maneuver_distance"][test],
+                        "test_violations": [c for c in pred["violations"] if CONSTRAINTS_BY_ID[c]["maneuver"] == test],
+                        "fallback": tr is None})
+    return holdout
+
+
+def _degrees_of_freedom(names: list, unit_map: dict) -> dict:
+    """The fit's free values against the targets it is scored on (the units chosen on them included)."""
+    targets = {(m, c): len(TABLE_ROWS) + 1 for m in MANEUVERS for c in CONTROLLERS}
+    dof = {"continuous": len(names), "discrete": 1, "free": len(names) + 1,
+           "targets": sum(targets.values()), "read_off": len(MANEUVERS) * len(CONTROLLERS),
+           "per_run": {f"{m}/{c}": {"targets": targets[(m, c)],
+                                    "values": [k for k in names + [JW_KEY] if (m, c) in AFFECTS[k]]}
+                       for m in MANEUVERS for c in CONTROLLERS},
+           "units_fixed": sum(u["source"] != _SI_SOURCE for u in unit_map.values()),
+           # independent unit choices among the fixed rows: rows of one quantity in one unit are one choice
+           "unit_choices": len({(QUANTITY_OF[row], u["label"], u["factor"]) for row, u in unit_map.items()
+                                if u["source"] != _SI_SOURCE})}
+    # units whose source says they were chosen from our FCTS runs were chosen on the same tables' entries
+    dof["units_on_targets"] = any(u["source"] != _SI_SOURCE and "chosen" in u["source"].lower()
+                                  and "fcts" in u["source"].lower() for u in unit_map.values())
+    dof["free_with_units"] = dof["free"] + (dof["unit_choices"] if dof["units_on_targets"] else 0)
+    return dof
+
+
+def _run_stages(run, prog, records: list, base: dict, names: list, readings: list, rng_ranges: dict,
+                n_global: list, n_local: list, rng) -> tuple:
+    """The study's four stages through ``run(stage, items, prog)`` (which evaluates the sets and appends them to
+    ``records``): sensitivity, global, local, and the checks after the search. Returns the sensitivity and
+    post records, the hold-out training sets, the set the misprint check is made at, the least infeasible."""
+    # 1. sensitivity: defaults, each continuous value at both ends, the other J_w reading, swapped split
+    items = [(dict(base), "printed")]
+    for k in names:
+        for v in rng_ranges[k]:
+            items.append(({**base, k: float(v)}, "printed"))
+    other = [v for _, v in readings if v != base[JW_KEY]][0]
+    items.append(({**base, JW_KEY: other}, "printed"))
+    items.append((dict(base), "swapped"))
+    assert len(items) == N_SENSITIVITY_SETS
+    sens = run("sensitivity", items, prog)
+    # 2. global: a Latin hypercube over the continuous ranges, separately for each J_w reading
+    items = []
+    for (lab, jw), n in zip(readings, n_global):
+        u = _lhs(n, len(names), rng)
+        items += [({**{k: _from_unit(k, u[i, j], rng_ranges) for j, k in enumerate(names)}, JW_KEY: jw},
+                   "printed") for i in range(n)]
+    run("global", items, prog)
+    # 3. local: three rounds of shrinking perturbations around the best sets of each reading
+    rounds = 3
+    for rd in range(rounds):
+        items = []
+        scale = 0.15 * 0.5 ** rd
+        for (lab, jw), n in zip(readings, n_local):
+            k_round = n // rounds + (1 if rd < n % rounds else 0)
+            pool = sorted((r for r in records if _candidate(r) and r["values"][JW_KEY] == jw), key=_rank_key)
+            top = pool[:4] or [{"values": {**base, JW_KEY: jw}}]
+            for i in range(k_round):
+                c = top[i % len(top)]["values"]
+                items.append(({**{k: _from_unit(k, _to_unit(k, c[k], rng_ranges) + rng.normal() * scale,
+                                                rng_ranges) for k in names}, JW_KEY: jw}, "printed"))
+        if items:
+            run("local", items, prog)
+    # 4. checks after the search: misprint at the best set, hold-out predictions
+    best = select_best(records)
+    least = min((r for r in records if _candidate(r)), key=_rank_key)
+    at = best if best is not None else least
+    items = [(dict(at["values"]), "swapped")]
+    holdout_train = {}
+    for train in MANEUVERS:
+        test = [m for m in MANEUVERS if m != train][0]
+        tr = select_best(records, maneuver=train, stages=("sensitivity", "global"))
+        holdout_train[train] = tr
+        src = tr if tr is not None else least
+        own = [k for k in names if AFFECTS[k] <= {(test, c) for c in CONTROLLERS}]
+        items.append(({**src["values"], **{k: base[k] for k in own}}, "printed"))
+    post = run("post", items, prog)
+    for r in post:
+        r["stage"] = "misprint" if r["split"] == "swapped" else "holdout"
+    return sens, post, holdout_train, at, least
+
+
+def _near_best(best: dict | None, cands: list, rng_ranges: dict, base: dict) -> tuple:
+    """The best set's values at the edge of their ranges, and the spread of the sets near the best."""
+    flags = edge_flags(best["values"], rng_ranges) if best is not None else []
+    near = None
+    if best is not None:
+        thr = NEAR_BEST_FACTOR * best["distance"]
+        sel = [r for r in cands if r["feasible"] and r["distance"] <= thr]
+        near = {"threshold": thr, "factor": NEAR_BEST_FACTOR, "n": len(sel), "indices": [r["index"] for r in sel],
+                **near_best_spread(sel, rng_ranges, base)}
+    return flags, near
+
+
+def _stage_sizes(budget: int, n_readings: int) -> tuple:
+    """Sets of the global and the local stage per J_w reading, from the budget less the fixed stages."""
+    n_search = budget - N_SENSITIVITY_SETS - N_POST_SETS
+    per_reading = [n_search // n_readings + (1 if i < n_search % n_readings else 0) for i in range(n_readings)]
+    n_global = [min(max(MIN_STAGE_SETS, int(0.6 * n)), n - MIN_STAGE_SETS) for n in per_reading]
+    return n_global, [n - g for n, g in zip(per_reading, n_global)]
+
+
+def _fc_reach(best: dict | None, default_rec: dict, cands: list) -> dict:
+    """Whether FC reaches the limits the paper states, at the best set, the defaults and the feasible sets."""
+    return {m: {"best": None if best is None else _fc_reaches_limits(best["results"], m),
+                "defaults": _fc_reaches_limits(default_rec["results"], m),
+                "n_feasible_reaching": sum(bool(_fc_reaches_limits(r["results"], m)) for r in cands if r["feasible"]),
+                "n_feasible": sum(r["feasible"] for r in cands)} for m in MANEUVERS}
+
+
+def _study_inputs(budget: Any, workers: Any, seed: Any, units: Any, ranges: Any) -> tuple:
+    """The study's arguments checked (ValueError naming the one that is wrong): the budget, the workers, the
+    units and ranges, the defaults and the J_w reading they are at."""
+    budget = check_fit_budget(budget)
+    workers = check_workers(workers)
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    base = _defaults()
+    if base[JW_KEY] not in JW_READINGS.values():  # pragma: no cover - the schema default is a reading
+        raise RuntimeError(f"the default {JW_KEY} = {base[JW_KEY]} is not one of the J_w readings")
+    default_reading = [lab for lab, v in JW_READINGS.items() if v == base[JW_KEY]][0]
+    return budget, workers, _units(units), _ranges(ranges), base, default_reading
+
+
 def assumption_study(budget: int = 1000, workers: int | None = None, seed: int = 1, quiet: bool = False,
                      units: Mapping | None = None, ranges: Mapping | None = None) -> dict:
     """Sensitivity, constrained fit, near-best spread, hold-out and misprint check of the open values.
@@ -670,24 +883,10 @@ def assumption_study(budget: int = 1000, workers: int | None = None, seed: int =
     ValueError
         A bad budget, workers, seed, units or ranges (checked before anything runs).
     """
-    budget = check_fit_budget(budget)
-    workers = check_workers(workers)
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    unit_map = _units(units)
-    rng_ranges = _ranges(ranges)
+    budget, workers, unit_map, rng_ranges, base, default_reading = _study_inputs(budget, workers, seed, units, ranges)
     names = list(OPEN_VALUES)
     readings = list(JW_READINGS.items())
-    base = _defaults()
-    if base[JW_KEY] not in JW_READINGS.values():  # pragma: no cover - the schema default is a reading
-        raise RuntimeError(f"the default {JW_KEY} = {base[JW_KEY]} is not one of the J_w readings")
-    default_reading = [lab for lab, v in readings if v == base[JW_KEY]][0]
-
-    n_search = budget - N_SENSITIVITY_SETS - N_POST_SETS
-    per_reading = [n_search // len(readings) + (1 if i < n_search % len(readings) else 0)
-                   for i in range(len(readings))]
-    n_global = [min(max(MIN_STAGE_SETS, int(0.6 * n)), n - MIN_STAGE_SETS) for n in per_reading]
-    n_local = [n - g for n, g in zip(per_reading, n_global)]
+    n_global, n_local = _stage_sizes(budget, len(readings))
     counter = {"sets_runs": 0, "trace_reruns": 0}
     records: list[dict] = []
 
@@ -701,178 +900,31 @@ def assumption_study(budget: int = 1000, workers: int | None = None, seed: int =
         records.extend(new)
         return new
 
-    rng = np.random.default_rng(seed)
     with _progress_bar(quiet, 4 * budget) as bar:
-        prog = bar.advance
-
         t0 = time.perf_counter()
-        # 1. sensitivity: defaults, each continuous value at both ends, the other J_w reading, swapped split
-        items = [(dict(base), "printed")]
-        for k in names:
-            for v in rng_ranges[k]:
-                items.append(({**base, k: float(v)}, "printed"))
-        other = [v for _, v in readings if v != base[JW_KEY]][0]
-        items.append(({**base, JW_KEY: other}, "printed"))
-        items.append((dict(base), "swapped"))
-        assert len(items) == N_SENSITIVITY_SETS
-        sens = run("sensitivity", items, prog)
-        # 2. global: a Latin hypercube over the continuous ranges, separately for each J_w reading
-        items = []
-        for (lab, jw), n in zip(readings, n_global):
-            u = _lhs(n, len(names), rng)
-            items += [({**{k: _from_unit(k, u[i, j], rng_ranges) for j, k in enumerate(names)}, JW_KEY: jw},
-                       "printed") for i in range(n)]
-        run("global", items, prog)
-        # 3. local: three rounds of shrinking perturbations around the best sets of each reading
-        rounds = 3
-        for rd in range(rounds):
-            items = []
-            scale = 0.15 * 0.5 ** rd
-            for (lab, jw), n in zip(readings, n_local):
-                k_round = n // rounds + (1 if rd < n % rounds else 0)
-                pool = sorted((r for r in records if _candidate(r) and r["values"][JW_KEY] == jw), key=_rank_key)
-                top = pool[:4] or [{"values": {**base, JW_KEY: jw}}]
-                for i in range(k_round):
-                    c = top[i % len(top)]["values"]
-                    items.append(({**{k: _from_unit(k, _to_unit(k, c[k], rng_ranges) + rng.normal() * scale,
-                                                    rng_ranges) for k in names}, JW_KEY: jw}, "printed"))
-            if items:
-                run("local", items, prog)
-        # 4. checks after the search: misprint at the best set, hold-out predictions
-        best = select_best(records)
-        least = min((r for r in records if _candidate(r)), key=_rank_key)
-        at = best if best is not None else least
-        items = [(dict(at["values"]), "swapped")]
-        holdout_train = {}
-        for train in MANEUVERS:
-            test = [m for m in MANEUVERS if m != train][0]
-            tr = select_best(records, maneuver=train, stages=("sensitivity", "global"))
-            holdout_train[train] = tr
-            src = tr if tr is not None else least
-            own = [k for k in names if AFFECTS[k] <= {(test, c) for c in CONTROLLERS}]
-            items.append(({**src["values"], **{k: base[k] for k in own}}, "printed"))
-        post = run("post", items, prog)
+        sens, post, holdout_train, at, least = _run_stages(run, bar.advance, records, base, names, readings,
+                                                           rng_ranges, n_global, n_local, np.random.default_rng(seed))
         elapsed = time.perf_counter() - t0
 
     assert len(records) == budget and counter["sets_runs"] == len(MANEUVERS) * len(CONTROLLERS) * budget
-    for r in post:
-        r["stage"] = "misprint" if r["split"] == "swapped" else "holdout"
-
     default_rec = sens[0]
-    # --- sensitivity table
-    cols = sensitivity_columns()
-    def effects(lo_rec, hi_rec):
-        eff = {}
-        for col in cols:
-            s, c, metric = col.split("/")
-            m = f"paper-{s}"
-            a, b, ref = (x["results"][m][c] for x in (lo_rec, hi_rec, default_rec))
-            ok = all(x["status"] == "ok" for x in (a, b, ref)) and ref[metric] != 0
-            eff[col] = 100.0 * (b[metric] - a[metric]) / abs(ref[metric]) if ok else float("nan")
-        return eff
-
-    sens_rows = []
-    for i, k in enumerate(names):
-        lo_rec, hi_rec = sens[1 + 2 * i], sens[2 + 2 * i]
-        sens_rows.append({"key": k, "label": OPEN_VALUES[k][0], "range": rng_ranges[k], "kind": "range",
-                          "effects": effects(lo_rec, hi_rec),
-                          "diverged": [x["index"] for x in (lo_rec, hi_rec) if not x["completed"]]})
-    jw_rec, swap_rec = sens[-2], sens[-1]
-    lo_jw, hi_jw = sorted((default_rec, jw_rec), key=lambda x: x["values"][JW_KEY])
-    sens_rows.append({"key": JW_KEY, "label": "J_w reading [kg m^2] (two-way choice)",
-                      "range": (lo_jw["values"][JW_KEY], hi_jw["values"][JW_KEY]), "kind": "choice",
-                      "effects": effects(lo_jw, hi_jw),
-                      "diverged": [x["index"] for x in (lo_jw, hi_jw) if not x["completed"]]})
-    split = lambda k: LOAD_SPLITS[k]["vehicle.lr"] / (LOAD_SPLITS[k]["vehicle.lf"] + LOAD_SPLITS[k]["vehicle.lr"])
-    sens_rows.append({"key": "load_split", "label": "Table 1 misprint check: l_r/L printed -> swapped",
-                      "range": (split("printed"), split("swapped")), "kind": "check",
-                      "effects": effects(default_rec, swap_rec),
-                      "diverged": [x["index"] for x in (default_rec, swap_rec) if not x["completed"]]})
+    sens_rows, swap_rec = _sensitivity_rows(sens, names, rng_ranges)
 
     cands = [r for r in records if _candidate(r)]
     best = select_best(records)
-    # --- constraints: which bind
     unconstrained = min((r for r in cands if r["completed"]), key=lambda r: r["distance"], default=None)
-    binding = []
-    for con in CONSTRAINTS:
-        cid = con["id"]
-        if cid.endswith("/completed"):
-            continue
-        without = min((r for r in cands if r["completed"] and set(r["violations"]) <= {cid}),
-                      key=lambda r: r["distance"], default=None)
-        n_break = sum(cid in r["violations"] for r in cands)
-        better = [r for r in cands if r["completed"] and cid in r["violations"] and best is not None
-                  and r["distance"] < best["distance"]]
-        # it binds where it rules out a set closer than the best (alone or with other claims)
-        binds = bool(better) or (best is None and n_break > 0)
-        binding.append({"id": cid, "text": con["text"], "source": con["source"], "n_break": n_break,
-                        "n_break_better": len(better), "binds": bool(binds),
-                        "distance_without": None if without is None else without["distance"],
-                        "margin_best": None if best is None else best["margins"].get(cid),
-                        "value_best": None if best is None else _con_value(best["results"], cid),
-                        "value_defaults": _con_value(default_rec["results"], cid),
-                        "cell_defaults": _con_cell(default_rec["results"], cid, cid not in default_rec["violations"]),
-                        "cell_best": None if best is None else _con_cell(best["results"], cid, True),
-                        "holds_defaults": cid not in default_rec["violations"]})
-    # --- flags, spread
-    flags = edge_flags(best["values"], rng_ranges) if best is not None else []
-    near = None
-    if best is not None:
-        thr = NEAR_BEST_FACTOR * best["distance"]
-        sel = [r for r in cands if r["feasible"] and r["distance"] <= thr]
-        near = {"threshold": thr, "factor": NEAR_BEST_FACTOR, "n": len(sel), "indices": [r["index"] for r in sel],
-                **near_best_spread(sel, rng_ranges, base)}
-    # --- per reading
-    by_reading = {}
-    for lab, jw in readings:
-        sub = [r for r in records if r["values"][JW_KEY] == jw]
-        b = select_best([r for r in sub])
-        by_reading[lab] = {"value": jw, "n_sets": sum(_candidate(r) for r in sub),
-                           "n_feasible": sum(_candidate(r) and r["feasible"] for r in sub),
-                           "best_index": None if b is None else b["index"],
-                           "best_distance": None if b is None else b["distance"],
-                           "best_values": None if b is None else b["values"]}
-    # --- hold-out
-    holdout = []
-    for j, train in enumerate(MANEUVERS):
-        test = [m for m in MANEUVERS if m != train][0]
-        tr, pred = holdout_train[train], post[1 + j]
-        floor = select_best(records, maneuver=test, stages=("sensitivity", "global"))
-        own = [k for k in names if AFFECTS[k] <= {(test, c) for c in CONTROLLERS}]
-        holdout.append({"train": train, "test": test, "train_index": None if tr is None else tr["index"],
-                        "train_distance": None if tr is None else tr["maneuver_distance"][train],
-                        "predict_index": pred["index"], "predict_values": pred["values"], "reset_to_defaults": own,
-                        "test_distance": pred["maneuver_distance"][test],
-                        "test_distance_defaults": default_rec["maneuver_distance"][test],
-                        "test_distance_fitted": None if floor is None else floor["maneuver_distance"][test],
-                        "test_violations": [c for c in pred["violations"] if CONSTRAINTS_BY_ID[c]["maneuver"] == test],
-                        "fallback": tr is None})
-    # --- misprint check
-    mis_best = post[0]
+    binding = _binding_rows(cands, best, default_rec)
+    flags, near = _near_best(best, cands, rng_ranges, base)
+    by_reading = _by_reading(records, readings)
+    holdout = _holdout_rows(records, holdout_train, post, names, default_rec)
     misprint = {"defaults": {"printed": _brief(default_rec), "swapped": _brief(swap_rec)},
-                "best": {"printed": _brief(at), "swapped": _brief(mis_best)},
+                "best": {"printed": _brief(at), "swapped": _brief(post[0])},
                 "best_is_feasible_fit": best is not None}
     # --- failures, degrees of freedom
     failed = [{"index": r["index"], "stage": r["stage"], "values": r["values"], "split": r["split"],
                "status": {k: v for k, v in r["status"].items() if v != "ok"}} for r in records if not r["completed"]]
-    targets = {(m, c): len(TABLE_ROWS) + 1 for m in MANEUVERS for c in CONTROLLERS}
-    dof = {"continuous": len(names), "discrete": 1, "free": len(names) + 1,
-           "targets": sum(targets.values()), "read_off": len(MANEUVERS) * len(CONTROLLERS),
-           "per_run": {f"{m}/{c}": {"targets": targets[(m, c)],
-                                    "values": [k for k in names + [JW_KEY] if (m, c) in AFFECTS[k]]}
-                       for m in MANEUVERS for c in CONTROLLERS},
-           "units_fixed": sum(u["source"] != _SI_SOURCE for u in unit_map.values()),
-           # independent unit choices among the fixed rows: rows of one quantity in one unit are one choice
-           "unit_choices": len({(QUANTITY_OF[row], u["label"], u["factor"]) for row, u in unit_map.items()
-                                if u["source"] != _SI_SOURCE})}
-    # units whose source says they were chosen from our FCTS runs were chosen on the same tables' entries
-    dof["units_on_targets"] = any(u["source"] != _SI_SOURCE and "chosen" in u["source"].lower()
-                                  and "fcts" in u["source"].lower() for u in unit_map.values())
-    dof["free_with_units"] = dof["free"] + (dof["unit_choices"] if dof["units_on_targets"] else 0)
-    reach = {m: {"best": None if best is None else _fc_reaches_limits(best["results"], m),
-                 "defaults": _fc_reaches_limits(default_rec["results"], m),
-                 "n_feasible_reaching": sum(bool(_fc_reaches_limits(r["results"], m)) for r in cands if r["feasible"]),
-                 "n_feasible": sum(r["feasible"] for r in cands)} for m in MANEUVERS}
+    dof = _degrees_of_freedom(names, unit_map)
+    reach = _fc_reach(best, default_rec, cands)
     return {
         "budget": budget, "n_sets": len(records), "n_runs": counter["sets_runs"],
         "n_trace_reruns": counter["trace_reruns"], "seed": int(seed), "workers": workers, "elapsed_s": elapsed,
@@ -944,10 +996,10 @@ def _d(x) -> str:
     return "n/a" if x is None else f"{x:.3f}"
 
 
-def fit_blocks(fit: dict) -> list[tuple]:
-    """The study's report section: ('h', level, text), ('p', text), ('table', header, rows), ('img', key, caption)."""
+def _fit_values_blocks(fit: dict) -> list[tuple]:
+    """The study's setup and the values it found."""
     B: list[tuple] = []
-    names, cont = fit["names"], [k for k in fit["names"] if k != JW_KEY]
+    names = fit["names"]
     dof = fit["dof"]
     B.append(("h", 2, "Assumption study (--fit)"))
     st = fit["stages"]
@@ -1035,6 +1087,13 @@ def fit_blocks(fit: dict) -> list[tuple]:
                       " (which keep every claim)")
                    + f", {_d(fit['best_distance'])} with the best feasible set (0 = exact match; 0.3 = a factor 2)."))
     # constraints
+    return B
+
+
+def _fit_constraint_blocks(fit: dict) -> list[tuple]:
+    """The paper's claims as constraints: which bind."""
+    B: list[tuple] = []
+    best = fit["best"]
     B.append(("h", 3, "The paper's claims as constraints"))
     B.append(("p", f"A set that breaks one of the paper's qualitative claims is infeasible (never the best, never a "
                    f"near-best set); a run that diverges makes its set infeasible. A claim is decided as stated: any "
@@ -1105,6 +1164,13 @@ def fit_blocks(fit: dict) -> list[tuple]:
             f"{m} {metric} ({c}) at {10 ** v:.3g}x the paper's" for (m, metric, c), v in worst)
                   + ". FC/FCTS ratios at the best set (independent of units): " + "; ".join(ratios) + "."))
     # near-best spread
+    return B
+
+
+def _fit_spread_blocks(fit: dict) -> list[tuple]:
+    """The spread of the near-best sets."""
+    B: list[tuple] = []
+    names, cont = fit["names"], [k for k in fit["names"] if k != JW_KEY]
     B.append(("h", 3, "Spread of the near-best sets"))
     nb = fit["near_best"]
     if nb is None:
@@ -1150,6 +1216,12 @@ def fit_blocks(fit: dict) -> list[tuple]:
             B.append(("p", "Narrow among the near-best sets but not shown to be identified (" + thin + "): "
                       + "; ".join(thin_l) + "."))
     # hold-out
+    return B
+
+
+def _fit_check_blocks(fit: dict) -> list[tuple]:
+    """The hold-out check and the misprint check."""
+    B: list[tuple] = []
     B.append(("h", 3, "Hold-out check: fit on one maneuver, predict the other"))
     B.append(("p", "The fit on one maneuver picks, among the sensitivity and Latin-hypercube sets (which the "
                    "distance did not steer), the one closest to that maneuver's 8 targets that keeps that maneuver's "
@@ -1192,6 +1264,12 @@ def fit_blocks(fit: dict) -> list[tuple]:
                     "defaults and every fitted set keep Table 1 as printed.")
     B.append(("p", verdict))
     # sensitivity
+    return B
+
+
+def _fit_sensitivity_blocks(fit: dict) -> list[tuple]:
+    """Which open value moves which metric."""
+    B: list[tuple] = []
     B.append(("h", 3, "Sensitivity: which open value moves which metric"))
     rows = []
     for r in fit["sensitivity"]:
@@ -1212,3 +1290,9 @@ def fit_blocks(fit: dict) -> list[tuple]:
                                         "metric is >= 0; J_w between its two readings; the last row is the misprint "
                                         "check, not an open value"))
     return B
+
+
+def fit_blocks(fit: dict) -> list[tuple]:
+    """The study's report section: ('h', level, text), ('p', text), ('table', header, rows), ('img', key, caption)."""
+    return (_fit_values_blocks(fit) + _fit_constraint_blocks(fit) + _fit_spread_blocks(fit) + _fit_check_blocks(fit)
+            + _fit_sensitivity_blocks(fit))

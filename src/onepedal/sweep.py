@@ -627,6 +627,36 @@ def summarize(table) -> dict:
     return out
 
 
+def _open_study(p: Plan, out: Path, man: dict, resume: bool) -> tuple:
+    """The study directory, made or resumed: refuses another study's directory or a changed spec; the plan
+    (re-cut to the directory's chunk size) and the manifest."""
+    runs_dir = out / "runs"
+    man_path = out / "manifest.json"
+    if man_path.is_file():
+        try:
+            old = json.loads(man_path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise SweepError(f"{man_path}: unreadable ({exc}); use a new --out") from None
+        if not resume:
+            raise SweepError(f"{out} already holds a study ('{old.get('spec', {}).get('name')}'): pass --resume to "
+                             "go on with it, or choose another --out")
+        if old.get("spec_hash") != man["spec_hash"]:
+            raise SweepError(f"{out}: the spec (or a base scenario file, or onepedal's version) changed since this "
+                             f"study started (hash {str(old.get('spec_hash'))[:12]} vs {man['spec_hash'][:12]}); "
+                             "resume refuses to mix them: use another --out")
+        if old.get("chunk") != p.chunk or old.get("n_chunks") != len(p.chunks):
+            # the same spec with another chunk size (workers changed, no chunk in the spec): keep the old cut
+            p = _recut(p, int(old["chunk"]))
+        man = old
+    elif out.exists() and any(out.iterdir()):
+        raise SweepError(f"{out} exists and is not a study directory (no manifest.json): choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    runs_dir.mkdir(exist_ok=True)
+    if not man_path.is_file():
+        _write_json(man_path, man)
+    return p, man
+
+
 def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None = None, resume: bool = False,
           progress: bool | None = None, max_chunks: int | None = None) -> SweepResult:
     """Run a study and write it to a directory (docs/sweeps.md).
@@ -669,30 +699,8 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     p = plan(spec, workers=workers)
     out = Path(out)
     runs_dir = out / "runs"
-    man_path = out / "manifest.json"
     man = _manifest(p, workers, "dask" if dask else ("process-pool" if workers > 1 else "in-process"))
-    if man_path.is_file():
-        try:
-            old = json.loads(man_path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise SweepError(f"{man_path}: unreadable ({exc}); use a new --out") from None
-        if not resume:
-            raise SweepError(f"{out} already holds a study ('{old.get('spec', {}).get('name')}'): pass --resume to "
-                             "go on with it, or choose another --out")
-        if old.get("spec_hash") != man["spec_hash"]:
-            raise SweepError(f"{out}: the spec (or a base scenario file, or onepedal's version) changed since this "
-                             f"study started (hash {str(old.get('spec_hash'))[:12]} vs {man['spec_hash'][:12]}); "
-                             "resume refuses to mix them: use another --out")
-        if old.get("chunk") != p.chunk or old.get("n_chunks") != len(p.chunks):
-            # the same spec with another chunk size (workers changed, no chunk in the spec): keep the old cut
-            p = _recut(p, int(old["chunk"]))
-        man = old
-    elif out.exists() and any(out.iterdir()):
-        raise SweepError(f"{out} exists and is not a study directory (no manifest.json): choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    runs_dir.mkdir(exist_ok=True)
-    if not man_path.is_file():
-        _write_json(man_path, man)
+    p, man = _open_study(p, out, man, resume)
     for stale in runs_dir.glob(".part-*.tmp"):  # a chunk a kill interrupted while it was written
         stale.unlink(missing_ok=True)
     done = {int(f.name[5:11]) for f in runs_dir.glob("part-*.parquet")}
@@ -705,7 +713,6 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     seconds: list[float] = []
     n_todo_runs = sum(c.stop - c.start for c in todo)
     done_runs = p.n_runs - sum(c.stop - c.start for c in p.chunks if c.index not in done)
-
     t_exec = [0.0, 0.0]
 
     def finished(res: dict, bar) -> None:

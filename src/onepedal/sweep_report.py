@@ -91,6 +91,145 @@ def _fig(path: Path, fig) -> Path:
     return path
 
 
+def _histograms(plt, rep: Path, man: dict, cols: dict, metrics: list, ctls: list, ok) -> Path:
+    """The metrics of the ok runs, per controller (histograms.png)."""
+    # 1. histograms per controller
+    shown = metrics[:8]
+    ncol = 2
+    nrow = -(-len(shown) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.0 * nrow), squeeze=False)
+    for ax, m in zip(axes.flat, shown):
+        v = cols[m]
+        finite = v[ok & np.isfinite(v)]
+        edges = np.histogram_bin_edges(finite, bins=40) if finite.size and np.ptp(finite) > 0 else 10
+        for c in ctls:
+            sel = ok & (cols["controller"] == c)
+            ax.hist(v[sel], bins=edges, histtype="step", linewidth=1.5, label=f"{c} ({int(sel.sum())} ok)")
+        ax.set_title(m, fontsize=9)
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(shown):]:
+        ax.axis("off")
+    fig.suptitle(f"{man['spec']['name']}: metrics of the ok runs, per controller")
+    return _fig(rep / "histograms.png", fig)
+
+
+
+def _failure_map(plt, rep: Path, cols: dict, ctls: list, ok, x: str, y: str) -> Path:
+    """What each run met over two varied keys (map.png)."""
+    # 2. failure / saturation map over two keys
+    fig, axes = plt.subplots(1, len(ctls), figsize=(5.2 * len(ctls), 4.4), squeeze=False)
+    cats = [("failed (status not ok)", "black", ~ok),
+            ("past the peak slip", "tab:red", ok & (cols.get("time_past_peak_slip", np.zeros(len(ok))) > 0)),
+            ("beyond the usable friction", "tab:orange", ok & (cols.get("time_above_mu_usable", np.zeros(len(ok))) > 0)),
+            ("command saturated", "tab:blue", ok & (cols.get("time_saturated", np.zeros(len(ok))) > 0))]
+    for ax, c in zip(axes.flat, ctls):
+        sel = cols["controller"] == c
+        taken = np.zeros(len(ok), bool)
+        counts = []
+        for label, colour, mask in cats:
+            m = sel & mask & ~taken
+            taken |= m
+            counts.append(int(m.sum()))
+            ax.scatter(cols[x][m], cols[y][m], s=6, c=colour, label=f"{label}: {int(m.sum())}")
+        m = sel & ~taken
+        ax.scatter(cols[x][m], cols[y][m], s=6, c="tab:green", alpha=0.5, label=f"clean: {int(m.sum())}")
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.set_title(c)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle("what each run met (the first that applies)")
+    fig.subplots_adjust(wspace=0.3)
+    return _fig(rep / "map.png", fig)
+
+
+
+def _sensitivity_figure(plt, rep: Path, man: dict, cols: dict, metrics: list, keys: list, ctls: list, ok):
+    """Sensitivity of each metric to each key (sensitivity.csv, sensitivity.png); the indices and the figure."""
+    # 3. sensitivity
+    sobol = man["spec"].get("sampler") == "sobol"
+    sens: dict[str, dict] = {}
+    rows_csv = ["controller,metric,key,spearman" + (",sobol_first" if sobol else "")]
+    for c in ctls:
+        sel = cols["controller"] == c
+        for m in metrics:
+            s = sensitivity({k: cols[k][sel & ok] for k in keys}, cols[m][sel & ok], sobol=sobol)
+            for k, d in s.items():
+                sens.setdefault(k, {}).setdefault(m, {})[c] = d
+                rows_csv.append(f"{c},{m},{k},{d['spearman']:.6g}" + (f",{d['sobol_first']:.6g}" if sobol else ""))
+    (rep / "sensitivity.csv").write_text("\n".join(rows_csv) + "\n")
+    what = "sobol_first" if sobol else "spearman"
+    fig, axes = plt.subplots(1, len(ctls), figsize=(1.2 + 0.9 * len(metrics) * len(ctls), 0.5 * len(keys) + 2.4),
+                             squeeze=False)
+    for ax, c in zip(axes.flat, ctls):
+        M = np.array([[sens[k][m][c][what] for m in metrics] for k in keys])
+        im = ax.imshow(M, cmap="viridis" if sobol else "coolwarm", vmin=0 if sobol else -1, vmax=1, aspect="auto")
+        ax.set_xticks(range(len(metrics)), metrics, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(range(len(keys)), keys, fontsize=8)
+        for i in range(len(keys)):
+            for j in range(len(metrics)):
+                ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=6,
+                        color="white" if abs(M[i, j]) > 0.6 else "black")
+        ax.set_title(c)
+    fig.colorbar(im, ax=list(axes.flat), shrink=0.8)
+    fig.suptitle("first-order Sobol indices (given-data estimate)" if sobol else "Spearman rank correlation")
+    return sens, _fig(rep / "sensitivity.png", fig)
+
+
+
+def _worst_runs(rep: Path, man: dict, cols: dict, keys: list, ok, status, by: str, worst: int) -> list:
+    """The worst runs by ``by``, failed first, each with the command that replays it (worst.csv)."""
+    # 4. worst runs, with the command that replays each
+    from .sweep import load_spec
+
+    spec, _ = load_spec(man["spec"])
+    spec_plan = _plan_for_replay(spec, man)
+    order = np.argsort(-np.where(np.isfinite(cols[by]), cols[by], -np.inf), kind="stable")
+    failed = np.flatnonzero(~ok)
+    pick = list(failed[:worst]) + [i for i in order if ok[i]][: max(0, worst - min(worst, len(failed)))]
+    lines = ["run_id,controller,status," + by + "," + ",".join(keys) + ",replay"]
+    worst_rows = []
+    for i in pick:
+        rid = int(cols["run_id"][i])
+        src, ctl, ov = run_params(spec_plan, rid)
+        cmd = "onepedal run " + shlex.quote(str(src)) + f" --controller {ctl} " + " ".join(
+            f"--set {k}={v!r}" for k, v in ov.items())
+        worst_rows.append((rid, ctl, status[i], float(cols[by][i]), [float(cols[k][i]) for k in keys], cmd))
+        lines.append(",".join([str(rid), ctl, status[i], f"{cols[by][i]:.6g}"] + [f"{cols[k][i]:.6g}" for k in keys]
+                              + ['"' + cmd.replace('"', "'") + '"']))
+    (rep / "worst.csv").write_text("\n".join(lines) + "\n")
+    return worst_rows
+
+
+def _index_html(out: Path, rep: Path, man: dict, ctls: list, keys: list, figures: list, by: str,
+                worst_rows: list) -> Path:
+    """The report's page (index.html)."""
+    # index.html
+    summ = json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else {}
+    st = ", ".join(f"{html.escape(k)}: {v}" for k, v in summ.get("status", {}).items())
+    body = [f"<h1>{html.escape(man['spec']['name'])}</h1>",
+            f"<p>{html.escape(man['spec'].get('description', ''))}</p>",
+            f"<p>{man['n_runs']} runs ({len(ctls)} controllers x {len(man['scenarios'])} scenarios x "
+            f"{man['runs_per_block']}), sampler {html.escape(man['spec']['sampler'])}, seed {man['spec']['seed']}; "
+            f"status: {st}. onepedal {html.escape(man['onepedal'])}, commit {html.escape(str(man['git_commit']))}, "
+            f"spec hash {man['spec_hash'][:12]}.</p>"]
+    for w in summ.get("warnings", []):
+        body.append(f"<p><b>warning:</b> {html.escape(w)}</p>")
+    for f in figures:
+        body.append(f'<h2>{f.stem}</h2><img src="{f.name}" style="max-width:100%">')
+    body.append(f"<h2>worst runs by {html.escape(by)}</h2><table border=1 cellpadding=3><tr><th>run</th><th>controller"
+                f"</th><th>status</th><th>{html.escape(by)}</th>" + "".join(f"<th>{html.escape(k)}</th>" for k in keys)
+                + "<th>replay</th></tr>")
+    for rid, ctl, s_, v, ks, cmd in worst_rows:
+        body.append(f"<tr><td>{rid}</td><td>{ctl}</td><td>{html.escape(s_)}</td><td>{v:.6g}</td>"
+                    + "".join(f"<td>{k:.6g}</td>" for k in ks) + f"<td><code>{html.escape(cmd)}</code></td></tr>")
+    body.append("</table>")
+    idx = rep / "index.html"
+    idx.write_text("<!doctype html><html><head><meta charset='utf-8'><title>" + html.escape(man["spec"]["name"])
+                   + "</title></head><body>" + "\n".join(body) + "</body></html>\n")
+    return idx
+
+
 def sweep_report(out: Any, *, x: str | None = None, y: str | None = None, by: str = "tracking_error_integral",
                  worst: int = 10) -> dict:
     """Write ``DIR/report/``: index.html, the figures, sensitivity.csv and worst.csv.
@@ -141,125 +280,11 @@ def sweep_report(out: Any, *, x: str | None = None, y: str | None = None, by: st
     ctls = list(man["controllers"])
     status = cols["status"].astype(str)
     ok = status == "ok"
-    figures: list[Path] = []
-
-    # 1. histograms per controller
-    shown = metrics[:8]
-    ncol = 2
-    nrow = -(-len(shown) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.0 * nrow), squeeze=False)
-    for ax, m in zip(axes.flat, shown):
-        v = cols[m]
-        finite = v[ok & np.isfinite(v)]
-        edges = np.histogram_bin_edges(finite, bins=40) if finite.size and np.ptp(finite) > 0 else 10
-        for c in ctls:
-            sel = ok & (cols["controller"] == c)
-            ax.hist(v[sel], bins=edges, histtype="step", linewidth=1.5, label=f"{c} ({int(sel.sum())} ok)")
-        ax.set_title(m, fontsize=9)
-        ax.set_ylabel("runs")
-        ax.legend(fontsize=7)
-    for ax in list(axes.flat)[len(shown):]:
-        ax.axis("off")
-    fig.suptitle(f"{man['spec']['name']}: metrics of the ok runs, per controller")
-    figures.append(_fig(rep / "histograms.png", fig))
-
-    # 2. failure / saturation map over two keys
-    fig, axes = plt.subplots(1, len(ctls), figsize=(5.2 * len(ctls), 4.4), squeeze=False)
-    cats = [("failed (status not ok)", "black", ~ok),
-            ("past the peak slip", "tab:red", ok & (cols.get("time_past_peak_slip", np.zeros(len(ok))) > 0)),
-            ("beyond the usable friction", "tab:orange", ok & (cols.get("time_above_mu_usable", np.zeros(len(ok))) > 0)),
-            ("command saturated", "tab:blue", ok & (cols.get("time_saturated", np.zeros(len(ok))) > 0))]
-    for ax, c in zip(axes.flat, ctls):
-        sel = cols["controller"] == c
-        taken = np.zeros(len(ok), bool)
-        counts = []
-        for label, colour, mask in cats:
-            m = sel & mask & ~taken
-            taken |= m
-            counts.append(int(m.sum()))
-            ax.scatter(cols[x][m], cols[y][m], s=6, c=colour, label=f"{label}: {int(m.sum())}")
-        m = sel & ~taken
-        ax.scatter(cols[x][m], cols[y][m], s=6, c="tab:green", alpha=0.5, label=f"clean: {int(m.sum())}")
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.set_title(c)
-        ax.legend(fontsize=7, loc="best")
-    fig.suptitle("what each run met (the first that applies)")
-    fig.subplots_adjust(wspace=0.3)
-    figures.append(_fig(rep / "map.png", fig))
-
-    # 3. sensitivity
-    sobol = man["spec"].get("sampler") == "sobol"
-    sens: dict[str, dict] = {}
-    rows_csv = ["controller,metric,key,spearman" + (",sobol_first" if sobol else "")]
-    for c in ctls:
-        sel = cols["controller"] == c
-        for m in metrics:
-            s = sensitivity({k: cols[k][sel & ok] for k in keys}, cols[m][sel & ok], sobol=sobol)
-            for k, d in s.items():
-                sens.setdefault(k, {}).setdefault(m, {})[c] = d
-                rows_csv.append(f"{c},{m},{k},{d['spearman']:.6g}" + (f",{d['sobol_first']:.6g}" if sobol else ""))
-    (rep / "sensitivity.csv").write_text("\n".join(rows_csv) + "\n")
-    what = "sobol_first" if sobol else "spearman"
-    fig, axes = plt.subplots(1, len(ctls), figsize=(1.2 + 0.9 * len(metrics) * len(ctls), 0.5 * len(keys) + 2.4),
-                             squeeze=False)
-    for ax, c in zip(axes.flat, ctls):
-        M = np.array([[sens[k][m][c][what] for m in metrics] for k in keys])
-        im = ax.imshow(M, cmap="viridis" if sobol else "coolwarm", vmin=0 if sobol else -1, vmax=1, aspect="auto")
-        ax.set_xticks(range(len(metrics)), metrics, rotation=60, ha="right", fontsize=7)
-        ax.set_yticks(range(len(keys)), keys, fontsize=8)
-        for i in range(len(keys)):
-            for j in range(len(metrics)):
-                ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=6,
-                        color="white" if abs(M[i, j]) > 0.6 else "black")
-        ax.set_title(c)
-    fig.colorbar(im, ax=list(axes.flat), shrink=0.8)
-    fig.suptitle("first-order Sobol indices (given-data estimate)" if sobol else "Spearman rank correlation")
-    figures.append(_fig(rep / "sensitivity.png", fig))
-
-    # 4. worst runs, with the command that replays each
-    from .sweep import load_spec
-
-    spec, _ = load_spec(man["spec"])
-    spec_plan = _plan_for_replay(spec, man)
-    order = np.argsort(-np.where(np.isfinite(cols[by]), cols[by], -np.inf), kind="stable")
-    failed = np.flatnonzero(~ok)
-    pick = list(failed[:worst]) + [i for i in order if ok[i]][: max(0, worst - min(worst, len(failed)))]
-    lines = ["run_id,controller,status," + by + "," + ",".join(keys) + ",replay"]
-    worst_rows = []
-    for i in pick:
-        rid = int(cols["run_id"][i])
-        src, ctl, ov = run_params(spec_plan, rid)
-        cmd = "onepedal run " + shlex.quote(str(src)) + f" --controller {ctl} " + " ".join(
-            f"--set {k}={v!r}" for k, v in ov.items())
-        worst_rows.append((rid, ctl, status[i], float(cols[by][i]), [float(cols[k][i]) for k in keys], cmd))
-        lines.append(",".join([str(rid), ctl, status[i], f"{cols[by][i]:.6g}"] + [f"{cols[k][i]:.6g}" for k in keys]
-                              + ['"' + cmd.replace('"', "'") + '"']))
-    (rep / "worst.csv").write_text("\n".join(lines) + "\n")
-
-    # index.html
-    summ = json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else {}
-    st = ", ".join(f"{html.escape(k)}: {v}" for k, v in summ.get("status", {}).items())
-    body = [f"<h1>{html.escape(man['spec']['name'])}</h1>",
-            f"<p>{html.escape(man['spec'].get('description', ''))}</p>",
-            f"<p>{man['n_runs']} runs ({len(ctls)} controllers x {len(man['scenarios'])} scenarios x "
-            f"{man['runs_per_block']}), sampler {html.escape(man['spec']['sampler'])}, seed {man['spec']['seed']}; "
-            f"status: {st}. onepedal {html.escape(man['onepedal'])}, commit {html.escape(str(man['git_commit']))}, "
-            f"spec hash {man['spec_hash'][:12]}.</p>"]
-    for w in summ.get("warnings", []):
-        body.append(f"<p><b>warning:</b> {html.escape(w)}</p>")
-    for f in figures:
-        body.append(f'<h2>{f.stem}</h2><img src="{f.name}" style="max-width:100%">')
-    body.append(f"<h2>worst runs by {html.escape(by)}</h2><table border=1 cellpadding=3><tr><th>run</th><th>controller"
-                f"</th><th>status</th><th>{html.escape(by)}</th>" + "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-                + "<th>replay</th></tr>")
-    for rid, ctl, s_, v, ks, cmd in worst_rows:
-        body.append(f"<tr><td>{rid}</td><td>{ctl}</td><td>{html.escape(s_)}</td><td>{v:.6g}</td>"
-                    + "".join(f"<td>{k:.6g}</td>" for k in ks) + f"<td><code>{html.escape(cmd)}</code></td></tr>")
-    body.append("</table>")
-    idx = rep / "index.html"
-    idx.write_text("<!doctype html><html><head><meta charset='utf-8'><title>" + html.escape(man["spec"]["name"])
-                   + "</title></head><body>" + "\n".join(body) + "</body></html>\n")
+    figures = [_histograms(plt, rep, man, cols, metrics, ctls, ok), _failure_map(plt, rep, cols, ctls, ok, x, y)]
+    sens, fig_sens = _sensitivity_figure(plt, rep, man, cols, metrics, keys, ctls, ok)
+    figures.append(fig_sens)
+    worst_rows = _worst_runs(rep, man, cols, keys, ok, status, by, worst)
+    idx = _index_html(out, rep, man, ctls, keys, figures, by, worst_rows)
     return {"html": idx, "figures": figures, "worst": rep / "worst.csv", "sensitivity": sens}
 
 
