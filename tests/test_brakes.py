@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 
+import math
+
 import numpy as np
 import pytest
 
@@ -109,7 +111,9 @@ def test_energy_balance_with_the_brakes(liftoff):
 
 def test_the_hydraulic_split_without_a_rear_request():
     """A speed reference braked with a full battery: the law asks only the front, the brakes split it
-    brake_front_share : 1 - brake_front_share on every row, and the car tracks as with regen."""
+    brake_front_share : 1 - brake_front_share once settled (the rear follows what the front delivers: while
+    the front's brake builds, the rear's share is below its split, never above), and the car tracks as with
+    regen."""
     o = {"actuator.kind": "motor", "initial.v0": 20.0, "sim.t_end": 6.0,
          "reference.acceleration.segments": [{"start": 0.5, "end": 6.0, "value": -1.5}]}
     full = onepedal.simulate("paper-speed", overrides={**o, "actuator.soc0": 1.0, "actuator.brake_front_share": 0.6})
@@ -117,7 +121,12 @@ def test_the_hydraulic_split_without_a_rear_request():
     tr = full.trace
     on = tr["brake_f"] + tr["brake_r"] > 1.0
     assert np.count_nonzero(on) > 400
-    np.testing.assert_allclose(tr["brake_f"][on] / (tr["brake_f"][on] + tr["brake_r"][on]), 0.6, rtol=1e-12)
+    share_r = tr["brake_r"][on] / (tr["brake_f"][on] + tr["brake_r"][on])
+    assert np.all(share_r <= 0.4 * (1 + 1e-9))
+    first = np.flatnonzero(on)[0]
+    settled = on & (np.arange(len(on)) > first + 50)  # ten of the brakes' 0.05 s lag constants
+    np.testing.assert_allclose(tr["brake_f"][settled] / (tr["brake_f"][settled] + tr["brake_r"][settled]), 0.6,
+                               rtol=1e-3)
     # the law counts the rear brake as its own actuation, not as a resistance: it tracks as with regen
     assert full.metrics["max_abs_speed_error"] < 1.5 * half.metrics["max_abs_speed_error"]
 
@@ -236,3 +245,54 @@ def test_brake_hold_takes_over_at_rest_and_ramps_in():
     np.testing.assert_allclose(tr["brake_f"][k_ramp], 2100.0, rtol=1e-3)
     motor = onepedal.simulate("hill-hold-pedal", overrides={"actuator.kind": "motor"}, trace=False).metrics
     assert r.metrics["jerk_rms"] < 4.0 * motor["jerk_rms"]
+
+
+def _mean_decel(r, t0=2.0, t1=6.5):
+    tr = r.trace
+    k = (tr["t"] >= t0) & (tr["t"] <= t1)
+    return -float(np.mean(tr["a"][k]))
+
+
+def _first_past(tr, col, pk):
+    i = np.flatnonzero(np.abs(tr[col]) > pk)
+    return float(tr["t"][i[0]]) if len(i) else math.inf
+
+
+@pytest.mark.parametrize("law, limit", [("fcts", "off"), ("fc", "capacity"), ("pid", "capacity"),
+                                        ("pid-tc", "capacity"), ("smc", "capacity"), ("pid-tc", "off")])
+def test_every_law_brakes_with_both_axles(law, limit):
+    """brake-wet-motor: -3.5 m/s^2 on D = 0.4 with the motor and the friction brakes of both axles. A law with the
+    friction bound (FCTS, or the friction limit on) gets at least 80 % of what both axles' peak allows (D g),
+    neither wheel past its peak; so does pid-tc, its traction control holding the front and the EBD the rear.
+    The front alone could give about 0.22 g."""
+    r = onepedal.simulate("brake-wet-motor", controller=law, overrides={"controller.friction_limit": limit})
+    sc, tr = r.scenario, r.trace
+    pk = math.tan(math.pi / (2 * sc.tire.C)) / sc.tire.B
+    assert r.ok and _mean_decel(r) >= 0.8 * sc.tire.D * sc.vehicle.g
+    assert np.max(np.abs(tr["slip_f"])) < pk and np.max(np.abs(tr["slip_r"])) < pk
+    assert np.max(tr["brake_r"]) > 100.0  # the rear's friction brakes carried part of it
+
+
+@pytest.mark.parametrize("law", ["fc", "pid", "smc"])
+def test_the_rear_never_locks_before_the_front(law):
+    """A law without a bound asks for more than the road carries on brake-wet-motor, and no front ABS is
+    modelled: both wheels lock, but the front first (the rear follows what the front delivers, the EBD takes
+    the rear back: ECE R13-H's rear below the front)."""
+    r = onepedal.simulate("brake-wet-motor", controller=law)
+    sc, tr = r.scenario, r.trace
+    pk = math.tan(math.pi / (2 * sc.tire.C)) / sc.tire.B
+    tf, tr_ = _first_past(tr, "slip_f", pk), _first_past(tr, "slip_r", pk)
+    assert math.isfinite(tf) and tf < tr_
+
+
+def test_without_rear_brakes_the_front_carries_it_alone():
+    """The torque-limit actuator has no brakes (no OP_CAP_BRAKE_REAR): FCTS then bounds the braking by the front's
+    capacity alone, as on the paper's car: the deceleration is at most mu_usable times the front's share of the
+    weight plus the resistances' (aero, rear rolling), well below the -3.5 m/s^2 asked."""
+    r = onepedal.simulate("brake-wet-motor", overrides={"actuator.kind": "torque-limit"})
+    sc, tr = r.scenario, r.trace
+    k = (tr["t"] >= 2.0) & (tr["t"] <= 6.5)
+    res = (tr["Fa"][k] - tr["Fx_r"][k]) / sc.vehicle.mass  # aero and the rear's rolling resistance, decelerating
+    front = sc.controller.mu_usable * tr["Fz_f"][k] / sc.vehicle.mass
+    assert np.all(-tr["a"][k] <= (front + res) * (1 + 0.01) + 1e-9)
+    assert _mean_decel(r) < 2.5 and np.all(tr["brake_r_request"][k] <= 0.0)

@@ -79,9 +79,23 @@ def test_mpc_bad_tuning_names_the_setting_and_the_range(kw, needle):
 
 
 def _row(c, e, mu=0.3, past=0.0, status="ok"):
+    # a run above mu_usable 0.45 by more than the tolerance spends time above it
+    above = max(1.0 if mu > 0.45 * (1 + MU_TOL) else 0.0, past)
     return {"scenario": "s", "controller": c, "status": status, "tracking_error_integral": e,
             "peak_mu_front": mu, "time_past_peak_slip": past,
-            "respects_friction": respects_friction({"peak_mu_front": mu, "time_past_peak_slip": past}, 0.45)}
+            "respects_friction": respects_friction({"time_above_mu_usable": above})}
+
+
+def test_respects_friction_is_the_one_tolerance_of_the_metrics():
+    """The league's test reads the metrics that count what is above (1 + MU_TOL) mu_usable: FCTS at its bound
+    on paper-speed (peak 0.4502 of 0.45, within the tolerance) respects it; FC (the wheel spins) does not."""
+    assert MU_TOL == onepedal._core.MU_TOL == 0.01
+    a = onepedal.simulate("paper-speed", trace=False).metrics
+    assert a["peak_mu_front"] > 0.45 and a["time_above_mu_usable"] <= 0.1 and respects_friction(a)
+    b = onepedal.simulate("paper-speed", controller="fc", trace=False).metrics
+    assert b["time_past_peak_slip"] > 1.0 and not respects_friction(b)  # past the peak, |mu_f| falls
+    # the time an unforeseen friction drop takes to show is allowed, no more
+    assert respects_friction({"time_above_mu_usable": 0.3}) and not respects_friction({"time_above_mu_usable": 0.31})
 
 
 
@@ -221,3 +235,17 @@ def test_report_league_section_says_what_its_numbers_say(league):
 def test_a_batch_refuses_the_mpc_with_the_reason():
     with pytest.raises(TypeError, match="Python controller protocol"):
         onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, controller="mpc")
+
+
+@pytest.mark.parametrize("scenario", ["paper-position", "cycle-us06", "brake-wet-motor"])
+@pytest.mark.parametrize("dt", [0.001, 0.02])
+def test_fcts_holds_its_bound_within_the_tolerance_at_every_tick(scenario, dt):
+    """The tolerance's derivation: with ideal sensing FCTS's peak abs(mu_f) is within (1 + MU_TOL) of its
+    mu_usable at the documented ticks (measured at most 0.24 %, brake-wet-motor: the brakes' lag), and the
+    metric counts no time beyond it."""
+    o = {"controller.sample_time": dt}
+    if scenario == "cycle-us06":
+        o["sim.t_end"] = 300.0
+    r = onepedal.simulate(scenario, overrides=o, trace=False)
+    m, mu_u = r.metrics, r.scenario.controller.mu_usable
+    assert r.ok and m["peak_mu_front"] <= (1 + 0.5 * MU_TOL) * mu_u and m["time_above_mu_usable"] == 0.0

@@ -85,10 +85,10 @@ ALL_SCENARIOS = BUILTINS + list(CUSTOM)
 
 
 def test_every_builtin_is_covered():
-    # the brief's 13 built-ins, the friction-estimation ones (issue 11) and the one-pedal ones (issue 12);
-    # a new built-in is picked up by list_scenarios() automatically
-    assert len(BUILTINS) == 21, BUILTINS
-    assert {"ice-step-drive", "ice-step-regen", "ice-to-dry", "wet-step", "paper-speed-sensors",
+    # the brief's 13 built-ins, the friction-estimation ones, the one-pedal ones and the braking one with every
+    # axle; a new built-in is picked up by list_scenarios() automatically
+    assert len(BUILTINS) == 22, BUILTINS
+    assert {"brake-wet-motor", "ice-step-drive", "ice-step-regen", "ice-to-dry", "wet-step", "paper-speed-sensors",
             "paper-position-sensors", "liftoff-ice", "hill-hold-pedal"} <= set(BUILTINS)
 
 
@@ -437,9 +437,9 @@ def test_profile_keys_list_every_key_the_signals_depend_on(scenario):
         tested += 1
         # passed per run by the batch (_core.batch_run_columns): the grade offset, the reference's
         # integration constants (scenario.reference_constants, the same rule for single runs and
-        # batches) and the metric's mu_usable
+        # batches) and the metrics' usable friction (mu_usable, mu_margin_road)
         unread = set(_core.batch_run_columns())
-        assert unread == {"grade_offset_rad", "ref_v0_mps", "ref_x0_m", "mu_usable"}
+        assert unread == {"grade_offset_rad", "ref_v0_mps", "ref_x0_m", "mu_usable", "mu_margin_road"}
         changed = [k for k in set(base.profiles) | set(c.profiles)
                    if k not in unread and not _same(base.profiles.get(k), c.profiles.get(k))]
         changed += [f"config.{k}" for k in set(base.config) | set(c.config)

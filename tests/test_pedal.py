@@ -190,3 +190,34 @@ def test_a_pedal_profile_from_csv_drives_as_the_same_segments(tmp_path):
     np.testing.assert_allclose(p, want, atol=1e-12)
     np.testing.assert_allclose(byc.trace["pedal"], seg.trace["pedal"], atol=1e-12)
     assert byc.metrics["brake_energy"] == pytest.approx(seg.metrics["brake_energy"], rel=1e-9)
+
+
+_LIFT_77 = {"tire.D": 0.12, "initial.v0": 77 / 3.6,
+            "reference.pedal.segments": [{"start": 0.0, "end": 1.0, "value": 0.3},
+                                         {"start": 1.0, "end": 1.2, "from": 0.3, "to": 0.0}]}
+
+
+@pytest.mark.parametrize("scenario, o", [("liftoff-ice", {}), ("hill-hold-pedal", {}), ("liftoff-ice", _LIFT_77)])
+@pytest.mark.parametrize("ctrl", ["raw", "fcts"])
+def test_a_pedal_at_or_below_its_coast_point_never_drives(scenario, o, ctrl):
+    """Above the creep speed, with the pedal at or below the coast point, the request is at most the tip-out's
+    ramp down from where it was (the map's jerk limit) and 0 once that ramp is over: a locked wheel turning
+    backwards on ice (77 km/h on D 0.12: the regen fade once followed the rotor and asked +246 N m) or an
+    uphill's fade never makes it a drive torque. The invariant checks it on every pedal run."""
+    from onepedal.invariants import check
+
+    r = onepedal.simulate(scenario, controller=ctrl, overrides=o)
+    rep = check(r)
+    assert rep.ok and "released_pedal_never_drives" in rep.checked, rep
+    tr, d = r.trace, r.scenario.driver
+    v = tr["v"]
+    p0 = d.coast_low + (d.coast_high - d.coast_low) * np.minimum(1.0, np.abs(v) / d.coast_speed)
+    below = (tr["pedal"] <= p0) & (np.abs(v) > d.creep_speed + 0.5)
+    # past the ramp: a demand of at most m r jerk_max T0 ... falls to 0 within T0 / (m r jerk_max)
+    rate = r.scenario.vehicle.mass * r.scenario.vehicle.wheel_radius * d.jerk_max
+    t_ramp = float(np.nanmax(np.abs(tr["torque_demand"]))) / rate
+    start = np.flatnonzero(below & ~np.r_[False, below[:-1]])
+    late = below.copy()
+    for k in start:
+        late &= ~((tr["t"] >= tr["t"][k]) & (tr["t"] < tr["t"][k] + t_ramp))
+    assert np.all(tr["torque_request"][late] * np.sign(v[late]) <= 1e-9)

@@ -50,19 +50,102 @@ def test_integral_removes_a_steady_error_on_a_grade():
     assert abs(m["final_error"]) < 1e-3 and m["max_abs_error"] < 0.05
 
 
-def test_back_calculation_stops_the_windup():
-    """A torque limit the PID asks beyond for the paper's 10-s acceleration: with the back-calculation the
-    overshoot after the limit lets go (measured -0.001 m/s) is a fraction of the one without (Tt = 100 s,
-    in effect none: 7.2 m/s)."""
-    # a PI with an integral that winds up (the first tuning's gains: the tuned ki is too small to show it)
+def test_the_integral_does_not_wind_up_against_a_torque_limit():
+    """A torque limit the PID asks beyond for the paper's 10-s acceleration, with an integral that would wind
+    up (the first tuning's gains): the overshoot after the limit lets go stays small whatever the
+    back-calculation's time constant, since the integral does not integrate an error that pushes into the
+    limit (conditional integration: measured -0.001 m/s; 7.2 m/s with back-calculation alone at Tt = 100 s)."""
     o = {"powertrain.torque_max": 800.0, "tire.D": 1.0, "controller.mu_usable": 0.9, "sim.t_end": 40.0,
          "controller.pid_kp": 3.0, "controller.pid_ki": 2.25}
+
     def overshoot(tt):
         tr = onepedal.simulate("paper-speed", controller="pid", overrides={**o, "controller.pid_tt": tt}).trace
         after = (tr["t"] > 30.0) & (tr["t"] < 40.0)  # the 2.5 m/s^2 segment ends at 30 s
         return float(np.max(tr["v"][after] - tr["v_ref"][after]))
-    with_aw, without = overshoot(0.5), overshoot(100.0)
-    assert without > 0.3 and with_aw < 0.5 * without, (with_aw, without)
+
+    for tt in (0.5, 100.0):
+        assert overshoot(tt) < 0.1, tt
+
+
+# The traction-limited catch-up, as a quadrature of the point-mass model (independent of the simulator): the
+# car accelerates (or brakes) with the front tire at the friction mu, against aero and the rear's rolling
+# resistance, the front load with the acceleration's and the aero's transfer (Eqs 4-5).
+def _catch_up_time(sc, v0: float, v1: float, mu: float) -> float:
+    vh, t = sc.vehicle, 0.0
+    m, g, L = vh.mass, vh.g, vh.lf + vh.lr
+    v, dt, up = v0, 1e-3, v1 > v0
+    while (v < v1) if up else (v > v1):
+        Fa = 0.5 * vh.rho * vh.cd * vh.area * v * v
+        a = 0.0
+        for _ in range(40):  # the load depends on the acceleration: a fixed point
+            Fzf = (m * g * vh.lr - m * a * vh.h_cg - Fa * vh.h_a) / L
+            a = ((mu if up else -mu) * Fzf - Fa - vh.f_roll * (m * g - Fzf)) / m
+        v += a * dt
+        t += dt
+    return t
+
+
+def _mf(sc, slip: float) -> float:
+    return sc.tire.D * math.sin(sc.tire.C * math.atan(sc.tire.B * slip))
+
+
+@pytest.mark.parametrize("kind", ["pid", "pid-tc"])
+def test_anti_windup_recovers_after_the_traction_limited_window(kind):
+    """paper-speed: the reference's +2.5 m/s^2 of 20-30 s is more than the road carries; after 30 s the
+    reference holds 35 m/s. With an anti-windup that recovers, the car catches up at the traction limit: the
+    time to within 1 m/s is at least the quadrature at the road's peak (no law does better) and at most the
+    quadrature at the friction the law's slip gives (pid spins the wheel: at least the sliding friction
+    mu(1); pid-tc holds its slip target: mu(target)), plus 5 % and 0.3 s (the last metre, the lag). The
+    windup this replaces left the car 12.6 m/s below the reference from 35 s to the end (slip 0.004, grip to
+    spare)."""
+    r = onepedal.simulate("paper-speed", controller=kind)
+    sc, tr = r.scenario, r.trace
+    t, e = tr["t"], tr["v_ref"] - tr["v"]
+    v30 = float(tr["v"][np.searchsorted(t, 30.0)])
+    k = np.flatnonzero((t >= 30.0) & (np.abs(e) < 1.0))
+    assert len(k), "never back within 1 m/s"
+    t_c = t[k[0]] - 30.0
+    lo = _catch_up_time(sc, v30, 34.0, sc.tire.D)
+    mu_law = _mf(sc, 1.0) if kind == "pid" else _mf(sc, sc.controller.tc_slip_target)
+    hi = 1.05 * _catch_up_time(sc, v30, 34.0, mu_law) + 0.3
+    assert lo <= t_c <= hi, (t_c, lo, hi)
+    # and it stays there: the error after the catch-up is the loop's, not a wound-up integral's
+    settled = (t > t[k[0]] + 2.0) & (t < 50.0)
+    assert np.max(np.abs(e[settled])) < 1.0
+
+
+@pytest.mark.parametrize("kind", ["pid", "pid-tc", "smc"])
+def test_anti_windup_recovers_after_traction_limited_braking(kind, tmp_path):
+    """The other direction: -4 m/s^2 for 4 s on D = 0.25 with the front axle alone is more than the road
+    carries; the reference then holds 4 m/s. The car comes back within 1 m/s no later than the braking
+    quadrature at the sliding friction (a locked wheel) plus 5 % and 0.3 s, and no earlier than at the
+    road's peak."""
+    f = tmp_path / "wet-brake.toml"
+    f.write_text("""name = "wet-brake"
+mode = "speed"
+[tire]
+D = 0.25
+[controller]
+mu_usable = 0.22
+[initial]
+v0 = 20.0
+[sim]
+t_end = 25.0
+[reference]
+kind = "acceleration"
+acceleration = { segments = [{ start = 1.0, end = 5.0, value = -4.0 }] }
+""")
+    r = onepedal.simulate(str(f), controller=kind)
+    assert r.ok
+    sc, tr = r.scenario, r.trace
+    t, e = tr["t"], tr["v_ref"] - tr["v"]
+    v5 = float(tr["v"][np.searchsorted(t, 5.0)])
+    k = np.flatnonzero((t >= 5.0) & (np.abs(e) < 1.0))
+    assert len(k), "never back within 1 m/s"
+    t_c = t[k[0]] - 5.0
+    lo = _catch_up_time(sc, v5, 5.0, sc.tire.D)
+    hi = 1.05 * _catch_up_time(sc, v5, 5.0, _mf(sc, 1.0)) + 0.3
+    assert lo <= t_c <= hi, (t_c, lo, hi)
 
 
 def test_position_cascade_tracks_a_constant_speed_ramp(tmp_path):

@@ -58,7 +58,7 @@ def test_reset_before_every_run_and_a_step_per_tick():
     assert ctl.resets == 2
     keys = {"t_s", "x_m", "v_mps", "omega_f_radps", "omega_r_radps", "a_mps2", "T_hub_Nm", "grade_rad", "Fa_N",
             "Fx_r_N", "Fz_f_N", "mu_peak", "T_brake_r_Nm", "mu_hat", "mu_conf", "x_ref_m", "v_ref_mps", "a_ref_mps2",
-            "T_applied_Nm", "dt_s", "demand", "T_dem_Nm"}
+            "T_applied_Nm", "dt_s", "demand", "T_dem_Nm", "brake_rear"}
     assert set(ctl.seen) == keys and ctl.seen["demand"] is False and math.isnan(ctl.seen["T_dem_Nm"])
 
 
@@ -88,3 +88,35 @@ def test_batches_refuse_a_python_controller_with_a_reason():
         onepedal.simulate_batch("paper-speed", {"tire.D": [0.5, 0.6]}, controller=_Counting())
     with pytest.raises(TypeError, match="runs through onepedal.simulate"):
         onepedal.simulate_many(["paper-speed"], controller=_Counting())
+
+
+@pytest.mark.parametrize("name", ["paper-speed", "brake-wet-motor"])
+def test_the_friction_limit_holds_a_python_law_as_it_holds_the_c_stage(name):
+    """controller.friction_limit = "capacity" for a law written in Python: the core treats its torque as a
+    demand and arbitrates it within the capacity FCTS uses; the paper's FC written in Python then gives the C
+    stage's FC with the friction limit (the same bound, the rear's braking shared the same way), to the
+    rounding of the inverse dynamics' two directions."""
+    o = {"controller.friction_limit": "capacity"}
+    py = onepedal.simulate(name, controller=_pyfc(name, o), overrides=o)
+    c = onepedal.simulate(name, controller="fc", overrides=o)
+    assert py.ok and c.ok
+    mp, mc = py.metrics, c.metrics
+    for k in ("tracking_error_integral", "peak_mu_front", "max_abs_slip_rear", "brake_energy"):
+        assert mp[k] == pytest.approx(mc[k], rel=1e-6, abs=1e-9), k
+    # and it holds: abs(mu_f) within the one tolerance of mu_usable (FC without the limit spins on paper-speed)
+    assert mp["time_above_mu_usable"] <= 0.1
+    free = onepedal.simulate(name, controller=_pyfc(name, {}), trace=False).metrics
+    if name == "paper-speed":
+        assert free["time_past_peak_slip"] > 10.0
+
+
+def test_the_mpc_takes_the_friction_limit():
+    """The MPC (a Python law) with the friction limit on the first 25 s of paper-speed: within the capacity, the
+    law_bound invariant holds (its command never beyond Fx_max)."""
+    from onepedal.invariants import check
+
+    o = {"controller.friction_limit": "capacity", "sim.t_end": 25.0}
+    r = onepedal.simulate("paper-speed", controller="mpc", overrides=o)
+    rep = check(r)
+    assert r.ok and rep.ok and "law_bound" in rep.checked
+    assert r.metrics["peak_mu_front"] <= 0.45 * 1.01

@@ -133,7 +133,17 @@ def _hill_pedal(sc, ctrl, m):
     assert m["rollback"] <= 0.01 and m["final_speed"] > 2.0
 
 
+def _brake_wet_motor(sc, ctrl, m):
+    """-3.5 m/s^2 on D = 0.4 with the motor and the brakes of both axles: FCTS tracks it (its braking capacity is
+    both axles') with neither wheel past its peak; FC, without a bound, locks the front wheel (no ABS)."""
+    if ctrl == "fcts":
+        assert m["time_past_peak_slip"] == 0.0 and m["max_abs_slip_rear"] < 0.069 and m["max_abs_error"] < 0.5
+    else:
+        assert m["time_past_peak_slip"] > 2.0
+
+
 CHECKS = {
+    "brake-wet-motor": _brake_wet_motor,
     "liftoff-ice": _liftoff,
     "hill-hold-pedal": _hill_pedal,
     "wet-step": _wet_step,

@@ -149,7 +149,7 @@ def test_loop_params_fill_every_field_from_its_key():
                               "omega_max_radps": sc.powertrain.omega_max}
     assert lp["sensor"] == {"kind": "ideal"} and lp["estimator"] == {"kind": "ideal"}
     fc = loop_params(sc, {"controller": "fc"})["controller"]
-    assert fc["K1_mps2"] == sc.controller.K1 and "mu_usable" not in fc
+    assert fc["K1_mps2"] == sc.controller.K1 and fc["friction_limit"] == 0  # the capacity rows are there, off
     assert resolve_key(sc, "sim.t_end/controller.sample_time") == pytest.approx(12000.0)
 
 
@@ -167,7 +167,7 @@ def test_batch_refuses_loop_values_out_of_range_naming_the_run():
     L[2, cols.index(("controller", "mu_usable"))] = 2.0
     V = np.array([[c.vehicle[k] for k in _core.vehicle_fields()]] * 3)
     P = np.array([[c.powertrain[k] for k in _core.powertrain_fields()]] * 3)
-    R = np.array([[0.0, 0.0, 10.0, 0.45]] * 3)
+    R = np.array([[0.0, 0.0, 10.0, 0.45, 0.0]] * 3)
     X0 = np.tile(c.x0, (3, 1))
     with pytest.raises(ValueError, match="run 2: loop.controller 'mu_usable' = 2.* outside the allowed range"):
         _core.run_batch(V, P, c.loop, L, c.config, c.profiles, X0, R)

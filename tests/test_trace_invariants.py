@@ -600,12 +600,20 @@ def check_metrics(d: dict, r) -> None:
 
     held = slice(0, n)
     past = np.abs(tr["slip_f"][held]) > peak
-    above = (np.abs(tr["mu_f"][held]) > sc.controller.mu_usable) | past
+    # the usable friction: mu_usable, or mu_margin times the road's peak at the tick where the run knows or
+    # estimates the friction; counted beyond the one tolerance (1 + MU_TOL)
+    from onepedal.records import MU_TOL
+
+    ct = sc.controller
+    usable = (ct.mu_usable if ct.mu_source == "constant" else ct.mu_margin * sc.tire.D * tr["mu_scale"][held])
+    mu_above = np.abs(tr["mu_f"][held]) > usable * (1 + MU_TOL)
+    above = mu_above | past
     sat = tr["saturated"][held] != 0
     # on the 1e-9 s grid, as every front end reports them (3165 * 0.01 = 31.650000000000002 is 31.65)
     assert M["time_past_peak_slip"] == time_grid(np.count_nonzero(past) * dt), (M["time_past_peak_slip"],
                                                                                  np.count_nonzero(past))
     assert M["time_above_mu_usable"] == time_grid(np.count_nonzero(above) * dt)
+    assert M["time_mu_above_usable"] == time_grid(np.count_nonzero(mu_above) * dt)
     assert M["time_saturated"] == time_grid(np.count_nonzero(sat) * dt)
 
 
@@ -621,7 +629,12 @@ def check_saturation_flags(d: dict, r) -> None:
         assert np.array_equal(tr["Fx_max"], sc.controller.mu_usable * fz), "Fx_max = mu_usable Fz_f"
     demand = np.isfinite(tr["torque_demand"])  # a driver's demand: the arbiter saturates where it cuts it
     if kind in ("fcts", "fc"):  # the paper's laws: FCTS saturates when |F| > F_max, FC never
-        want1 = np.abs(tr["F_net"]) > tr["Fx_max"] if kind == "fcts" else np.zeros(len(bits), bool)
+        # braking with the rear axle's friction brakes (a motor with them): the rear's bound adds to F_max below
+        ac = sc.actuator
+        rear = ac.kind == "motor" and ac.brake_torque_max > 0 and ac.brake_front_share < 1
+        lo = -(tr["Fx_max"] + (tr["Fx_max_r"] if rear else 0.0))
+        want1 = ((tr["F_net"] > tr["Fx_max"]) | (tr["F_net"] < lo) if kind == "fcts"
+                 else np.zeros(len(bits), bool))
         if kind == "fcts":
             want1 = np.where(demand, tr["torque_request_raw"] != tr["torque_demand"], want1)
         assert np.array_equal((bits & 1) != 0, want1), "bit 1: |F| > Fx_max (FCTS only)"

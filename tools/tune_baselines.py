@@ -37,7 +37,7 @@ TRAIN = {"wind-gusts": ("wind-gusts", {}), "hill-start-hold": ("hill-start-hold"
          "cycle-udds-300s": ("cycle-udds", {"sim.t_end": 300.0}),
          "cycle-udds-300s-position": ("cycle-udds", {"sim.t_end": 300.0, "mode": "position"})}
 #: Friction tolerance of the constraint (relative).
-MU_TOL = 0.01
+MU_TOL = onepedal.records.MU_TOL
 
 GRIDS = {
     # log-spaced, up to the schema's ranges where the optimum came out at an edge of a first, coarser grid

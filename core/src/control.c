@@ -5,6 +5,8 @@
 
 #include <math.h>
 
+#include "onepedal/op_tire.h"
+
 static op_real sgn(op_real a) { return (a > 0.0) - (a < 0.0); }
 
 op_real op_fcts_speed_force(op_real F_N, op_real Fmax_N, op_real e, op_real *gain_N, int32_t *sat)
@@ -41,6 +43,183 @@ op_real op_fcts_position_force(op_real F_N, op_real Fmax_N, op_real r, op_real e
         if (sat) *sat = 0;
         return F_N - mK2 * (r * tanh(e) + tanh(edot));
     }
+}
+
+op_real op_fcts_speed_force_lh(op_real F_N, op_real lo_N, op_real hi_N, op_real e, op_real *gain_N, int32_t *sat)
+{
+    if (F_N > hi_N || F_N < lo_N) {
+        if (gain_N) *gain_N = 0.0;
+        if (sat) *sat = 1;
+        return F_N > hi_N ? hi_N : lo_N; /* Eq. 29, first case, on the side the demand leaves */
+    }
+    {
+        /* Eq. 29, stable sign: the room on the nearer side, F_max - |F| where the bound is symmetric */
+        const op_real up = hi_N - F_N, down = F_N - lo_N;
+        const op_real mK = up < down ? up : down;
+        if (gain_N) *gain_N = mK;
+        if (sat) *sat = 0;
+        return F_N - mK * tanh(e);
+    }
+}
+
+op_real op_fcts_position_force_lh(op_real F_N, op_real lo_N, op_real hi_N, op_real r, op_real e, op_real edot,
+                                  op_real *gain_N, int32_t *sat)
+{
+    if (F_N > hi_N || F_N < lo_N) {
+        if (gain_N) *gain_N = 0.0;
+        if (sat) *sat = 1;
+        return F_N > hi_N ? hi_N : lo_N; /* Eq. 38, first case */
+    }
+    {
+        const op_real up = hi_N - F_N, down = F_N - lo_N;
+        const op_real mK2 = (up < down ? up : down) / (r + 1.0); /* Eq. 36 with the nearer side's room */
+        if (gain_N) *gain_N = mK2;
+        if (sat) *sat = 0;
+        return F_N - mK2 * (r * tanh(e) + tanh(edot));
+    }
+}
+
+void op_ctrl_capacity_reset(const op_ctrl_capacity *c, op_ctrl_capacity_state *s)
+{
+    /* C atan(B s) = pi/2; a curve with C <= 1 rises for ever: no peak to keep the wheel from */
+    s->slip_peak = c->C_model > 1.0 ? tan(0.5 * OP_PI / c->C_model) / c->B_model : INFINITY;
+    s->slip_prev = NAN;
+    s->slip_rate = 0.0;
+    s->share = 1.0;
+}
+
+op_real op_ctrl_known_slip(const op_ctrl_capacity *c, op_real r_w_m, const op_knowledge *k)
+{
+    /* the plant's own slip definition, not a copy of it */
+    return op_tire_slip_i(r_w_m * k->omega_f_radps, k->v_mps, c->v_slip_eps_mps, 0, 0);
+}
+
+op_real op_ctrl_capacity_share(op_real abs_slip, op_real slip_start_share, op_real slip_peak)
+{
+    const op_real s1 = slip_start_share * slip_peak;
+    if (abs_slip <= s1) return 1.0;
+    if (abs_slip >= slip_peak) return 0.0;
+    return (slip_peak - abs_slip) / (slip_peak - s1);
+}
+
+op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s, op_real r_w_m,
+                            const op_ctrl_input *in, op_real *slip_out)
+{
+    op_real mu = c->mu_usable, slip = 0.0;
+    /* the friction F_max trusts: constant (the paper), the road's (oracle) or the estimate; an
+     * estimate not there yet (NaN) leaves mu_usable, the prior */
+    if (c->mu_source == 1 && isfinite(in->k.mu_peak)) mu = c->mu_margin * in->k.mu_peak;
+    if (c->mu_source == 2 && isfinite(in->k.mu_hat)) {
+        /* an estimate its estimator does not confirm (mu_conf low: a friction step just restarted the fit, or
+         * the speed is too uncertain to tell the slip) blends towards the safe mu_fallback, never above mu_hat */
+        op_real m = in->k.mu_hat;
+        if (c->mu_conf_min > 0.0 && isfinite(in->k.mu_conf) && in->k.mu_conf < c->mu_conf_min) {
+            const op_real w = in->k.mu_conf > 0.0 ? in->k.mu_conf / c->mu_conf_min : 0.0;
+            const op_real safe = c->mu_fallback < m ? c->mu_fallback : m;
+            m = w * m + (1.0 - w) * safe;
+        }
+        mu = c->mu_margin * m;
+    }
+    if (c->slip_feedback != 0) slip = op_ctrl_known_slip(c, r_w_m, &in->k);
+    if (c->slip_feedback == 1) {
+        /* slip feedback inside the law: the capacity itself falls as the tire nears its peak, so the
+         * bounded command cannot keep the wheel past it (docs/model.md, slip feedback). It acts on the slip
+         * predicted slip_lead ahead (the torque lags the request), and comes back at most at 1/slip_recovery
+         * per second, so a weak road is not tried again at every tick. */
+        const op_real rate = s->slip_rate = isfinite(s->slip_prev)
+                                                ? op_ctrl_rate_filter(s->slip_rate, (slip - s->slip_prev) / in->dt_s,
+                                                                      in->dt_s, c->slip_rate_tau_s)
+                                                : 0.0;
+        const op_real away = slip >= 0.0 ? rate : -rate; /* growth of |slip| */
+        const op_real pred = fabs(slip) + (away > 0.0 ? away * c->slip_lead_s : 0.0);
+        op_real share = op_ctrl_capacity_share(pred, c->slip_start, s->slip_peak);
+        const op_real back = s->share + in->dt_s / c->slip_recovery_s;
+        if (share > back) share = back;
+        s->share = share;
+        mu *= share;
+    }
+    s->slip_prev = slip;
+    if (slip_out) *slip_out = slip;
+    return mu;
+}
+
+/* the rear axle's load: Eqs 4-5, F_zf + F_zr = m g cos(theta) */
+static op_real rear_load(const op_ctrl_model *m, const op_grade_cache *g, op_real Fz_f_N)
+{
+    const op_real Fz_r = m->m_kg * m->g_mps2 * g->cos_grade - Fz_f_N;
+    return Fz_r > 0.0 ? Fz_r : 0.0;
+}
+
+void op_ctrl_bounds(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, const op_ctrl_demand *d,
+                    op_real mu, op_real *lo_N, op_real *hi_N)
+{
+    const op_real Fz_f = d->Fz_f_N > 0.0 ? d->Fz_f_N : 0.0; /* a lifted wheel gives no capacity */
+    if (!isfinite(mu)) {
+        *lo_N = -INFINITY;
+        *hi_N = INFINITY;
+        return;
+    }
+    *hi_N = mu * Fz_f;
+    *lo_N = -(*hi_N) - (in->brake_rear ? mu * rear_load(m, g, Fz_f) : 0.0);
+}
+
+/* The front's share of a braking force B > 0 for a law that knows no friction (op_ctrl_apply). */
+static op_real front_share_unbounded(const op_ctrl_model *m, op_real B_N, op_real Fz_f_N, op_real Fz_r_N)
+{
+    const op_real Fz = Fz_f_N + OP_BRAKE_REAR_UTILISATION * Fz_r_N;
+    const op_real ideal = Fz > 0.0 ? B_N * Fz_f_N / Fz : B_N;
+    const op_real front_only = OP_BRAKE_Z_FRONT_ONLY * m->m_kg * m->g_mps2;
+    const op_real f = ideal > front_only ? ideal : front_only;
+    return f < B_N ? f : B_N;
+}
+
+void op_ctrl_apply(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in,
+                   const op_ctrl_demand *d, op_real F_cmd_N, op_real mu, op_ctrl_output *out)
+{
+    const op_real Fz_f = d->Fz_f_N > 0.0 ? d->Fz_f_N : 0.0;
+    const op_real Fz_r = rear_load(m, g, Fz_f);
+    op_real Ff = F_cmd_N;
+    out->Fmax_N = isfinite(mu) ? mu * Fz_f : NAN;
+    out->Fmax_r_N = isfinite(mu) ? mu * Fz_r : NAN;
+    if (F_cmd_N < 0.0 && in->brake_rear) {
+        /* braking with both axles (docs/model.md, braking with every axle): with a bound the front first, up to
+         * its capacity; without one the front alone at low deceleration, its ideal share beyond */
+        if (isfinite(mu)) {
+            if (Ff < -out->Fmax_N) Ff = -out->Fmax_N;
+        } else {
+            Ff = -front_share_unbounded(m, -F_cmd_N, Fz_f, Fz_r);
+        }
+    }
+    out->F_N = d->F_N;
+    out->Fxf_cmd_N = Ff;
+    out->T_rear_Nm = (F_cmd_N - Ff) * m->r_w_m; /* the rear friction brakes' torque (<= 0) */
+    /* the front wheel decelerates with the whole car, the rear's braking included (Eq. 3's inertia term) */
+    out->T_req_Nm = op_inverse_torque_c(m, Ff, d->Fz_f_N, g->cos_grade, in->k.omega_f_radps,
+                                        in->a_ref_mps2 + (F_cmd_N - d->F_N) / m->m_kg);
+}
+
+void op_ctrl_limit(const op_ctrl_model *m, int32_t friction_limit, const op_ctrl_capacity *c,
+                   op_ctrl_capacity_state *cs, const op_grade_cache *g, const op_ctrl_input *in, op_ctrl_output *out)
+{
+    op_ctrl_input in2;
+    op_ctrl_output o2;
+    op_ctrl_demand d;
+    op_real mu;
+    if (!friction_limit) return;
+    mu = op_ctrl_capacity_mu(c, cs, m->r_w_m, in, 0);
+    d = op_ctrl_net_force(m, g, in);
+    /* the law's torque as a demand, arbitrated as FCTS arbitrates a driver's (its force within mu F_zf, braking
+     * beyond it to the rear's friction brakes) */
+    in2 = *in;
+    in2.demand = 1;
+    in2.T_dem_Nm = out->T_req_Nm;
+    op_ctrl_arbitrate(m, g, &in2, mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0), &o2);
+    if (o2.saturated) out->saturated = 1;
+    out->T_req_Nm = o2.T_req_Nm;
+    out->Fxf_cmd_N = o2.Fxf_cmd_N;
+    out->Fmax_N = o2.Fmax_N;
+    out->T_rear_Nm = o2.T_rear_Nm;
+    out->Fmax_r_N = o2.Fmax_r_N;
 }
 
 op_real op_fc_speed_force(op_real F_N, op_real mK_N, op_real e)
@@ -136,12 +315,24 @@ void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op
     }
     out->T_rear_Nm = 0.0;
     out->Fmax_r_N = NAN;
+    if (!isfinite(Fmax_N) && in->brake_rear && out->Fxf_cmd_N < 0.0) {
+        /* no bound, but rear brakes: the demand's braking shared as op_ctrl_apply shares a law's */
+        const op_real Fz_f = d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0;
+        const op_real F = out->Fxf_cmd_N;
+        const op_real Ff = -front_share_unbounded(m, -F, Fz_f, rear_load(m, g, Fz_f));
+        if (Ff > F) {
+            out->Fxf_cmd_N = Ff;
+            out->T_rear_Nm = (F - Ff) * m->r_w_m;
+            out->T_req_Nm = op_inverse_torque_c(m, Ff, d.Fz_f_N, g->cos_grade, in->k.omega_f_radps, (F - d.F_N) / m->m_kg);
+        }
+    }
     if (isfinite(Fmax_N)) {
         /* the torques that ask the tire for exactly +-F_max (Eq. 3 with the acceleration they produce) */
         const op_real hi = op_inverse_torque_c(m, Fmax_N, d.Fz_f_N, g->cos_grade, in->k.omega_f_radps,
                                                (Fmax_N - d.F_N) / m->m_kg);
         const op_real lo = op_inverse_torque_c(m, -Fmax_N, d.Fz_f_N, g->cos_grade, in->k.omega_f_radps,
                                                (-Fmax_N - d.F_N) / m->m_kg);
+        const op_real F_dem = out->Fxf_cmd_N; /* the demand's tire force, before the bound */
         if (T > hi) {
             out->T_req_Nm = hi;
             out->Fxf_cmd_N = Fmax_N;
@@ -157,9 +348,10 @@ void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op
         if (d.Fz_f_N > 0.0) {
             const op_real Fz_r = m->m_kg * m->g_mps2 * g->cos_grade - d.Fz_f_N;
             out->Fmax_r_N = Fmax_N / d.Fz_f_N * (Fz_r > 0.0 ? Fz_r : 0.0);
-            if (T < lo) {
-                const op_real lim = -out->Fmax_r_N * m->r_w_m;
-                out->T_rear_Nm = T - lo > lim ? T - lo : lim;
+            if (T < lo && in->brake_rear) { /* only an actuator with rear brakes can take it */
+                /* the force the front cannot carry, as the rear brakes' torque r F (op_ctrl_apply's rule) */
+                const op_real lim = -out->Fmax_r_N * m->r_w_m, want = (F_dem + Fmax_N) * m->r_w_m;
+                out->T_rear_Nm = want > lim ? want : lim;
                 /* the front wheel decelerates with the whole car, the rear's braking included (Eq. 3's
                  * inertia term): the torque that keeps the front's force at its bound */
                 out->T_req_Nm = op_inverse_torque_c(m, -Fmax_N, d.Fz_f_N, g->cos_grade, in->k.omega_f_radps,

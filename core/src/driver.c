@@ -25,7 +25,7 @@ static void ref_step_(const void *p, void *s, const op_driver_input *in, op_driv
 const op_stage op_reference_driver_stage = {
     "reference", OP_ROLE_DRIVER, "the run's reference trajectory, passed to the controller (the paper's loop)",
     0, 0, sizeof(op_reference_driver_params), sizeof(op_reference_driver_state), 0, ref_reset_, 0, 0, 0, 0,
-    ref_step_};
+    ref_step_, 0};
 
 #define OP_PARAMS_TYPE op_pedal_map_params
 static const op_field k_fields[] = {OP_PEDAL_MAP_FIELDS(OP_STAGE_FIELD)};
@@ -138,8 +138,18 @@ void op_pedal_map_tick(const op_pedal_map_params *p, op_pedal_map_state *s, cons
         const op_real w = p->r_w_m * in->k.omega_f_radps;
         const op_real w_dir = v >= 0.0 ? (w > 0.0 ? w : 0.0) : (w < 0.0 ? w : 0.0);
         /* the fade ends at the grade's torque only where the car itself comes to rest, not where a locked
-         * rotor is slow at speed (that would drive uphill with the pedal released) */
-        T_out = s->hold ? T : op_pedal_regen_fade_to(p, T, w_dir, fabs(v) < p->v_fade_mps ? T_grade : 0.0);
+         * rotor is slow at speed (that would drive uphill with the pedal released); uphill it ends at a drive
+         * torque only below the creep speed, growing to the grade's as the car slows to the hold speed (a
+         * released pedal never drives above the creep speed: the grade alone slows the car there; at the hold
+         * speed the fade meets the hold without a jump) */
+        op_real Tg = fabs(v) < p->v_fade_mps ? T_grade : 0.0;
+        if (Tg > 0.0) {
+            const op_real span = p->v_creep_mps - p->v_hold_mps;
+            op_real f = span > 0.0 ? (p->v_creep_mps - fabs(v)) / span : (fabs(v) < p->v_creep_mps ? 1.0 : 0.0);
+            f = f < 0.0 ? 0.0 : (f > 1.0 ? 1.0 : f);
+            Tg *= f;
+        }
+        T_out = s->hold ? T : op_pedal_regen_fade_to(p, T, w_dir, Tg);
     }
     out->x_ref_m = out->v_ref_mps = out->a_ref_mps2 = NAN; /* no reference: the pedal decides */
     out->demand = 1;
@@ -172,7 +182,7 @@ const op_stage op_pedal_map_stage = {
     "pedal-map", OP_ROLE_DRIVER,
     "one-pedal map: the pedal profile (reference.kind = pedal) to a wheel torque demand: drive above a speed-dependent coast point, lift-off regen below, creep, hold at standstill, jerk limit",
     k_fields, OP_COUNT(k_fields), sizeof(op_pedal_map_params), sizeof(op_pedal_map_state),
-    map_check_, map_reset_, 0, 0, 0, 0, map_step_};
+    map_check_, map_reset_, 0, 0, 0, 0, map_step_, 0};
 
 #define OP_PARAMS_TYPE op_pedal_driver_params
 static const op_field k_driver_fields[] = {OP_PEDAL_MAP_FIELDS(OP_STAGE_MAP_FIELD) OP_PEDAL_DRIVER_FIELDS(OP_STAGE_FIELD)};
@@ -222,4 +232,4 @@ const op_stage op_pedal_driver_stage = {
     "pedal-driver", OP_ROLE_DRIVER,
     "a driver who follows the speed reference (a drive cycle) with the one pedal: preview and integral, through the pedal map's inverse and the map",
     k_driver_fields, OP_COUNT(k_driver_fields), sizeof(op_pedal_driver_params), sizeof(op_pedal_driver_state),
-    drv_check_, drv_reset_, 0, 0, 0, 0, drv_step_};
+    drv_check_, drv_reset_, 0, 0, 0, 0, drv_step_, 0};

@@ -111,4 +111,4 @@ const op_stage op_friction_stage = {
     "friction", OP_ROLE_ESTIMATOR,
     "the measurements passed on, plus mu_hat: an RLS fit of the front axle's mu_max from slip and the force the hub torque implies",
     k_fields, OP_COUNT(k_fields), sizeof(op_friction_params), sizeof(op_friction_state),
-    check_, reset_, 0, step_, 0, 0, 0};
+    check_, reset_, 0, step_, 0, 0, 0, 0};

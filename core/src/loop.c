@@ -177,6 +177,10 @@ void op_loop_tick(op_loop *L, const op_truth *truth, op_real T_motor_Nm, op_driv
     in->T_dem_Nm = io->dr.T_dem_Nm;
     in->T_applied_Nm = T_applied_Nm;
     in->dt_s = di->dt_s;
+    {
+        const op_stage *act = L->stage[OP_ROLE_ACTUATOR];
+        in->brake_rear = act->caps ? (act->caps(&L->params[OP_ROLE_ACTUATOR]) & OP_CAP_BRAKE_REAR) != 0 : 0;
+    }
     c->T_rear_Nm = 0.0; /* a law for the driven axle only */
     c->Fmax_r_N = NAN;
     L->stage[OP_ROLE_CONTROLLER]->controller(&L->params[OP_ROLE_CONTROLLER], op_loop_state(L, OP_ROLE_CONTROLLER), in, c);

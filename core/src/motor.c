@@ -62,7 +62,8 @@ static void reset_(const void *pv, void *sv)
 }
 
 /* Blending: the friction brakes' commands for the braking the motor does not give (op_motor.h). */
-static void blend_(const op_motor_params *p, const op_act_input *in, op_real T_motor, op_real *bf, op_real *br)
+static void blend_(const op_motor_params *p, const op_motor_state *s, const op_act_input *in, op_real T_motor,
+                   op_real *bf, op_real *br)
 {
     const op_real beta = p->brake_front_share;
     const op_real need_f = in->T_req_Nm < 0.0 && T_motor > in->T_req_Nm ? T_motor - in->T_req_Nm : 0.0;
@@ -82,6 +83,23 @@ static void blend_(const op_motor_params *p, const op_act_input *in, op_real T_m
     if (f > cf) { r += f - cf; f = cf; }
     if (r > cr) { f += r - cr; r = cr; }
     if (f > cf) f = cf;
+    {
+        /* the rear follows the front: its command is the planned share of what the front delivers now (the
+         * motor's torque lags its request, the rear's brake would lead it), so the rear never takes its share
+         * of a braking the front has not reached yet */
+        const op_real plan = (T_motor < 0.0 ? -T_motor : 0.0) + f;
+        const op_real now = (in->T_hub_Nm < 0.0 ? -in->T_hub_Nm : 0.0) + s->Tb_f_Nm;
+        if (plan > 0.0 && now < plan) r *= now / plan;
+    }
+    if (p->ebd_slip > 0.0 && in->omega_f_radps * in->omega_r_radps > 0.0 &&
+        fabs(p->r_w_m * in->omega_f_radps) > p->v_brake_hold_mps) {
+        /* EBD: the rear's slip ahead of the front's (its wheel slower, rho < 1) takes the rear brake back, so
+         * the rear never locks first (ECE R13-H Annex 5); it needs no friction value, only the wheel speeds */
+        const op_real rho = in->omega_r_radps / in->omega_f_radps;
+        op_real k = (rho - (1.0 - 2.0 * p->ebd_slip)) / p->ebd_slip;
+        k = k < 0.0 ? 0.0 : (k > 1.0 ? 1.0 : k);
+        r *= k;
+    }
     *bf = f;
     *br = r;
 }
@@ -120,7 +138,7 @@ static void step_(const void *pv, void *sv, const op_act_input *in, op_act_outpu
                 br = hold - bf;
                 if (in->hold) T *= 1.0 - share; /* the motor hands the hold over as the clamp rises, then rests */
             } else {
-                blend_(p, in, T, &bf, &br);
+                blend_(p, s, in, T, &bf, &br);
             }
             {
                 /* first-order lag, exact for a command held over the tick */
@@ -140,8 +158,15 @@ static void step_(const void *pv, void *sv, const op_act_input *in, op_act_outpu
     out->soc = s->soc;
 }
 
+static int32_t caps_(const void *pv)
+{
+    const op_motor_params *p = (const op_motor_params *)pv;
+    /* the rear's share of the friction brakes' torque: what a law may ask of the rear axle */
+    return p->T_brake_max_Nm > 0.0 && p->brake_front_share < 1.0 ? OP_CAP_BRAKE_REAR : 0;
+}
+
 const op_stage op_motor_stage = {
     "motor", OP_ROLE_ACTUATOR,
     "traction motor: torque range, constant power above the base speed, regen limited by the battery's charge acceptance; battery energy and state of charge",
     k_fields, OP_COUNT(k_fields), sizeof(op_motor_params), sizeof(op_motor_state),
-    check_, reset_, 0, 0, 0, step_, 0};
+    check_, reset_, 0, 0, 0, step_, 0, caps_};

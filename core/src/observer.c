@@ -186,4 +186,4 @@ const op_stage op_observer_stage = {
     "observer", OP_ROLE_ESTIMATOR,
     "speed, acceleration, grade and accelerometer bias from the rear wheels, the accelerometer and the powertrain model (Kalman filter), model loads and forces, position with GNSS, and mu_hat",
     k_fields, OP_COUNT(k_fields), sizeof(op_observer_params), sizeof(op_observer_state),
-    check_, reset_, 0, step_, 0, 0, 0};
+    check_, reset_, 0, step_, 0, 0, 0, 0};

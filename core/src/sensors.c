@@ -204,4 +204,4 @@ const op_stage op_sensors_stage = {
     "vehicle", OP_ROLE_SENSOR,
     "a production car's sensors: wheel encoders (edge timing), accelerometer (bias, noise, grade), torque estimate, optional GNSS; seeded",
     k_fields, OP_COUNT(k_fields), sizeof(op_sensors_params), sizeof(op_sensors_state),
-    check_, reset_, step_, 0, 0, 0, 0};
+    check_, reset_, step_, 0, 0, 0, 0, 0};

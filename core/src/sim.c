@@ -223,6 +223,8 @@ void op_trace_row_loop(op_real *row, const op_tick_io *io, op_real T_req_Nm, int
     row[OP_TR_torque_request_raw] = c->T_req_Nm;
     row[OP_TR_Fx_f_cmd] = c->Fxf_cmd_N;
     row[OP_TR_Fx_max] = c->Fmax_N;
+    row[OP_TR_Fx_max_r] = c->Fmax_r_N;
+    row[OP_TR_brake_r_request] = c->T_rear_Nm;
     row[OP_TR_F_net] = c->F_N;
     row[OP_TR_gain] = c->gain_N;
     row[OP_TR_saturated] = (op_real)limited;
@@ -401,7 +403,7 @@ op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertra
     op_cursor_reset(&s->cur.pedal);
     for (i = 0; i < 7; ++i) a->prev[i] = a->integ[i] = 0.0;
     a->prev_e2 = a->prev_dT2 = a->e2 = a->dT2 = 0.0;
-    a->n_sat = a->n_above = a->n_past_peak = a->n_jerk = 0;
+    a->n_sat = a->n_above = a->n_past_peak = a->n_jerk = a->n_mu_above = 0;
     tire_f.B = vp->B_f;
     tire_f.C = vp->C_f;
     tire_f.D = vp->D_f;
@@ -525,7 +527,11 @@ op_status op_sim_tick(op_sim *s, op_real *row)
     if (!last) {
         /* time metrics count the ticks over which a state was held */
         const int32_t past_peak = fabs(o->slip_f) > a->slip_peak;
-        if (fabs(o->mu_f) > cfg->mu_usable || past_peak) ++a->n_above;
+        const op_real allowed = cfg->mu_margin_road > 0.0 ? cfg->mu_margin_road * vp->D_f * pr->env.mu_scale
+                                                          : cfg->mu_usable;
+        const int32_t mu_above = fabs(o->mu_f) > allowed * (1.0 + OP_MU_TOL);
+        if (mu_above || past_peak) ++a->n_above;
+        if (mu_above) ++a->n_mu_above;
         if (past_peak) ++a->n_past_peak;
         if (s->limited) ++a->n_sat;
     }
@@ -554,6 +560,7 @@ void op_sim_metrics(const op_sim *s, op_real M[OP_N_METRICS])
     /* on a failure the metrics cover the ticks before it; no NaN is written */
     finish_metrics(M, a, t_end, a->x0, a->x_last);
     M[OP_M_time_above_mu_usable] = (op_real)a->n_above * dt;
+    M[OP_M_time_mu_above_usable] = (op_real)a->n_mu_above * dt;
     M[OP_M_time_saturated] = (op_real)a->n_sat * dt;
     M[OP_M_time_past_peak_slip] = (op_real)a->n_past_peak * dt;
     M[OP_M_min_road_mu] = isfinite(a->road_mu_min) ? a->road_mu_min : s->plant.pm.vp.D_f;

@@ -191,6 +191,17 @@ nb::list stages() {
     return out;
 }
 
+// The rows of the friction capacity (op_control.h), for the Python layer to tell them in a law's table.
+nb::list capacity_fields() {
+    struct Probe { op_ctrl_capacity cap; };
+#define OP_PARAMS_TYPE Probe
+    static const op_field f[] = {OP_CTRL_CAPACITY_FIELDS(OP_STAGE_CAP_FIELD)};
+#undef OP_PARAMS_TYPE
+    nb::list out;
+    for (const op_field &x : f) out.append(field_dict(x));
+    return out;
+}
+
 nb::list config_fields() {
     int32_t n = 0;
     const op_field *f = op_sim_config_fields(&n);
@@ -329,12 +340,42 @@ nb::ndarray<nb::numpy, double> sample_profiles(nb::dict config, nb::dict profile
 struct PyCtl {
     PyObject *obj;
     std::string *error;  // the first exception's text, raised after the run
+    // the friction limit (controller.friction_limit) and what it needs, the rows every model-based law shares
+    op_ctrl_model model;
+    int32_t friction_limit;
+    op_ctrl_capacity cap;
+};
+struct PyCtlState {
+    op_grade_cache grade;
+    op_ctrl_capacity_state cap;
 };
 
-static void py_reset_(const void *, void *) {}
-
-static void py_step_(const void *pv, void *, const op_ctrl_input *in, op_ctrl_output *out) {
+static void py_reset_(const void *pv, void *sv) {
     const PyCtl *c = (const PyCtl *)pv;
+    PyCtlState *s = (PyCtlState *)sv;
+    op_grade_cache_reset(&s->grade);
+    op_ctrl_capacity_reset(&c->cap, &s->cap);
+}
+
+// The friction-limit rows of a Python controller, copied by name from a compiled law that has them (the
+// PID's params: its model, friction limit and capacity rows are the scenario's).
+static void py_fill_limit(PyCtl &c, const op_stage *st, const void *params) {
+#define CP(type, name, key, unit, lo, hi, open, choices, desc) \
+    { const op_field *f = op_stage_field(st, #name); if (f) c.model.name = (OP_CTYPE_##type)op_field_get(f, params); }
+    OP_CTRL_MODEL_FIELDS(CP)
+#undef CP
+#define CP(type, name, key, unit, lo, hi, open, choices, desc) \
+    { const op_field *f = op_stage_field(st, #name); if (f) c.cap.name = (OP_CTYPE_##type)op_field_get(f, params); }
+    OP_CTRL_CAPACITY_FIELDS(CP)
+#undef CP
+    const op_field *f = op_stage_field(st, "friction_limit");
+    c.friction_limit = f ? (int32_t)op_field_get(f, params) : 0;
+}
+
+static void py_step_(const void *pv, void *sv, const op_ctrl_input *in, op_ctrl_output *out) {
+    const PyCtl *c = (const PyCtl *)pv;
+    PyCtlState *st = (PyCtlState *)sv;
+    op_grade_cache_update(&st->grade, in->k.grade_rad);
     out->T_req_Nm = NAN;
     out->Fxf_cmd_N = out->Fmax_N = out->F_N = out->gain_N = NAN;
     out->error = NAN;
@@ -348,7 +389,7 @@ static void py_step_(const void *pv, void *, const op_ctrl_input *in, op_ctrl_ou
 #undef K
         d["x_ref_m"] = in->x_ref_m; d["v_ref_mps"] = in->v_ref_mps; d["a_ref_mps2"] = in->a_ref_mps2;
         d["T_applied_Nm"] = in->T_applied_Nm; d["dt_s"] = in->dt_s; d["demand"] = (bool)in->demand;
-        d["T_dem_Nm"] = in->T_dem_Nm;
+        d["T_dem_Nm"] = in->T_dem_Nm; d["brake_rear"] = (bool)in->brake_rear;
         nb::object r = nb::borrow(c->obj).attr("step")(d);
         nb::dict o = nb::cast<nb::dict>(r);
         auto num = [&](const char *k, double dflt) { return o.contains(k) ? nb::cast<double>(o[k]) : dflt; };
@@ -357,6 +398,11 @@ static void py_step_(const void *pv, void *, const op_ctrl_input *in, op_ctrl_ou
         out->Fxf_cmd_N = num("Fxf_cmd_N", NAN); out->Fmax_N = num("Fmax_N", NAN); out->F_N = num("F_N", NAN);
         out->gain_N = num("gain_N", NAN); out->error = num("error", NAN);
         out->saturated = o.contains("saturated") ? (nb::cast<bool>(o["saturated"]) ? 1 : 0) : 0;
+        out->T_rear_Nm = num("T_rear_Nm", 0.0);
+        out->Fmax_r_N = num("Fmax_r_N", NAN);
+        if (!(out->T_rear_Nm <= 0.0)) throw std::runtime_error("step(): 'T_rear_Nm' must be <= 0 (a braking torque)");
+        // the friction limit: the law's torque held within the capacity FCTS uses (op_ctrl_limit)
+        op_ctrl_limit(&c->model, c->friction_limit, &c->cap, &st->cap, &st->grade, in, out);
     } catch (nb::python_error &e) {
         *c->error = e.what();
         out->T_req_Nm = NAN;
@@ -367,7 +413,7 @@ static void py_step_(const void *pv, void *, const op_ctrl_input *in, op_ctrl_ou
 }
 
 static const op_stage k_py_stage = {"python", OP_ROLE_CONTROLLER, "a controller written in Python (not in the registry)",
-                                    0, 0, sizeof(PyCtl), 0, 0, py_reset_, 0, 0, py_step_, 0, 0};
+                                    0, 0, sizeof(PyCtl), sizeof(PyCtlState), 0, py_reset_, 0, 0, py_step_, 0, 0, 0};
 
 nb::dict run(nb::dict vehicle, nb::dict powertrain, nb::dict loop, nb::dict config,
              nb::dict profiles, Arr x0, nb::object py_controller) {
@@ -379,7 +425,11 @@ nb::dict run(nb::dict vehicle, nb::dict powertrain, nb::dict loop, nb::dict conf
     std::string py_error;
     if (!py_controller.is_none()) {
         static_assert(sizeof(PyCtl) <= sizeof(op_stage_params), "the loop's params hold the Python controller");
-        PyCtl c{py_controller.ptr(), &py_error};
+        static_assert(sizeof(PyCtlState) <= sizeof(op_loop_states::controller), "the loop's state holds it");
+        PyCtl c{};
+        c.obj = py_controller.ptr();
+        c.error = &py_error;
+        py_fill_limit(c, a.loop.stage[OP_ROLE_CONTROLLER], &a.loop.params[OP_ROLE_CONTROLLER]);
         a.loop.stage[OP_ROLE_CONTROLLER] = &k_py_stage;
         std::memset(&a.loop.params[OP_ROLE_CONTROLLER], 0, sizeof a.loop.params[OP_ROLE_CONTROLLER]);
         std::memcpy(&a.loop.params[OP_ROLE_CONTROLLER], &c, sizeof c);
@@ -422,7 +472,8 @@ std::vector<std::tuple<std::string, std::string>> loop_columns(nb::dict loop) {
 
 //: Per-run columns of a batch besides the parameter structs.
 const std::vector<std::string> &batch_run_columns() {
-    static const std::vector<std::string> c = {"grade_offset_rad", "ref_x0_m", "ref_v0_mps", "mu_usable"};
+    static const std::vector<std::string> c = {"grade_offset_rad", "ref_x0_m", "ref_v0_mps", "mu_usable",
+                                               "mu_margin_road"};
     return c;
 }
 
@@ -488,6 +539,7 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, nb::dict loop, Mat loop_values, 
             pr.ref.x0_m = rr[1];      // integration constants of the run's reference
             pr.ref.v0_mps = rr[2];
             cfg.mu_usable = rr[3];
+            cfg.mu_margin_road = rr[4];
             op_sim_result res;
             op_sim_run(&vp, &pt, &L, &cfg, &pr, x0.data() + i * OP_NX, nullptr, 0, &res);
             std::memcpy(metrics.data() + i * OP_N_METRICS, res.metrics, sizeof(double) * OP_N_METRICS);
@@ -591,6 +643,8 @@ NB_MODULE(_core, m) {
           nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("runs"),
           "Run N simulations that share profiles and stage kinds; returns metrics (N, M), status and t_end.");
     m.def("loop_columns", &loop_columns, nb::arg("loop"), "(role, field) of the loop matrix of run_batch.");
+    m.attr("MU_TOL") = OP_MU_TOL;
+    m.def("capacity_fields", &capacity_fields, "The friction capacity's rows (op_control.h) as field dicts.");
     m.def("batch_run_columns", &batch_run_columns, "Per-run columns of run_batch's `runs` matrix.");
     m.def("stages", &stages, "The registry: name, role, summary and field table of every stage kind.");
     m.def("config_fields", &config_fields, "Field table of the run configuration (op_sim_config).");

@@ -365,8 +365,11 @@ def prepare_batch(scenario: Any, params: Mapping[str, Any], *, controller: str |
     X0[:, 0] = col(view.initial.x0)
     X0[:, 1] = col(view.initial.v0)
     rx0, rv0 = reference_constants(sc.reference.kind, X0[:, 0].copy(), X0[:, 1].copy())
+    src = np.broadcast_to(np.asarray(view.controller.mu_source, dtype=object), (n,))
     run_cols = {"grade_offset_rad": g_off, "ref_x0_m": rx0, "ref_v0_mps": rv0,
-                "mu_usable": view.controller.mu_usable}  # the batch_run_columns of the binding
+                "mu_usable": view.controller.mu_usable,  # the batch_run_columns of the binding
+                "mu_margin_road": np.where(src == "constant", 0.0,
+                                           np.broadcast_to(np.asarray(view.controller.mu_margin, dtype=float), (n,)))}
     R = np.ascontiguousarray(np.column_stack([col(run_cols[k]) for k in _core.batch_run_columns()]))
     return _Prepared(sc, kind, arrays, n, view, groups, V, Pm, L, X0, R, loop_cols, vf, pf)
 
@@ -440,7 +443,8 @@ def simulate_batch(scenario: Any, params: Mapping[str, Any], *, controller: str 
             return len(rows)
         for i in rows:  # one C call per run: the trace buffer is per run
             runs_i = dict(zip(_core.batch_run_columns(), R[i].tolist()))
-            cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1, mu_usable=runs_i["mu_usable"])
+            cfg_traced = dict(c_g.config, trace_every=sc.sim.trace_every or 1, mu_usable=runs_i["mu_usable"],
+                              mu_margin_road=runs_i["mu_margin_road"])
             prof_i = dict(c_g.profiles, grade_offset_rad=runs_i["grade_offset_rad"], ref_x0_m=runs_i["ref_x0_m"],
                           ref_v0_mps=runs_i["ref_v0_mps"])
             loop_i = {r: dict(d) for r, d in c_g.loop.items()}

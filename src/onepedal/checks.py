@@ -82,12 +82,43 @@ _SETTING_ONLY = {
 
 #: Keys of the motor's friction brakes: read only with brakes (actuator.brake_torque_max > 0); the brake hold
 #: also needs a driver that asks for a hold.
-_BRAKE_KEYS = ("actuator.brake_front_share", "actuator.brake_lag", "actuator.brake_hold", "actuator.brake_hold_speed",
+_BRAKE_KEYS = ("actuator.brake_front_share", "actuator.brake_lag", "actuator.ebd_slip", "actuator.brake_hold", "actuator.brake_hold_speed",
                "actuator.brake_hold_ramp")
+
+
+def _capacity_use(kind: str) -> tuple[set, set, bool]:
+    """(keys only the friction capacity's rows of the controller read, keys its other rows read, whether it has
+    the friction_limit switch): the capacity rows are named by the core (op_control.h)."""
+    from . import _core
+    from .stages import stage
+
+    cap = {f["name"] for f in _core.capacity_fields()}
+    st = stage("controller", kind)
+    cap_keys, own = set(), set()
+    for f in st.fields:
+        parts = {k for k in f.key.replace("/", "*").split("*") if k.startswith("controller.")}
+        (cap_keys if f.name in cap else own).update(parts)
+    return cap_keys - own, own, any(f.name == "friction_limit" for f in st.fields)
+
+
+def _bounded(sc: Any, kind: str) -> bool:
+    """Whether the controller's friction capacity is in use: FCTS's own, or a law with the friction limit on."""
+    cap_only, _, switch = _capacity_use(kind)
+    if not cap_only:
+        return False
+    return not switch or sc.controller.friction_limit == "capacity"
 
 
 def _setting_off(sc: Any, dotted: str, controller: str | None = None) -> str | None:
     """Why a key of an enabled stage is not read: the setting that disables it (None if it is read)."""
+    kind = controller if controller is not None else sc.controller.kind
+    # the metrics' usable friction reads these whatever the law (mu_usable, or mu_margin where mu_source is known
+    # or estimated: op_sim_config)
+    metric_keys = ("controller.mu_usable", "controller.mu_source", "controller.mu_margin")
+    if dotted.startswith("controller.") and dotted not in metric_keys:
+        cap_only, _, switch = _capacity_use(kind)
+        if dotted in cap_only and switch and sc.controller.friction_limit == "off":
+            return f"controller '{kind}' with controller.friction_limit = 'off'"
     if dotted in _BRAKE_KEYS and sc.actuator.kind == "motor":
         from .schema import DEMANDING_DRIVERS
 
@@ -102,13 +133,19 @@ def _setting_off(sc: Any, dotted: str, controller: str | None = None) -> str | N
     entry = _SETTING_ONLY.get(dotted)
     if entry is None:
         return None
-    table, kind, key, values = entry
-    have = controller if (table == "controller" and controller is not None) else getattr(sc, table).kind
+    table, kind_on, key, values = entry
+    have = kind if table == "controller" else getattr(sc, table).kind
     value = getattr(getattr(sc, table), key)
-    if have != kind or value in values:
+    if table == "controller":
+        # the capacity's settings, in any law whose capacity is in use (FCTS, or the friction limit on)
+        metric = dotted == "controller.mu_margin"  # read by the metrics wherever the friction is known or estimated
+        if value in values or not (metric or (_bounded(sc, have) and dotted in _capacity_use(have)[0])):
+            return None
+        kind_on = have
+    elif have != kind_on or value in values:
         return None
     shown = str(value).lower() if isinstance(value, bool) else f"'{value}'"
-    return f"{table} '{kind}' with {table}.{key} = {shown}"
+    return f"{table} '{kind_on}' with {table}.{key} = {shown}"
 
 
 #: Tables whose keys the loop's stages read (besides the plant's tables, read by every run).

@@ -86,7 +86,7 @@ EPILOG_REPRODUCE = """examples:
 
 EPILOG_COMPARE = """examples:
   onepedal compare --out out/league                           # every tracking built-in, the C controllers
-  onepedal compare paper-speed paper-position --controllers fcts,fc,pid,pid-tc,smc,mpc --out out/paper
+  onepedal compare paper-speed paper-position --controllers fcts,fc,pid,pid+limit,pid-tc,smc,mpc,mpc+limit --out out/paper
   onepedal compare my.toml --controllers fcts,pid --out out/mine --no-figures
 
 writes OUT/league.csv, league.md, league.html and OUT/figures/<scenario>.png (every controller's error and
@@ -328,14 +328,16 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import DEFAULT_CONTROLLERS, PY_CONTROLLERS, compare
+    from .compare import DEFAULT_CONTROLLERS, LIMIT_SUFFIX, PY_CONTROLLERS, compare, split_controller
 
     ctls = [c.strip() for c in (args.controllers or ",".join(DEFAULT_CONTROLLERS)).split(",") if c.strip()]
     known = set(_controller_names()) | set(PY_CONTROLLERS)
-    bad = [c for c in ctls if c not in known or c == "raw"]
+    bad = [c for c in ctls if split_controller(c)[0] not in known or split_controller(c)[0] == "raw"
+           or c == "fcts" + LIMIT_SUFFIX]
     if bad:
         print(f"error: --controllers: unknown or not a tracking controller: {', '.join(bad)} (one of "
-              f"{', '.join(sorted(known - {'raw'}))})", file=sys.stderr)
+              f"{', '.join(sorted(known - {'raw'}))}; each but fcts also as NAME{LIMIT_SUFFIX}, the law held within "
+              f"the friction capacity)", file=sys.stderr)
         return EXIT_BAD_INPUT
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -5,9 +5,9 @@ slower path). The table has, per run, the tracking error integral, the largest e
 friction, the time past the tire's peak slip, the torque and energy indices, the regen energy and the
 torque rate; a figure per scenario draws every controller's error and front friction on the same axes.
 
-The ranking is on the tracking error integral among the runs that respect the friction: peak abs(mu_f)
-within (1 + MU_TOL) of what the scenario says is usable (``usable_friction``) and at most PAST_TOL_S past
-the tire's peak slip (``respects_friction``): a run that tracks
+The ranking is on the tracking error integral among the runs that respect the friction: at most PAST_TOL_S
+beyond the usable region, abs(mu_f) above (1 + MU_TOL) times the usable friction or the tire past its peak
+slip (``respects_friction``, the one definition the metrics, the report and the sweep report use): a run that tracks
 better by asking the tire for more than the usable friction has not won. Two errors closer than ``MARGIN``
 (relative) are a tie, a margin far above the runs' numerical accuracy (1e-6 relative: the golden metrics
 agree with a 16 times finer step to that).
@@ -23,7 +23,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["COLUMNS", "MARGIN", "MU_TOL", "PAST_TOL_S", "usable_friction", "PY_CONTROLLERS", "DEFAULT_CONTROLLERS", "tracking_scenarios", "tuned_gains",
+from .records import MU_TOL, PAST_TOL_S, respects_friction
+
+__all__ = ["best_by_scenario", "COLUMNS", "MARGIN", "MU_TOL", "PAST_TOL_S", "LIMIT_SUFFIX", "split_controller", "bounded", "usable_friction",
+           "PY_CONTROLLERS", "DEFAULT_CONTROLLERS", "tracking_scenarios", "tuned_gains",
            "respects_friction", "CompareResult", "compare"]
 
 #: Metrics of the league table (name, unit, header).
@@ -39,13 +42,27 @@ COLUMNS = (
 )
 #: A relative difference below this is a tie (far above the runs' numerical accuracy, 1e-6).
 MARGIN = 0.01
-#: Friction tolerance (relative) of "respects the friction": the accuracy of FCTS's own bound with the
-#: vehicle's sensors (0.465 of mu_usable 0.45 on paper-speed-sensors, docs/model.md; 0.4503 with ideal sensing).
-MU_TOL = 0.05
 #: Controllers that run through the Python protocol (the slower path): name -> factory(scenario).
 PY_CONTROLLERS = ("mpc",)
-#: What ``compare`` runs by default: the registered C controllers that track a reference.
-DEFAULT_CONTROLLERS = ("fcts", "fc", "pid", "pid-tc", "smc")
+#: Suffix of a controller name that runs the law with the friction limit (controller.friction_limit =
+#: "capacity"): ``pid+limit`` is the PID held within the capacity FCTS uses.
+LIMIT_SUFFIX = "+limit"
+#: What ``compare`` runs by default: the registered C controllers that track a reference, each law without its
+#: own bound with and without the friction limit.
+DEFAULT_CONTROLLERS = ("fcts", "fc", "fc+limit", "pid", "pid+limit", "pid-tc", "pid-tc+limit", "smc", "smc+limit")
+
+
+def split_controller(name: str) -> tuple[str, bool]:
+    """A league controller name as (law, friction limit): ``"pid+limit"`` -> ``("pid", True)``."""
+    if name.endswith(LIMIT_SUFFIX):
+        return name[: -len(LIMIT_SUFFIX)], True
+    return name, False
+
+
+def bounded(name: str) -> bool:
+    """Whether a league controller respects a friction bound by construction (FCTS, or a law with the limit)."""
+    law, lim = split_controller(name)
+    return lim or law == "fcts"
 
 
 def tracking_scenarios() -> list[str]:
@@ -60,11 +77,6 @@ def tracking_scenarios() -> list[str]:
     return out
 
 
-#: Time past the tire's peak slip a run may spend and still respect the friction [s]: the friction-drop
-#: goal of the sensing issue (the wheel back below its peak within 0.3 s of an ice step, docs/model.md).
-PAST_TOL_S = 0.3
-
-
 def usable_friction(sc: Any, scale_max: float = 1.0) -> float:
     """What the scenario says the front tire may use: controller.mu_usable (times the largest road friction
     scale, where the road changes), or mu_margin times the road's peak where the scenario estimates or knows
@@ -73,25 +85,6 @@ def usable_friction(sc: Any, scale_max: float = 1.0) -> float:
     if ct.mu_source == "constant":
         return ct.mu_usable * scale_max
     return ct.mu_margin * sc.tire.D * scale_max
-
-
-def respects_friction(metrics: dict, mu_allowed: float) -> bool:
-    """Whether a run respected the friction: the league table's test.
-
-    Parameters
-    ----------
-    metrics : dict
-        The run's metrics (``Result.metrics``).
-    mu_allowed : float
-        The friction it may use (``usable_friction``) [-].
-
-    Returns
-    -------
-    bool
-        Peak abs(mu_f) within (1 + MU_TOL) mu_allowed, and at most PAST_TOL_S past the tire's peak slip.
-    """
-    return bool(metrics["peak_mu_front"] <= (1.0 + MU_TOL) * mu_allowed
-                and metrics["time_past_peak_slip"] <= PAST_TOL_S + 1e-9)
 
 
 def tuned_gains() -> dict:
@@ -105,11 +98,27 @@ def tuned_gains() -> dict:
 
 
 def _controller(name: str, sc: Any, gains: dict):
-    if name == "mpc":
+    law, _ = split_controller(name)
+    if law == "mpc":
         from .mpc import MPC
 
         return MPC(sc, **gains.get("mpc", {}))
-    return name
+    return law
+
+
+def best_by_scenario(rows: Sequence[dict]) -> dict:
+    """Scenario -> the friction-respecting controllers of league rows whose error is within MARGIN of the least,
+    best first (empty where none respects the friction)."""
+    by: dict = {}
+    for r in rows:
+        by.setdefault(r["scenario"], []).append(r)
+    out = {}
+    for sc, rs in by.items():
+        ok = sorted((r for r in rs if r["status"] == "ok" and r["respects_friction"]),
+                    key=lambda r: r["tracking_error_integral"])
+        e0 = ok[0]["tracking_error_integral"] if ok else 0.0
+        out[sc] = [r["controller"] for r in ok if r["tracking_error_integral"] <= e0 * (1.0 + MARGIN) + 1e-300]
+    return out
 
 
 @dataclass
@@ -143,6 +152,27 @@ class CompareResult:
             out.setdefault(r["scenario"], []).append(r)
         return out
 
+    def best(self) -> dict:
+        """Scenario -> the friction-respecting controllers whose error is within MARGIN of the least (the best
+        law there, ties included; empty where none respects the friction)."""
+        return best_by_scenario(self.rows)
+
+    def law_tally(self) -> dict:
+        """Controller -> counts over the scenarios: ``win`` (the best alone, beyond MARGIN), ``tie`` (within MARGIN
+        of the best), ``loss`` (respects the friction, tracks worse) and ``not ranked`` (failed or broke it)."""
+        best = self.best()
+        out: dict = {}
+        for sc, rows in self.by_scenario().items():
+            for r in rows:
+                t = out.setdefault(r["controller"], {"win": 0, "tie": 0, "loss": 0, "not ranked": 0})
+                if r["status"] != "ok" or not r["respects_friction"]:
+                    t["not ranked"] += 1
+                elif r["controller"] in best[sc]:
+                    t["win" if len(best[sc]) == 1 else "tie"] += 1
+                else:
+                    t["loss"] += 1
+        return out
+
     def tally(self) -> dict:
         """Counts of FCTS's wins, ties and losses over the scenarios with a verdict."""
         t = {"win": 0, "only": 0, "tie": 0, "loss": 0, "none": 0}
@@ -153,7 +183,7 @@ class CompareResult:
     # -- writers ---------------------------------------------------------------------------------------
     def markdown(self) -> str:
         """The league table as Markdown (league.md)."""
-        lines = ["| scenario | controller | status | " + " | ".join(f"{h} [{u}]" for _, u, h in COLUMNS)
+        lines = ["| scenario | controller | status | " + " | ".join(f"{h} [{u}]".replace("|", "\\|") for _, u, h in COLUMNS)
                  + " | respects the friction | rank |",
                  "|---|---|---|" + "---:|" * len(COLUMNS) + "---|---:|"]
         for r in self.rows:
@@ -163,6 +193,13 @@ class CompareResult:
         lines.append("")
         for s, v in self.verdicts.items():
             lines.append(f"- **{s}**: {v['sentence']}")
+        lines += ["", "The best friction-respecting law of each scenario (its tracking error integral the least, "
+                      f"others within {MARGIN:.0%} tie):", ""]
+        for sc, b in self.best().items():
+            lines.append(f"- **{sc}**: {', '.join(b) if b else 'none respects the friction'}")
+        lines += ["", "| controller | wins | ties | losses | not ranked |", "|---|---:|---:|---:|---:|"]
+        for c, t in self.law_tally().items():
+            lines.append(f"| {c} | {t['win']} | {t['tie']} | {t['loss']} | {t['not ranked']} |")
         t = self.tally()
         lines += ["", f"FCTS against the best baseline that respects the friction, on the tracking error integral "
                       f"(a tie within {MARGIN:.0%}): {t['win']} wins, {t['tie']} ties, {t['loss']} losses; on "
@@ -320,10 +357,11 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
     scenarios = list(scenarios) if scenarios else tracking_scenarios()
     controllers = list(controllers) if controllers else list(DEFAULT_CONTROLLERS)
     known = set(names("controller")) | set(PY_CONTROLLERS)
-    bad = [c for c in controllers if c not in known]
+    bad = [c for c in controllers if split_controller(c)[0] not in known or c == "fcts" + LIMIT_SUFFIX]
     if bad:
-        raise ValueError(f"unknown controller(s) {', '.join(bad)} (one of {', '.join(sorted(known))})")
-    if "raw" in controllers:
+        raise ValueError(f"unknown controller(s) {', '.join(bad)} (one of {', '.join(sorted(known))}, each but fcts "
+                         f"also with '{LIMIT_SUFFIX}': the law held within the friction capacity)")
+    if any(split_controller(c)[0] == "raw" for c in controllers):
         raise ValueError("'raw' passes a driver's demand and tracks nothing: it has no place in a league table")
     if gains not in ("tuned", "defaults"):
         raise ValueError(f"gains must be 'tuned' or 'defaults', got {gains!r}")
@@ -341,17 +379,20 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
             per = {}
             for c in controllers:
                 bar.describe(f"{s} / {c}")
-                ctl = _controller(c, sc, tuned)
-                g = tuned.get(c, {}) if c != "mpc" else {}
-                r = simulate(load_scenario(s, overrides={**g, **(overrides or {}), "sim.trace_every": every})
-                             if g else sc, controller=ctl, trace=traces)
+                law, lim = split_controller(c)
+                g = dict(tuned.get(law, {})) if law != "mpc" else {}
+                if lim:
+                    g["controller.friction_limit"] = "capacity"
+                run_sc = load_scenario(s, overrides={**g, **(overrides or {}), "sim.trace_every": every}) if g else sc
+                ctl = _controller(c, run_sc, tuned)
+                r = simulate(run_sc, controller=ctl, trace=traces)
                 m = r.metrics
                 row = {"scenario": s, "controller": c, "mode": sc.mode, "status": r.status,
                        "mu_usable": sc.controller.mu_usable, **{k: float(m[k]) for k, _, _ in COLUMNS}}
                 scale_max = float(np.max(r.trace["mu_scale"])) if traces and r.trace else 1.0
                 row["mu_allowed"] = usable_friction(sc, scale_max)
-                row["respects_friction"] = respects_friction(m, row["mu_allowed"])
-                if c == "mpc":
+                row["respects_friction"] = respects_friction(m)
+                if law == "mpc":
                     st = ctl.solve_time_stats()
                     row.update(solve_median_s=st.get("median"), solve_p99_s=st.get("p99"), solve_max_s=st.get("max"))
                 res.rows.append(row)

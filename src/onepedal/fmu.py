@@ -217,6 +217,10 @@ def _plan(sc: Any, kind: str, c: Any) -> tuple[list[Parameter], list[tuple]]:
     for f in stg.CONFIG_FIELDS:
         if f.name == "trace_every":
             target("config", 0, f.name, None, scale=0.0)  # an FMU keeps no trace: its outputs are the row
+        elif f.name == "mu_margin_road":
+            # the usable friction of the metrics: mu_margin where the scenario knows or estimates the friction
+            target("config", 0, f.name, f.key if sc.controller.mu_source != "constant" else None,
+                   scale=1.0 if sc.controller.mu_source != "constant" else 0.0)
         else:
             target("config", 0, f.name, f.key, rnd=f.name == "n_steps", choices=f.choices)
     target("x0", 0, "0", "initial.x0")

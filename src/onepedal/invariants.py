@@ -24,8 +24,8 @@ __all__ = ["Invariant", "INVARIANTS", "CheckReport", "check", "PEAK_SLIP_TIME_PE
 #: slip per change of the road's friction (the start of the run counts as one: the prior may be wrong) [s].
 #: Measured worst on the built-in friction steps at ticks of 1-20 ms: 0.30 s (docs/model.md).
 PEAK_SLIP_TIME_PER_CHANGE_S = 0.4
-#: A released pedal never drives above the creep speed and the regen's fade speed plus this margin (the driver
-#: stage knows the speed only as the estimator does) [m/s].
+#: A pedal at or below its coast point never drives above the creep speed plus this margin (the driver stage
+#: knows the speed only as the estimator does) [m/s].
 RELEASED_PEDAL_MARGIN_MPS = 0.5
 
 _EPS = float(np.finfo(float).eps)
@@ -228,10 +228,14 @@ def _released_pedal_never_drives(r):
     # inertia, no tire force): that is not driving
     t, v, T = tr["t"], tr["v"], tr["torque_request"]
     pushes = np.where(np.isfinite(tr["Fx_f_cmd"]), tr["Fx_f_cmd"] * np.sign(v) > 0.0, True)
-    released = np.isfinite(tr["pedal"]) & (tr["pedal"] <= 1e-12)
-    # above the speeds where the map creeps or holds the car against the grade it knows (its regen fades
-    # towards the grade's torque below regen_fade_speed: uphill that is a forward torque, by design)
-    fast = np.abs(v) > max(sc.driver.creep_speed, sc.driver.regen_fade_speed) + RELEASED_PEDAL_MARGIN_MPS
+    # at or below the coast point (where the map asks for no drive: the deadband's centre, at the speed the
+    # driver stage knows, the plant's within the margin); a released pedal is the lowest of these
+    d = sc.driver
+    v_known = np.where(np.isfinite(tr["v_hat"]), tr["v_hat"], v)
+    p0 = d.coast_low + (d.coast_high - d.coast_low) * np.minimum(1.0, np.abs(v_known) / d.coast_speed)
+    released = np.isfinite(tr["pedal"]) & (tr["pedal"] <= p0 + 1e-12)
+    # above the speed where the map creeps or holds the car against the grade it knows
+    fast = np.abs(v) > d.creep_speed + RELEASED_PEDAL_MARGIN_MPS
     if not np.any(released & fast):
         return None
     # the demand may come down from where it was at the release at the map's jerk limit (the tip-out,
@@ -248,7 +252,8 @@ def _released_pedal_never_drives(r):
     bad = released & fast & (T * forward > ramp) & pushes
     if np.any(bad):
         i = int(np.argmax(np.where(bad, T * forward - ramp, -np.inf)))
-        return [f"with the pedal released above the creep speed the request drives beyond the tip-out ramp: "
+        return [f"with the pedal at or below its coast point above the creep speed the request drives beyond the "
+                f"tip-out ramp: "
                 f"{_where(t, bad)}, {T[i] * forward[i]:.4g} N*m at t = {t[i]:.6g} s where the ramp allows "
                 f"{ramp[i]:.4g}"]
     return []
@@ -321,8 +326,8 @@ INVARIANTS: dict = {iv.name: iv for iv in (
     Invariant("mu_within_road", "|mu_f| and |mu_r| never above the road's peak friction D * mu_scale",
               _mu_within_road),
     Invariant("law_bound", "a law with a friction bound (FCTS: Fx_max) never commands beyond it", _law_bound),
-    Invariant("released_pedal_never_drives", "with the pedal released, no drive torque above the creep and "
-              f"regen-fade speeds (+ {RELEASED_PEDAL_MARGIN_MPS:g} m/s) beyond the demand's tip-out ramp at the map's "
+    Invariant("released_pedal_never_drives", "with the pedal at or below its coast point, no drive torque above the "
+              f"creep speed (+ {RELEASED_PEDAL_MARGIN_MPS:g} m/s) beyond the demand's tip-out ramp at the map's "
               "jerk limit",
               _released_pedal_never_drives),
     Invariant("peak_slip_time_per_friction_change", "FCTS with estimated friction and the capacity slip feedback: "

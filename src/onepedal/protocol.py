@@ -9,10 +9,17 @@ prototyping a law before it is written as a C stage: docs/extending.md measures 
 ``a_mps2``, ``T_hub_Nm``, ``grade_rad``, ``Fa_N``, ``Fx_r_N``, ``Fz_f_N``, ``mu_peak``, ``T_brake_r_Nm``, ``mu_hat``,
 ``mu_conf``: what the estimator says, NaN where it says nothing), the reference ``x_ref_m``,
 ``v_ref_mps``, ``a_ref_mps2``, ``T_applied_Nm`` (the torque the actuator applied over the previous tick),
-``dt_s``, and a driver's ``demand`` (bool) and ``T_dem_Nm``. ``step`` returns ``T_req_Nm`` and, where
-the law has them, the diagnostics ``Fxf_cmd_N``, ``Fmax_N``, ``F_N``, ``gain_N``, ``error`` (its tracking
+``dt_s``, a driver's ``demand`` (bool) and ``T_dem_Nm``, and ``brake_rear`` (bool: the actuator can brake the
+rear axle with friction brakes). ``step`` returns ``T_req_Nm`` and, where the law has them, the rear friction
+brakes' request ``T_rear_Nm`` (<= 0; default 0: the driven axle only) and the rear axle's bound ``Fmax_r_N``
+(default NaN), and the diagnostics ``Fxf_cmd_N``, ``Fmax_N``, ``F_N``, ``gain_N``, ``error`` (its tracking
 error, trace column ``error_known``) and ``saturated`` (bool); the missing ones are NaN (0 for
 ``saturated``). An exception stops the run and is raised from ``simulate``.
+
+With ``controller.friction_limit = "capacity"`` the core holds the law's request within the capacity FCTS
+uses (``controller.mu_source``, ``controller.mu_usable``, ``controller.slip_feedback``), as FCTS arbitrates a
+driver's demand: the front's force within mu F_zf, braking beyond it asked of the rear friction brakes. The
+law's ``T_applied_Nm`` at the next tick is the held request, so its anti-windup sees the limit.
 """
 from __future__ import annotations
 

@@ -237,11 +237,11 @@ def trace_figures(r: Result, mu_tol: float = MU_TOL) -> dict[str, float]:
     band = 0.9 * sc.powertrain.omega_max
     out = {
         "mu_tol": mu_tol,
-        "time_above_mu_usable": float(np.count_nonzero((mu > mu_u) | past) * dt),
+        "time_above_mu_usable": float(np.count_nonzero((mu > mu_u * (1 + mu_tol)) | past) * dt),
         "time_beyond_mu_tol": float(np.count_nonzero((mu > mu_u * (1 + mu_tol)) | past) * dt),
         "time_mu_above_tol": float(np.count_nonzero(mu > mu_u * (1 + mu_tol)) * dt),
         "time_past_peak_slip": float(np.count_nonzero(past) * dt),
-        "time_mu_above_usable": float(np.count_nonzero(mu > mu_u) * dt),
+        "time_mu_above_usable": float(np.count_nonzero(mu > mu_u * (1 + mu_tol)) * dt),
         "time_mu_above_usable_law_saturated": float(
             np.count_nonzero((mu > mu_u) & ((tr["saturated"].astype(np.int64) & 1) > 0)) * dt),
         "derate_band": band,
@@ -809,8 +809,7 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
     floors_2x = {m: physical_floors(load_scenario(m), **{k: 2 * v for k, v in FLOOR_TRACKING[m].items() if k != "text"})
                  for m in MANEUVERS}
     acc = numerical_accuracy(runs)
-    mu_tol = max(MU_TOL, MARGIN_FACTOR * max(acc[k].get("peak_mu_front", 0.0) for k in acc))
-    figs = {k: trace_figures(r, mu_tol) for k, r in runs.items()}
+    figs = {k: trace_figures(r, MU_TOL) for k, r in runs.items()}
     tables = _paper_tables(metrics, units)
     extras = _extra_rows(metrics, figs)
     from .report_bounds import bound_rows, load_split_finding

@@ -7,6 +7,8 @@ import numbers
 import os
 from typing import Any
 
+from .records import MU_TOL as _MU_TOL
+
 MANEUVERS = ("paper-speed", "paper-position")
 CONTROLLERS = ("fcts", "fc")
 KMH = 3.6
@@ -88,9 +90,10 @@ FLOOR_TRACKING = {"paper-speed": {"speed_tol": 17.0 / KMH, "text": "speed within
 MARGIN_MIN = 0.01
 MARGIN_FACTOR = 10.0
 REFINEMENTS = ({"sim.substeps": 4}, {"sim.tol": 1e-5})
-#: Tolerance of the FCTS friction claim (Sec. 4.1: "below the threshold of 0.45"): the law bounds the
-#: commanded force at each tick, the powertrain lag and the wheel dynamics act between ticks.
-MU_TOL = 0.005
+#: Tolerance of the FCTS friction claim (Sec. 4.1: "below the threshold of 0.45"): the one friction tolerance
+#: (records.MU_TOL; the law bounds the commanded force at each tick, the powertrain lag and the wheel dynamics
+#: act between ticks).
+MU_TOL = _MU_TOL
 #: A statement "approximately X" read from a figure holds when ours is within this fraction of X.
 APPROX_TOL = 0.20
 #: Position-error oscillation: sign changes of x - x_ref between below -OSC_THRESHOLD and above +OSC_THRESHOLD.

@@ -57,17 +57,20 @@ def league_rows(res: Any) -> dict:
 
 def league_blocks(rows: dict, fmt) -> list[tuple]:
     """Report blocks, claims decided from the rows."""
-    from .compare import MARGIN, MU_TOL
+    from .compare import MARGIN, MU_TOL, PAST_TOL_S
 
     B: list[tuple] = [("h", 2, "Beyond the paper: FCTS against the baselines")]
     B.append(("p", "Each baseline is a registered controller (docs/model.md, baselines): FC (the paper's), a PID with "
                    "feed-forward and anti-windup (pid), the same PID with a traction control (pid-tc), a sliding-mode "
                    "law (smc) and a linear MPC with the friction constraint solved by OSQP (mpc, through the Python "
-                   "protocol). Every one was tuned by the same procedure on other scenarios (tools/tune_baselines.py: "
+                   "protocol). Each law without its own bound runs as written and with the friction limit (NAME+limit: "
+                   "controller.friction_limit = capacity, its force held within the capacity FCTS uses). Every one was tuned by the same procedure on other scenarios (tools/tune_baselines.py: "
                    "the least mean tracking error, normalised by FCTS's, on wind-gusts, hill-start-hold and the first "
                    "300 s of cycle-udds in both modes, subject to peak |mu_f| within 1 % of mu_usable and no time past the tire's peak slip); FCTS is not tuned: its gains come from the friction left. "
-                   f"A run respects the friction when its peak |mu_f| is within {MU_TOL:.0%} of mu_usable and it spends "
-                   f"no time past the tire's peak slip; only those are ranked, and errors within {MARGIN:.0%} tie."))
+                   f"A run respects the friction when it spends at most {PAST_TOL_S:g} s beyond the usable region "
+                   f"(|mu_f| above the usable friction by more than {MU_TOL:.0%}, the one friction tolerance of "
+                   f"docs/model.md, or the tire past its peak slip): the time an unforeseen friction drop takes to "
+                   f"show; only those are ranked, and errors within {MARGIN:.0%} tie."))
     head = ["maneuver", "controller", "int |e| dt", "max |e|", "peak |mu_f|", "time past peak slip [s]",
             "int |T| dt [N m s]", "regen at the hub [kJ]", "rms dT/dt [N m/s]", "respects the friction", "rank"]
     B.append(("table", head, [[r["scenario"], r["controller"], fmt(r["tracking_error_integral"]),
@@ -75,7 +78,13 @@ def league_blocks(rows: dict, fmt) -> list[tuple]:
                                fmt(r["torque_integral"]), fmt(r["regen_energy"] / 1e3), fmt(r["torque_rate_rms"]),
                                "yes" if r["respects_friction"] else "no", str(r.get("rank", "-"))]
                               for r in rows["rows"]]))
+    from .compare import best_by_scenario
+
     text = [f"{s}: {v['sentence']}" for s, v in rows["verdicts"].items()]
+    for s, b in best_by_scenario(rows["rows"]).items():
+        text.append(f"{s}: the friction-respecting law that tracks best is "
+                    + (" and ".join(b) + (" (within " + f"{MARGIN:.0%} of each other)" if len(b) > 1 else "")
+                       if b else "none (no law respects the friction)") + ".")
     mpc = [r for r in rows["rows"] if r["controller"] == "mpc" and r.get("solve_median_s") is not None]
     if mpc:
         med = max(r["solve_median_s"] for r in mpc)

@@ -724,7 +724,8 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
     config = dict(dt_s=dt, n_steps=n, substeps=sc.sim.substeps, tol_mps=sc.sim.tol, jac_every=sc.sim.jac_every,
                   trace_every=sc.sim.trace_every if trace else 0,
                   torque_steady_init=1 if sc.sim.torque_steady_init else 0, v_max_mps=sc.sim.v_max,
-                  mu_usable=ct.mu_usable, mode=0 if sc.mode == "speed" else 1)
+                  mu_usable=ct.mu_usable, mu_margin_road=0.0 if ct.mu_source == "constant" else ct.mu_margin,
+                  mode=0 if sc.mode == "speed" else 1)
 
     profiles: dict[str, Any] = _reference(sc, base_dir, source)
     profiles["ref_s"] = np.ascontiguousarray(_snap_to_ticks(profiles["ref_s"], dt))

@@ -393,6 +393,11 @@ class Actuator(_Base):
     brake_lag: float = P(0.05, "s", 0.0, 1.0,
                          "assumption: an electro-hydraulic brake booster builds its pressure in about 0.15 s (three time constants)",
                          "motor: time constant of the friction brakes' torque (first order)", lo_open=True)
+    ebd_slip: float = P(0.01, "-", 0.0, 0.5,
+                        "assumption: production EBD holds the rear pressure once the rear wheel runs a few percent "
+                        "slower than the front (a slip difference of 1-2 %, well below the tire's peak slip 0.069)",
+                        "motor: electronic brake-force distribution: the rear brake's command falls linearly to 0 as "
+                        "the rear wheel runs from ebd_slip to 2 ebd_slip slower than the front (0: off)")
     brake_hold: float = P(0.0, "N*m", 0.0, 2e4,
                           "assumption: the motor holds by default (the map's hold, docs/model.md); a brake hold is an option",
                           "motor: brake torque, both axles, that holds the car when the driver asks for a hold (0: the motor holds)")
@@ -466,6 +471,12 @@ class Controller(_Base):
                        "sliding mode: boundary layer half-width phi of s", lo_open=True)
     model_mass_factor: float = P(1.0, "-", 0.2, 5.0, "assumption: the controller knows the mass (paper)",
                                  "controller's model mass / true mass")
+    friction_limit: Literal["off", "capacity"] = Key(
+        "off", "paper (FC and the baselines as their authors wrote them, without a friction bound)",
+        "friction bound of a law without its own (fc, pid, pid-tc, smc, mpc, a Python controller): off = the law as "
+        "written; capacity = its force held within the capacity FCTS uses (controller.mu_source, controller.mu_usable, "
+        "controller.slip_feedback), braking beyond the front's capacity asked of the rear friction brakes; FCTS has "
+        "it always")
     mu_source: Literal["constant", "known", "estimated"] = Key(
         "constant", "paper (a constant mu_usable)",
         "friction of FCTS's F_max: constant = mu_usable; known = mu_margin times the road's true peak friction "

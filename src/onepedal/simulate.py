@@ -245,7 +245,9 @@ def simulate(scenario: Any, *, controller: str | None = None, overrides: Mapping
 
         py, controller, named = MPC(sc), None, "mpc"
     kind = (controller if controller is not None else sc.controller.kind)
-    c, warn = _compiled(sc, kind, trace)
+    # a Python law's friction limit reads the rows every model-based law shares (model, friction limit,
+    # capacity): the PID's table has them all
+    c, warn = _compiled(sc, "pid" if py is not None else kind, trace)
     raw = run_compiled(c, py)
     if py is not None:
         kind = named or f"python:{type(py).__name__}"

@@ -37,6 +37,7 @@ import numpy as np
 from .batch import BATCH_KEYS, simulate_batch
 from .report_data import (CONTROLLERS, MANEUVERS, MARGIN_MIN, PAPER, QUANTITY_OF, TABLE_ROWS, UNIT_CANDIDATES,
                           _fmt, _ratio, check_workers, verdict_lower)
+from .records import MU_TOL as _MU_TOL
 from .scenario import load_scenario
 
 __all__ = ["OPEN_VALUES", "JW_KEY", "JW_READINGS", "LOAD_SPLITS", "CONSTRAINTS", "N_SENSITIVITY_SETS",
@@ -94,8 +95,8 @@ AFFECTS: dict[str, frozenset] = {
 
 # --------------------------------------------------------------------------- the paper's claims
 
-#: Tolerance on FCTS's peak |mu_f| <= 0.45 (powertrain and wheel transients).
-MU_TOL = 0.005
+#: Tolerance on FCTS's peak |mu_f| <= 0.45 (powertrain and wheel transients): the one friction tolerance.
+MU_TOL = _MU_TOL
 #: Tolerance on the hub torque limits +2500 / -2000 N m.
 TORQUE_TOL = 0.005
 #: "Reaches its torque limit" as the report's claims table decides it: |T| >= |limit| x (1 - MARGIN_MIN)

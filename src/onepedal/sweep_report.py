@@ -121,7 +121,7 @@ def _failure_map(plt, rep: Path, cols: dict, ctls: list, ok, x: str, y: str) -> 
     fig, axes = plt.subplots(1, len(ctls), figsize=(5.2 * len(ctls), 4.4), squeeze=False)
     cats = [("failed (status not ok)", "black", ~ok),
             ("past the peak slip", "tab:red", ok & (cols.get("time_past_peak_slip", np.zeros(len(ok))) > 0)),
-            ("beyond the usable friction", "tab:orange", ok & (cols.get("time_above_mu_usable", np.zeros(len(ok))) > 0)),
+            ("beyond the usable friction", "tab:orange", ok & (cols.get("time_mu_above_usable", np.zeros(len(ok))) > 0)),
             ("command saturated", "tab:blue", ok & (cols.get("time_saturated", np.zeros(len(ok))) > 0))]
     for ax, c in zip(axes.flat, ctls):
         sel = cols["controller"] == c

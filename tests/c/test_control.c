@@ -35,21 +35,21 @@ static op_fcts_params table1_fcts(void)
     memset(&p, 0, sizeof p);
     p.model = table1_model();
     p.mode = OP_MODE_SPEED;
-    p.mu_usable = 0.45;
+    p.cap.mu_usable = 0.45;
     p.r_ratio = 2.0;
     p.e_scale = 1.0;
     p.edot_scale_mps = 1.0;
-    p.mu_margin = 0.9;
-    p.mu_conf_min = 0.3;
-    p.mu_fallback = 0.1;
-    p.slip_start = 0.6;
-    p.release_slip = 0.08;
-    p.slip_lead_s = 0.067;
-    p.slip_rate_tau_s = 0.05;
-    p.slip_recovery_s = 1.0;
-    p.B_model = 25.0;
-    p.C_model = 1.5;
-    p.v_slip_eps_mps = 0.1;
+    p.cap.mu_margin = 0.9;
+    p.cap.mu_conf_min = 0.3;
+    p.cap.mu_fallback = 0.1;
+    p.cap.slip_start = 0.6;
+    p.cap.release_slip = 0.08;
+    p.cap.slip_lead_s = 0.067;
+    p.cap.slip_rate_tau_s = 0.05;
+    p.cap.slip_recovery_s = 1.0;
+    p.cap.B_model = 25.0;
+    p.cap.C_model = 1.5;
+    p.cap.v_slip_eps_mps = 0.1;
     return p;
 }
 
@@ -231,10 +231,10 @@ static void test_fcts_fallback(void)
     op_ctrl_output out;
     const double confs[5] = {1.0, 0.3, 0.15, 0.0, NAN};
     int i;
-    p.mu_source = 2;
-    p.mu_margin = 0.9;
-    p.mu_conf_min = 0.3;
-    p.mu_fallback = 0.1;
+    p.cap.mu_source = 2;
+    p.cap.mu_margin = 0.9;
+    p.cap.mu_conf_min = 0.3;
+    p.cap.mu_fallback = 0.1;
     p.model.fz_source = OP_FZ_IDEAL;
     for (i = 0; i < 5; ++i) {
         op_ctrl_input in = cruise_input();
@@ -258,7 +258,7 @@ static void test_fcts_fallback(void)
     /* mu_confidence_min 0: the estimate as it is */
     {
         op_ctrl_input in = cruise_input();
-        p.mu_conf_min = 0.0;
+        p.cap.mu_conf_min = 0.0;
         in.k.mu_hat = 0.8;
         in.k.mu_conf = 0.0;
         op_fcts_reset(&p, &st);
@@ -289,7 +289,7 @@ static void test_ctrl_step(void)
         in.k.v_mps = 20.0 + 0.3 * i;
         in.a_ref_mps2 = 0.1 * i;
         op_fcts_step(&p, &st, &in, &out);
-        CHECK_NEAR(out.Fmax_N, p.mu_usable * Fz, 1e-9 * m * g);
+        CHECK_NEAR(out.Fmax_N, p.cap.mu_usable * Fz, 1e-9 * m * g);
         /* F of Eq. 17 */
         CHECK_NEAR(out.F_N, -in.k.Fx_r_N + in.k.Fa_N + m * g * sin(th) + m * in.a_ref_mps2, 1e-9 * m * g);
         CHECK_NEAR(out.error, in.k.v_mps - in.v_ref_mps, 1e-12);
@@ -311,14 +311,14 @@ static void test_ctrl_step(void)
     {
         op_ctrl_input in = cruise_input();
         op_fcts_step(&p, &st, &in, &out);
-        CHECK_NEAR(out.Fmax_N, p.mu_usable * m * g * p.model.lr_m / L, 1e-9);
+        CHECK_NEAR(out.Fmax_N, p.cap.mu_usable * m * g * p.model.lr_m / L, 1e-9);
     }
     /* ideal source uses the input load */
     p.model.fz_source = OP_FZ_IDEAL;
     {
         op_ctrl_input in = cruise_input();
         op_fcts_step(&p, &st, &in, &out);
-        CHECK_NEAR(out.Fmax_N, p.mu_usable * 5000.0, 1e-9);
+        CHECK_NEAR(out.Fmax_N, p.cap.mu_usable * 5000.0, 1e-9);
         /* on the reference, the command is the net force: steady cruise torque */
         CHECK_NEAR(out.Fxf_cmd_N, out.F_N, 1e-12);
         CHECK_NEAR(out.F_N, 330.0 + 80.0, 1e-12);
@@ -1107,14 +1107,26 @@ static void test_brakes(void)
     memset(&in, 0, sizeof in);
     in.dt_s = 0.01; in.omega_f_radps = in.omega_r_radps = 50.0;
     in.Fmax_f_N = in.Fmax_r_N = NAN;
-    /* a full battery: no regen, the brakes give all of it, 70/30, through the lag */
+    /* a full battery: no regen, the brakes give all of it, 70/30, through the lag; the rear's command is its
+     * share of what the front delivers (the front's brake at the tick before), so it never leads the front */
     in.T_req_Nm = -1000.0;
     op_motor_stage.reset(&p, &s);
-    for (k = 1; k <= 10; ++k) {
+    {
+        double r = 0.0;
+        for (k = 1; k <= 10; ++k) {
+            const double f_prev = 700.0 * (1.0 - pow(1.0 - a, k - 1));
+            op_motor_stage.actuator(&p, &s, &in, &out);
+            CHECK(out.T_Nm == 0.0 && out.clipped == 1); /* the motor gives none of it: the brakes take over */
+            CHECK_NEAR(out.T_brake_f_Nm, 700.0 * (1.0 - pow(1.0 - a, k)), 1e-9);
+            r += a * (300.0 * f_prev / 700.0 - r);
+            CHECK_NEAR(out.T_brake_r_Nm, r, 1e-9);
+            CHECK(out.T_brake_r_Nm <= 300.0 / 700.0 * out.T_brake_f_Nm + 1e-12);
+        }
+        for (k = 0; k < 2000; ++k) {
         op_motor_stage.actuator(&p, &s, &in, &out);
-        CHECK(out.T_Nm == 0.0 && out.clipped == 1); /* the motor gives none of it: the brakes take over */
-        CHECK_NEAR(out.T_brake_f_Nm, 700.0 * (1.0 - pow(1.0 - a, k)), 1e-9);
-        CHECK_NEAR(out.T_brake_r_Nm, 300.0 * (1.0 - pow(1.0 - a, k)), 1e-9);
+        in.T_hub_Nm = out.T_Nm; /* a powertrain without lag: the hub gives what the motor is asked */
+    }
+        CHECK_NEAR(out.T_brake_r_Nm, 300.0, 1e-9); /* and reaches its split */
     }
     /* half full: regen 1000 N m at 50 rad/s; the bounds: the front's 2000 N (564 N m) already taken by
      * the regen, so the front's 500 N m deficit goes to the rear, bounded at 1000 N (282 N m) */
@@ -1122,7 +1134,10 @@ static void test_brakes(void)
     in.T_req_Nm = -1500.0;
     in.Fmax_f_N = 2000.0; in.Fmax_r_N = 1000.0;
     op_motor_stage.reset(&p, &s);
-    for (k = 0; k < 2000; ++k) op_motor_stage.actuator(&p, &s, &in, &out);
+    for (k = 0; k < 2000; ++k) {
+        op_motor_stage.actuator(&p, &s, &in, &out);
+        in.T_hub_Nm = out.T_Nm; /* a powertrain without lag: the hub gives what the motor is asked */
+    }
     CHECK_NEAR(out.T_Nm, -1000.0, 1e-9);
     CHECK_NEAR(out.T_brake_f_Nm, 0.0, 1e-9);
     CHECK_NEAR(out.T_brake_r_Nm, 282.0, 1e-6);
@@ -1131,14 +1146,20 @@ static void test_brakes(void)
     in.Fmax_f_N = in.Fmax_r_N = NAN;
     in.T_rear_Nm = -200.0;
     op_motor_stage.reset(&p, &s);
-    for (k = 0; k < 2000; ++k) op_motor_stage.actuator(&p, &s, &in, &out);
+    for (k = 0; k < 2000; ++k) {
+        op_motor_stage.actuator(&p, &s, &in, &out);
+        in.T_hub_Nm = out.T_Nm; /* a powertrain without lag: the hub gives what the motor is asked */
+    }
     CHECK_NEAR(out.T_brake_f_Nm, 350.0, 1e-6);
     CHECK_NEAR(out.T_brake_r_Nm, 150.0 + 200.0, 1e-6);
     /* each axle within its share of brake_torque_max; what one cannot take goes to the other */
     in.T_rear_Nm = -1100.0;
     in.T_req_Nm = -1000.0 - 1000.0; /* 1000 N m of deficit: 700 front, 300 + 1100 rear > 1200 */
     op_motor_stage.reset(&p, &s);
-    for (k = 0; k < 2000; ++k) op_motor_stage.actuator(&p, &s, &in, &out);
+    for (k = 0; k < 2000; ++k) {
+        op_motor_stage.actuator(&p, &s, &in, &out);
+        in.T_hub_Nm = out.T_Nm; /* a powertrain without lag: the hub gives what the motor is asked */
+    }
     CHECK_NEAR(out.T_brake_r_Nm, 1200.0, 1e-6);
     CHECK_NEAR(out.T_brake_f_Nm, 700.0 + 200.0, 1e-6);
     /* regen fades below regen_min_speed of rim speed: at 0.5 m/s half of it, the brakes make up the rest */
@@ -1146,10 +1167,34 @@ static void test_brakes(void)
     in.T_req_Nm = -500.0;
     in.omega_f_radps = in.omega_r_radps = 0.5 / 0.282;
     op_motor_stage.reset(&p, &s);
-    for (k = 0; k < 2000; ++k) op_motor_stage.actuator(&p, &s, &in, &out);
+    for (k = 0; k < 2000; ++k) {
+        op_motor_stage.actuator(&p, &s, &in, &out);
+        in.T_hub_Nm = out.T_Nm; /* a powertrain without lag: the hub gives what the motor is asked */
+    }
     CHECK_NEAR(out.T_Nm, -250.0, 1e-9);
     CHECK_NEAR(out.T_brake_f_Nm, 175.0, 1e-6);
     CHECK_NEAR(out.T_brake_r_Nm, 75.0, 1e-6);
+    /* EBD: a rear wheel 1.5 % slower than the front (ebd_slip 0.01: full at 1 %, none at 2 %) gets half its share */
+    p.ebd_slip = 0.01;
+    in.T_req_Nm = -1500.0;
+    in.T_rear_Nm = 0.0;
+    in.omega_f_radps = 50.0;
+    in.omega_r_radps = 0.985 * 50.0;
+    op_motor_stage.reset(&p, &s);
+    for (k = 0; k < 2000; ++k) {
+        op_motor_stage.actuator(&p, &s, &in, &out);
+        in.T_hub_Nm = out.T_Nm;
+    }
+    {
+        const double rear_full = 0.3 * 500.0; /* the deficit beyond regen's 1000 N m, split 70/30 */
+        CHECK_NEAR(out.T_brake_r_Nm, 0.5 * rear_full, 1e-6);
+        in.omega_r_radps = 0.975 * 50.0; /* 2.5 % slower: none */
+        for (k = 0; k < 2000; ++k) op_motor_stage.actuator(&p, &s, &in, &out);
+        CHECK_NEAR(out.T_brake_r_Nm, 0.0, 1e-6);
+    }
+    p.ebd_slip = 0.0;
+    in.omega_f_radps = in.omega_r_radps = 0.5 / 0.282;
+    in.T_req_Nm = -500.0;
     /* a positive torque while rolling back is a hill start, not regen: not faded */
     in.T_req_Nm = 500.0;
     in.omega_f_radps = -0.1;
@@ -1160,7 +1205,10 @@ static void test_brakes(void)
     in.hold = 1;
     in.T_req_Nm = 550.0;
     op_motor_stage.reset(&p, &s);
-    for (k = 0; k < 2000; ++k) op_motor_stage.actuator(&p, &s, &in, &out);
+    for (k = 0; k < 2000; ++k) {
+        op_motor_stage.actuator(&p, &s, &in, &out);
+        in.T_hub_Nm = out.T_Nm; /* a powertrain without lag: the hub gives what the motor is asked */
+    }
     CHECK(out.T_Nm == 0.0 && out.clipped == 1 && s.held == 1);
     CHECK_NEAR(out.T_brake_f_Nm, 2100.0, 1e-6);
     CHECK_NEAR(out.T_brake_r_Nm, 900.0, 1e-6);
@@ -1192,7 +1240,7 @@ static void test_arbitrate(void)
     in.k.Fx_r_N = -100.0; in.k.grade_rad = 0.0; in.dt_s = 0.01;
     in.x_ref_m = in.v_ref_mps = in.a_ref_mps2 = NAN;
     in.demand = 1;
-    Fmax = p.mu_usable * 5000.0;
+    Fmax = p.cap.mu_usable * 5000.0;
     op_fcts_reset(&p, &s);
     in.T_dem_Nm = 100.0; /* well inside */
     op_fcts_stage.controller(&p, &s, &in, &out);
@@ -1200,13 +1248,22 @@ static void test_arbitrate(void)
     in.T_dem_Nm = -3000.0; /* beyond -F_max r */
     op_fcts_stage.controller(&p, &s, &in, &out);
     CHECK(out.saturated == 1 && out.Fxf_cmd_N == -Fmax);
+    /* an actuator without rear brakes: nothing asked of the rear, the front at its bound */
+    CHECK(out.T_rear_Nm == 0.0);
+    CHECK_NEAR(out.T_req_Nm, op_inverse_torque(&p.model, -Fmax, 5000.0, 0.0, in.k.omega_f_radps,
+                                               (-Fmax - out.F_N) / p.model.m_kg), 1e-9);
+    in.brake_rear = 1;
+    op_fcts_stage.controller(&p, &s, &in, &out);
     {
         /* the rear: the same friction on F_zr = m g - F_zf; what the front cannot carry, within its bound;
          * the front's torque with the whole car's deceleration (the rear's braking included) */
         const op_real lo = op_inverse_torque(&p.model, -Fmax, 5000.0, 0.0, in.k.omega_f_radps,
                                              (-Fmax - out.F_N) / p.model.m_kg);
-        const op_real Fmax_r = p.mu_usable * (p.model.m_kg * p.model.g_mps2 - 5000.0);
-        const op_real T_rear = fmax(-3000.0 - lo, -Fmax_r * p.model.r_w_m);
+        const op_real Fmax_r = p.cap.mu_usable * (p.model.m_kg * p.model.g_mps2 - 5000.0);
+        /* the demand's force beyond the front's bound, as the rear brakes' torque r F (T affine in F, Eq. 3) */
+        const op_real jr = p.model.J_w_kgm2 / (p.model.m_kg * p.model.r_w_m);
+        const op_real F_dem = -Fmax + (-3000.0 - lo) / (p.model.r_w_m + jr);
+        const op_real T_rear = fmax(F_dem * p.model.r_w_m + Fmax * p.model.r_w_m, -Fmax_r * p.model.r_w_m);
         CHECK_NEAR(out.Fmax_r_N, Fmax_r, 1e-9);
         CHECK_NEAR(out.T_rear_Nm, T_rear, 1e-9);
         CHECK(out.T_rear_Nm < 0.0);
@@ -1223,6 +1280,78 @@ static void test_arbitrate(void)
         in.demand = 0;
         op_raw_stage.controller(&rp, &rs, &in, &out);
         CHECK(isnan(out.T_req_Nm)); /* nothing to pass: the run stops as non-finite, never silently 0 */
+    }
+}
+
+/* The braking allocation of every law (op_ctrl_apply): the drive, or no rear brakes, is the front's alone; with a
+ * bound the front first up to mu F_zf, the rear the rest up to mu F_zr; without one the front alone up to 0.15 g,
+ * its share F_zf / (F_zf + 0.8 F_zr) beyond. The asymmetric laws equal Eqs 29 / 38 bit for bit when symmetric. */
+static void test_allocation(void)
+{
+    const op_ctrl_model m = table1_model();
+    op_grade_cache g;
+    op_ctrl_input in;
+    op_ctrl_output out;
+    op_ctrl_demand d;
+    const op_real Fzf = 6000.0, Fzr = m.m_kg * m.g_mps2 - Fzf, mu = 0.4;
+    const op_real cmds[6] = {2000.0, -500.0, -0.1 * m.m_kg * m.g_mps2, -3000.0, -4500.0, -9000.0};
+    int i, j;
+    op_grade_cache_reset(&g);
+    memset(&in, 0, sizeof in);
+    in.k.v_mps = 20.0; in.k.omega_f_radps = 20.0 / m.r_w_m; in.k.Fz_f_N = Fzf; in.dt_s = 0.01;
+    d.F_N = -1000.0; d.Fz_f_N = Fzf;
+    for (j = 0; j < 2; ++j) {
+        in.brake_rear = j;
+        for (i = 0; i < 6; ++i) {
+            const op_real F = cmds[i];
+            /* bounded: the command within [lo, hi] (the laws clamp first), front first */
+            op_real lo, hi, Fc;
+            op_ctrl_bounds(&m, &g, &in, &d, mu, &lo, &hi);
+            CHECK(hi == mu * Fzf);
+            CHECK_NEAR(lo, -(mu * Fzf + (j ? mu * Fzr : 0.0)), 1e-9);
+            Fc = F < lo ? lo : (F > hi ? hi : F);
+            op_ctrl_apply(&m, &g, &in, &d, Fc, mu, &out);
+            CHECK_NEAR(out.Fxf_cmd_N + out.T_rear_Nm / m.r_w_m, Fc, 1e-9); /* the force is all given */
+            CHECK(out.T_rear_Nm <= 0.0 && out.Fxf_cmd_N >= -mu * Fzf - 1e-9);
+            if (!j || Fc >= -mu * Fzf) CHECK(out.T_rear_Nm == 0.0); /* the front first */
+            /* the rear's utilisation never above the front's */
+            CHECK(-out.T_rear_Nm / m.r_w_m / Fzr <= fabs(out.Fxf_cmd_N) / Fzf + 1e-12);
+            /* the front's torque: Eq. 3 with the whole car's acceleration */
+            CHECK_NEAR(out.T_req_Nm, op_inverse_torque(&m, out.Fxf_cmd_N, Fzf, 0.0, in.k.omega_f_radps,
+                                                       (Fc - d.F_N) / m.m_kg), 1e-9);
+            /* unbounded */
+            op_ctrl_apply(&m, &g, &in, &d, F, NAN, &out);
+            CHECK(isnan(out.Fmax_N) && isnan(out.Fmax_r_N));
+            CHECK_NEAR(out.Fxf_cmd_N + out.T_rear_Nm / m.r_w_m, F, 1e-9);
+            if (!j || F >= -OP_BRAKE_Z_FRONT_ONLY * m.m_kg * m.g_mps2) {
+                CHECK(out.T_rear_Nm == 0.0 && out.Fxf_cmd_N == F);
+            } else {
+                const op_real share = Fzf / (Fzf + OP_BRAKE_REAR_UTILISATION * Fzr);
+                const op_real want = fmax(-F * share, OP_BRAKE_Z_FRONT_ONLY * m.m_kg * m.g_mps2);
+                CHECK_NEAR(-out.Fxf_cmd_N, fmin(want, -F), 1e-9);
+                /* the rear's utilisation at most 0.8 of the front's */
+                CHECK(-out.T_rear_Nm / m.r_w_m / Fzr <= OP_BRAKE_REAR_UTILISATION * (-out.Fxf_cmd_N) / Fzf + 1e-12);
+            }
+        }
+    }
+    /* Eq. 29 / 38 on a symmetric capacity: the asymmetric form bit for bit */
+    for (i = -20; i <= 20; ++i) {
+        const op_real F = 150.0 * i, Fmax = 2500.0;
+        for (j = -3; j <= 3; ++j) {
+            const op_real e = 0.7 * j;
+            op_real g1, g2;
+            int32_t s1, s2;
+            CHECK(op_fcts_speed_force(F, Fmax, e, &g1, &s1) == op_fcts_speed_force_lh(F, -Fmax, Fmax, e, &g2, &s2));
+            CHECK(g1 == g2 && s1 == s2);
+            CHECK(op_fcts_position_force(F, Fmax, 2.0, e, 0.5 * e, &g1, &s1) ==
+                  op_fcts_position_force_lh(F, -Fmax, Fmax, 2.0, e, 0.5 * e, &g2, &s2));
+            CHECK(g1 == g2 && s1 == s2);
+            /* the asymmetric law stays within its bounds */
+            {
+                const op_real x = op_fcts_speed_force_lh(F, -2.0 * Fmax, Fmax, e, 0, 0);
+                CHECK(x <= Fmax * (1 + 1e-12) && x >= -2.0 * Fmax * (1 + 1e-12));
+            }
+        }
     }
 }
 
@@ -1293,6 +1422,7 @@ int main(void)
     test_motor();
     test_brakes();
     test_arbitrate();
+    test_allocation();
     test_pedal_hold();
     OP_TEST_DONE();
 }

@@ -286,7 +286,7 @@ static void test_bad_input(void)
         case 10: cpc.stage[OP_ROLE_CONTROLLER] = &op_torque_limit_stage; break; /* a stage in the wrong role */
         case 11: cpc.params[OP_ROLE_CONTROLLER].op_fcts.mode = 5; break; /* unknown mode: never run as position */
         case 12: cpc.params[OP_ROLE_CONTROLLER].op_fcts.model.fz_source = 2; break;
-        case 20: cpc.params[OP_ROLE_CONTROLLER].op_fcts.mu_usable = 0.0; break; /* out of its field's range */
+        case 20: cpc.params[OP_ROLE_CONTROLLER].op_fcts.cap.mu_usable = 0.0; break; /* out of its field's range */
         case 21: cpc.params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = 3000.0; break; /* the stage's own check */
         case 22: cfg.mu_usable = NAN; break;
         case 23: cfg.jac_every = 0; break;

@@ -45,6 +45,47 @@ typedef enum { OP_FZ_IDEAL = 0, OP_FZ_STATIC = 1 } op_fz_source;
     X(real, e_scale, "controller.e_scale", "m/s or m", 0.0, 1e3, OP_OPEN_LO, "", "error scale inside tanh: tanh(e/e_scale)") \
     X(real, edot_scale_mps, "controller.edot_scale", "m/s", 0.0, 1e3, OP_OPEN_LO, "", "error-rate scale of the position law")
 
+/** Rows of the friction capacity: FCTS's F_max = mu F_z, and the friction limit any law can add
+ *  (::OP_CTRL_LIMIT_FIELDS). One table for both, so the bound a law adds is the one FCTS uses. */
+#define OP_CTRL_CAPACITY_FIELDS(X)                                                                         \
+    X(real, mu_usable, "controller.mu_usable", "-", 0.0, 1.5, OP_OPEN_LO, "", "usable friction of F_max = mu_usable F_zf") \
+    X(int, mu_source, "controller.mu_source", "-", 0, 2, 0, "constant,known,estimated",                 \
+      "friction of F_max: constant = mu_usable; known = mu_margin times the road's peak friction (an oracle, the upper bound of estimation); estimated = mu_margin times the estimator's mu_hat") \
+    X(real, mu_margin, "controller.mu_margin", "-", 0.0, 1.0, OP_OPEN_LO, "", "share of the known or estimated peak friction F_max uses") \
+    X(real, mu_conf_min, "controller.mu_confidence_min", "-", 0.0, 1.0, 0, "", "below this mu_conf an estimated friction blends towards mu_fallback (0: never)") \
+    X(real, mu_fallback, "controller.mu_fallback", "-", 0.0, 1.5, OP_OPEN_LO, "", "the friction F_max falls back to while the estimate is not confirmed") \
+    X(int, slip_feedback, "controller.slip_feedback", "-", 0, 2, 0, "off,capacity,release",            \
+      "off = the paper's law; capacity = F_max falls linearly from slip_start times the model's peak slip to 0 at the peak slip; release = no force while |slip| > release_slip (the crude rule, for comparison)") \
+    X(real, slip_start, "controller.slip_start", "-", 0.0, 1.0, OP_OPEN_LO | OP_OPEN_HI, "", "slip, as a share of the model's peak slip, where the capacity starts to fall") \
+    X(real, release_slip, "controller.release_slip", "-", 0.0, 1.0, OP_OPEN_LO, "", "|slip| above which the release rule asks for no force") \
+    X(real, slip_lead_s, "controller.slip_lead", "s", 0.0, 1.0, 0, "", "the capacity acts on the slip predicted this far ahead (the powertrain's lag)") \
+    X(real, slip_rate_tau_s, "controller.slip_rate_filter", "s", 0.0, 1.0, OP_OPEN_LO, "", "time constant of the low-pass on the slip's rate (the prediction's; not differentiated noise per tick)") \
+    X(real, slip_recovery_s, "controller.slip_recovery", "s", 0.0, 100.0, OP_OPEN_LO, "", "time the capacity takes to come back from 0 to 1 once the slip is low again") \
+    X(real, B_model, "tire.B*controller.model_B_factor", "-", 0.0, 200.0, OP_OPEN_LO, "", "model Magic Formula B (peak slip of the capacity)") \
+    X(real, C_model, "tire.C*controller.model_C_factor", "-", 0.0, 4.0, OP_OPEN_LO, "", "model Magic Formula C (C <= 1: no peak, the capacity feedback never acts)") \
+    X(real, v_slip_eps_mps, "tire.v_slip_eps", "m/s", 0.0, 2.0, OP_OPEN_LO, "", "slip regularisation speed of the model (the plant's slip definition)")
+
+/** The row that switches the friction limit of a law without its own bound (FC, PID, sliding mode, a
+ *  Python controller): off = the law as written; capacity = its force held within the capacity FCTS uses. */
+#define OP_CTRL_FRICTION_LIMIT_FIELD(X)                                                                    \
+    X(int, friction_limit, "controller.friction_limit", "-", 0, 1, 0, "off,capacity",                   \
+      "off = the law as written, no friction bound; capacity = the law's force held within the friction capacity FCTS uses (its mu_source and slip_feedback), braking shared with the rear axle's friction brakes where the actuator has them")
+
+/** The friction capacity's parameters (generated from ::OP_CTRL_CAPACITY_FIELDS). */
+typedef struct { OP_CTRL_CAPACITY_FIELDS(OP_STAGE_MEMBER) } op_ctrl_capacity;
+
+/** The capacity's memory: the slip feedback's filter and its recovery. */
+typedef struct {
+    op_real slip_peak;  /**< the model's peak slip tan(pi/(2C))/B, set by reset; +inf for C <= 1 [-] */
+    op_real slip_prev;  /**< slip of the previous tick (NaN before the first) [-] */
+    op_real share;      /**< capacity share of the previous tick [-] */
+    op_real slip_rate;  /**< the slip's rate, low-passed at slip_rate_tau_s [1/s] */
+} op_ctrl_capacity_state;
+
+/** ::op_field initializer of a capacity row inside a controller's params struct (member `cap`). */
+#define OP_STAGE_CAP_FIELD(type, name, key, unit, lo, hi, open, choices, desc) \
+    {#name, key, unit, OP_FTYPE_##type, lo, hi, open, choices, desc, offsetof(OP_PARAMS_TYPE, cap.name)},
+
 /** Nominal model of the controller (generated from ::OP_CTRL_MODEL_FIELDS). */
 typedef struct { OP_CTRL_MODEL_FIELDS(OP_STAGE_MEMBER) } op_ctrl_model;
 
@@ -93,6 +134,78 @@ void op_ctrl_finish(const op_ctrl_model *m, const op_grade_cache *g, const op_ct
  */
 void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, op_real Fmax_N,
                        op_ctrl_output *out);
+
+/** Reset the capacity's memory (the model's peak slip from B_model and C_model). */
+void op_ctrl_capacity_reset(const op_ctrl_capacity *c, op_ctrl_capacity_state *s);
+
+/** Front slip from what the controller knows (the plant's slip definition, Eq. 8 regularised:
+ *  docs/paper-notes.md 3) [-]. */
+op_real op_ctrl_known_slip(const op_ctrl_capacity *c, op_real r_w_m, const op_knowledge *k);
+
+/** Share of F_max the capacity slip feedback leaves at |slip| (1 below slip_start * peak, 0 at the peak). */
+op_real op_ctrl_capacity_share(op_real abs_slip, op_real slip_start_share, op_real slip_peak);
+
+/**
+ * @brief The friction the bound trusts this tick: mu_usable, the oracle's or the estimate (with the
+ *        confidence fallback), times the slip feedback's share. Updates the slip feedback's memory.
+ * @param slip optional output: the known front slip (0 when the slip feedback is off) [-]
+ * @return mu [-]; the capacity of an axle is mu times its load
+ */
+op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s, op_real r_w_m,
+                            const op_ctrl_input *in, op_real *slip);
+
+/** The lowest adhesion-utilisation rate from which ECE R13-H (Annex 5, 3.1) asks that the rear axle
+ *  never lock before the front (z = 0.15): below it the driven front axle may carry all the braking,
+ *  regeneration first; above it a law that knows no friction shares it by the ideal distribution. */
+#define OP_BRAKE_Z_FRONT_ONLY 0.15
+/** Above it, the rear axle's adhesion utilisation as a share of the front's in the distribution of a law that
+ *  knows no friction: below 1, as ECE R13-H asks (the rear's curve below the front's), so that the front,
+ *  whose regen lags the rear's brake, still reaches the road's friction first when a law asks for more than
+ *  the road carries. 0.8: assumption, a production brake balance's margin. */
+#define OP_BRAKE_REAR_UTILISATION 0.8
+
+/**
+ * @brief A law's total tire force command, held within its bound and shared between the axles, to the
+ *        front torque request (Eq. 3 inverted) and the rear friction brakes' request.
+ *
+ * The laws ask for a force; this decides who carries it (docs/model.md, braking with every axle):
+ * - a drive force, or any force where the actuator cannot brake the rear axle, is the front's alone;
+ * - braking with a bound (mu finite): the front first up to mu F_zf (regen, then its friction brake), the
+ *   rear's friction brakes the rest up to mu F_zr (the rear's utilisation never above the front's);
+ * - braking without a bound: the front alone up to OP_BRAKE_Z_FRONT_ONLY m g, above it its share
+ *   B F_zf / (F_zf + k F_zr), k = OP_BRAKE_REAR_UTILISATION (the ideal brake distribution, equal utilisation,
+ *   at k = 1; the rear's utilisation k times the front's), whichever is larger.
+ * With mu finite the force is first held within [-(mu F_zf + rear), mu F_zf] (rear = mu F_zr where the
+ * actuator brakes the rear axle, else 0); out->saturated is set where that changed it.
+ * Fills T_req_Nm, Fxf_cmd_N, T_rear_Nm, Fmax_N (mu F_zf, NaN without a bound), Fmax_r_N, F_N.
+ * @param mu friction of the bound (NaN: none) [-]
+ */
+void op_ctrl_apply(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in,
+                   const op_ctrl_demand *d, op_real F_cmd_N, op_real mu, op_ctrl_output *out);
+
+/** The bounds [lo, hi] of op_ctrl_apply for the friction mu (NaN: +-inf): hi = mu F_zf, lo = -(mu F_zf plus
+ *  mu F_zr where the actuator brakes the rear axle). */
+void op_ctrl_bounds(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, const op_ctrl_demand *d,
+                    op_real mu, op_real *lo_N, op_real *hi_N);
+
+/**
+ * @brief Eq. 29 on an asymmetric capacity [lo, hi] (lo < 0 < hi): F_xf = F - mK tanh(e) with mK =
+ *        min(hi - F, F - lo), the room left on the nearer side (hi = -lo = F_max: Eq. 29 exactly, bit for
+ *        bit); lo or hi beyond them. Braking with the rear axle makes lo the larger.
+ */
+op_real op_fcts_speed_force_lh(op_real F_N, op_real lo_N, op_real hi_N, op_real e, op_real *gain_N, int32_t *sat);
+
+/** Eq. 38 on an asymmetric capacity, as op_fcts_speed_force_lh: m K2 = min(hi - F, F - lo) / (r + 1). */
+op_real op_fcts_position_force_lh(op_real F_N, op_real lo_N, op_real hi_N, op_real r, op_real e, op_real edot,
+                                  op_real *gain_N, int32_t *sat);
+
+/**
+ * @brief The friction limit of a law without its own bound: the request in out (its T_req_Nm) held
+ *        within the capacity, as FCTS arbitrates a driver's demand (op_ctrl_arbitrate with F_max = mu F_zf).
+ *        friction_limit = 0: out is left as it is.
+ */
+void op_ctrl_limit(const op_ctrl_model *m, int32_t friction_limit, const op_ctrl_capacity *c,
+                   op_ctrl_capacity_state *cs, const op_grade_cache *g, const op_ctrl_input *in, op_ctrl_output *out);
 
 /**
  * @brief FCTS speed law (Eq. 29 with the stable sign, docs/paper-notes.md 1).

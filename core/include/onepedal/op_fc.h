@@ -17,15 +17,18 @@ extern "C" {
     OP_CTRL_TRACKING_FIELDS(X, "12", "31")                                                             \
     X(real, K_mps2, "controller.K", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC speed gain K of Eq. 12")    \
     X(real, K1_mps2, "controller.K1", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K1 of Eq. 31") \
-    X(real, K2_mps2, "controller.K2", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K2 of Eq. 31")
+    X(real, K2_mps2, "controller.K2", "m/s^2", 0.0, 100.0, OP_OPEN_LO, "", "FC position gain K2 of Eq. 31") \
+    OP_CTRL_FRICTION_LIMIT_FIELD(X)
 
 typedef struct {
     op_ctrl_model model;
     OP_FC_FIELDS(OP_STAGE_MEMBER)
+    op_ctrl_capacity cap; /**< the friction limit's capacity (::OP_CTRL_CAPACITY_FIELDS) */
 } op_fc_params;
 
 typedef struct {
     op_grade_cache grade;
+    op_ctrl_capacity_state cap; /**< the friction limit's slip feedback memory */
 } op_fc_state;
 
 extern const op_stage op_fc_stage;

@@ -24,6 +24,11 @@
  * - each axle at most its share of brake_torque_max and, where the law gives force bounds (Fmax_f,
  *   Fmax_r: FCTS), at most its bound times r (the front's less the regen it carries); what one axle
  *   cannot take goes to the other, within its limits; what neither can take is not applied;
+ * - electronic brake-force distribution (EBD, as production ABS units have it): while the car rolls forward
+ *   above brake_hold_speed, the rear brake's command is scaled by clamp((rho - (1 - 2 ebd)) / ebd, 0, 1),
+ *   rho = omega_r / omega_f, so a rear wheel running more than ebd_slip slower than the front (its slip
+ *   ahead of the front's) gets less, none at 2 ebd_slip: the rear never locks before the front whatever
+ *   the law asks (ECE R13-H, Annex 5: the rear's adhesion utilisation below the front's);
  * - the brake torque follows its command with a first-order lag brake_lag (exact over the tick);
  * - hold: while the driver asks for a hold and brake_hold > 0, once both axles' rim speeds are below
  *   brake_hold_speed the brakes clamp with brake_hold (the same split), rising linearly over
@@ -57,6 +62,7 @@ extern "C" {
     X(real, T_brake_max_Nm, "actuator.brake_torque_max", "N*m", 0.0, 2e4, 0, "", "friction brakes' torque at full pressure, both axles together (0: no friction brakes)") \
     X(real, brake_front_share, "actuator.brake_front_share", "-", 0.0, 1.0, 0, "", "front axle's share of the friction brakes (hydraulic proportioning)") \
     X(real, brake_lag_s, "actuator.brake_lag", "s", 0.0, 1.0, OP_OPEN_LO, "", "time constant of the brake torque (first order)") \
+    X(real, ebd_slip, "actuator.ebd_slip", "-", 0.0, 0.5, 0, "", "electronic brake-force distribution: the rear brake's command falls linearly to 0 as the rear wheel runs from ebd_slip to 2 ebd_slip slower than the front (0: off)") \
     X(real, T_brake_hold_Nm, "actuator.brake_hold", "N*m", 0.0, 2e4, 0, "", "brake torque, both axles, that holds the car when the driver asks for a hold (0: the motor holds, as the driver asks)") \
     X(real, v_brake_hold_mps, "actuator.brake_hold_speed", "m/s", 0.0, 1.0, OP_OPEN_LO, "", "rim speed of both axles below which the brakes take a hold over from the motor") \
     X(real, brake_hold_ramp_s, "actuator.brake_hold_ramp", "s", 0.0, 10.0, OP_OPEN_LO, "", "time the hold's clamp takes to rise to brake_hold") \

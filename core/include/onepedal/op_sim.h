@@ -47,6 +47,8 @@ extern "C" {
     X(slip_r, "-", "rear longitudinal slip")                                           \
     X(Fx_f_cmd, "N", "front force asked for by the control law")                       \
     X(Fx_max, "N", "force bound the law used: mu_usable*Fz_f for FCTS, NaN for a law without one (FC)")                      \
+    X(Fx_max_r, "N", "the rear axle's force bound: the same friction times Fz_r (NaN for a law without one); braking beyond Fx_max goes to the rear friction brakes, within it") \
+    X(brake_r_request, "N*m", "the rear friction brakes' torque the law asked for (<= 0; 0 for a law of the driven axle only)") \
     X(F_net, "N", "net force F of Eq. 17 / Eq. 34")                                    \
     X(gain, "N", "m*K (speed) or m*K2 (position) used by the law")                     \
     X(saturated, "-", "what limited the command, a sum of flags: 1 the control law saturated (FCTS: |F| > Fx_max), 2 the actuator clipped the torque request (the motor's torque is not the request; with friction brakes also where they take over from it), 4 the commanded front force exceeded the road's peak (D*mu_scale*Fz_f)") \
@@ -88,7 +90,8 @@ enum {
     X(rms_error, "m/s or m", "root mean square of e over the run")                             \
     X(max_abs_speed_error, "m/s", "max |v - v_ref|")                                           \
     X(peak_mu_front, "-", "max |mu_f|")                                                        \
-    X(time_above_mu_usable, "s", "time the front tire worked beyond the usable region: |mu_f| > mu_usable, or past the tire's peak slip (where |mu_f| falls while the tire uses all the road offers)") \
+    X(time_above_mu_usable, "s", "time the front tire worked beyond the usable region: |mu_f| above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it), or past the tire's peak slip (where |mu_f| falls while the tire uses all the road offers)") \
+    X(time_mu_above_usable, "s", "time |mu_f| was above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it): the friction part of time_above_mu_usable, without the time past the peak slip") \
     X(torque_rate_rms, "N*m/s", "RMS of dT/dt of the hub torque")                              \
     X(max_abs_torque, "N*m", "max |T|")                                                        \
     X(traction_energy, "J", "integral of max(T*omega_f, 0) dt")                                \
@@ -124,6 +127,15 @@ enum {
     OP_N_METRICS
 };
 
+/** The one friction tolerance of "respects the friction" (relative to the usable friction): the metric
+ *  time_above_mu_usable, the league, the report and the sweep report count what is above
+ *  (1 + OP_MU_TOL) times the usable friction. Derived from what a bound on the command lets through with
+ *  ideal sensing: the tire's force follows the commanded force through the powertrain's lag and the
+ *  wheel's inertia (and the friction brakes' lag), and FCTS's own peak exceeds its bound by at most 0.24 %
+ *  on the built-in maneuvers at every tick from 1 to 20 ms (docs/model.md, one friction tolerance); 1 %
+ *  keeps a factor above 4 over it. An excess beyond it is a law's or its estimate's, and counts. */
+#define OP_MU_TOL 0.01
+
 /** Run configuration: X(type, name, key, unit, lo, hi, open, choices, desc)
  *  as in op_stage.h (the ranges are the core's preconditions; the scenario
  *  schema's are narrower). Generates ::op_sim_config and the binding's keys. */
@@ -139,7 +151,9 @@ enum {
       "start the powertrain at the first request (no start-up transient)")                                   \
     X(real, v_max_mps, "sim.v_max", "m/s", 0.0, 1e6, OP_OPEN_LO, "", "|v| beyond this stops the run as diverged") \
     X(real, mu_usable, "controller.mu_usable", "-", 0.0, 1e3, OP_OPEN_LO, "",                                \
-      "usable friction the metric time_above_mu_usable compares |mu_f| with")                                \
+      "usable friction the metric time_above_mu_usable compares |mu_f| with (mu_margin_road = 0)")          \
+    X(real, mu_margin_road, "controller.mu_margin", "-", 0.0, 1.0, 0, "", \
+      "share of the road's peak friction at the tick that is usable (controller.mu_margin where controller.mu_source is known or estimated; 0 where it is constant: mu_usable is)") \
     X(int, mode, "mode", "-", 0, 1, 0, "speed,position",                                                    \
       "which tracking error the metrics and the trace column error measure, from the plant's state")
 
@@ -251,7 +265,7 @@ void op_trace_row_loop(op_real *row, const op_tick_io *io, op_real T_req_Nm, int
 typedef struct {
     op_real prev[7];   /**< |e|, |T|, |T w|, max(Tw,0), max(-Tw,0), battery power, regen power at the previous tick */
     op_real prev_e2, prev_dT2, integ[7], e2, dT2;
-    int64_t n_sat, n_above, n_past_peak, n_jerk; /**< tick counts of the time metrics (time = count * dt) */
+    int64_t n_sat, n_above, n_past_peak, n_jerk, n_mu_above; /**< tick counts of the time metrics (time = count * dt) */
     op_real slip_peak, road_mu_min, road_mu_prev, mu_err_max, slip_after, v_err_max, x_err_max;
     op_real x0, x_last, x_far, rollback, pedal_prev, pedal_travel, a_prev, jerk2, E_brake, P_brake_left, plant_steps;
     int32_t dropped, detected, estimating, k_drop, k_detect;

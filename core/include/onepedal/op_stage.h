@@ -146,6 +146,8 @@ typedef struct {
     op_real T_dem_Nm;      /**< the driver's wheel torque demand when demand = 1 [N m] */
     op_real T_applied_Nm;  /**< torque request the actuator applied at the previous tick (0 at the first) [N m]: what an anti-windup law needs */
     op_real dt_s;          /**< controller sample time [s] */
+    int32_t brake_rear;    /**< 1 where the actuator can brake the rear axle with friction brakes (its
+                                OP_CAP_BRAKE_REAR): a law may then ask the rear for braking (T_rear_Nm) */
 } op_ctrl_input;
 
 /** Controller output: the request and named diagnostics (trace columns).
@@ -216,8 +218,14 @@ typedef struct {
     op_estimator_step_fn estimator;
     op_controller_step_fn controller;
     op_actuator_step_fn actuator;
-    op_driver_step_fn driver;  /**< last, so that the other roles' initializers need not name it */
+    op_driver_step_fn driver;  /**< so that the other roles' initializers need not name it */
+    /** What an actuator can do with these params (NULL: nothing beyond the driven axle's torque): a mask
+     *  of ::op_capability. The loop tells the controller (op_ctrl_input.brake_rear). */
+    int32_t (*caps)(const void *params);
 } op_stage;
+
+/** Capabilities of an actuator (op_stage.caps). */
+enum { OP_CAP_BRAKE_REAR = 1 /**< friction brakes on the rear axle the law may ask for */ };
 
 /** Number of rows of a field table array. */
 #define OP_COUNT(a) ((int32_t)(sizeof(a) / sizeof((a)[0])))
