@@ -249,3 +249,19 @@ def test_fcts_holds_its_bound_within_the_tolerance_at_every_tick(scenario, dt):
     r = onepedal.simulate(scenario, overrides=o, trace=False)
     m, mu_u = r.metrics, r.scenario.controller.mu_usable
     assert r.ok and m["peak_mu_front"] <= (1 + 0.5 * MU_TOL) * mu_u and m["time_above_mu_usable"] == 0.0
+
+
+@pytest.mark.parametrize("law", ["fc", "pid", "pid-tc", "smc"])
+@pytest.mark.parametrize("scenario", ["paper-speed", "paper-position", "brake-wet-motor"])
+def test_every_law_with_the_limit_holds_the_capacity_both_ways(law, scenario):
+    """controller.friction_limit = "capacity": the law's front command never beyond its bound Fx_max, driving and
+    braking (invariant law_bound, with the tolerance's tire force: at most 0.3 s beyond the usable region), on
+    the paper's maneuvers (the front alone brakes: no rear brakes) and with the rear's brakes."""
+    from onepedal.invariants import check
+
+    r = onepedal.simulate(scenario, controller=law, overrides={"controller.friction_limit": "capacity"})
+    rep = check(r)
+    assert r.ok and rep.ok and "law_bound" in rep.checked, rep
+    tr = r.trace
+    assert np.min(tr["Fx_f_cmd"]) >= -np.max(tr["Fx_max"]) * (1 + 1e-9)  # braking held too
+    assert respects_friction(r.metrics)

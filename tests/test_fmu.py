@@ -489,3 +489,17 @@ def test_a_corrupt_resource_file_is_refused_without_a_crash(fmu_dir, tmp_path, h
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, f"crashed ({proc.returncode}): {proc.stderr[-1500:]}"
     assert "REFUSED" in proc.stdout, proc.stdout
+
+
+@pytest.mark.parametrize("scenario, controller", [("brake-wet-motor", "pid"), ("paper-speed", "smc")])
+def test_the_friction_limit_and_both_axles_brakes_through_the_fmu(tmp_path, scenario, controller):
+    """A law with controller.friction_limit = "capacity" (and, on brake-wet-motor, braking shared with the rear's
+    friction brakes): the closed-loop FMU gives the run's metrics."""
+    o = {"controller.friction_limit": "capacity"}
+    p = F.export_fmu("closed-loop", tmp_path / "lim.fmu", scenario=scenario, controller=controller, fmi=3, overrides=o)
+    res = fmpy.simulate_fmu(str(p), output_interval=0.01)
+    r = onepedal.simulate(scenario, controller=controller, overrides=o)
+    assert_metrics_equal(fmu_metrics(res), r.metrics, f"{scenario} {controller}+limit")
+    np.testing.assert_allclose(res["Fx_max"], r.trace["Fx_max"], rtol=REL, atol=1e-9)
+    np.testing.assert_allclose(res["brake_r_request"], r.trace["brake_r_request"], rtol=REL, atol=1e-9)
+    assert np.all(np.isfinite(r.trace["Fx_max"]))  # the bound is on

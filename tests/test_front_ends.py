@@ -447,3 +447,21 @@ def test_profile_keys_list_every_key_the_signals_depend_on(scenario):
         if changed:
             assert key in listed, f"{scenario}: {key} changes {changed} but is not in _profile_keys {sorted(listed)}"
     assert tested > 25
+
+
+@pytest.mark.parametrize("scenario, controller", [("brake-wet-motor", "pid"), ("paper-speed", "fc"),
+                                                  ("paper-position", "smc"), ("brake-wet-motor", "pid-tc")])
+def test_the_friction_limit_through_batch_and_cli(tmp_path, scenario, controller):
+    """controller.friction_limit = "capacity": a batch over the usable friction gives the single runs bit for bit
+    (a choice key is the batch's, not a varied one), and the CLI's metrics.json the same numbers."""
+    o = {"controller.friction_limit": "capacity"}
+    vals = [0.3, 0.45]
+    b = onepedal.simulate_batch(scenario, {"controller.mu_usable": vals}, controller=controller, overrides=o)
+    for i, v in enumerate(vals):
+        r = onepedal.simulate(scenario, controller=controller, overrides={**o, "controller.mu_usable": v}, trace=False)
+        assert b.status[i] == r.status
+        assert_metrics_equal(batch_row(b, i), r.metrics, f"{scenario} [{controller}+limit] mu_usable {v}")
+    rc, data = _cli_metrics(tmp_path, scenario, o, controller=controller)
+    r = onepedal.simulate(scenario, controller=controller, overrides=o, trace=False)
+    assert rc == 0
+    assert_json_matches(data, r, f"CLI {scenario} [{controller}+limit]")

@@ -197,7 +197,15 @@ _LIFT_77 = {"tire.D": 0.12, "initial.v0": 77 / 3.6,
                                          {"start": 1.0, "end": 1.2, "from": 0.3, "to": 0.0}]}
 
 
-@pytest.mark.parametrize("scenario, o", [("liftoff-ice", {}), ("hill-hold-pedal", {}), ("liftoff-ice", _LIFT_77)])
+# a pedal a little below its coast point (a small regen) while the car slows uphill through the regen's fade
+# speed: the fade once ended at the grade's torque there, a drive torque above the creep speed
+_UPHILL_SLOW = {"tire.D": 0.9, "controller.mu_source": "constant", "controller.mu_usable": 0.8, "initial.v0": 3.0,
+                "sim.t_end": 6.0, "road.grade.unit": "percent", "road.grade.base": 10.0,
+                "reference.pedal.segments": [{"start": 0.0, "end": 6.0, "value": 0.137}]}
+
+
+@pytest.mark.parametrize("scenario, o", [("liftoff-ice", {}), ("hill-hold-pedal", {}), ("liftoff-ice", _LIFT_77),
+                                         ("liftoff-ice", _UPHILL_SLOW)])
 @pytest.mark.parametrize("ctrl", ["raw", "fcts"])
 def test_a_pedal_at_or_below_its_coast_point_never_drives(scenario, o, ctrl):
     """Above the creep speed, with the pedal at or below the coast point, the request is at most the tip-out's
@@ -210,9 +218,9 @@ def test_a_pedal_at_or_below_its_coast_point_never_drives(scenario, o, ctrl):
     rep = check(r)
     assert rep.ok and "released_pedal_never_drives" in rep.checked, rep
     tr, d = r.trace, r.scenario.driver
-    v = tr["v"]
+    v = tr["v_hat"]  # the speed the driver stage knows (ideal sensing here: the plant's)
     p0 = d.coast_low + (d.coast_high - d.coast_low) * np.minimum(1.0, np.abs(v) / d.coast_speed)
-    below = (tr["pedal"] <= p0) & (np.abs(v) > d.creep_speed + 0.5)
+    below = (tr["pedal"] <= p0) & (np.abs(v) > d.creep_speed)
     # past the ramp: a demand of at most m r jerk_max T0 ... falls to 0 within T0 / (m r jerk_max)
     rate = r.scenario.vehicle.mass * r.scenario.vehicle.wheel_radius * d.jerk_max
     t_ramp = float(np.nanmax(np.abs(tr["torque_demand"]))) / rate

@@ -108,6 +108,13 @@ def random_scenario(rng: np.random.Generator) -> dict:
         c["mu_source"] = str(rng.choice(src))
         c["slip_feedback"] = str(rng.choice(["off", "capacity"]))
         c["mu_usable"] = float(np.round(rng.uniform(0.1, 1.0) * D, 3)) or 0.01
+    elif ctl in ("fc", "pid", "pid-tc", "smc") and rng.uniform() < 0.5:
+        # the law with the friction limit: the capacity FCTS uses, drawn as FCTS's
+        src = ["constant", "known"] + (["estimated"] if estimates else [])
+        c["friction_limit"] = "capacity"
+        c["mu_source"] = str(rng.choice(src))
+        c["slip_feedback"] = str(rng.choice(["off", "capacity"]))
+        c["mu_usable"] = float(np.round(rng.uniform(0.1, 1.0) * D, 3)) or 0.01
     return d
 
 
