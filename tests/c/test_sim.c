@@ -373,7 +373,7 @@ static void test_divergence(void)
         for (i = 0; i < res.n_trace_rows * OP_N_TRACE; ++i) {
             /* NaN by design: FC has no friction bound (Fx_max), the ideal estimator no friction estimate,
              * torque-limit no battery (soc), the reference driver no pedal */
-            if (c == 0 && i % OP_N_TRACE == OP_TR_Fx_max) continue;
+            if (c == 0 && (i % OP_N_TRACE == OP_TR_Fx_max || i % OP_N_TRACE == OP_TR_Fx_max_r)) continue;
             if (i % OP_N_TRACE == OP_TR_mu_hat || i % OP_N_TRACE == OP_TR_mu_conf) continue;
             if (i % OP_N_TRACE == OP_TR_soc) continue;
             if (i % OP_N_TRACE == OP_TR_pedal || i % OP_N_TRACE == OP_TR_torque_demand) continue; /* no pedal */
