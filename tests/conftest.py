@@ -1,7 +1,14 @@
 """Shared helpers for the Python tests."""
 from __future__ import annotations
 
+import os
 import signal
+from pathlib import Path
+
+#: The tests' own cache (compiled FMUs): inside the repository's ignored build folder, never the user's
+#: ~/.cache (set before onepedal is imported; a cache the user chose with ONEPEDAL_CACHE is respected).
+TEST_CACHE = Path(__file__).resolve().parents[1] / "build" / "test-cache"
+os.environ.setdefault("ONEPEDAL_CACHE", str(TEST_CACHE))
 
 import numpy as np
 import pytest

@@ -109,3 +109,15 @@ def test_installed_console_script(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["status"] == "ok"
+
+
+def test_the_tests_cache_is_their_own():
+    """The test session's compiled FMUs go to the repository's ignored build folder (or the cache the user set),
+    never silently to ~/.cache."""
+    from onepedal.fmu import _cache_dir
+
+    import os
+    from pathlib import Path
+
+    assert _cache_dir().is_relative_to(Path(os.environ["ONEPEDAL_CACHE"]))
+    assert not _cache_dir().is_relative_to(Path.home() / ".cache")

@@ -155,6 +155,17 @@ def test_report_section_says_only_what_its_rows_show():
     assert "without any friction value" not in text2 and "The paper's law misses both goals" not in text2
     for r in rows:  # the goal column is the goal itself
         assert r["meets"] == (r["peak_slip"] <= 0.25 and r["time_past_peak"] <= 0.5)
+    # the table against the text: the observer's rows estimate (decided from the runs' configuration, not from
+    # their label), and show the detection time the paragraph quotes; each row states its sensing
+    table = next(b for b in friction_blocks(rows, _fmt) if b[0] == "table")
+    head, body = table[1], table[2]
+    col, sens = head.index("mu_hat within 20 % of the ice after [s]"), head.index("sensing")
+    real = [row for row in body if row[1] == "the same with the vehicle sensors and the observer"]
+    assert real and all(row[col] != "no estimate" for row in real)
+    assert all("vehicle sensors (seed" in row[sens] for row in real)
+    assert all(row[sens].startswith("ideal sensing") for row in body if row not in real)
+    if all(r["meets"] for r in rows if r["loop"] == "the same with the vehicle sensors and the observer"):
+        assert all(row[col] in text for row in real)
 
 
 # --------------------------------------------------------------------------- what a car measures

@@ -324,3 +324,36 @@ def test_csv_not_a_number_names_the_bad_cell(tmp_path):
 def test_validate_a_long_maneuver_warns_instead_of_refusing(capsys):
     assert main(["validate", "paper-speed", "--set", "sim.t_end=20000"]) == EXIT_OK
     assert "run --no-trace" in capsys.readouterr().err
+
+
+def test_a_friction_step_is_felt_within_one_tick(tmp_path):
+    """No tire relaxation length (docs/model.md, plant): at a wet (0.4) -> dry (1.0) step the front's slip of the
+    wet road gives the dry road's force for the tick the car crosses it (abs(mu_f) 0.899 against 0.360 the tick
+    before), then the wheel spins down within a few ticks; the metrics count the spike as it is."""
+    f = tmp_path / "wet-dry.toml"
+    f.write_text("""name = "wet-dry"
+mode = "speed"
+[tire]
+D = 1.0
+[controller]
+mu_usable = 0.36
+[initial]
+v0 = 20.0
+[sim]
+t_end = 6.0
+[reference]
+kind = "acceleration"
+acceleration = { segments = [{ start = 1.0, end = 6.0, value = 2.5 }] }
+[road.friction]
+by = "position"
+unit = "mu"
+base = 0.4
+segments = [{ start = 60.0, end = 1000.0, value = 1.0 }]
+""")
+    r = onepedal.simulate(str(f))
+    tr = r.trace
+    k = int(np.argmax(np.abs(tr["mu_f"])))
+    assert tr["mu_road"][k] == 1.0 and tr["mu_road"][k - 1] == 0.4  # the tick of the step
+    assert abs(tr["mu_f"][k]) == pytest.approx(0.899, abs=0.002) and abs(tr["mu_f"][k - 1]) < 0.361
+    assert abs(tr["mu_f"][k + 3]) < 0.37  # spun down within three ticks
+    assert r.metrics["peak_mu_front"] == abs(tr["mu_f"][k]) and 0.0 < r.metrics["time_mu_above_usable"] <= 0.05

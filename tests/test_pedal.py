@@ -162,7 +162,12 @@ def test_the_report_section_says_what_its_numbers_say():
     lift = {r["controller"]: r for r in rows["liftoff"]}
     assert "The rear brakes take it from" in text and "From a full battery the friction brakes" in text
     assert lift["raw"]["time_locked"] > 5.0 and lift["fcts"]["time_locked"] == 0.0
-    assert all(r["ok"] for r in rows["cycles"]) and len(rows["cycles"]) == 6
+    # the sensing is stated, decided from each run's configuration, and the car-sensor row stands beside the ideal
+    assert lift["fcts"]["sensing"].startswith("ideal sensing")
+    assert lift["fcts, car sensors"]["sensing"].startswith("vehicle sensors (seed")
+    assert "With the car's sensors FCTS gives" in text and "sense ideally" in text
+    assert all(r["ok"] for r in rows["cycles"]) and len(rows["cycles"]) == 7
+    assert {r["sensing"].split(" ")[0] for r in rows["cycles"]} == {"ideal", "vehicle"}
     bad = {**rows, "liftoff": [dict(r, time_locked=0.0, decel=2.0) if r["controller"] == "raw"
                                else dict(r, peak_slip=0.2, time_past_peak=0.5, decel=1.0) for r in rows["liftoff"]],
            "cycles": [dict(r, rms_kmh=2.0, regen_share=0.9) for r in rows["cycles"]]}

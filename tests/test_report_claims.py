@@ -5,6 +5,7 @@ inconsistencies with their numbers, the paper's numbers verbatim, units in every
 import dataclasses
 import math
 import platform
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -328,13 +329,44 @@ def test_reproducibility_section(built, tmp_path, monkeypatch):
     assert f"onepedal {onepedal.__version__}" in para and platform.platform() in para
     g = d.meta["git"]
     if g["commit"] != "not a git checkout":
-        head = subprocess.run(["git", "-C", g["where"], "rev-parse", "HEAD"], capture_output=True, text=True).stdout
+        where = Path(onepedal.__file__).parent if g["source"] == "package source" else Path.cwd()
+        head = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], capture_output=True, text=True).stdout
         assert g["commit"] == head.strip() and g["commit"] in para
+        assert ("(with uncommitted changes)" in para) == g["dirty"] and ("(a clean tree)" in para) == (not g["dirty"])
     else:
         assert "not a git checkout" in para
+    # results say nothing about the machine's folders, and do not call the sensor rows free of random input
+    assert set(g) == {"commit", "dirty", "source"}
+    assert "no random input)" not in para and "seeded noise" in para
     assert "No assumption study" in para
     meta = report._reproducibility(True, study.MIN_FIT_BUDGET, 2)
     assert meta["fit"] == {"seed": report.FIT_SEED, "budget": study.MIN_FIT_BUDGET, "workers": 2}
     monkeypatch.chdir(tmp_path)
     info = report._git_info()
     assert info["source"] == "package source" or info["commit"] == "not a git checkout"
+
+
+def test_a_unit_the_reports_own_variant_flips_is_undetermined(built):
+    """With l_f and l_r swapped (the geometry the report argues admits the paper's 11 km/h) the speed error
+    integral's unit flips from m to km/h*s: the report says so, with the swapped run against the paper in both;
+    the units that survive the swap are named as kept. Directions in the text point where the section is."""
+    d, md = built
+    flips = report.unit_flips(d)
+    units_section = md.split("## Units of Tables 2-3 (inferred)")[1].split("\n## ")[0]
+    for q, (a, b, rat) in flips.items():
+        assert f"changes the {q} from {a} to {b}" in units_section and "undetermined" in units_section
+        assert rat[a] and rat[b]
+    if not flips:
+        assert "keeps every unit" in units_section
+    assert "finding below" not in md and "the study's range" not in md
+
+
+def test_the_swaps_bound_is_given_at_both_frictions(built):
+    """The load split's swapped geometry: the bound at the road's peak and within mu_usable, as for Table 1
+    (the peak's range alone admitted 11 km/h where mu_usable's does not)."""
+    d, md = built
+    sw = d.unavoidable["split"]["swapped"]
+    para = next(p for p in md.split("\n\n") if p.startswith("**Load split.**"))
+    for k in ("peak", "usable"):
+        assert f"{report._fmt(sw[k]['min_kmh'], 3)}-{report._fmt(sw[k]['max_kmh'], 3)} km/h" in para, k
+    assert ("within mu_usable too" in para) == (sw["usable"]["min_kmh"] <= d.unavoidable["split"]["paper_kmh"])

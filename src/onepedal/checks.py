@@ -242,9 +242,13 @@ def scenario_warnings(sc: Any, controller: str | None = None, overrides: Iterabl
                        else f"{u.split('.')[0]} '{getattr(sc, u.split('.')[0]).kind}'")
                 out.append(f"{key} is set but has no effect: {why} does not read it")
                 seen.add(u)
-    # keys given (in the file or the mapping) with a value other than the default that the run never reads
+    # keys given (in the file or the mapping) with a value other than the default that the run never reads; a
+    # file's settings of its own controller are not the user's mistake when another controller is asked for
+    # (liftoff-ice --controller raw: FCTS's mu_source and slip_feedback are the file's, for FCTS)
+    own = (set(unused_keys(sc, sc.controller.kind)) if controller is not None and controller != sc.controller.kind
+           else set(unused))
     for u in unused:
-        if u in seen or u.startswith("reference."):
+        if u in seen or u.startswith("reference.") or (u.startswith("controller.") and u not in own):
             continue
         table, key = u.split(".", 1)
         val, default = getattr(getattr(sc, table), key), _default(table, key)

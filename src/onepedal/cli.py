@@ -271,7 +271,7 @@ def _cmd_run(args) -> int:
         try:
             import pyarrow  # noqa: F401
         except ImportError:
-            print("--format parquet needs pyarrow: pip install 'onepedal[parquet]'", file=sys.stderr)
+            print("--format parquet needs pyarrow: pip install 'onepedal[parquet]' (or 'onepedal[all]')", file=sys.stderr)
             return EXIT_BAD_INPUT
     # --json prints the metrics to stdout and writes files only where --out asks for them
     write = args.out is not None or not args.json
@@ -460,11 +460,12 @@ atomically as it finishes), OUT/summary.json. The spec's keys: docs/sweeps.md.
 
 
 def _cmd_sweep(args) -> int:
+    from . import progress as _progress
     from .sweep import SweepError, sweep
 
     try:
         res = sweep(args.spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
-                    progress=False if args.quiet else None)
+                    progress=False if args.quiet else _progress.log_default())
     except SweepError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

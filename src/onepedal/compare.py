@@ -248,7 +248,7 @@ class CompareResult:
         out.mkdir(parents=True, exist_ok=True)
         if figures and self.traces:
             self.files["figures"] = {s: str(_figure(s, tr, out / "figures" / f"{s}.png")) for s, tr in self.traces.items()}
-        keys = ["scenario", "controller", "mode", "status", "mu_usable"] + [c for c, _, _ in COLUMNS] + [
+        keys = ["scenario", "controller", "mode", "status", "sensing", "mu_usable"] + [c for c, _, _ in COLUMNS] + [
             "mu_allowed", "respects_friction", "rank", "solve_median_s", "solve_p99_s", "solve_max_s"]
         with open(out / "league.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
@@ -350,7 +350,7 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
     -------
     CompareResult
     """
-    from .scenario import load_scenario
+    from .scenario import load_scenario, sensing_text
     from .simulate import simulate
     from .stages import names
 
@@ -388,6 +388,7 @@ def compare(scenarios: Sequence[str] | None = None, controllers: Sequence[str] |
                 r = simulate(run_sc, controller=ctl, trace=traces)
                 m = r.metrics
                 row = {"scenario": s, "controller": c, "mode": sc.mode, "status": r.status,
+                       "sensing": sensing_text(run_sc),
                        "mu_usable": sc.controller.mu_usable, **{k: float(m[k]) for k, _, _ in COLUMNS}}
                 scale_max = float(np.max(r.trace["mu_scale"])) if traces and r.trace else 1.0
                 row["mu_allowed"] = usable_friction(sc, scale_max)

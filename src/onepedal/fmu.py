@@ -115,7 +115,7 @@ def _fmi_headers(fmi: int) -> list[Path]:
     try:
         import fmpy
     except ImportError:
-        raise FmuError("exporting an FMU needs FMPy: pip install 'onepedal[fmu]'") from None
+        raise FmuError("exporting an FMU needs FMPy: pip install 'onepedal[fmu]' (or 'onepedal[all]')") from None
     d = Path(fmpy.__file__).parent / "c-code"
     names = (["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
              ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"])

@@ -70,7 +70,7 @@ class MPC:
         try:
             import osqp  # noqa: F401
         except ImportError as exc:  # pragma: no cover - the test extra installs it
-            raise ImportError("the MPC baseline needs OSQP: pip install 'onepedal[mpc]'") from exc
+            raise ImportError("the MPC baseline needs OSQP: pip install 'onepedal[mpc]' (or 'onepedal[all]')") from exc
         sc = scenario if hasattr(scenario, "vehicle") else load_scenario(scenario)
         unknown = sorted(set(tuning) - set(MPC_DEFAULTS))
         if unknown:

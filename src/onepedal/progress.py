@@ -11,7 +11,7 @@ import sys
 from contextlib import contextmanager
 from typing import Iterator
 
-__all__ = ["enabled", "bar"]
+__all__ = ["enabled", "bar", "log_default"]
 
 _OFF = ("", "0", "false", "no", "off")
 
@@ -70,30 +70,52 @@ class _Bar:
 
 
 class _Lines:
-    """Where a bar was asked for but stderr is no terminal (a CI log, a pipe): a line every tenth."""
+    """Where a bar was asked for but stderr is no terminal (a CI log, a pipe): a line at every tenth, and at
+    least every EVERY_S seconds while steps complete (a log wants to see a long job move)."""
+
+    EVERY_S = 5.0
 
     def __init__(self, total: int, description: str, unit: str, completed: int):
         import time
 
         self.total, self.desc, self.unit, self.done = max(0, int(total)), description, unit, int(completed)
+        self._done0 = self.done  # a resumed job's steps were not done in this process: not in the rate
         self._t0, self._next, self._clock = time.perf_counter(), 0, time.perf_counter
+        self._last = self._t0
         self._print()
 
     def _print(self) -> None:
         pct = 100.0 * self.done / self.total if self.total else 100.0
-        sp = self._clock() - self._t0
-        rate = f", {self.done / sp:,.0f} {self.unit}/s" if sp > 0 and self.done else ""
+        now = self._clock()
+        sp = now - self._t0
+        new = self.done - self._done0
+        rate = f", {new / sp:,.0f} {self.unit}/s" if sp > 0 and new > 0 else ""
         print(f"{self.desc}: {self.done}/{self.total} {self.unit} ({pct:.0f} %), {sp:.1f} s{rate}", file=sys.stderr,
               flush=True)
         self._next = self.done + max(1, -(-self.total // 10))
+        self._last = now
 
     def advance(self, n: int = 1) -> None:
         self.done += int(n)
-        if self.done >= self._next or self.done >= self.total:
+        if self.done >= self._next or self.done >= self.total or self._clock() - self._last >= self.EVERY_S:
             self._print()
 
     def describe(self, text: str) -> None:
         self.desc = text
+
+
+def log_default() -> bool | None:
+    """The progress a long command-line job shows by default: None (decide as usual: a bar on a terminal) where
+    stderr is a terminal, else True (lines, which a log keeps) unless CI, ``TERM=dumb`` or ``ONEPEDAL_PROGRESS``
+    says otherwise."""
+    if _stderr_is_terminal():
+        return None
+    forced = os.environ.get("ONEPEDAL_PROGRESS")
+    if forced is not None and forced.strip() != "":
+        return forced.strip().lower() not in _OFF
+    if os.environ.get("CI", "").strip().lower() not in _OFF or os.environ.get("TERM") == "dumb":
+        return False
+    return True
 
 
 @contextmanager

@@ -651,9 +651,9 @@ def _git_info() -> dict[str, Any]:
         commit = git(where, "rev-parse", "HEAD")
         if commit:
             dirty = git(where, "status", "--porcelain", "--untracked-files=no")
-            return {"commit": commit, "dirty": bool(dirty), "where": git(where, "rev-parse", "--show-toplevel"),
-                    "source": source, "package_path": str(pkg)}
-    return {"commit": "not a git checkout", "dirty": None, "where": None, "source": None, "package_path": str(pkg)}
+            # results say nothing about the machine's folders: the commit and whether the tree was clean
+            return {"commit": commit, "dirty": bool(dirty), "source": source}
+    return {"commit": "not a git checkout", "dirty": None, "source": None}
 
 
 def _reproducibility(fit: bool, fit_budget: int, workers: int | None) -> dict[str, Any]:
@@ -716,7 +716,8 @@ def _power_ceiling_text(units: dict) -> str:
                      f"{lab} {verdict}")
     return ("A ceiling that holds for any FC gains checks the chosen unit against FC's column: the actuator limits cap the energy through "
             "the hub (onepedal.report.power_ceiling). " + "; ".join(parts) + ". So no candidate unit fits both "
-            "columns of the power row unless the motor-speed limit is far above the study's range (150-300 rad/s): "
+            "columns of the power row unless the motor-speed limit is far above the 200 rad/s assumed here (about "
+            "16,000 rpm through an 8.4:1 reduction, already a fast motor): "
             "the unit is chosen from FCTS, and in it the paper's FC power values are not reachable by this powertrain.")
 
 
@@ -797,8 +798,30 @@ def _paper_figures(runs: dict, figs_dir: Path) -> dict:
     return figures
 
 
+#: The report's stages, as its progress shows them (reproduce takes a minute or two).
+BUILD_STAGES = ("the paper's runs", "numerical accuracy (refined reruns)", "bounds of the tire-road limits",
+                "variants", "figures", "friction estimation", "one-pedal driving", "the league", "assumption study",
+                "claims")
+
+
 def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool) -> ReportData:
+    from . import progress as _progress
+
+    with _progress.bar(len(BUILD_STAGES), "reproduce", False if quiet else _progress.log_default(),
+                       unit="stages") as bar:
+        return _build_stages(out, fit, workers, fit_budget, quiet, bar)
+
+
+def _build_stages(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bool, bar) -> ReportData:
     t0 = time.perf_counter()
+    stage = iter(BUILD_STAGES)
+
+    def step(done: bool = True) -> None:
+        if done:
+            bar.advance(1)
+        bar.describe(f"reproduce: {next(stage, 'done')}")
+
+    step(False)
     runs = {(m, c): simulate(m, controller=c) for m in MANEUVERS for c in CONTROLLERS}
     for (m, c), r in runs.items():
         if not r.ok:
@@ -808,37 +831,43 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
     floors = paper_floors()
     floors_2x = {m: physical_floors(load_scenario(m), **{k: 2 * v for k, v in FLOOR_TRACKING[m].items() if k != "text"})
                  for m in MANEUVERS}
+    step()
     acc = numerical_accuracy(runs)
+    step()
     figs = {k: trace_figures(r, MU_TOL) for k, r in runs.items()}
     tables = _paper_tables(metrics, units)
     extras = _extra_rows(metrics, figs)
     from .report_bounds import bound_rows, load_split_finding
 
-    if not quiet:
-        print("bounds: reachability and linear programs of the tire-road limits ...", flush=True)
     unav = {"rows": bound_rows(runs, MANEUVERS), "split": load_split_finding(PAPER["paper-speed"]["max_abs_error"]["fcts"] * KMH)}
+    step()
     # variants that answer the obvious reviewer questions without a fit
     variants = {}
     for name in variant_names():
         variants[name] = {m: {c: simulate(m, controller=c, overrides=variant_overrides(name, m), trace=False).metrics
                               for c in CONTROLLERS} for m in MANEUVERS}
+    step()
     figs_dir = out / "figures"
     figures = _paper_figures(runs, figs_dir)
+    step()
     from .report_friction import friction_figure, friction_rows, friction_runs
 
     fruns = friction_runs()
     friction = friction_rows(fruns)
     figures["friction_ice_steps"] = friction_figure(fruns, figs_dir / "friction_ice_steps.png")
+    step()
     from .report_pedal import pedal_figure, pedal_rows, pedal_runs
 
     pruns = pedal_runs()
     pedal = pedal_rows(pruns)
     figures["pedal_liftoff_ice"] = pedal_figure(pruns, figs_dir / "pedal_liftoff_ice.png")
+    step()
     from .report_league import league_rows, league_run
 
     lres, lfigs = league_run(figs_dir)
     league = league_rows(lres)
     figures.update(lfigs)
+    step()
     fit_res = None
     if fit:
         from . import study  # study imports this module: imported here, not at the top
@@ -850,6 +879,7 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
         fit_res = study.assumption_study(fit_budget, workers, seed=FIT_SEED, quiet=quiet,
                                          units={row: (u[0], u[1], src) for row, u in units.items()})
         figures["fit_sensitivity"] = study.sensitivity_figure(fit_res, figs_dir / "fit_sensitivity.png")
+    step()
     claims = _claims(runs, units, unav, acc, figs) + _paper_consistency()
     data = ReportData(runs, tables, extras, units, unav, claims, _assumption_rows(figs, variants, runs), figures,
                       variants, fit_res, unit_candidates=unit_cands, floors=floors, floors_2x=floors_2x,
@@ -857,6 +887,7 @@ def _build(out: Path, fit: bool, workers: int | None, fit_budget: int, quiet: bo
                       friction=friction, pedal=pedal, league=league)
     data.blocks = _blocks(data)
     data.elapsed_s = time.perf_counter() - t0
+    step()
     return data
 
 
@@ -945,7 +976,8 @@ def _discussion(d: ReportData) -> list[str]:
         f"{_fmt(v['paper-speed']['fc']['max_abs_error'] * KMH)} km/h (FC) in the speed maneuver and "
         f"{_fmt(v['paper-position']['fcts']['max_abs_error'])} m (FCTS) and "
         f"{_fmt(v['paper-position']['fc']['max_abs_error'])} m (FC) in the position maneuver (the paper: about 11 and "
-        f"27 km/h, 15 and 30 m). What the geometry allows at all is the bound's finding below.")
+        f"27 km/h, 15 and 30 m). What the geometry allows at all is the bound's finding (the section \"What the "
+        f"tire-road contact allows\").")
     wname = [k for k in d.variants if k.startswith("real 30")][0]
     w = d.variants[wname]
     chg = [abs(w[m]["fcts"]["tracking_error_integral"] / d.runs[(m, "fcts")].metrics["tracking_error_integral"] - 1)
@@ -1076,7 +1108,47 @@ def _tables_blocks(d: ReportData) -> list[tuple]:
                 + ("The chosen units stay the same: the FCTS distance alone picks them." if same else
                    "The choice would then change to " + "; ".join(f"{q} in {u}" for q, u in chosen2.items()) + "."))
         B.append(("p", "The floors assume the paper's stated tracking errors. " + txt))
+    B += _units_under_the_swap(d)
     return B
+
+
+def unit_flips(d: ReportData) -> dict:
+    """Quantity -> (unit with Table 1's geometry, unit with l_f and l_r swapped) where the two differ: the
+    report's own variant (the geometry that admits the paper's 11 km/h) decides the unit otherwise."""
+    names = [k for k in d.variants if k.startswith("front-heavy")]
+    if not names:
+        return {}
+    v = d.variants[names[0]]
+    if not all(m in v and "fcts" in v[m] for m in MANEUVERS):
+        return {}
+    _, cands_v = choose_units({m: {c: v[m][c] for c in v[m]} for m in MANEUVERS})
+    chosen_v = {c["quantity"]: c["unit"] for c in cands_v if c["chosen"]}
+    chosen_0 = {c["quantity"]: c["unit"] for c in d.unit_candidates if c["chosen"]}
+    out = {}
+    for q, u in chosen_0.items():
+        if q in chosen_v and chosen_v[q] != u:
+            # the swapped run's FCTS against the paper in both units: ours / paper per table row
+            ratios = {c["unit"]: [10.0 ** x["log10"] for x in c["rows"]] for c in cands_v
+                      if c["quantity"] == q and c["unit"] in (u, chosen_v[q])}
+            out[q] = (u, chosen_v[q], ratios)
+    return out
+
+
+def _units_under_the_swap(d: ReportData) -> list[tuple]:
+    flips = unit_flips(d)
+    chosen_0 = [c["quantity"] for c in d.unit_candidates if c["chosen"]]
+    if not d.variants or not chosen_0:
+        return []
+    kept = [q for q in chosen_0 if q not in flips]
+    txt = ("With l_f and l_r swapped (the report's variant whose geometry admits the paper's 11 km/h) the same "
+           "choice, from that run's FCTS, " + ("keeps every unit." if not flips else
+           "changes " + "; ".join(f"the {q} from {a} to {b} (the swapped run's FCTS over the paper's: "
+                                    + ", ".join(f"{_fmt(r, 3)}" for r in rat[b]) + f" in {b}, "
+                                    + ", ".join(f"{_fmt(r, 3)}" for r in rat[a]) + f" in {a})"
+                                    for q, (a, b, rat) in flips.items())
+           + ": that unit is undetermined (both are shown above against the paper's numbers, as candidates), the "
+           + ("others (" + ", ".join(kept) + ") keep theirs." if kept else "others too.")))
+    return [("p", txt)]
 
 
 def _accuracy_blocks(d: ReportData) -> list[tuple]:
@@ -1180,14 +1252,19 @@ def _beyond_blocks(d: ReportData) -> list[tuple]:
         src = "git commit: not a git checkout"
     else:
         # no machine paths in the report: the commit names the source
-        src = (f"git commit {g['commit']}{' (with uncommitted changes)' if g['dirty'] else ''} of the {g['source']}"
+        src = (f"git commit {g['commit']}{' (with uncommitted changes)' if g['dirty'] else ' (a clean tree)'} of the "
+               f"{g['source']}"
                + ("" if g["source"] == "package source" else " (the package ran from an installed copy)"))
     fit_txt = (f" Assumption study: seed {meta['fit']['seed']}, budget {meta['fit']['budget']} value sets, "
                f"{meta['fit']['workers']} workers." if meta.get("fit") else " No assumption study (--fit not given).")
     B.append(("p", f"onepedal {meta['onepedal']}, {src}. Python {meta['python']}, numpy {meta['numpy']}, "
-                   f"{meta['platform']}. Command: {meta['command']}.{fit_txt} The runs are deterministic (fixed "
-                   f"steps, no random input). Metrics of every run: metrics.json, metrics.csv; figures as PNG in "
-                   f"figures/."))
+                   f"{meta['platform']}. Command: {meta['command']}.{fit_txt} Every run repeats exactly on the same "
+                   f"machine and build: the paper's runs have no random input; the rows with the car's sensors draw "
+                   f"seeded noise (sensor.seed, stated in their tables); the plant's step halving decides on "
+                   f"floating-point results, so another CPU, compiler or math library can differ in the last "
+                   f"digits. The MPC's solve times are this machine's, at its load while the report ran: a figure "
+                   f"of the machine, not of the law. Metrics of every run: metrics.json, metrics.csv; figures as PNG "
+                   f"in figures/."))
     return B
 
 

@@ -119,13 +119,20 @@ def bound_blocks(rows: list[dict], split: dict, paper_max: dict) -> list[tuple]:
                    f"designed, gets below {_fmt(pr['peak']['min_kmh'], 3)} km/h on this road with Table 1's l_f and l_r")
     else:
         verdict = (f"so the bound alone does not rule out the paper's {lim:g} km/h with the printed geometry")
+    # both frictions, as for Table 1: the road's peak bounds any controller, mu_usable one that keeps within it
+    both = (f"{_fmt(sw['peak']['min_kmh'], 3)}-{_fmt(sw['peak']['max_kmh'], 3)} km/h at the road's peak and "
+            f"{_fmt(sw['usable']['min_kmh'], 3)}-{_fmt(sw['usable']['max_kmh'], 3)} km/h within mu_usable")
     if sw["peak"]["min_kmh"] <= lim:
-        verdict += (f"; with l_f and l_r swapped (60% of the load on the driven axle) the bound falls to "
-                    f"{_fmt(sw['peak']['min_kmh'], 3)}-{_fmt(sw['peak']['max_kmh'], 3)} km/h, which admits it "
-                    f"(docs/paper-notes.md 9)")
+        verdict += (f"; with l_f and l_r swapped (60% of the load on the driven axle) the bound falls to {both}, "
+                    f"so the swap admits it for a controller that may use the road's peak"
+                    + (f", and for one within mu_usable too" if sw["usable"]["min_kmh"] <= lim else
+                       f", but not for one within mu_usable: at the open values that give "
+                       f"{_fmt(sw['usable']['min_kmh'], 3)} km/h or more, even the swap excludes {lim:g} km/h for a "
+                       f"controller whose tire stays within mu_usable")
+                    + " (docs/paper-notes.md 9)")
     else:
-        verdict += (f"; with l_f and l_r swapped the bound is still {_fmt(sw['peak']['min_kmh'], 3)} km/h or more, "
-                    f"so the load split alone does not explain it")
+        verdict += (f"; with l_f and l_r swapped the bound is still {both}, so the load split alone does not "
+                    f"explain it")
     B.append(("p", f"**Load split.** The paper reports about {lim:g} km/h as the FCTS worst-case speed error. With "
                    f"Table 1 as printed (40% of the static load on the driven front axle), the unconditional bound of "
                    f"the speed maneuver is {_fmt(pr['peak']['min_kmh'], 3)}-{_fmt(pr['peak']['max_kmh'], 3)} km/h at "

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .checks import peak_slip
+from .scenario import sensing_text
 from .simulate import simulate
 
 __all__ = ["FRICTION_SCENARIOS", "LOOPS", "friction_runs", "friction_rows", "friction_figure", "friction_blocks",
@@ -43,12 +44,16 @@ def friction_runs() -> dict[tuple[str, str], Any]:
 def friction_rows(runs: dict) -> list[dict]:
     """One row per run: peak slip, time past the peak slip, detection time, tracking error integral, and
     whether the issue's goals hold (peak <= 0.25, back below the peak within 0.5 s)."""
+    from .schema import ESTIMATORS_WITH_MU_HAT
+
     rows = []
     for (s, lab), r in runs.items():
-        m = r.metrics
+        m, sc = r.metrics, r.scenario
+        # decided from the run's configuration, never from its label
         rows.append({"scenario": s, "loop": lab, "peak_slip": m["peak_slip_after_drop"],
                      "time_past_peak": m["time_past_peak_slip"], "detect": m["friction_drop_detect_time"],
-                     "estimates": "estimator" in lab, "tracking": m["tracking_error_integral"],
+                     "estimates": sc.estimator.kind in ESTIMATORS_WITH_MU_HAT, "tracking": m["tracking_error_integral"],
+                     "sensing": sensing_text(sc),
                      "meets": m["peak_slip_after_drop"] <= PEAK_SLIP_GOAL and m["time_past_peak_slip"] <= RECOVERY_GOAL_S})
     return rows
 
@@ -100,9 +105,9 @@ def friction_blocks(rows: list[dict], fmt) -> list[tuple]:
                    "The loops below differ only in the keys named (docs/model.md, slip feedback and friction "
                    f"estimation). Goals: peak |slip_f| <= {PEAK_SLIP_GOAL:g} and at most {RECOVERY_GOAL_S:g} s past "
                    "the tire's peak slip after the ice; ideal sensing unless the loop says otherwise."))
-    B.append(("table", ["scenario", "loop", "peak |slip_f| after the ice", "time past the peak slip [s]",
+    B.append(("table", ["scenario", "loop", "sensing", "peak |slip_f| after the ice", "time past the peak slip [s]",
                         "mu_hat within 20 % of the ice after [s]", "int |e| dt [m]", "goals met"],
-              [[r["scenario"], r["loop"], fmt(r["peak_slip"]), fmt(r["time_past_peak"]),
+              [[r["scenario"], r["loop"], r["sensing"], fmt(r["peak_slip"]), fmt(r["time_past_peak"]),
                 fmt(r["detect"]) if r["estimates"] else "no estimate", fmt(r["tracking"]), "yes" if r["meets"] else "no"]
                for r in rows]))
     by = {(r["scenario"], r["loop"]): r for r in rows}
@@ -132,6 +137,8 @@ def friction_blocks(rows: list[dict], fmt) -> list[tuple]:
                     f"{fmt(real[1]['detect'])} s.")
     B.append(("p", " ".join(text) + " Figure: slip, the estimate against the road, F_max against the force the road "
                                    "carries."))
-    B.append(("img", "friction_ice_steps", "Ice steps: slip (top), mu_hat against the road (middle), F_max against "
-                                          "the force the road carries (bottom)."))
+    B.append(("img", "friction_ice_steps", "Ice steps: slip (top), mu_hat against the road (middle; the estimator's "
+                                          "prior is the dry road's 1.0, so on the dry stretch mu_hat shows the prior "
+                                          "until the tire is worked hard enough to tell), F_max against the force "
+                                          "the road carries (bottom)."))
     return B

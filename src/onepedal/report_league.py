@@ -11,7 +11,7 @@ from typing import Any
 
 __all__ = ["LEAGUE_SCENARIOS", "league_controllers", "league_run", "league_rows", "league_blocks"]
 
-LEAGUE_SCENARIOS = ("paper-speed", "paper-position")
+LEAGUE_SCENARIOS = ("paper-speed", "paper-position", "paper-speed-sensors")
 #: League results of this process, by controller list (the built-in scenarios do not change while it runs).
 _CACHE: dict = {}
 #: The tick the MPC's solve time is compared with [s].
@@ -71,9 +71,9 @@ def league_blocks(rows: dict, fmt) -> list[tuple]:
                    f"(|mu_f| above the usable friction by more than {MU_TOL:.0%}, the one friction tolerance of "
                    f"docs/model.md, or the tire past its peak slip): the time an unforeseen friction drop takes to "
                    f"show; only those are ranked, and errors within {MARGIN:.0%} tie."))
-    head = ["maneuver", "controller", "int |e| dt", "max |e|", "peak |mu_f|", "time past peak slip [s]",
+    head = ["maneuver", "controller", "sensing", "int |e| dt", "max |e|", "peak |mu_f|", "time past peak slip [s]",
             "int |T| dt [N m s]", "regen at the hub [kJ]", "rms dT/dt [N m/s]", "respects the friction", "rank"]
-    B.append(("table", head, [[r["scenario"], r["controller"], fmt(r["tracking_error_integral"]),
+    B.append(("table", head, [[r["scenario"], r["controller"], r.get("sensing", ""), fmt(r["tracking_error_integral"]),
                                fmt(r["max_abs_error"]), fmt(r["peak_mu_front"]), fmt(r["time_past_peak_slip"]),
                                fmt(r["torque_integral"]), fmt(r["regen_energy"] / 1e3), fmt(r["torque_rate_rms"]),
                                "yes" if r["respects_friction"] else "no", str(r.get("rank", "-"))]
@@ -91,9 +91,10 @@ def league_blocks(rows: dict, fmt) -> list[tuple]:
         p99 = max(r["solve_p99_s"] for r in mpc)
         mx = max(r["solve_max_s"] for r in mpc)
         within = "within" if p99 < BUDGET_S else "beyond"
-        text.append(f"The MPC's OSQP solve takes {fmt(med * 1e3)} ms per tick at the median, {fmt(p99 * 1e3)} ms at "
+        text.append(f"The MPC's OSQP solve took {fmt(med * 1e3)} ms per tick at the median, {fmt(p99 * 1e3)} ms at "
                     f"the 99th percentile ({within} the {BUDGET_S * 1e3:g} ms tick) and {fmt(mx * 1e3)} ms at most, "
-                    "on this machine, in Python.")
+                    "on this machine at its load while the report ran, in Python: a figure of the machine (three runs "
+                    "on one VM gave 6-22 ms at the 99th percentile), not a finding about the law.")
     for t in text:
         B.append(("p", t))
     for s in LEAGUE_SCENARIOS:

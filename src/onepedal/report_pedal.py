@@ -13,6 +13,7 @@ import numpy as np
 
 from .checks import peak_slip
 from .cycles import CYCLES
+from .scenario import sensing_text
 from .simulate import simulate
 
 __all__ = ["LIFTOFF", "CYCLE_OVERRIDES", "WLTC_RMS_GOAL_KMH", "pedal_runs", "pedal_rows", "pedal_figure",
@@ -29,9 +30,12 @@ LOCKED_SLIP = 0.9
 
 #: The lift-off's runs: label -> (controller, overrides). "fcts-front": the arbiter with regen only (no
 #: friction brakes), so the rear brakes' share is seen.
-LIFTOFF_RUNS = {"raw": ("raw", {}), "fcts-front": ("fcts", {"actuator.brake_torque_max": 0.0}), "fcts": ("fcts", {})}
+LIFTOFF_RUNS = {"raw": ("raw", {}), "fcts-front": ("fcts", {"actuator.brake_torque_max": 0.0}), "fcts": ("fcts", {}),
+                "fcts, car sensors": ("fcts", {"sensor.kind": "vehicle", "estimator.kind": "observer"})}
 #: WLTC 3b again with a full battery: no charge acceptance, the friction brakes take the braking.
 FULL_BATTERY = {"actuator.soc0": 1.0}
+#: What a car measures: the vehicle sensors (seeded noise) and the observer, beside the ideal rows.
+CAR_SENSORS = {"sensor.kind": "vehicle", "estimator.kind": "observer"}
 
 
 def pedal_runs() -> dict[str, Any]:
@@ -41,6 +45,7 @@ def pedal_runs() -> dict[str, Any]:
     for n in CYCLES:
         out[f"cycle-{n}"] = simulate(f"cycle-{n}", overrides=CYCLE_OVERRIDES)
     out["cycle-wltc3b-full"] = simulate("cycle-wltc3b", overrides={**CYCLE_OVERRIDES, **FULL_BATTERY})
+    out["cycle-wltc3b-car-sensors"] = simulate("cycle-wltc3b", overrides={**CYCLE_OVERRIDES, **CAR_SENSORS})
     return out
 
 
@@ -53,19 +58,21 @@ def pedal_rows(runs: dict) -> dict:
         # after the lift-off: from the first tick the pedal is fully released (the scenario's ramp end)
         after = tr["t"] >= tr["t"][np.argmax(tr["pedal"] == 0.0)]
         dt = r.scenario.controller.sample_time
-        lift.append({"controller": lab, "peak_slip": m["max_abs_slip_front"], "peak_slip_rear": m["max_abs_slip_rear"],
+        lift.append({"controller": lab, "sensing": sensing_text(r.scenario),
+                     "peak_slip": m["max_abs_slip_front"], "peak_slip_rear": m["max_abs_slip_rear"],
                      "time_past_peak": m["time_past_peak_slip"],
                      "time_locked": float(np.count_nonzero(np.abs(tr["slip_f"]) > LOCKED_SLIP) * dt),
                      "decel": float(-np.mean(tr["a"][after])), "regen_kJ": m["regen_energy"] / 1e3,
                      "brake_kJ": m["brake_energy"] / 1e3, "regen_share": m["regen_share"],
                      "v_end": float(tr["v"][-1]), "mu_road": float(np.min(tr["mu_road"]))})
     cycles = []
-    for key in [f"cycle-{n}" for n in CYCLES] + ["cycle-wltc3b-full"]:
+    for key in [f"cycle-{n}" for n in CYCLES] + ["cycle-wltc3b-full", "cycle-wltc3b-car-sensors"]:
         r = runs[key]
         tr, m = r.trace, r.metrics
         e = tr["v"] - tr["v_ref"]
-        label = key[len("cycle-"):].replace("-full", ", full battery")
-        cycles.append({"cycle": label, "ok": r.ok, "rms_kmh": float(np.sqrt(np.mean(e ** 2)) * 3.6),
+        label = key[len("cycle-"):].replace("-full", ", full battery").replace("-car-sensors", ", car sensors")
+        cycles.append({"cycle": label, "ok": r.ok, "sensing": sensing_text(r.scenario),
+                       "rms_kmh": float(np.sqrt(np.mean(e ** 2)) * 3.6),
                        "max_kmh": float(np.max(np.abs(e)) * 3.6), "consumption": m["consumption"],
                        "wheel_kWh": m["traction_energy"] / 3.6e6, "regen_kWh": m["battery_regen_energy"] / 3.6e6,
                        "brake_kWh": m["brake_energy"] / 3.6e6, "regen_share": m["regen_share"],
@@ -117,11 +124,13 @@ def pedal_blocks(rows: dict, fmt) -> list[tuple]:
                    "arbitrates it with the friction estimator and the capacity slip feedback, with regen alone "
                    "(fcts-front: actuator.brake_torque_max = 0) and with the friction brakes of both axles, where it asks "
                    "the rear brakes for what the front's friction cannot carry (fcts; actuator.kind = motor, "
-                   "docs/model.md, friction brakes and blending)."))
-    B.append(("table", ["run", "peak |slip_f|", "peak |slip_r|", "time past the peak slip [s]",
+                   "docs/model.md, friction brakes and blending). These runs sense ideally (the estimator reads the "
+                   "plant's signals); the last row is the same with what a car measures (the vehicle sensors, seeded "
+                   "noise, and the observer)."))
+    B.append(("table", ["run", "sensing", "peak |slip_f|", "peak |slip_r|", "time past the peak slip [s]",
                         f"time locked, |slip_f| > {LOCKED_SLIP:g} [s]", "mean deceleration after the lift-off [m/s^2]",
                         "regen at the hub [kJ]", "friction brakes [kJ]", "regen share of braking"],
-              [[r["controller"], fmt(r["peak_slip"]), fmt(r["peak_slip_rear"]), fmt(r["time_past_peak"]),
+              [[r["controller"], r["sensing"], fmt(r["peak_slip"]), fmt(r["peak_slip_rear"]), fmt(r["time_past_peak"]),
                 fmt(r["time_locked"]), fmt(r["decel"]), fmt(r["regen_kJ"]), fmt(r["brake_kJ"]), fmt(r["regen_share"])]
                for r in rows["liftoff"]]))
     text = []
@@ -139,6 +148,15 @@ def pedal_blocks(rows: dict, fmt) -> list[tuple]:
             text[-1] += f" and recovers {fmt(fc['regen_kJ'] / raw['regen_kJ'])} times the energy at the hub."
         else:
             text[-1] += "."
+    car = by.get("fcts, car sensors")
+    if car is not None:
+        rel = car["decel"] / fc["decel"]
+        verdict = ("the same deceleration within 1 %" if abs(rel - 1.0) <= 0.01
+                   else f"{fmt(rel)} times the ideal run's deceleration")
+        text.append(f"With the car's sensors FCTS gives {verdict} ({fmt(car['decel'])} against {fmt(fc['decel'])} "
+                    f"m/s^2), peak |slip_f| {fmt(car['peak_slip'])}"
+                    + (", below the peak slip." if car["peak_slip"] < sp and car["time_past_peak"] == 0.0
+                       else f", {fmt(car['time_past_peak'])} s past the peak slip."))
     if fc["decel"] > front["decel"] * 1.01:
         g = 9.81
         text.append(f"The rear brakes take it from {fmt(front['decel'])} m/s^2 with regen alone to {fmt(fc['decel'])}, "
@@ -150,11 +168,12 @@ def pedal_blocks(rows: dict, fmt) -> list[tuple]:
     B.append(("p", "Every built-in drive cycle driven with the one pedal by the preview + integral driver "
                    "(driver.kind = pedal-driver) through the map and FCTS, with the motor, battery and friction brakes "
                    "(actuator.kind = motor: 80 kW, 50 kW regen, efficiency 0.9, 300 W of auxiliaries, regen handed "
-                   "to the brakes below 1 m/s; docs/model.md), and WLTC 3b again from a full battery:"))
-    B.append(("table", ["cycle", "speed error RMS [km/h]", "max [km/h]", "consumption [kWh/100 km]",
+                   "to the brakes below 1 m/s; docs/model.md), and WLTC 3b again from a full battery and with what a "
+                   "car measures (the vehicle sensors and the observer):"))
+    B.append(("table", ["cycle", "sensing", "speed error RMS [km/h]", "max [km/h]", "consumption [kWh/100 km]",
                         "traction at the hub [kWh]", "regen into the battery [kWh]", "friction brakes [kWh]",
                         "regen share of braking", "rollback at the stops [mm]"],
-              [[r["cycle"], fmt(r["rms_kmh"]), fmt(r["max_kmh"]), fmt(r["consumption"]), fmt(r["wheel_kWh"]),
+              [[r["cycle"], r["sensing"], fmt(r["rms_kmh"]), fmt(r["max_kmh"]), fmt(r["consumption"]), fmt(r["wheel_kWh"]),
                 fmt(r["regen_kWh"]), fmt(r["brake_kWh"]), fmt(r["regen_share"]), fmt(r["rollback_mm"])]
                for r in rows["cycles"]]))
     cyc = {r["cycle"]: r for r in rows["cycles"]}
@@ -169,5 +188,10 @@ def pedal_blocks(rows: dict, fmt) -> list[tuple]:
                      f"{fmt(full['regen_share'])}), the speed error RMS is {fmt(full['rms_kmh'])} km/h")
             line += (f" and the consumption rises to {fmt(full['consumption'])} kWh/100 km."
                      if full["consumption"] > w["consumption"] * 1.001 else ".")
+        car = cyc.get("wltc3b, car sensors")
+        if car is not None:
+            line += (f" With the car's sensors: {fmt(car['rms_kmh'])} km/h RMS, "
+                     f"{'within' if car['rms_kmh'] <= WLTC_RMS_GOAL_KMH else 'outside'} the goal, "
+                     f"{fmt(car['consumption'])} kWh/100 km.")
         B.append(("p", line))
     return B

@@ -128,6 +128,10 @@ def _read_toml(path: Path) -> dict:
         raise ScenarioError([_toml_error(exc, text)], str(path)) from None
     except RecursionError:
         raise ScenarioError(["malformed TOML: arrays or inline tables nested too deeply"], str(path)) from None
+    if not data:
+        # every key would take its default (a 120 s cruise at 10 m/s): never run that without a word
+        raise ScenarioError(["the file sets no key: a scenario needs at least its reference or its road; start from "
+                             "a built-in ('onepedal show paper-speed > my.toml') or docs/scenarios.md"], str(path))
     if len(_TOML_CACHE) >= _TOML_CACHE_MAX:
         _TOML_CACHE.pop(next(iter(_TOML_CACHE)))
     _TOML_CACHE[key] = data
@@ -207,6 +211,18 @@ def _submodel(model: type[BaseModel], key: str):
     return None
 
 
+
+def suggest_key(key: str, known: Any) -> str | None:
+    """The known key a mistyped one most likely meant: the same letters in another case first (``tire.d`` is
+    ``tire.D``), else the closest by difflib; None when nothing is close."""
+    known = list(known)
+    low = {k.lower(): k for k in known}
+    if key.lower() in low:
+        return low[key.lower()]
+    close = difflib.get_close_matches(key.lower(), list(low), n=1)
+    return low[close[0]] if close else None
+
+
 def apply_overrides(raw: dict, overrides: Mapping[str, Any] | None, label: str = "overrides") -> dict:
     """Set dotted keys (``vehicle.mass``) in a raw scenario dict; unknown keys are refused.
 
@@ -240,8 +256,8 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any] | None, label: str =
         for i, part in enumerate(parts):
             known = _known_keys(model) if model is not None else []
             if model is not None and part not in known:
-                close = difflib.get_close_matches(part, known, n=1)
-                hint = f" (did you mean '{'.'.join(parts[:i] + [close[0]])}'?)" if close else ""
+                close = suggest_key(part, known)
+                hint = f" (did you mean '{'.'.join(parts[:i] + [close])}'?)" if close else ""
                 problems.append(f"unknown key '{key}'{hint}")
                 ok = False
                 break
@@ -340,7 +356,7 @@ def _format_errors(exc: ValidationError) -> list[str]:
             key = str(err["loc"][-1])
             parent = _key(err["loc"][:-1])
             known = _known_keys(model) if model is not None else []
-            close = difflib.get_close_matches(key, known, n=1)
+            close = [c for c in [suggest_key(key, known)] if c]
             if close:
                 hint = f" (did you mean '{'.'.join(p for p in (parent, close[0]) if p)}'?)"
             else:
@@ -770,3 +786,10 @@ def _check_total_grade(grade_rad: np.ndarray, offset_rad: np.ndarray, source: st
         where = f" (run {i})" if offset_rad.size > 1 else ""
         raise ScenarioError([f"road.grade: the grade profile plus road.grade_offset reaches {math.degrees(w):g} deg"
                              f"{where}; |grade| must be at most 45 deg (100%), allowed range [-45, 45] deg"], source)
+
+
+def sensing_text(sc: Any) -> str:
+    """What a run senses with, from its configuration (never from a label): "ideal sensing" or "vehicle sensors
+    (seed N)", and the estimator."""
+    sens = "ideal sensing" if sc.sensor.kind == "ideal" else f"{sc.sensor.kind} sensors (seed {sc.sensor.seed})"
+    return f"{sens}, {sc.estimator.kind} estimator"

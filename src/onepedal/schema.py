@@ -588,7 +588,9 @@ class Initial(_Base):
 class Sim(_Base):
     """Run settings."""
 
-    t_end: float = P(120.0, "s", 0.0, 1e6, "paper Sec. 4 (120 s maneuvers)", "duration", lo_open=True)
+    t_end: float = P(120.0, "s", 0.0, 1e6, "paper Sec. 4 (120 s maneuvers)",
+                     "duration; at most 10,000,000 controller ticks as well (1e5 s at the default 10 ms tick, 1e4 s "
+                     "at 1 ms)", lo_open=True)
     substeps: int = P(1, "-", 1, 1024, "assumption: one L-stable Rosenbrock step per tick meets 1e-4 on the paper metrics",
                       "plant base integration steps per controller tick")
     jac_every: int = P(4, "-", 1, 100,

@@ -113,7 +113,9 @@ class Result:
         head = (f"Result({sc.name!r}, controller={self.controller!r}, mode={sc.mode!r}, status={self.status!r}, "
                 f"t_end={self.t_end:g} s, {rows} trace rows, {len(self.warnings)} warnings)")
         if sc.reference.kind == "pedal":
-            body = f"consumption {m['consumption']:.4g} kWh/100km"
+            # a battery figure only with the motor's battery model; torque-limit's is the hub's, lossless
+            what = "consumption" if sc.actuator.kind == "motor" else "hub energy (no battery model)"
+            body = f"{what} {m['consumption']:.4g} kWh/100km"
         else:
             body = (f"tracking_error_integral {m['tracking_error_integral']:.4g} {i_unit}, max_abs_error "
                     f"{m['max_abs_error']:.4g} {e_unit}")

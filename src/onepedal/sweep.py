@@ -166,7 +166,9 @@ class SweepSpec(_Strict):
                 try:
                     _check_range(v, meta)
                 except ValueError as exc:
-                    problems.append(f"params.{key}: {exc} (allowed range {range_text(meta)})")
+                    msg = str(exc)  # it names the range already; else add it
+                    problems.append(f"params.{key}: {msg}" if "allowed range" in msg
+                                    else f"params.{key}: {msg} (allowed range {range_text(meta)})")
                     break
             if self.sampler == "grid":
                 if p.dist is not None:
@@ -692,7 +694,7 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
     try:
         import pyarrow  # noqa: F401 - the dataset's format
     except ImportError:
-        raise SweepError("a sweep writes Parquet: pip install 'onepedal[parquet]' (pyarrow)") from None
+        raise SweepError("a sweep writes Parquet: pip install 'onepedal[parquet]' (pyarrow; or 'onepedal[all]')") from None
     workers = int(workers or os.cpu_count() or 1)
     if workers < 1:
         raise SweepError(f"workers must be >= 1, got {workers}")
@@ -730,7 +732,11 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
         if not todo:
             pass
         elif dask:
-            from dask.distributed import Client, LocalCluster, as_completed
+            try:
+                from dask.distributed import Client, LocalCluster, as_completed
+            except ImportError:
+                raise SweepError("a sweep on a Dask cluster needs dask.distributed: pip install 'onepedal[dask]' "
+                                 "(or 'onepedal[all]')") from None
 
             if dask == "local":
                 cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

@@ -100,7 +100,7 @@ enum {
     X(battery_regen_energy, "J", "integral of the power regeneration puts into the battery dt") \
     X(brake_energy, "J", "energy the friction brakes turned into heat, integral of the brake torques times the wheel speeds dt (exact trapezoid for torques held over the tick)") \
     X(regen_share, "-", "regen share of the braking energy: regen_energy / (regen_energy + brake_energy) (0 without braking)") \
-    X(consumption, "kW*h/(100 km)", "battery_energy per distance, in kWh per 100 km (0 over less than 1 m)") \
+    X(consumption, "kW*h/(100 km)", "battery_energy per distance, in kWh per 100 km (0 over less than 1 m); an actuator without a battery model (torque-limit) gives the hub's mechanical energy per distance, lossless: not a battery figure") \
     X(max_abs_slip_front, "-", "max |slip_f|")                                                 \
     X(max_abs_slip_rear, "-", "max |slip_r| (the rear wheels roll free unless friction brakes act on them)") \
     X(time_saturated, "s", "time the command was limited: the FCTS law saturated (|F| > F_max), the actuator clipped the torque, or the commanded front force exceeded the road's peak") \
