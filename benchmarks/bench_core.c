@@ -142,10 +142,12 @@ int main(int argc, char **argv)
         const char *names[] = {"mode", "fz_source", "mu_usable", "r_ratio", "K_mps2", "K1_mps2", "K2_mps2", "e_scale",
                                "edot_scale_mps", "m_kg", "r_w_m", "J_w_kgm2", "f_roll", "v_roll_eps_mps", "g_mps2",
                                "lf_m", "lr_m", "h_cg_m", "mu_source", "mu_margin", "slip_feedback", "slip_start",
-                               "release_slip", "slip_lead_s", "slip_recovery_s", "B_model", "C_model", "v_slip_eps_mps"};
+                               "release_slip", "slip_lead_s", "slip_recovery_s", "B_model", "C_model", "v_slip_eps_mps",
+                               "mu_conf_min", "mu_fallback", "slip_rate_tau_s", "friction_limit"};
         const double vals[] = {mode, OP_FZ_IDEAL, 0.45, 2.0, 3.0, 1.0, 3.0, 1.0, 1.0, vp.m_kg, vp.r_w_m, vp.J_w_kgm2,
                                vp.f_roll, vp.v_roll_eps_mps, vp.g_mps2, vp.lf_m, vp.lr_m, vp.h_cg_m,
-                               0.0, 0.9, 0.0, 0.6, 0.08, 0.067, 1.0, vp.B_f, vp.C_f, vp.v_slip_eps_mps};
+                               0.0, 0.9, 0.0, 0.6, 0.08, 0.067, 1.0, vp.B_f, vp.C_f, vp.v_slip_eps_mps,
+                               0.3, 0.1, 0.05, 0.0};
         for (i = 0; i < (int)(sizeof vals / sizeof vals[0]); ++i) {
             /* each controller takes the fields it has (fcts: mu_usable, r; fc: the K's) */
             if (op_stage_field(loop.stage[OP_ROLE_CONTROLLER], names[i]) &&

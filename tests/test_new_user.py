@@ -147,3 +147,16 @@ def test_reproduce_shows_its_stages():
     from onepedal import report
 
     assert len(report.BUILD_STAGES) >= 8 and "the league" in report.BUILD_STAGES
+
+
+def test_speed_figures_name_their_cpu():
+    """README's speeds name the CPU they were measured on (the benchmark's results.json records it), and the
+    sweep page says how its workload differs from the README's batch."""
+    import json
+
+    res = json.loads((ROOT / "benchmarks" / "results.json").read_text())
+    cpu = res["environment"]["cpu"]
+    speed = " ".join((ROOT / "README.md").read_text().split("## Speed")[1].split("\n## ")[0].split())
+    assert ("Xeon" in cpu and "Intel Xeon" in speed) or cpu in speed
+    sweeps = " ".join((ROOT / "docs" / "sweeps.md").read_text().split("## Numbers")[1].split())
+    assert "different workload" in sweeps and "records it" in sweeps
