@@ -211,7 +211,6 @@ def _submodel(model: type[BaseModel], key: str):
     return None
 
 
-
 def suggest_key(key: str, known: Any) -> str | None:
     """The known key a mistyped one most likely meant: the same letters in another case first (``tire.d`` is
     ``tire.D``), else the closest by difflib; None when nothing is close."""
