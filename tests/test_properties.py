@@ -1,4 +1,4 @@
-"""Property tests of the control laws (ARCHITECTURE, testing layers).
+"""Property tests of the control laws (docs/architecture.md, testing layers).
 
 For any admissible state the FCTS command satisfies |Fx_f_cmd| <= mu_usable*Fz_f,
 with the net force F inside and outside the capacity, in both modes; the FC

@@ -1,4 +1,4 @@
-"""Bad input is refused at the edge (ARCHITECTURE principle 6).
+"""Bad input is refused at the edge (docs/architecture.md, principle 6).
 
 Every case goes through the CLI (``onepedal run`` and ``onepedal validate``: exit 2,
 the message names the file, the key or line and the allowed range, and ``--out``

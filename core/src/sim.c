@@ -1,4 +1,4 @@
-/* Closed-loop runner and metric accumulators (ARCHITECTURE "Data flow of one run"). */
+/* Closed-loop runner and metric accumulators (docs/architecture.md, "One run, from file to results"). */
 #include "onepedal/op_sim.h"
 
 #include <math.h>
@@ -443,7 +443,7 @@ op_status op_sim_tick(op_sim *s, op_real *row)
     const int32_t k = pr->k;
     const int32_t last = k == cfg->n_steps;
     const op_real dt = cfg->dt_s;
-    const op_real t = (op_real)k * dt; /* t = k h (ARCHITECTURE principle 4) */
+    const op_real t = (op_real)k * dt; /* t = k h (docs/architecture.md, principle 4) */
     const op_real *y = pr->y;
     const op_plant_out *o = &pr->o;
     const op_ctrl_input *in = &io->in;

@@ -4,7 +4,7 @@
 :class:`~onepedal.schema.Scenario`; overrides are dotted keys applied before
 validation, so they get exactly the checks a file gets. ``compile_scenario``
 turns a validated scenario into the flat dicts and sampled profiles of the C
-core (ARCHITECTURE, data flow).
+core (docs/architecture.md, one run from file to results).
 """
 from __future__ import annotations
 
@@ -486,7 +486,7 @@ class Compiled:
 
     @property
     def t(self) -> np.ndarray:
-        """The tick grid t = k*dt [s] (ARCHITECTURE principle 4)."""
+        """The tick grid t = k*dt [s] (docs/architecture.md, principle 4)."""
         return np.arange(self.config["n_steps"] + 1, dtype=float) * self.config["dt_s"]
 
     def sampled(self) -> dict[str, np.ndarray]:

@@ -22,7 +22,8 @@ from . import _core
 __all__ = ["ROLES", "Field", "Stage", "REGISTRY", "CONFIG_FIELDS", "DEFAULT_KINDS", "names", "stage",
            "loop_params", "resolve_key", "UnknownStage"]
 
-#: Roles of the loop, in the order a tick runs them.
+#: Roles of the loop, in the core's role numbers (op_role); a tick runs sensor, estimator, driver,
+#: controller, actuator (docs/architecture.md, the loop and its roles).
 ROLES = ("sensor", "estimator", "controller", "actuator", "driver")
 
 

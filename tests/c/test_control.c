@@ -1355,6 +1355,133 @@ static void test_allocation(void)
     }
 }
 
+static op_ctrl_capacity table1_capacity(void)
+{
+    op_ctrl_capacity c;
+    memset(&c, 0, sizeof c);
+    c.mu_usable = 0.45; c.mu_margin = 0.9; c.mu_conf_min = 0.3; c.mu_fallback = 0.1; c.slip_start = 0.6;
+    c.release_slip = 0.08; c.slip_lead_s = 0.067; c.slip_rate_tau_s = 0.05; c.slip_recovery_s = 1.0;
+    c.B_model = 25.0; c.C_model = 1.5; c.v_slip_eps_mps = 0.1;
+    return c;
+}
+
+static op_pid_params table1_pid(void)
+{
+    op_pid_params p;
+    memset(&p, 0, sizeof p);
+    p.model = table1_model();
+    p.mode = OP_MODE_SPEED; p.Kp_ps = 10.0; p.Ki_ps2 = 1.0; p.Tt_s = 0.5; p.Kx_ps = 3.0;
+    p.cap = table1_capacity();
+    return p;
+}
+
+/* The baselines' laws (pid.c, smc.c): the PID's feed-forward is Eq. 3 of the reference; its integral does not
+ * integrate an error that pushes into a limit that held the last request, and a limit never drives it through
+ * zero; the friction limit holds its force within mu F_zf; pid-tc's limit never exceeds the request; the
+ * sliding mode's switching term is -m eta sat(s / phi) and its integral stops at a limit too. */
+static void test_baselines(void)
+{
+    op_pid_params p = table1_pid();
+    op_pid_state s;
+    op_ctrl_input in = cruise_input();
+    op_ctrl_output out;
+    const op_real m = p.model.m_kg, r = p.model.r_w_m;
+    int k;
+    /* no error, no history: the request is the inverse dynamics of m a_ref + the resistances */
+    in.a_ref_mps2 = 1.0;
+    op_pid_reset(&p, &s);
+    op_pid_step(&p, &s, &in, &out);
+    CHECK_NEAR(out.F_N, 80.0 + 330.0 + m * 1.0, 1e-9);
+    CHECK_NEAR(out.T_req_Nm, op_inverse_torque(&p.model, out.F_N, 5000.0, 0.0, in.k.omega_f_radps, 1.0), 1e-9);
+    CHECK(isnan(out.Fmax_N) && out.T_rear_Nm == 0.0);
+    /* a speed error integrates while nothing holds the request */
+    in.v_ref_mps = 21.0;
+    in.T_applied_Nm = out.T_req_Nm;
+    op_pid_reset(&p, &s);
+    s.T_prev_Nm = out.T_req_Nm;
+    op_pid_step(&p, &s, &in, &out);
+    CHECK_NEAR(s.I_mps2, p.Ki_ps2 * 1.0 * in.dt_s, 1e-12);
+    /* the actuator held the last request (applied 500 N m below it): no integration of the error that pushes
+     * into it, and a positive integral bleeds towards zero, never past it */
+    for (k = 0; k < 1000; ++k) {
+        in.T_applied_Nm = s.T_prev_Nm - 500.0;
+        op_pid_step(&p, &s, &in, &out);
+        CHECK(s.I_mps2 >= 0.0 && s.I_mps2 <= p.Ki_ps2 * 1.0 * in.dt_s + 1e-15);
+    }
+    CHECK(s.I_mps2 == 0.0);
+    /* the other direction: a braking request held, the error negative, no windup below zero */
+    in.v_ref_mps = 15.0;
+    op_pid_reset(&p, &s);
+    for (k = 0; k < 1000; ++k) {
+        in.T_applied_Nm = s.T_prev_Nm + 500.0;
+        op_pid_step(&p, &s, &in, &out);
+    }
+    CHECK(s.I_mps2 == 0.0);
+    /* the friction limit: the force within [-mu F_zf, mu F_zf] (no rear brakes), the request Eq. 3 of it */
+    p.friction_limit = 1;
+    for (k = -2; k <= 2; ++k) {
+        in.v_ref_mps = 20.0 + 10.0 * k;
+        op_pid_reset(&p, &s);
+        op_pid_step(&p, &s, &in, &out);
+        CHECK(fabs(out.Fxf_cmd_N) <= 0.45 * 5000.0 * (1 + 1e-12));
+        CHECK_NEAR(out.Fmax_N, 0.45 * 5000.0, 1e-9);
+        if (k != 0) CHECK(out.saturated == 1 && s.F_cut_N * k > 0.0);
+    }
+    p.friction_limit = 0;
+    {
+        /* pid-tc: with the slip beyond its target the torque is held below the PID's request, never above */
+        op_pid_tc_params tp;
+        op_pid_tc_state ts;
+        memset(&tp, 0, sizeof tp);
+        tp.pid = p;
+        tp.slip_target = 0.04; tp.Kp_slip_Nm = 1e4; tp.Ki_slip_Nmps = 1e5; tp.lead_s = 0.0;
+        tp.tc_slip_rate_tau_s = 0.05; tp.tc_v_slip_eps_mps = 0.1;
+        op_real T_first = NAN;
+        op_pid_tc_stage.reset(&tp, &ts);
+        in = cruise_input();
+        in.v_ref_mps = 30.0;
+        in.k.omega_f_radps = 1.2 * 20.0 / r; /* the wheel spins: slip about 0.17 */
+        for (k = 0; k < 50; ++k) {
+            op_ctrl_output pid_only;
+            op_pid_state ps = ts.pid;
+            op_pid_step(&tp.pid, &ps, &in, &pid_only);
+            op_pid_tc_stage.controller(&tp, &ts, &in, &out);
+            CHECK(out.T_req_Nm >= 0.0 && out.T_req_Nm <= pid_only.T_req_Nm + 1e-9);
+            CHECK(ts.T_lim_Nm <= fabs(pid_only.T_req_Nm) + 1e-9);
+            if (k == 0) T_first = out.T_req_Nm;
+            in.T_applied_Nm = out.T_req_Nm;
+        }
+        /* the limit falls at Ki times the excess (about 0.13) per second while the slip stays beyond the target */
+        CHECK(out.saturated == 1 && out.T_req_Nm < T_first - 40.0 * tp.Ki_slip_Nmps * 0.1 * in.dt_s);
+    }
+    {
+        /* the sliding mode: outside the layer the switching term is -m eta sign(s) */
+        op_smc_params sp;
+        op_smc_state ss;
+        memset(&sp, 0, sizeof sp);
+        sp.model = table1_model();
+        sp.mode = OP_MODE_SPEED; sp.lambda_ps = 5.0; sp.eta_mps2 = 5.0; sp.phi = 1.0;
+        sp.cap = table1_capacity();
+        op_smc_stage.reset(&sp, &ss);
+        in = cruise_input();
+        in.v_ref_mps = 25.0; /* e = -5 m/s: s = -5, outside the layer */
+        op_smc_stage.controller(&sp, &ss, &in, &out);
+        CHECK_NEAR(out.F_N, 80.0 + 330.0 + m * (0.0 - 5.0 * (-5.0)) + m * 5.0, 1e-6);
+        CHECK(out.saturated == 1 && ss.I_m == 0.0); /* the integral only inside the layer */
+        /* inside the layer a held request stops the integral where the error pushes into the limit */
+        in.v_ref_mps = 20.5;
+        op_smc_stage.reset(&sp, &ss);
+        op_smc_stage.controller(&sp, &ss, &in, &out);
+        CHECK(ss.I_m < 0.0);
+        {
+            const op_real I1 = ss.I_m;
+            in.T_applied_Nm = ss.T_prev_Nm - 300.0;
+            op_smc_stage.controller(&sp, &ss, &in, &out);
+            CHECK(ss.I_m == I1);
+        }
+    }
+}
+
 /* The pedal map: the hold stops rolling back (a spring to the furthest point) and never pulls back. */
 static void test_pedal_hold(void)
 {
@@ -1423,6 +1550,7 @@ int main(void)
     test_brakes();
     test_arbitrate();
     test_allocation();
+    test_baselines();
     test_pedal_hold();
     OP_TEST_DONE();
 }

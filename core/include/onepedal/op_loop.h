@@ -1,7 +1,7 @@
 /**
  * @file op_loop.h
  * @brief The registry of stage kinds and the loop object: one stage per role
- *        (sensor, estimator, controller, actuator) with its params and state.
+ *        (sensor, estimator, controller, actuator, driver) with its params and state.
  *
  * Adding a stage kind: its header and C file (a field table, params/state
  * structs, reset and step), and one line in ::OP_STAGE_LIST. Nothing else in

@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-/** Real type of the whole core (one typedef, ARCHITECTURE principle 1). */
+/** Real type of the whole core (one typedef, docs/architecture.md, principle 1). */
 typedef double op_real;
 
 /** Status of a block or of a whole run. */
