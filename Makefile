@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: all setup run reproduce test test-c test-py test-docs bench docs docs-html clean
+.PHONY: all setup dev run reproduce test test-c test-py test-docs bench docs docs-html clean
 
 all: run
 
@@ -15,6 +15,13 @@ $(BIN)/python:
 # Build and install the package (C core + extension) with the test extras.
 setup: $(BIN)/python
 	$(BIN)/python -m pip install --quiet ".[test]"
+
+# For work on the core: an editable install whose C core is rebuilt (ninja, build/editable) at the next
+# `import onepedal` after an edit, instead of a reinstall. `make setup` installs the normal package again.
+dev: $(BIN)/python
+	$(BIN)/python -m pip install --quiet "scikit-build-core>=0.10" "nanobind>=2.0" "cmake>=3.18" ninja
+	$(BIN)/python -m pip install --quiet --no-build-isolation -Ceditable.rebuild=true -Ceditable.verbose=false \
+	  -Cbuild-dir=build/editable -e ".[test]"
 
 # Main job: rerun the paper's study and write the report.
 run: setup

@@ -40,6 +40,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import onepedal
+from onepedal.stages import names as stage_names
 from onepedal.checks import peak_slip
 from onepedal.cycles import CYCLES, load_cycle
 
@@ -655,8 +656,13 @@ CHECKS = {
 }
 
 
+#: Every registered controller gets the suites by being registered (raw passes a pedal's demand and tracks
+#: nothing: the pedal built-ins run it through their own checks).
+REGISTERED_LAWS = [c for c in stage_names("controller") if c != "raw"]
+
+
 @pytest.mark.parametrize("check", list(CHECKS))
-@pytest.mark.parametrize("controller", ["fcts", "fc"])
+@pytest.mark.parametrize("controller", REGISTERED_LAWS)
 @pytest.mark.parametrize("scenario", BUILTINS)
 def test_builtin_trace_invariant(scenario, controller, check):
     r = builtin_run(scenario, controller)
