@@ -659,6 +659,20 @@ def _open_study(p: Plan, out: Path, man: dict, resume: bool) -> tuple:
     return p, man
 
 
+def _dask_client(stack: Any, dask: str, workers: int) -> Any:
+    """A Dask client on the ExitStack: a LocalCluster on 127.0.0.1 for ``"local"``, else the scheduler's address."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError("a sweep on a Dask cluster needs dask.distributed: pip install 'onepedal[dask]' "
+                         "(or 'onepedal[all]')") from None
+    if dask == "local":
+        cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                   host="127.0.0.1", dashboard_address=None))
+        return stack.enter_context(Client(cluster))
+    return stack.enter_context(Client(dask))
+
+
 def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None = None, resume: bool = False,
           progress: bool | None = None, max_chunks: int | None = None) -> SweepResult:
     """Run a study and write it to a directory (docs/sweeps.md).
@@ -732,18 +746,9 @@ def sweep(spec: Any, out: Any, *, workers: int | None = None, dask: str | None =
         if not todo:
             pass
         elif dask:
-            try:
-                from dask.distributed import Client, LocalCluster, as_completed
-            except ImportError:
-                raise SweepError("a sweep on a Dask cluster needs dask.distributed: pip install 'onepedal[dask]' "
-                                 "(or 'onepedal[all]')") from None
+            from dask.distributed import as_completed
 
-            if dask == "local":
-                cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                           host="127.0.0.1", dashboard_address=None))
-                client = stack.enter_context(Client(cluster))
-            else:
-                client = stack.enter_context(Client(dask))
+            client = _dask_client(stack, dask, workers)
             t_exec[0] = time.perf_counter()
             futures = [client.submit(run_chunk, _task(p, c), pure=False) for c in todo]
             for fut in as_completed(futures):
