@@ -207,10 +207,79 @@ def test_a_law_for_one_axle_has_its_request_shared_by_the_motors():
     np.testing.assert_allclose(tr["torque_request2"][k], 1.5 * tr["torque_request"][k], rtol=1e-12)
 
 
-def test_the_observer_refuses_a_car_without_a_free_wheel():
-    with pytest.raises(ScenarioError) as exc:
-        load_scenario("paper-speed-sensors", AWD)
-    assert "powertrain.layout" in str(exc.value) and "free-rolling wheel" in str(exc.value)
+ESTIMATED = {"controller.mu_source": "estimated", "controller.slip_feedback": "capacity",
+             "estimator.friction.mu_prior": 0.5}
+
+
+def test_the_friction_fit_reads_both_axles_with_a_motor_on_each():
+    """awd-accel-ice with the friction estimator: both axles carry a force their inverters know; the fit finds the
+    ice from the prior 0.5 and FCTS's bound then holds both tires at mu_usable."""
+    r = onepedal.simulate("awd-accel-ice", overrides={**ESTIMATED, "estimator.kind": "friction"})
+    tr, sc = r.trace, r.scenario
+    k = tr["t"] >= 2.0
+    assert np.max(np.abs(tr["mu_hat"][k] - 0.15)) <= 0.005  # measured 0.150 from t = 2 s
+    assert r.metrics["time_past_peak_slip"] == 0.0
+    assert max(r.metrics["peak_mu_front"], r.metrics["peak_mu_rear"]) <= 1.01 * sc.controller.mu_usable
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.002, 0.01, 0.02])
+def test_the_observer_holds_the_speed_with_a_motor_on_each_axle(dt):
+    """No wheel rolls free: the observer reads an axle's wheel only while it is lightly loaded and the accelerometer
+    and GNSS carry the speed through the acceleration on ice. At every documented tick and three seeds the speed
+    estimate stays within 0.25 m/s (measured at most 0.142), mu_hat within 0.04 of the road from t = 3 s (0.029),
+    the tires past their peak slip at most 0.05 s (0.018)."""
+    for seed in (0, 1, 2):
+        over = {**ESTIMATED, "estimator.kind": "observer", "sensor.kind": "vehicle",
+                "controller.sample_time": dt, "sensor.vehicle.seed": seed}
+        r = onepedal.simulate("awd-accel-ice", overrides=over)
+        m, tr = r.metrics, r.trace
+        assert r.ok, (dt, seed, r.status)
+        assert m["speed_estimate_max_abs_error"] <= 0.25, (dt, seed, m["speed_estimate_max_abs_error"])
+        k = tr["t"] >= 3.0
+        assert np.max(np.abs(tr["mu_hat"][k] - 0.15)) <= 0.04, (dt, seed)
+        assert m["time_past_peak_slip"] <= 0.05, (dt, seed, m["time_past_peak_slip"])
+
+
+def test_without_gnss_both_axles_driven_the_fit_holds_and_says_so():
+    """Accelerating on ice with both axles driven and no GNSS, no wheel and no fix tells the speed: the filter's
+    speed variance grows, the friction fit holds (mu_conf falls to 0: the estimate is not being confirmed) and the
+    capacity slip feedback keeps the tires below their peak slip. The front-driven car's free rear keeps the fit
+    confirmed."""
+    over = {**ESTIMATED, "estimator.kind": "observer", "sensor.kind": "vehicle", "sensor.vehicle.gnss_rate": 0.0}
+    awd = onepedal.simulate("awd-accel-ice", overrides=over)
+    fwd = onepedal.simulate("awd-accel-ice", overrides={**over, "powertrain.layout": "fwd"})
+    assert awd.trace["mu_conf"][-1] < 0.05 and fwd.trace["mu_conf"][-1] > 0.9  # measured 0.00 and 0.99
+    assert awd.metrics["time_past_peak_slip"] == 0.0
+    assert max(awd.metrics["max_abs_slip_front"], awd.metrics["max_abs_slip_rear"]) < 0.0693  # measured 0.055
+
+
+def test_the_observer_with_the_powertrain_model_counts_both_motors():
+    """estimator.observer.powertrain_model = true with a motor on each axle: the model's force is both hubs' (one
+    hub's alone would read the other's force as a grade): the speed and the friction hold as without it."""
+    over = {**ESTIMATED, "estimator.kind": "observer", "sensor.kind": "vehicle",
+            "estimator.observer.powertrain_model": True}
+    r = onepedal.simulate("awd-accel-ice", overrides=over)
+    assert r.ok and r.metrics["speed_estimate_max_abs_error"] <= 0.25  # measured 0.078
+    k = r.trace["t"] >= 3.0
+    assert np.max(np.abs(r.trace["mu_hat"][k] - 0.15)) <= 0.04  # measured 0.011
+    # the flat road reads nearly flat once the filter has settled (measured 0.019 rad; one hub's torque alone: 0.047)
+    assert np.max(np.abs(r.trace["grade_hat"][r.trace["t"] >= 0.5])) < 0.03
+
+
+def test_awd_with_the_car_sensors_through_batch_and_the_closed_loop_fmu(tmp_path):
+    """The observer and the friction fit on both axles give the same numbers through simulate, simulate_batch
+    (bit for bit) and the closed-loop FMU."""
+    over = {**ESTIMATED, "estimator.kind": "observer", "sensor.kind": "vehicle"}
+    single = onepedal.simulate("awd-accel-ice", overrides=over, trace=True)
+    batch = onepedal.simulate_batch("awd-accel-ice", {"sensor.vehicle.seed": [0]}, overrides=over)
+    for k, v in single.metrics.items():
+        assert batch.metrics[k][0] == v or (np.isnan(v) and np.isnan(batch.metrics[k][0])), k
+    fmpy = pytest.importorskip("fmpy")
+    from onepedal import fmu as F
+    p = F.export_fmu("closed-loop", tmp_path / "awd-obs.fmu", scenario="awd-accel-ice", overrides=over, fmi=3)
+    last = fmpy.simulate_fmu(str(p), output_interval=0.01)[-1]
+    for k, v in single.metrics.items():
+        assert float(last[f"metrics.{k}"]) == pytest.approx(v, rel=1e-6, abs=1e-12), k
 
 
 def test_awd_through_batch_cli_and_the_closed_loop_fmu(tmp_path):

@@ -183,6 +183,12 @@ int32_t op_loop_driven_rear(const op_loop *L)
     return act && act->caps && (act->caps(&L->params[OP_ROLE_ACTUATOR]) & OP_CAP_DRIVE_REAR) != 0;
 }
 
+int32_t op_loop_drive_both(const op_loop *L)
+{
+    const op_stage *act = L->stage[OP_ROLE_ACTUATOR];
+    return act && act->caps && (act->caps(&L->params[OP_ROLE_ACTUATOR]) & OP_CAP_DRIVE_BOTH) != 0;
+}
+
 void op_loop_reset(op_loop *L)
 {
     int32_t r;

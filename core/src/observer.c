@@ -22,13 +22,13 @@ void op_observer_reset(const op_observer_params *p, op_observer_state *s)
     s->x_m = p->x0_m;
     s->gnss_x_prev = NAN;
     s->t0_s = 0.0;
-    s->t_brake_s = -INFINITY;
+    s->t_brake_s = s->t_busy_f_s = -INFINITY;
     s->wheel_used = 0;
     {
         /* Eqs 4-5 in the loop's axle frame: 'f' is the driven axle; driving the rear, its load gains what the
          * front's loses (the transfer terms change sign, lf and lr change places) */
         const op_real L = p->lf_m + p->lr_m, r = p->fr.r_w_m;
-        const int32_t rear = p->layout == 1;
+        const int32_t rear = p->fr.layout == OP_LAYOUT_RWD;
         s->ka = 0.5 * p->rho_kgpm3 * p->cd * p->area_m2;
         s->c_lt = rear ? -(p->m_kg * p->h_cg_m / L) : p->m_kg * p->h_cg_m / L;
         s->kf = p->m_kg * p->g_mps2 * (rear ? p->lf_m : p->lr_m) / L;
@@ -78,9 +78,9 @@ static void predict(const op_observer_params *p, op_observer_state *s, op_real a
     s->x_m += dt * s->x[0];
 }
 
-/* mu_hat and its confidence: the friction fit (op_friction.h) at the front load Fzf and cos(grade) cg. */
-static void fit_friction(const op_observer_params *p, op_observer_state *s, const op_meas *in, op_real Fzf, op_real cg,
-                         op_knowledge *out)
+/* mu_hat and its confidence: the friction fit (op_friction.h) at the model loads Fzf, Fzr and cos(grade) cg. */
+static void fit_friction(const op_observer_params *p, op_observer_state *s, const op_meas *in, op_real Fzf, op_real Fzr,
+                         op_real cg, op_knowledge *out)
 {
     if (in->t_s - s->t0_s >= p->warmup_s) {
         /* the fit reads the filtered speed: not before the filter has settled from its first guess, and
@@ -88,14 +88,18 @@ static void fit_friction(const op_observer_params *p, op_observer_state *s, cons
         const op_real vs = fabs(s->x[0]) > p->fr.v_slip_eps_mps ? fabs(s->x[0]) : p->fr.v_slip_eps_mps;
         const op_real q = sqrt(s->P[0] > 0.0 ? s->P[0] : 0.0) / vs / p->fit_slip_std;
         if (q <= 1.0) {
-            op_friction_update(&p->fr, &s->fr, in->t_s, in->omega_f_radps, s->x[0], in->T_hub_Nm, Fzf, cg,
-                               &out->mu_hat, &out->mu_conf);
+            op_friction_sample ax[2];
+            ax[OP_FRICTION_F].omega_radps = in->omega_f_radps;
+            ax[OP_FRICTION_F].T_hub_Nm = in->T_hub_Nm;
+            ax[OP_FRICTION_F].Fz_N = Fzf;
+            ax[OP_FRICTION_R].omega_radps = in->omega_r_radps;
+            ax[OP_FRICTION_R].T_hub_Nm = in->T_hub_r_Nm;
+            ax[OP_FRICTION_R].Fz_N = Fzr;
+            op_friction_update(&p->fr, &s->fr, in->t_s, s->x[0], ax, cg, &out->mu_hat, &out->mu_conf);
         } else {
             /* no sample: the window restarts when the speed is known again, the variance forgets */
-            s->fr.have_prev = 0;
-            s->fr.win_s = s->fr.win_F_Ns = s->fr.win_Fz_Ns = s->fr.win_fFz_Ns = 0.0;
-            out->mu_hat = s->fr.theta < p->fr.mu_lo ? p->fr.mu_lo : (s->fr.theta > p->fr.mu_hi ? p->fr.mu_hi : s->fr.theta);
-            out->mu_conf = 1.0 - s->fr.P / s->fr.P0;
+            op_friction_restart(&s->fr);
+            op_friction_output(&p->fr, &s->fr, &out->mu_hat, &out->mu_conf);
         }
         out->mu_conf /= 1.0 + q * q;
     } else {
@@ -104,8 +108,44 @@ static void fit_friction(const op_observer_params *p, op_observer_state *s, cons
     }
 }
 
+/* With a motor on each axle (op_observer.h): each axle's wheel is a speed measurement while its torque asks at most
+ * free_wheel_mu of its model load, and wheel_settle after; the slip that utilisation can cause on the least road
+ * adds to its noise, as an error held over wheel_settle (a variance density 2 sigma^2 wheel_settle: the same
+ * weight at any tick). */
+static void wheels_awd(const op_observer_params *p, op_observer_state *s, const op_meas *in, op_real am, op_real dt)
+{
+    static const op_real h_v[3] = {1.0, 0.0, 0.0};
+    const op_real r = p->fr.r_w_m;
+    const op_real slope = p->fr.B_model * p->fr.C_model * p->free_wheel_mu; /* the least road's slip stiffness */
+    op_real sg = s->x[1] / p->g_mps2, cg, Fa, a, Fz[2];
+    const op_real w[2] = {in->omega_f_radps, in->omega_r_radps};
+    const op_real T[2] = {in->T_hub_Nm, in->T_hub_r_Nm};
+    op_real *busy[2];
+    int i;
+    busy[0] = &s->t_busy_f_s;
+    busy[1] = &s->t_brake_s;
+    sg = sg > 1.0 ? 1.0 : (sg < -1.0 ? -1.0 : sg);
+    cg = sqrt(1.0 - sg * sg);
+    Fa = s->ka * s->x[0] * fabs(s->x[0]);
+    a = am - s->x[1] - s->x[2];
+    Fz[0] = -s->kfs * sg - Fa * s->krs + s->kf * cg - s->c_lt * a; /* Eqs 4-5 at the predicted state */
+    Fz[1] = s->kfs * sg + Fa * s->krs + s->kr * cg + s->c_lt * a;
+    s->wheel_used = 0;
+    for (i = 0; i < 2; ++i) {
+        const op_real util = Fz[i] > 0.0 && isfinite(T[i]) ? fabs(T[i]) / (r * Fz[i]) : INFINITY;
+        if (!(util <= p->free_wheel_mu)) *busy[i] = in->t_s;
+        if (in->t_s - *busy[i] > p->wheel_settle_s) {
+            const op_real sv = s->x[0] * util / slope; /* the speed error its slip can make [m/s] */
+            update(s, h_v, r * w[i] - s->x[0],
+                   0.5 * p->wheel_density * p->wheel_density / dt + 2.0 * sv * sv * p->wheel_settle_s / dt);
+            s->wheel_used |= i == 0 ? 2 : 1;
+        }
+    }
+}
+
 void op_observer_step(const op_observer_params *p, op_observer_state *s, const op_meas *in, op_knowledge *out)
 {
+    const int32_t awd = p->fr.layout == OP_LAYOUT_AWD;
     static const op_real h_v[3] = {1.0, 0.0, 0.0};
     const op_real r = p->fr.r_w_m;
     const op_real v_rear = r * in->omega_r_radps;
@@ -122,10 +162,12 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     } else {
         if (dt > 0.0) predict(p, s, am, dt);
         /* the rear wheel is a speed measurement while it rolls freely (op_observer.h): not while its
-         * brakes act and wheel_settle after, nor beyond the innovation gate */
+         * brakes act and wheel_settle after */
         if (isfinite(in->T_brake_r_Nm) && in->T_brake_r_Nm > p->free_wheel_torque_Nm) s->t_brake_s = in->t_s;
         s->wheel_used = 0;
-        if (dt > 0.0 && in->t_s - s->t_brake_s > p->wheel_settle_s) {
+        if (awd) {
+            if (dt > 0.0) wheels_awd(p, s, in, am, dt);
+        } else if (dt > 0.0 && in->t_s - s->t_brake_s > p->wheel_settle_s) {
             update(s, h_v, v_rear - s->x[0], 0.5 * p->wheel_density * p->wheel_density / dt); /* density^2 / (2 dt) */
             s->wheel_used = 1;
         }
@@ -144,12 +186,15 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     cg = sqrt(1.0 - sg * sg); /* cos(asin x): no sin/cos of the grade */
     Fa = s->ka * s->x[0] * fabs(s->x[0]);
     u = r * in->omega_r_radps / p->fr.v_roll_eps_mps;
-    if (p->use_model && dt > 0.0 && isfinite(in->T_hub_Nm) && isfinite(in->a_mps2) &&
-        fabs(op_tire_slip_i(r * in->omega_f_radps, s->x[0], p->fr.v_slip_eps_mps, 0, 0)) <= p->model_slip_gate) {
+    /* with a motor on each axle both hubs' torques drive the car, and both wheels must roll with it */
+    const op_real T_drive = awd ? in->T_hub_Nm + in->T_hub_r_Nm : in->T_hub_Nm;
+    if (p->use_model && dt > 0.0 && isfinite(T_drive) && isfinite(in->a_mps2) &&
+        fabs(op_tire_slip_i(r * in->omega_f_radps, s->x[0], p->fr.v_slip_eps_mps, 0, 0)) <= p->model_slip_gate &&
+        (!awd || fabs(op_tire_slip_i(r * in->omega_r_radps, s->x[0], p->fr.v_slip_eps_mps, 0, 0)) <= p->model_slip_gate)) {
         /* the powertrain model (Eqs 1, 3; op_observer.h): z = a_meas - u + k a_meas = (1 + k) b + k s */
         const op_real m = p->m_kg;
         const op_real roll = p->fr.f_roll * m * p->g_mps2 * cg * cg * (u / sqrt(1.0 + u * u)); /* both axles */
-        const op_real um = (in->T_hub_Nm / r - roll - Fa) / m;
+        const op_real um = (T_drive / r - roll - Fa) / m;
         const op_real z = am - um + s->kw * am;
         const op_real h_m[3] = {0.0, s->kw, 1.0 + s->kw};
         const op_real sa = p->acc_density * p->acc_density * 0.5 / dt; /* the reading's own noise per sample */
@@ -180,16 +225,13 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     out->Fz_f_N = Fzf;
     out->mu_peak = NAN; /* the road's friction is not measured */
     out->T_brake_r_Nm = in->T_brake_r_Nm;
-    fit_friction(p, s, in, Fzf, cg, out);
+    out->T_hub_r_Nm = in->T_hub_r_Nm;
+    out->Fz_r_N = Fzr;
+    fit_friction(p, s, in, Fzf, Fzr, cg, out);
 }
 
 static int32_t check_(const void *pv, const char **why)
 {
-    if (((const op_observer_params *)pv)->layout == 2) {
-        /* it reads the speed from the free axle's wheel: with a motor on each axle there is none */
-        if (why) *why = "powertrain.layout: 'awd' leaves no free-rolling wheel for estimator.kind = 'observer' to read the speed from; with a motor on each axle use the estimator 'ideal' or 'friction' with ideal sensing";
-        return OP_ERR_BAD_INPUT;
-    }
     const op_observer_params *p = (const op_observer_params *)pv;
     if (p->fr.mu_lo < p->fr.mu_hi) return OP_OK;
     if (why) *why = "estimator.friction.mu_lo: must be below estimator.friction.mu_hi";
@@ -209,6 +251,6 @@ static int32_t caps_(const void *p)
 
 const op_stage op_observer_stage = {
     "observer", OP_ROLE_ESTIMATOR,
-    "speed, acceleration, grade and accelerometer bias from the rear wheels, the accelerometer and the powertrain model (Kalman filter), model loads and forces, position with GNSS, and mu_hat",
+    "speed, acceleration, grade and accelerometer bias from the free wheels (with a motor on each axle: the lightly loaded ones), the accelerometer and the powertrain model (Kalman filter), model loads and forces, position with GNSS, and mu_hat",
     k_fields, OP_COUNT(k_fields), sizeof(op_observer_params), sizeof(op_observer_state),
     check_, reset_, 0, step_, 0, 0, 0, caps_, 0};

@@ -62,7 +62,7 @@ void op_sensors_reset(const op_sensors_params *p, op_sensors_state *s)
     s->gnss_count = 0;
     s->count[0] = s->count[1] = s->count[2] = 0;
     s->next_s[0] = s->next_s[1] = s->next_s[2] = 0.0;
-    s->hold[0] = s->hold[1] = s->hold[2] = s->hold[3] = 0.0;
+    s->hold[0] = s->hold[1] = s->hold[2] = s->hold[3] = s->hold[4] = 0.0;
     s->gnss_x_m = NAN;
     s->gnss_v_mps = NAN;
     s->grade_last = NAN;
@@ -135,6 +135,7 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     }
     s->acc[h] = in->a_mps2 + p->g_mps2 * s->sin_last;
     s->T[h] = in->T_hub_Nm;
+    s->T2[h] = in->T_hub_r_Nm;
     s->x[h] = in->x_m;
     s->v[h] = in->v_mps;
     s->head = (h + 1) % OP_SENSOR_MAX_DELAY;
@@ -155,6 +156,8 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     if (due(&s->count[2], &s->next_s[2], p->torque_rate_hz, in->t_s)) {
         j = back(s, lag(p->torque_delay_s, dt));
         s->hold[3] = s->T[j] * (1.0 + p->torque_gain_err) + noise(s, s->torque_sigma);
+        /* the rear inverter's own estimate (drawn after the front's: a car with one motor draws as before) */
+        if (p->layout == OP_LAYOUT_AWD) s->hold[4] = s->T2[j] * (1.0 + p->torque_gain_err) + noise(s, s->torque_sigma);
     }
     out->omega_f_radps = s->hold[0];
     out->omega_r_radps = s->hold[1];
@@ -169,11 +172,14 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     out->x_m = s->gnss_x_m;
     out->v_mps = s->gnss_v_mps;
     out->T_brake_r_Nm = in->T_brake_r_Nm; /* the brake system knows its own pressure */
+    /* the 'r' hub: its inverter's estimate with a motor on each axle, else its brake's pressure alone */
+    out->T_hub_r_Nm = p->layout == OP_LAYOUT_AWD ? s->hold[4] : in->T_hub_r_Nm;
     /* what no sensor of the car gives */
     out->grade_rad = NAN;
     out->Fa_N = NAN;
     out->Fx_r_N = NAN;
     out->Fz_f_N = NAN;
+    out->Fz_r_N = NAN;
     out->mu_peak = NAN;
     out->mu_hat = NAN;
     out->mu_conf = NAN;

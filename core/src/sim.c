@@ -301,6 +301,10 @@ void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr)
     tr->Fz_f_N = rear ? o->Fz_r_N : o->Fz_f_N;
     tr->mu_peak = (rear ? pr->pm.vp.D_r : pr->pm.vp.D_f) * pr->env.mu_scale;
     tr->T_brake_r_Nm = fabs(rear ? o->Fbrk_f_Nm : o->Fbrk_r_Nm);
+    /* the 'r' axle's hub: its motor's torque with a motor on each axle, less its brake's (the brake acts against
+     * the wheel's motion: Fbrk carries its sign) */
+    tr->T_hub_r_Nm = (pr->pm.drive2 != 0.0 ? y[OP_T2] : 0.0) - (rear ? o->Fbrk_f_Nm : o->Fbrk_r_Nm);
+    tr->Fz_r_N = rear ? o->Fz_f_N : o->Fz_r_N;
     tr->mu_hat = NAN; /* estimates come from an estimator stage */
     tr->mu_conf = NAN;
 }

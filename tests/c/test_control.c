@@ -578,6 +578,54 @@ static void test_friction_estimator(void)
     CHECK(kn.v_mps == 20.0 && kn.Fz_f_N == 5000.0);
 }
 
+/* With a motor on each axle the fit reads the rear axle too (op_friction.h): a rear tire carrying a force the
+ * rear inverter knows, the front rolling free, tells the road's D; with one motor the same rear force (a
+ * friction brake's, whose torque the fit does not trust) leaves the prior. Both axles loaded: the one D. */
+static void test_friction_fit_rear_axle(void)
+{
+    int layout;
+    for (layout = OP_LAYOUT_FWD; layout <= OP_LAYOUT_AWD; layout += OP_LAYOUT_AWD) {
+        int both;
+        for (both = 0; both <= 1; ++both) {
+            op_friction_params p;
+            op_friction_state s;
+            op_knowledge kn;
+            int i;
+            const double v = 20.0, Fzf = 6000.0, Fzr = 4000.0, D = 0.3, slip = 0.03;
+            memset(&p, 0, sizeof p);
+            p.r_w_m = 0.282; p.J_w_kgm2 = 3.264; p.f_roll = 0.015; p.v_roll_eps_mps = 0.1; p.v_slip_eps_mps = 0.1;
+            p.B_model = 25.0; p.C_model = 1.5; p.mu_prior = 0.5; p.mu_prior_std = 0.5; p.mu_noise = 0.05;
+            p.window_s = 0.01; p.memory_s = 0.3; p.min_excitation = 0.05; p.min_speed_mps = 1.0; p.jump = 0.2;
+            p.mu_lo = 0.05; p.mu_hi = 1.5; p.layout = layout;
+            op_friction_reset(&p, &s);
+            for (i = 0; i < 200; ++i) {
+                op_meas m;
+                const double wl = (v / (1.0 - slip)) / p.r_w_m, w0 = v / p.r_w_m; /* loaded, free */
+                const double f = sin(p.C_model * atan(p.B_model * slip));
+                const double wf = both ? wl : w0;
+                const double uf = p.r_w_m * wf / p.v_roll_eps_mps, ur = p.r_w_m * wl / p.v_roll_eps_mps;
+                memset(&m, 0, sizeof m);
+                m.t_s = 0.01 * i;
+                m.v_mps = v;
+                m.omega_f_radps = wf;
+                m.omega_r_radps = wl;
+                m.Fz_f_N = Fzf;
+                m.Fz_r_N = Fzr;
+                m.T_hub_Nm = (both ? p.r_w_m * D * f * Fzf : 0.0) + p.r_w_m * p.f_roll * Fzf * (uf / sqrt(1.0 + uf * uf));
+                m.T_hub_r_Nm = p.r_w_m * D * f * Fzr + p.r_w_m * p.f_roll * Fzr * (ur / sqrt(1.0 + ur * ur));
+                op_friction_step(&p, &s, &m, &kn);
+            }
+            if (layout == OP_LAYOUT_AWD || both) {
+                CHECK_NEAR(kn.mu_hat, D, 1e-4);
+                CHECK(kn.mu_conf > 0.9);
+            } else {
+                CHECK_NEAR(kn.mu_hat, p.mu_prior, 1e-12); /* the front's f = 0: no update */
+                CHECK(kn.mu_conf < 0.5);
+            }
+        }
+    }
+}
+
 /* The friction fit's samples are windows of a physical length: exact readings of a loaded tire (slip 0.03)
  * for 1 s, from a prior well off, at ticks of 1, 10, 20 and 40 ms (the last two longer than the 10 ms
  * window, each tick a window of its own weighted by its length) leave the same confidence: the information
@@ -1592,6 +1640,7 @@ int main(void)
     test_sensor_long_delays();
     test_fcts_fallback();
     test_friction_fit_window();
+    test_friction_fit_rear_axle();
     test_observer_braked_wheel();
     test_observer_tick_independent();
     test_observer_model_update_closed_form();

@@ -19,6 +19,12 @@
  * to the model factors; with a wrong B the low-slip samples are biased (the slope B C D does not
  * separate B from D) and the near-peak samples, which dominate the fit by their larger f, are not.
  *
+ * With a motor on each axle (powertrain.layout = "awd") the rear axle carries a force the car knows (its
+ * inverter's torque estimate, less its brake's) and the fit reads it too: each window gives one sample per
+ * axle, from that axle's hub torque, wheel speed and load (the same road under both: one mu_max). A free
+ * axle's force is its friction brake's alone, whose torque from the brake pressure carries the pads'
+ * friction coefficient (tens of percent): the fit does not read it.
+ *
  * Outputs: knowledge mu_hat (clamped to [mu_lo, mu_hi]) and mu_conf = 1 - P/P0 in [0, 1], held
  * between windows.
  */
@@ -46,6 +52,8 @@ extern "C" {
       "model Magic Formula B") \
     X(real, C_model, "tire.C*estimator.model_C_factor", "-", 0.0, 4.0, OP_OPEN_LO, "", OP_NO_DEFAULT, "", "", \
       "model Magic Formula C") \
+    X(int, layout, "powertrain.layout", "-", 0, 2, 0, "fwd,rwd,awd", OP_NO_DEFAULT, "", "", \
+      "the driven axles: with a motor on each the fit reads both axles") \
     X(real, mu_prior, "estimator.friction.mu_prior", "-", 0.0, 1.5, OP_OPEN_LO, "", 0.5, "assumption: the paper's low-friction road (D = 0.5); the capacity slip feedback guards the ticks before the first update", "", \
       "friction estimator: mu_hat before the first update")  \
     X(real, mu_prior_std, "estimator.friction.mu_prior_std", "-", 0.0, 10.0, OP_OPEN_LO, "", 0.5, "assumption: the prior says little (roads range 0.1-1.2)", "", \
@@ -69,12 +77,21 @@ extern "C" {
 
 typedef struct { OP_FRICTION_FIELDS(OP_STAGE_MEMBER) } op_friction_params;
 
+/** One axle's part of the fit: its last sample and its integrals over the open window. */
+typedef struct {
+    op_real omega_prev_radps, T_prev_Nm, slip_prev, Fz_prev_N; /**< last sample */
+    op_real win_omega0_radps; /**< the wheel speed at the window's start */
+    op_real win_F_Ns, win_Fz_Ns, win_fFz_Ns; /**< integrals over the window: (T - roll) / r, F_z, f F_z */
+} op_friction_axle;
+
+/** The axles the fit can read: the loop's 'f' (driven) and 'r'. */
+enum { OP_FRICTION_F = 0, OP_FRICTION_R = 1 };
+
 typedef struct {
     int32_t have_prev;  /**< 1 after the first sample */
-    op_real t_prev_s, omega_prev_radps, T_prev_Nm, slip_prev, Fz_prev_N; /**< last sample */
+    op_real t_prev_s;   /**< time of the last sample */
     op_real win_s;      /**< time gathered in the open window [s] */
-    op_real win_omega0_radps; /**< omega_f at the window's start */
-    op_real win_F_Ns, win_Fz_Ns, win_fFz_Ns; /**< integrals over the window: (T - roll) / r, F_zf, f F_zf */
+    op_friction_axle ax[2]; /**< the 'f' axle's, and the 'r' axle's with a motor on each axle */
     op_real theta;      /**< the fit's mu_max */
     op_real P;          /**< its variance (in units of mu_noise^2) */
     op_real P0;         /**< the prior's */
@@ -82,16 +99,29 @@ typedef struct {
     op_real inv_r, r_per_veps;       /**< 1 / r_w, r_w / v_roll_eps (set by reset) */
 } op_friction_state;
 
+/** What the fit reads of one axle at a tick. */
+typedef struct {
+    op_real omega_radps; /**< its wheel speed [rad/s] */
+    op_real T_hub_Nm;    /**< the torque its hub gets [N m] */
+    op_real Fz_N;        /**< its load [N] */
+} op_friction_sample;
+
 extern const op_stage op_friction_stage;
 
 void op_friction_reset(const op_friction_params *p, op_friction_state *s);
 void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out);
 
-/** One tick of the fit from the channels it reads (for estimators that compute v and F_zf themselves).
+/** One tick of the fit from the channels it reads (for estimators that compute v and the loads themselves).
+ *  @param ax the 'f' axle's sample and the 'r' axle's (read only with a motor on each axle)
  *  @param cos_grade cosine of the road slope (the rolling resistance's share of the load) [-] */
-void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real omega_f_radps,
-                        op_real v_mps, op_real T_hub_Nm, op_real Fz_f_N, op_real cos_grade, op_real *mu_hat,
-                        op_real *mu_conf);
+void op_friction_update(const op_friction_params *p, op_friction_state *s, op_real t_s, op_real v_mps,
+                        const op_friction_sample ax[2], op_real cos_grade, op_real *mu_hat, op_real *mu_conf);
+
+/** The fit's output without a sample: mu_hat clamped to [mu_lo, mu_hi], mu_conf = 1 - P/P0. */
+void op_friction_output(const op_friction_params *p, const op_friction_state *s, op_real *mu_hat, op_real *mu_conf);
+
+/** No sample this tick: the open window is dropped and the next sample starts a new one. */
+void op_friction_restart(op_friction_state *s);
 
 /** ::op_field initializer of a friction row inside another estimator's params (member `fr`). */
 #define OP_STAGE_FRICTION_FIELD(type, name, key, unit, lo, hi, open, choices, def, source, when, desc) \

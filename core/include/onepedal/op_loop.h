@@ -117,6 +117,8 @@ int32_t op_loop_check(const op_loop *L);
 /** 1 where the loop's actuator drives the car's rear axle (its OP_CAP_DRIVE_REAR): the loop's axle frame then names
  *  the rear 'f' (op_ctrl_input.driven_rear); 0 on the paper's front-driven car. */
 int32_t op_loop_driven_rear(const op_loop *L);
+/** 1 where the loop's actuator has a motor on each axle (its OP_CAP_DRIVE_BOTH: op_ctrl_input.drive_both). */
+int32_t op_loop_drive_both(const op_loop *L);
 /** op_loop_check, telling what failed: @p role the role (-1: none), @p why a static sentence (the key
  *  and the reason; NULL when the structure itself is wrong). Either pointer may be NULL. */
 int32_t op_loop_check_why(const op_loop *L, int32_t *role, const char **why);

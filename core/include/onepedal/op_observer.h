@@ -18,7 +18,12 @@
  *     above free_wheel_torque) and for wheel_settle after. (An innovation gate was tried and
  *     dropped: it also rejects the wheel when the grade changes faster than the filter's walk, and the
  *     estimate then drifts.) The speed's variance grows meanwhile with the accelerometer's noise and
- *     the grade's walk;
+ *     the grade's walk. With a motor on each axle (powertrain.layout = "awd") no wheel rolls free: each
+ *     axle's wheel is a measurement while its hub torque asks little of its load (|T_hub| / (r F_z) at
+ *     most free_wheel_mu, the least road: the tire then stays in its linear range on any road) and
+ *     wheel_settle after, with the slip that utilisation can cause on the least road
+ *     (v |T_hub| / (r F_z B C free_wheel_mu)) added to its noise. While the axles drive or brake harder
+ *     the accelerometer (and the GNSS) carries the speed, as through an ABS event;
  *   - noise as densities (white up to half the tick rate: a variance density^2 / (2 dt) per sample),
  *     so the filter weighs a second of samples the same at any tick;
  *   - the powertrain model (estimator.observer.powertrain_model): with the wheels rolling with the car
@@ -33,7 +38,7 @@
  * - Position: the integral of the speed from initial.x0, pulled towards each GNSS fix (delay-compensated).
  * - Aero force 0.5 rho Cd A v|v| (no wind is known), axle loads of Eqs 4-5 at the estimated grade,
  *   aero force and acceleration, the free rear wheel's rolling resistance as its force.
- * - mu_hat and mu_conf: the friction fit of op_friction.h on the estimated speed and front load. The
+ * - mu_hat and mu_conf: the friction fit of op_friction.h on the estimated speed and the model loads. The
  *   fit does not update while the speed is too uncertain to tell the slip (sqrt(P_vv) / |v| above
  *   fit_slip_std): mu_hat holds its last value and mu_conf is the fit's own times
  *   1 / (1 + (slip std / fit_slip_std)^2), so a controller sees that the estimate is not being
@@ -57,8 +62,6 @@ extern "C" {
       "model CG to rear axle")                      \
     X(real, h_cg_m, "vehicle.h_cg", "m", 0.0, 5.0, 0, "", OP_NO_DEFAULT, "", "", \
       "model CG height")                                  \
-    X(int, layout, "powertrain.layout", "-", 0, 2, 0, "fwd,rwd,awd", OP_NO_DEFAULT, "", "", \
-      "the driven axle: whose load the model gives the friction fit, and which wheel rolls free for the speed") \
     X(real, h_a_m, "vehicle.h_a", "m", 0.0, 10.0, 0, "", OP_NO_DEFAULT, "", "", \
       "model height of the aero force")                     \
     X(real, cd, "vehicle.cd", "-", 0.0, 3.0, 0, "", OP_NO_DEFAULT, "", "", \
@@ -89,6 +92,8 @@ extern "C" {
       "observer: noise density of r omega_r as a speed measurement (a variance density^2 / (2 dt) per tick)") \
     X(real, free_wheel_torque_Nm, "estimator.observer.free_wheel_torque", "N*m", 0.0, 1e4, 0, "", 20.0, "assumption: about the rear axle's rolling resistance torque; on ice (D 0.15) 20 N*m of brake slips the wheel by about 0.2 % of the speed (slope B C D)", "", \
       "observer: above this rear friction-brake torque the rear wheel is not a speed measurement (the brake system's own pressure)") \
+    X(real, free_wheel_mu, "estimator.observer.free_wheel_mu", "-", 0.0, 1.0, OP_OPEN_LO, "", 0.05, "assumption: estimator.friction.mu_lo's default, the least road (about 0.05): an axle asked for no more rolls within the tire's linear range on any road, its slip below 1 / (B C) (0.027 for B 25, C 1.5)", "powertrain.layout=awd", \
+      "observer: with a motor on each axle, an axle's wheel is a speed measurement while its torque asks no more than this of its load (|T_hub| / (r F_z)); its slip, up to that utilisation over B C free_wheel_mu, adds to its variance") \
     X(real, wheel_settle_s, "estimator.observer.wheel_settle", "s", 0.0, 10.0, 0, "", 0.3, "assumption: a released wheel spins back up to the car's speed within a few tenths of a second (an ABS cycle is about 0.1 s)", "", \
       "observer: the rear wheel is used again this long after its brakes release") \
     X(real, fit_slip_std, "estimator.observer.fit_slip_std", "-", 0.0, 1.0, OP_OPEN_LO, "", 0.01, "assumption: a seventh of the tire's peak slip (0.069 for B 25, C 1.5): beyond it the slip the fit reads is more speed error than slip", "", \
@@ -117,8 +122,10 @@ typedef struct {
     op_real t0_s;          /**< time of the first sample */
     op_real ka, c_lt, kf, kr, kfs, krs; /**< model constants, set by reset: 0.5 rho Cd A; m h / L; m g lr / L, m g lf / L; m h g / L twice */
     op_real kw;            /**< 2 J / (r^2 m): the wheels' share of the acceleration */
-    op_real t_brake_s;     /**< last time the rear brakes acted above free_wheel_torque (-inf: never) */
-    int32_t wheel_used;    /**< 1 when the last tick used the rear wheel */
+    op_real t_brake_s;     /**< last time the 'r' axle's wheel was not free: its brakes above free_wheel_torque, or with
+                                a motor on each axle its utilisation above free_wheel_mu (-inf: never) */
+    op_real t_busy_f_s;    /**< with a motor on each axle, the same for the 'f' axle (-inf: never) */
+    int32_t wheel_used;    /**< 1 when the last tick used a wheel (bit 0: the 'r' axle's, bit 1: the 'f' axle's) */
     op_friction_state fr;  /**< the friction fit */
 } op_observer_state;
 

@@ -77,9 +77,7 @@ typedef struct {
     X(zeta, "-")                                                               \
     X(layout, "-")
 
-/** The driven axles (op_powertrain_params.layout): the motor drives the front axle (the paper's car) or the rear;
- *  all-wheel drive: a motor on each (T on the front, T2 on the rear). */
-enum { OP_LAYOUT_FWD = 0, OP_LAYOUT_RWD = 1, OP_LAYOUT_AWD = 2 };
+/* The driven axles: OP_LAYOUT_FWD, _RWD, _AWD (op_types.h: the stages read the layout too). */
 
 typedef struct {
     op_real omega_n_radps; /**< natural frequency of Eq. 10 [rad/s] */

@@ -59,6 +59,8 @@ extern "C" {
       "accelerometer mounting pitch")  \
     X(real, torque_gain_err, "sensor.vehicle.torque_gain_error", "-", -0.5, 0.5, 0, "", 0.02, "assumption: an inverter's torque estimate to 2 %", "", \
       "relative error of the motor torque estimate") \
+    X(int, layout, "powertrain.layout", "-", 0, 2, 0, "fwd,rwd,awd", OP_NO_DEFAULT, "", "", \
+      "the driven axles: with a motor on each the rear inverter's torque estimate too (its own noise, the front's gain error and rate)") \
     X(real, torque_density, "sensor.vehicle.torque_noise_density", "N*m/sqrt(Hz)", 0.0, 100.0, 0, "", 0.7071067811865476, "assumption: about 0.2 % of the 2500 N*m range per sample at 100 Hz (5 N*m: 0.71 N*m/sqrt(Hz))", "", \
       "noise density of the torque estimate, one-sided, white up to half the sample rate: std per sample density * sqrt(rate / 2), the rate sensor.vehicle.torque_rate or the controller's") \
     X(real, wheel_rate_hz, "sensor.vehicle.wheel_rate", "Hz", 0.0, 1e5, 0, "", 100.0, "assumption: the ABS unit times the encoders' edges over 10 ms and sends the wheel speeds every 10 ms, whatever the controller's tick (at a tick of 10 ms or longer: every tick)", "", \
@@ -91,11 +93,12 @@ typedef struct {
     op_real t_s[OP_SENSOR_MAX_DELAY];       /**< delay line: time, both wheel speeds, acceleration + g sin, torque, x, v */
     op_real wf[OP_SENSOR_MAX_DELAY], wr[OP_SENSOR_MAX_DELAY], acc[OP_SENSOR_MAX_DELAY];
     op_real T[OP_SENSOR_MAX_DELAY], x[OP_SENSOR_MAX_DELAY], v[OP_SENSOR_MAX_DELAY];
+    op_real T2[OP_SENSOR_MAX_DELAY];        /**< the 'r' hub's torque (a motor on each axle only) */
     op_real gnss_next_s;                    /**< time of the next GNSS fix */
     int64_t gnss_count;                     /**< fixes taken (the next is due at count / rate) */
     int64_t count[3];                       /**< samples taken by the wheels, the accelerometer, the torque estimate */
     op_real next_s[3];                      /**< time of each one's next sample (count / rate) */
-    op_real hold[4];                        /**< the held samples: omega_f, omega_r, a, T */
+    op_real hold[5];                        /**< the held samples: omega_f, omega_r, a, T, T of the 'r' hub */
     op_real gnss_x_m, gnss_v_mps;           /**< the last fix (held) */
     op_real acc_sigma;                      /**< the accelerometer's noise per sample (from its density and rate) */
     op_real torque_sigma;                   /**< the torque estimate's noise per sample (from its density and rate) */

@@ -26,6 +26,10 @@ typedef enum {
     OP_ERR_BUFFER = 5       /**< the trace buffer is too small for the requested decimation */
 } op_status;
 
+/** The driven axles (powertrain.layout, a row of the plant's and of every stage that reads it): the motor drives
+ *  the front axle (the paper's car) or the rear; all-wheel drive: a motor on each (T on the front, T2 on the rear). */
+enum { OP_LAYOUT_FWD = 0, OP_LAYOUT_RWD = 1, OP_LAYOUT_AWD = 2 };
+
 /** pi (M_PI is not part of C99). */
 #define OP_PI 3.14159265358979323846
 
