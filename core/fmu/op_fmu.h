@@ -39,13 +39,15 @@ typedef enum { OP_FMU_CLOSED_LOOP = 0, OP_FMU_PLANT = 1, OP_FMU_CONTROLLER = 2, 
     X(env_grade, "rad", 0.0, "road slope, grade offset included (read only with fmu.environment = 1: inputs)")     \
     X(env_wind, "m/s", 0.0, "wind speed, positive = head wind (fmu.environment = 1)")                             \
     X(env_aero_factor, "-", 1.0, "aero force multiplier (fmu.environment = 1)")                                   \
-    X(env_mu_scale, "-", 1.0, "road friction scale on tire D (fmu.environment = 1)")
+    X(env_mu_scale, "-", 1.0, "road friction scale on tire D (fmu.environment = 1)")                            \
+    X(env_curvature, "1/m", 0.0, "curvature of the path the car follows (fmu.environment = 1; 0: a straight road)")
 
 /** Plant FMU outputs (at the communication point): these trace columns (names, units and descriptions
  *  of op_sim.h), then the extras below. */
 #define OP_FMU_PLANT_TRACE(X)                                                                                 \
     X(x) X(v) X(omega_f) X(omega_r) X(a) X(torque) X(torque2) X(Fx_f) X(Fx_r) X(Fz_f) X(Fz_r) X(mu_f) X(mu_r) X(slip_f) \
-    X(slip_r) X(Fa) X(grade) X(wind) X(aero_factor) X(mu_scale) X(mu_road)
+    X(slip_r) X(Fa) X(grade) X(wind) X(aero_factor) X(mu_scale) X(mu_road) X(kappa) X(Fy_f) X(Fy_r) X(mu_comb_f) \
+    X(mu_comb_r)
 #define OP_FMU_PLANT_EXTRA(X)                                                                                 \
     X(T_hub, "N*m", "the powertrain's torque less the driven axle's friction brake's (what a brake pressure sensor gives; the front on the paper's car)") \
     X(Fx_r_free, "N", "the free axle's force less its friction brake's B/r: its free-rolling resistance (the rear on the paper's car)") \
@@ -67,6 +69,7 @@ typedef enum { OP_FMU_CLOSED_LOOP = 0, OP_FMU_PLANT = 1, OP_FMU_CONTROLLER = 2, 
     X(Fz_f, "N", 0.0, "front axle load (ideal sensing only)")                                                     \
     X(Fz_r, "N", 0.0, "rear axle load (ideal sensing only; the driven axle's where the motor drives the rear)")   \
     X(mu_road, "-", 0.0, "peak friction the road offers (ideal sensing only)")                                    \
+    X(kappa, "1/m", 0.0, "curvature of the path at the car (the map's; 0 on a straight road)")                   \
     X(ref_x, "m", 0.0, "reference position (read only with fmu.reference = 1: inputs)")                           \
     X(ref_v, "m/s", 0.0, "reference speed (fmu.reference = 1)")                                                   \
     X(ref_a, "m/s^2", 0.0, "reference acceleration (fmu.reference = 1)")                                          \

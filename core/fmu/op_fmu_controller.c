@@ -48,6 +48,7 @@ static void ctrl_truth(const op_fmu *m, int32_t k, op_truth *tr)
     /* the 'r' hub: the rear motor's torque with a motor on each axle, less the brake (rolling forward) */
     tr->T_hub_r_Nm = (op_loop_drive_both(&m->loop) ? u[OP_FMU_CI_torque2] : 0.0) - fabs(m->io.ao.T_brake_r_Nm);
     tr->Fz_r_N = rear ? u[OP_FMU_CI_Fz_f] : u[OP_FMU_CI_Fz_r];
+    tr->kappa_1pm = u[OP_FMU_CI_kappa];
     tr->mu_hat = NAN;
     tr->mu_conf = NAN;
 }

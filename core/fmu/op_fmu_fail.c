@@ -21,5 +21,6 @@ const char *op_fmu_status_text(int32_t st)
     return st == OP_ERR_NONFINITE ? "a state became NaN or inf"
            : st == OP_ERR_DIVERGED ? "the speed or a wheel speed left its sane range (sim.v_max)"
            : st == OP_ERR_WHEEL_LIFT ? "an axle load became negative (a wheel lifted: outside the model)"
-                                     : "the run failed";
+           : st == OP_ERR_OFF_PATH ? "the curve asked an axle for more lateral force than its friction (the car left the path: outside the model)"
+                                   : "the run failed";
 }

@@ -8,7 +8,7 @@
 #include <string.h>
 
 /* The slots of the signals (as the exporter numbers them: _SLOTS in src/onepedal/fmu.py). */
-enum { OP_SLOT_REF = 0, OP_SLOT_GRADE, OP_SLOT_WIND, OP_SLOT_AERO, OP_SLOT_MU, OP_SLOT_PEDAL, OP_N_SLOTS };
+enum { OP_SLOT_REF = 0, OP_SLOT_GRADE, OP_SLOT_WIND, OP_SLOT_AERO, OP_SLOT_MU, OP_SLOT_PEDAL, OP_SLOT_CURV, OP_N_SLOTS };
 
 /* The reader's state across the lines: what was read so far and the signal whose knots follow. */
 typedef struct {
@@ -271,6 +271,7 @@ static int32_t split_signals(const op_fmu_reader *r)
     sig[OP_SLOT_AERO] = &m->prof.aero_factor;
     sig[OP_SLOT_MU] = &m->prof.mu_scale;
     sig[OP_SLOT_PEDAL] = &m->prof.pedal;
+    sig[OP_SLOT_CURV] = &m->prof.curvature_1pm;
     /* rearrange into [s of every slot ...][y of every slot ...] per slot: copy through a scratch */
     split = (op_real *)calloc((size_t)(2 * (r->used > 0 ? r->used : 1)), sizeof(op_real));
     if (!split) return op_fmu_fail(m, "%s: out of memory for the signals", r->path);

@@ -25,7 +25,7 @@ static void plant_env(op_fmu *m)
     op_plant_run *pr = &m->plant;
     if (m->env_from_inputs) {
         op_plant_run_set_env(pr, m->u[OP_FMU_PI_env_grade], m->u[OP_FMU_PI_env_wind], m->u[OP_FMU_PI_env_aero_factor],
-                             m->u[OP_FMU_PI_env_mu_scale]);
+                             m->u[OP_FMU_PI_env_mu_scale], m->u[OP_FMU_PI_env_curvature]);
     } else {
         const op_profiles *p = &m->prof;
         const op_real t = m->time_s, x = pr->y[OP_X];
@@ -38,7 +38,10 @@ static void plant_env(op_fmu *m)
         s[0] = &p->grade_rad; s[1] = &p->wind_mps; s[2] = &p->aero_factor; s[3] = &p->mu_scale;
         c[0] = &m->cur.grade; c[1] = &m->cur.wind; c[2] = &m->cur.aero; c[3] = &m->cur.mu;
         for (i = 0; i < 4; ++i) v[i] = s[i]->by == OP_BY_POSITION ? op_signal_eval(s[i], c[i], x, 0) : op_signal_eval(s[i], c[i], t, last);
-        op_plant_run_set_env(pr, v[0] + p->grade_offset_rad, v[1], v[2], v[3]);
+        const op_real kap = p->curvature_1pm.n == 0 ? 0.0
+                            : p->curvature_1pm.by == OP_BY_POSITION ? op_signal_eval(&p->curvature_1pm, &m->cur.curv, x, 0)
+                                                                   : op_signal_eval(&p->curvature_1pm, &m->cur.curv, t, last);
+        op_plant_run_set_env(pr, v[0] + p->grade_offset_rad, v[1], v[2], v[3], kap);
     }
 }
 
@@ -50,6 +53,7 @@ static int32_t plant_start(op_fmu *m)
     op_cursor_reset(&m->cur.wind);
     op_cursor_reset(&m->cur.aero);
     op_cursor_reset(&m->cur.mu);
+    op_cursor_reset(&m->cur.curv);
     plant_env(m);
     st = op_plant_run_eval(&m->plant);
     plant_outputs(m);
@@ -68,7 +72,8 @@ static int32_t plant_take_inputs(op_fmu *m, op_real t_s)
         const op_env before = pr->env;
         plant_env(m);
         if (before.grade_rad != pr->env.grade_rad || before.v_wind_mps != pr->env.v_wind_mps ||
-            before.aero_factor != pr->env.aero_factor || before.mu_scale != pr->env.mu_scale)
+            before.aero_factor != pr->env.aero_factor || before.mu_scale != pr->env.mu_scale ||
+            before.kappa_1pm != pr->env.kappa_1pm)
             (void)op_plant_run_eval(pr); /* the inputs of this point changed since it was evaluated */
     }
     if (!isfinite(u[OP_FMU_PI_torque_request]) || !isfinite(u[OP_FMU_PI_torque_request2]) ||

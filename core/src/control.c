@@ -150,13 +150,54 @@ static op_real rear_load(const op_ctrl_model *m, const op_grade_cache *g, op_rea
     return Fz_r > 0.0 ? Fz_r : 0.0;
 }
 
+void op_ctrl_lateral(const op_ctrl_model *m, const op_ctrl_input *in, op_real *Fy_f_N, op_real *Fy_r_N)
+{
+    const op_real kap = in->k.kappa_1pm;
+    *Fy_f_N = *Fy_r_N = 0.0;
+    if (m->lateral && kap != 0.0 && isfinite(kap) && isfinite(in->k.v_mps)) {
+        /* the steady single-track model (op_plant.h): F_yf l_f = F_yr l_r, F_yf + F_yr = m v^2 kappa; the loop's
+         * 'f' axle is the car's rear where the motor drives the rear */
+        const op_real may = m->m_kg * in->k.v_mps * in->k.v_mps * kap / (m->lf_m + m->lr_m);
+        const op_real Ff = may * m->lr_m, Fr = may * m->lf_m;
+        *Fy_f_N = in->driven_rear ? Fr : Ff;
+        *Fy_r_N = in->driven_rear ? Ff : Fr;
+    }
+}
+
+op_real op_ctrl_axle_capacity(op_real mu, op_real Fz_N, op_real Fy_N)
+{
+    const op_real c = mu * Fz_N;
+    if (Fy_N == 0.0) return c;
+    return fabs(c) > fabs(Fy_N) ? sqrt(c * c - Fy_N * Fy_N) : 0.0; /* the friction ellipse (op_plant.h) */
+}
+
+/* Both axles' capacities with the curve's lateral forces (1: the path curves and the law counts it); 0 where
+ * the road is straight or the law does not count it, and the caller keeps the straight road's expressions. */
+static int32_t curve_caps(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, op_real Fz_f_N,
+                          op_real mu, op_real *cf_N, op_real *cr_N)
+{
+    op_real Fyf, Fyr;
+    op_ctrl_lateral(m, in, &Fyf, &Fyr);
+    if (Fyf == 0.0 && Fyr == 0.0) return 0;
+    *cf_N = op_ctrl_axle_capacity(mu, Fz_f_N > 0.0 ? Fz_f_N : 0.0, Fyf);
+    *cr_N = op_ctrl_axle_capacity(mu, rear_load(m, g, Fz_f_N > 0.0 ? Fz_f_N : 0.0), Fyr);
+    return 1;
+}
+
 void op_ctrl_bounds(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, const op_ctrl_demand *d,
                     op_real mu, op_real *lo_N, op_real *hi_N)
 {
     const op_real Fz_f = d->Fz_f_N > 0.0 ? d->Fz_f_N : 0.0; /* a lifted wheel gives no capacity */
+    op_real cf, cr;
     if (!isfinite(mu)) {
         *lo_N = -INFINITY;
         *hi_N = INFINITY;
+        return;
+    }
+    if (curve_caps(m, g, in, d->Fz_f_N, mu, &cf, &cr)) {
+        /* in a curve: each axle what the lateral force leaves it */
+        *hi_N = in->drive_both ? cf + cr : cf;
+        *lo_N = -(*hi_N) - (!in->drive_both && in->brake_rear ? cr : 0.0);
         return;
     }
     if (in->drive_both) {
@@ -181,10 +222,17 @@ static void awd_share(const op_ctrl_model *m, const op_grade_cache *g, const op_
     const op_real Fz_r = rear_load(m, g, Fz_f);
     const op_real k = F_cmd_N < 0.0 && !isfinite(mu) ? OP_BRAKE_REAR_UTILISATION : 1.0;
     const op_real den = Fz_f + k * Fz_r;
-    const op_real Ff = den > 0.0 ? F_cmd_N * Fz_f / den : 0.5 * F_cmd_N;
+    op_real Ff = den > 0.0 ? F_cmd_N * Fz_f / den : 0.5 * F_cmd_N;
     const op_real a_cmd = in->a_ref_mps2 + (F_cmd_N - d->F_N) / m->m_kg;
+    op_real cf, cr;
     out->Fmax_N = isfinite(mu) ? mu * Fz_f : NAN;
     out->Fmax_r_N = isfinite(mu) ? mu * Fz_r : NAN;
+    if (isfinite(mu) && curve_caps(m, g, in, d->Fz_f_N, mu, &cf, &cr)) {
+        /* in a curve: equal utilisation of what each axle has left (the same rule on the capacities) */
+        out->Fmax_N = cf;
+        out->Fmax_r_N = cr;
+        Ff = cf + cr > 0.0 ? F_cmd_N * cf / (cf + cr) : 0.5 * F_cmd_N;
+    }
     out->F_N = d->F_N;
     out->Fxf_cmd_N = Ff;
     out->T_req_Nm = op_inverse_torque_c(m, Ff, d->Fz_f_N, g->cos_grade, in->k.omega_f_radps, a_cmd);
@@ -218,12 +266,17 @@ void op_ctrl_apply(const op_ctrl_model *m, const op_grade_cache *g, const op_ctr
     const op_real Fz_f = d->Fz_f_N > 0.0 ? d->Fz_f_N : 0.0;
     const op_real Fz_r = rear_load(m, g, Fz_f);
     op_real Ff = F_cmd_N;
+    op_real cf, cr;
     if (in->drive_both) {
         awd_share(m, g, in, d, F_cmd_N, mu, out);
         return;
     }
     out->Fmax_N = isfinite(mu) ? mu * Fz_f : NAN;
     out->Fmax_r_N = isfinite(mu) ? mu * Fz_r : NAN;
+    if (isfinite(mu) && curve_caps(m, g, in, d->Fz_f_N, mu, &cf, &cr)) {
+        out->Fmax_N = cf;
+        out->Fmax_r_N = cr;
+    }
     if (F_cmd_N < 0.0 && in->brake_rear) {
         /* braking with both axles (docs/model.md, braking with every axle): with a bound the front first, up to
          * its capacity; without one the front alone at low deceleration, its ideal share beyond */
@@ -246,18 +299,16 @@ void op_ctrl_limit(const op_ctrl_model *m, int32_t friction_limit, const op_ctrl
 {
     op_ctrl_input in2;
     op_ctrl_output o2;
-    op_ctrl_demand d;
     op_real mu;
     if (!friction_limit) return;
     mu = op_ctrl_capacity_mu(c, cs, m->r_w_m, in, 0);
-    d = op_ctrl_net_force(m, g, in);
     /* the law's torque as a demand, arbitrated as FCTS arbitrates a driver's (its force within mu F_zf, braking
      * beyond it to the rear's friction brakes) */
     in2 = *in;
     in2.demand = 1;
     /* with a motor on each axle the law's torque is both axles' (its rear share, where it gave one) */
     in2.T_dem_Nm = in->drive_both && isfinite(out->T_rear_Nm) ? out->T_req_Nm + out->T_rear_Nm : out->T_req_Nm;
-    op_ctrl_arbitrate(m, g, &in2, mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0), &o2);
+    op_ctrl_arbitrate(m, g, &in2, mu, &o2);
     if (o2.saturated) out->saturated = 1;
     out->T_req_Nm = o2.T_req_Nm;
     out->Fxf_cmd_N = o2.Fxf_cmd_N;
@@ -341,7 +392,7 @@ void op_ctrl_finish(const op_ctrl_model *m, const op_grade_cache *g, const op_ct
  * asks for (both rows of Eq. 3 summed and inverted, with the acceleration that force produces), held within the
  * capacity of both axles (the friction of the front's bound Fmax_N on each axle's load), shared as a law's. */
 static void arbitrate_awd(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in0,
-                          const op_ctrl_demand *d, op_real T, op_real Fmax_N, op_ctrl_output *out)
+                          const op_ctrl_demand *d, op_real T, op_real Fmax_N, op_real mu_in, op_ctrl_output *out)
 {
     const op_real Fz_f = d->Fz_f_N > 0.0 ? d->Fz_f_N : 0.0;
     const op_real Fz_r = rear_load(m, g, Fz_f);
@@ -352,30 +403,38 @@ static void arbitrate_awd(const op_ctrl_model *m, const op_grade_cache *g, const
     const op_real jr = 2.0 * m->J_w_kgm2 / (m->m_kg * m->r_w_m); /* both wheels' inertia */
     const op_real mu = isfinite(Fmax_N) && Fz_f > 0.0 ? Fmax_N / Fz_f : NAN;
     op_real F = (T - roll + jr * d->F_N) / (m->r_w_m + jr);
+    op_real cf = 0.0, cr = 0.0;
+    /* in a curve the capacities from the law's friction itself (mu above is the straight road's F_max / F_zf) */
+    const int32_t curve = isfinite(mu) && curve_caps(m, g, in0, d->Fz_f_N, mu_in, &cf, &cr);
     if (isfinite(mu)) {
-        const op_real cap = mu * (Fz_f + Fz_r);
+        const op_real cap = curve ? cf + cr : mu * (Fz_f + Fz_r);
         if (F > cap || F < -cap) {
             F = F > cap ? cap : -cap;
             out->saturated = 1;
         }
     }
-    awd_share(m, g, in0, d, F, mu, out);
+    awd_share(m, g, in0, d, F, curve ? mu_in : mu, out);
 }
 
-void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, op_real Fmax_N,
+void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, op_real mu,
                        op_ctrl_output *out)
 {
     /* the resistances alone (no reference acceleration): what the demanded force works against */
     op_ctrl_input in0 = *in;
     op_ctrl_demand d;
     const op_real T = in->T_dem_Nm;
+    op_real Fmax_N, cf = 0.0, cr = 0.0;
+    int32_t curve;
     in0.a_ref_mps2 = 0.0;
     d = op_ctrl_net_force(m, g, &in0);
+    Fmax_N = isfinite(mu) ? mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0) : NAN; /* the straight road's mu F_zf */
+    curve = isfinite(mu) && curve_caps(m, g, &in0, d.Fz_f_N, mu, &cf, &cr);
+    if (curve) Fmax_N = cf;
     out->gain_N = NAN; /* no tracking law */
     out->error = 0.0;
     out->saturated = 0;
     if (in->drive_both) {
-        arbitrate_awd(m, g, &in0, &d, T, Fmax_N, out);
+        arbitrate_awd(m, g, &in0, &d, T, isfinite(mu) ? mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0) : NAN, mu, out);
         return;
     }
     out->F_N = d.F_N;
@@ -424,7 +483,7 @@ void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op
          * without brakes drops it) */
         if (d.Fz_f_N > 0.0) {
             const op_real Fz_r = m->m_kg * m->g_mps2 * g->cos_grade - d.Fz_f_N;
-            out->Fmax_r_N = Fmax_N / d.Fz_f_N * (Fz_r > 0.0 ? Fz_r : 0.0);
+            out->Fmax_r_N = curve ? cr : Fmax_N / d.Fz_f_N * (Fz_r > 0.0 ? Fz_r : 0.0);
             if (T < lo && in->brake_rear) { /* only an actuator with rear brakes can take it */
                 /* the force the front cannot carry, as the rear brakes' torque r F (op_ctrl_apply's rule) */
                 const op_real lim = -out->Fmax_r_N * m->r_w_m, want = (F_dem + Fmax_N) * m->r_w_m;

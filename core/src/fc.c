@@ -25,7 +25,7 @@ void op_fc_step(const op_fc_params *p, op_fc_state *s, const op_ctrl_input *in, 
     d = op_ctrl_net_force(&p->model, &s->grade, in);
     if (in->demand) {
         /* no friction bound: the demand passes (held within the capacity with the friction limit) */
-        op_ctrl_arbitrate(&p->model, &s->grade, in, p->friction_limit ? mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0) : NAN,
+        op_ctrl_arbitrate(&p->model, &s->grade, in, p->friction_limit ? mu : NAN,
                           out);
         return;
     }

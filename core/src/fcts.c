@@ -37,7 +37,7 @@ void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input
     mu = op_ctrl_capacity_mu(&p->cap, &s->cap, p->model.r_w_m, in, &slip);
     if (in->demand) {
         /* a driver's demand (one pedal): FCTS is the friction-aware arbiter, |F_xf| <= phi F_max */
-        op_ctrl_arbitrate(&p->model, &s->grade, in, mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0), out);
+        op_ctrl_arbitrate(&p->model, &s->grade, in, mu, out);
         return;
     }
     /* [lo, hi] = [-F_max, F_max], the rear axle's capacity added to the braking side where the actuator

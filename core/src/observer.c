@@ -227,6 +227,7 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     out->T_brake_r_Nm = in->T_brake_r_Nm;
     out->T_hub_r_Nm = in->T_hub_r_Nm;
     out->Fz_r_N = Fzr;
+    out->kappa_1pm = in->kappa_1pm;
     fit_friction(p, s, in, Fzf, Fzr, cg, out);
 }
 

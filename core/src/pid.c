@@ -37,7 +37,7 @@ void op_pid_step(const op_pid_params *p, op_pid_state *s, const op_ctrl_input *i
     if (in->demand) {
         /* a driver's demand: passes, or held within the capacity with the friction limit */
         d = op_ctrl_net_force(m, &s->grade, in);
-        op_ctrl_arbitrate(m, &s->grade, in, p->friction_limit ? mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0) : NAN, out);
+        op_ctrl_arbitrate(m, &s->grade, in, p->friction_limit ? mu : NAN, out);
         s->T_prev_Nm = out->T_req_Nm;
         s->F_cut_N = 0.0;
         return;

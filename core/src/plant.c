@@ -109,6 +109,134 @@ void op_plant_init(op_plant_model *pm, const op_vehicle_params *vp, const op_pow
     }
 }
 
+/* ---- Cornering (docs/model.md, "Curves"): a path of curvature kappa followed at speed v ----
+ * Lateral forces: the steady single-track model (Milliken and Milliken, Race Car Vehicle Dynamics, 1995, ch. 5;
+ * Rajamani, Vehicle Dynamics and Control, 2nd ed., 2012, sec. 3.3): the path's lateral acceleration a_y = v^2 kappa
+ * with no yaw acceleration, F_yf + F_yr = m a_y and F_yf l_f = F_yr l_r, so F_yf = m a_y l_r / L,
+ * F_yr = m a_y l_f / L. Combined slip: the friction ellipse with equal axes (the friction circle; Wong, Theory of
+ * Ground Vehicles, 4th ed., 2008, sec. 1.4.4; Pacejka, Tire and Vehicle Dynamics, 3rd ed., 2012, sec. 4.3.2):
+ * the tire carries F_y and its longitudinal curve is scaled by what is left,
+ *   F_x = mu(sigma) F_z sqrt(1 - (F_y / (D F_z))^2) = mu(sigma) sqrt(F_z^2 - q^2),  q = |F_y| / D,
+ * so sqrt(F_x^2 + F_y^2) <= D F_z at any slip and its peak is sqrt((D F_z)^2 - F_y^2). F_z depends on dv/dt (Eqs
+ * 4-5) and F_x on F_z: Eq. 1 is solved for dv/dt by Newton's method from the straight road's closed form. */
+typedef struct {
+    int on;
+    op_real Fyf, Fyr;   /* lateral forces [N] */
+    op_real qf, qr;     /* |F_y| / (D mu_scale): the load that the lateral force alone saturates [N] */
+    op_real dqf, dqr;   /* their derivatives by v [N s/m] */
+    op_real Sf, Sr;     /* sqrt(F_z^2 - q^2) (0 where the lateral force takes the whole friction) [N] */
+} op_curve;
+
+static op_real ellipse_root(op_real Fz, op_real q) { return Fz > q ? sqrt(Fz * Fz - q * q) : 0.0; }
+
+/* The residual of Eq. 1 in a curve at the acceleration a, and its slope (d may be NULL). */
+static void curve_h(op_real m, op_real c, op_real muf, op_real mur, op_real Af, op_real Ar, op_real W, op_real qf,
+                    op_real qr, op_real a, op_real *h, op_real *d)
+{
+    const op_real zf = Af - c * a, zr = Ar + c * a;
+    const op_real sf = ellipse_root(zf, qf), sr = ellipse_root(zr, qr);
+    *h = m * a - muf * sf - mur * sr + W;
+    if (d) *d = m + (sf > 0.0 ? muf * c * zf / sf : 0.0) - (sr > 0.0 ? mur * c * zr / sr : 0.0);
+}
+
+static void curve_forces(const op_plant_model *pm, const op_env *env, op_real v, op_real muf, op_real mur,
+                         op_real Af, op_real Ar, op_real W, op_curve *cv, op_real *a, op_real *Fzf, op_real *Fzr,
+                         op_real *Fxf, op_real *Fxr)
+{
+    const op_vehicle_params *vp = &pm->vp;
+    const op_real m = vp->m_kg, c = pm->c_lt;
+    const op_real may = m * v * v * env->kappa_1pm;
+    const op_real kf = 1.0 / (vp->D_f * env->mu_scale), kr = 1.0 / (vp->D_r * env->mu_scale);
+    op_real x = *a;
+    int it;
+    cv->on = 1;
+    cv->Fyf = may * vp->lr_m * pm->inv_L;
+    cv->Fyr = may * vp->lf_m * pm->inv_L;
+    cv->qf = fabs(cv->Fyf) * kf;
+    cv->qr = fabs(cv->Fyr) * kr;
+    cv->dqf = 2.0 * m * fabs(v * env->kappa_1pm) * vp->lr_m * pm->inv_L * kf;
+    cv->dqr = 2.0 * m * fabs(v * env->kappa_1pm) * vp->lf_m * pm->inv_L * kr;
+    /* h(a) = m a - mu_f S_f(A_f - c a) - mu_r S_r(A_r + c a) + W = 0: Newton's method from the straight road's a,
+     * kept inside a bracket of the root (bisection where a Newton step leaves it; S has an infinite slope at the
+     * ellipse's edge, where Newton alone can cycle). The tires' part grows at most like 2 |mu| c |a|, below m |a|
+     * for a car's c = m h_cg / L (h_cg / L about 0.2, |mu| <= 1.5): h changes sign, and widening a step around the
+     * start finds the bracket. */
+    {
+        op_real lo = x, hi = x, hlo, hhi, hx, dh;
+        op_real step = 0.5 * (1.0 + fabs(x));
+        curve_h(m, c, muf, mur, Af, Ar, W, cv->qf, cv->qr, x, &hx, &dh);
+        if (hx == 0.0) goto done;
+        hlo = hhi = hx;
+        for (it = 0; it < 80 && (hlo > 0.0) == (hhi > 0.0); ++it) {
+            if (hx > 0.0) { lo = x - step; curve_h(m, c, muf, mur, Af, Ar, W, cv->qf, cv->qr, lo, &hlo, 0); }
+            else { hi = x + step; curve_h(m, c, muf, mur, Af, Ar, W, cv->qf, cv->qr, hi, &hhi, 0); }
+            step *= 2.0;
+        }
+        for (it = 0; it < 200; ++it) {
+            op_real xn = dh != 0.0 ? x - hx / dh : 0.5 * (lo + hi);
+            if (!(xn > lo && xn < hi)) xn = 0.5 * (lo + hi); /* outside the bracket: bisect */
+            if (fabs(xn - x) <= 1e-14 * (1.0 + fabs(x)) || hi - lo <= 1e-14 * (1.0 + fabs(x))) { x = xn; break; }
+            x = xn;
+            curve_h(m, c, muf, mur, Af, Ar, W, cv->qf, cv->qr, x, &hx, &dh);
+            if (hx == 0.0) break;
+            if ((hx > 0.0) == (hhi > 0.0)) { hi = x; hhi = hx; } else { lo = x; hlo = hx; }
+        }
+    }
+done:
+    *a = x;
+    *Fzf = Af - c * x;
+    *Fzr = Ar + c * x;
+    cv->Sf = ellipse_root(*Fzf, cv->qf);
+    cv->Sr = ellipse_root(*Fzr, cv->qr);
+    *Fxf = muf * cv->Sf;
+    *Fxr = mur * cv->Sr;
+}
+
+/* The 3x3 Jacobian of (v, omega_f, omega_r) rates in a curve: the implicit a of curve_forces differentiated
+ * (m da = d(mu_f S_f) + d(mu_r S_r) - dW with dS = (F_z dF_z - q dq) / S). */
+static void curve_jacobian(const op_plant_model *pm, const op_env *env, const op_curve *cv, op_real muf, op_real mur,
+                           op_real dmuf_dv, op_real dmuf_dwf, op_real dmur_dv, op_real dmur_dwr, op_real dFa_dv,
+                           op_real a, op_real Fzf, op_real Fzr, op_real kroll, op_real ssf, op_real ssr, op_real dssf,
+                           op_real dssr, op_real jac[9])
+{
+    const op_vehicle_params *vp = &pm->vp;
+    const op_real m = vp->m_kg, c = pm->c_lt, r = vp->r_w_m, inv_J = pm->inv_J, inv_L = pm->inv_L;
+    const op_real gf = cv->Sf > 0.0 ? Fzf / cv->Sf : 0.0, gr = cv->Sr > 0.0 ? Fzr / cv->Sr : 0.0;
+    const op_real hf = cv->Sf > 0.0 ? cv->qf / cv->Sf : 0.0, hr = cv->Sr > 0.0 ? cv->qr / cv->Sr : 0.0;
+    const op_real dmuf_dz[3] = {dmuf_dv, dmuf_dwf, 0.0};
+    const op_real dmur_dz[3] = {dmur_dv, 0.0, dmur_dwr};
+    const op_real dFa_dz[3] = {dFa_dv, 0.0, 0.0};
+    const op_real dq_f[3] = {cv->dqf, 0.0, 0.0}, dq_r[3] = {cv->dqr, 0.0, 0.0};
+    const op_real dss_f[3] = {0.0, dssf * r * pm->inv_vroll, 0.0};
+    const op_real dss_r[3] = {0.0, 0.0, dssr * r * pm->inv_vroll};
+    const op_real Dn = m + muf * c * gf - mur * c * gr;
+    int i;
+    (void)env;
+    (void)a;
+    for (i = 0; i < 3; ++i) {
+        const op_real dAf = -vp->h_a_m * inv_L * dFa_dz[i];
+        const op_real dAr = vp->h_a_m * inv_L * dFa_dz[i];
+        const op_real rhs = dmuf_dz[i] * cv->Sf + muf * (gf * dAf - hf * dq_f[i]) + dmur_dz[i] * cv->Sr +
+                            mur * (gr * dAr - hr * dq_r[i]) - dFa_dz[i];
+        const op_real da = rhs / Dn;
+        const op_real dFzf = dAf - c * da;
+        const op_real dFzr = dAr + c * da;
+        const op_real dFxf = dmuf_dz[i] * cv->Sf + muf * (gf * dFzf - hf * dq_f[i]);
+        const op_real dFxr = dmur_dz[i] * cv->Sr + mur * (gr * dFzr - hr * dq_r[i]);
+        const op_real dRf = kroll * (dFzf * ssf + Fzf * dss_f[i]);
+        const op_real dRr = kroll * (dFzr * ssr + Fzr * dss_r[i]);
+        jac[0 * 3 + i] = da;
+        jac[1 * 3 + i] = (-r * dFxf - dRf) * inv_J;
+        jac[2 * 3 + i] = (-r * dFxr - dRr) * inv_J;
+    }
+}
+
+op_real op_combined_mu(op_real mu, op_real Fx_N, op_real Fy_N, op_real Fz_N)
+{
+    if (Fy_N == 0.0) return fabs(mu);
+    return Fz_N > 0.0 ? sqrt(Fx_N * Fx_N + Fy_N * Fy_N) / Fz_N : INFINITY;
+}
+
 void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y[OP_NX],
                     op_real T_req, op_real dy[OP_NX], op_plant_out *out, op_real jac[9])
 {
@@ -141,11 +269,15 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
     const op_real W = pm->mg * sth + Fa;
     const op_real N = muf * Af + mur * Ar - W;
     const op_real Dn = m + (muf - mur) * c_lt;
-    const op_real a = N / Dn;
-    const op_real Fzf = Af - c_lt * a;
-    const op_real Fzr = Ar + c_lt * a;
-    const op_real Fxf = muf * Fzf; /* Eq. 6 */
-    const op_real Fxr = mur * Fzr;
+    const op_real kap = env->kappa_1pm;
+    op_curve cv;
+    op_real a = N / Dn;
+    op_real Fzf = Af - c_lt * a;
+    op_real Fzr = Ar + c_lt * a;
+    op_real Fxf = muf * Fzf; /* Eq. 6 */
+    op_real Fxr = mur * Fzr;
+    cv.on = 0;
+    if (kap != 0.0) curve_forces(pm, env, v, muf, mur, Af, Ar, W, &cv, &a, &Fzf, &Fzr, &Fxf, &Fxr);
 
     /* Rolling resistance opposing rotation, fading to 0 through standstill (docs/paper-notes.md 4) */
     const op_real kroll = r * vp->f_roll * cth;
@@ -189,8 +321,19 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
         out->Froll_r_Nm = Rr;
         out->Fbrk_f_Nm = Bf;
         out->Fbrk_r_Nm = Br;
+        out->Fy_f_N = cv.on ? cv.Fyf : 0.0;
+        out->Fy_r_N = cv.on ? cv.Fyr : 0.0;
+        if (cv.on) { /* the longitudinal usage the ellipse leaves, F_x / F_z */
+            out->mu_f = Fzf != 0.0 ? Fxf / Fzf : 0.0;
+            out->mu_r = Fzr != 0.0 ? Fxr / Fzr : 0.0;
+        }
     }
-    if (jac) {
+    if (jac && cv.on) {
+        curve_jacobian(pm, env, &cv, muf, mur, dmuf * dsf_dv, dmuf * dsf_dvrw * r, dmur * dsr_dv, dmur * dsr_dvrw * r,
+                       dFa_dv, a, Fzf, Fzr, kroll, ssf, ssr, dssf, dssr, jac);
+        jac[1 * 3 + 1] -= env->T_brake_f_Nm * dsbf * r * pm->inv_vbrake * inv_J;
+        jac[2 * 3 + 2] -= env->T_brake_r_Nm * dsbr * r * pm->inv_vbrake * inv_J;
+    } else if (jac) {
         /* z = (v, omega_f, omega_r); chain rule through mu, F_a and the closed-form a */
         const op_real dmuf_dz[3] = {dmuf * dsf_dv, dmuf * dsf_dvrw * r, 0.0};
         const op_real dmur_dz[3] = {dmur * dsr_dv, 0.0, dmur * dsr_dvrw * r};

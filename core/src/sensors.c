@@ -174,6 +174,7 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     out->T_brake_r_Nm = in->T_brake_r_Nm; /* the brake system knows its own pressure */
     /* the 'r' hub: its inverter's estimate with a motor on each axle, else its brake's pressure alone */
     out->T_hub_r_Nm = p->layout == OP_LAYOUT_AWD ? s->hold[4] : in->T_hub_r_Nm;
+    out->kappa_1pm = in->kappa_1pm; /* the map's curvature at the car (an ADAS horizon), exact */
     /* what no sensor of the car gives */
     out->grade_rad = NAN;
     out->Fa_N = NAN;

@@ -72,14 +72,16 @@ static void sample_env(const op_profiles *p, op_env_cursors *cur, op_real t, int
     op_plant_run_set_env(pr, road_grade(p, env_value(&p->grade_rad, &cur->grade, t, x_m, last)),
                          env_value(&p->wind_mps, &cur->wind, t, x_m, last),
                          env_value(&p->aero_factor, &cur->aero, t, x_m, last),
-                         env_value(&p->mu_scale, &cur->mu, t, x_m, last));
+                         env_value(&p->mu_scale, &cur->mu, t, x_m, last),
+                         p->curvature_1pm.n > 0 ? env_value(&p->curvature_1pm, &cur->curv, t, x_m, last) : 0.0);
 }
 
 static int32_t profiles_ok(const op_profiles *p)
 {
     return op_reference_ok(&p->ref) && op_signal_ok(&p->grade_rad) && op_signal_ok(&p->wind_mps) &&
            op_signal_ok(&p->aero_factor) && op_signal_ok(&p->mu_scale) && isfinite(p->grade_offset_rad) &&
-           (p->pedal.n == 0 || (op_signal_ok(&p->pedal) && p->pedal.by == OP_BY_TIME));
+           (p->pedal.n == 0 || (op_signal_ok(&p->pedal) && p->pedal.by == OP_BY_TIME)) &&
+           (p->curvature_1pm.n == 0 || op_signal_ok(&p->curvature_1pm));
 }
 
 int32_t op_profiles_sample(const op_sim_config *cfg, const op_profiles *prof, op_real *out)
@@ -153,6 +155,11 @@ void op_trace_row_plant(op_real *row, op_real t_s, const op_plant_run *pr)
     row[OP_TR_Fa] = o->Fa_N;
     row[OP_TR_mu_scale] = env->mu_scale;
     row[OP_TR_mu_road] = pr->pm.vp.D_f * env->mu_scale;
+    row[OP_TR_kappa] = env->kappa_1pm;
+    row[OP_TR_Fy_f] = o->Fy_f_N;
+    row[OP_TR_Fy_r] = o->Fy_r_N;
+    row[OP_TR_mu_comb_f] = op_combined_mu(o->mu_f, o->Fx_f_N, o->Fy_f_N, o->Fz_f_N);
+    row[OP_TR_mu_comb_r] = op_combined_mu(o->mu_r, o->Fx_r_N, o->Fy_r_N, o->Fz_r_N);
 }
 
 void op_trace_row_loop(op_real *row, const op_tick_io *io, op_real T_req_Nm, int32_t limited)
@@ -226,6 +233,7 @@ void op_plant_run_begin(op_plant_run *pr, const op_vehicle_params *vp, const op_
     pr->env.T_brake_f_Nm = 0.0; /* the actuator's, held over each tick */
     pr->env.T_brake_r_Nm = 0.0;
     pr->env.T_req2_Nm = 0.0;
+    pr->env.kappa_1pm = 0.0;
     pr->env_jac = pr->env;
     pr->T_req_Nm = 0.0;
     pr->dt_s = cfg->dt_s;
@@ -240,8 +248,9 @@ void op_plant_run_begin(op_plant_run *pr, const op_vehicle_params *vp, const op_
 }
 
 void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps, op_real aero_factor,
-                          op_real mu_scale)
+                          op_real mu_scale, op_real kappa_1pm)
 {
+    pr->env.kappa_1pm = kappa_1pm;
     const op_real grade_prev = pr->env.grade_rad;
     pr->env.grade_rad = grade_rad;
     pr->env.v_wind_mps = wind_mps;
@@ -260,7 +269,8 @@ op_status op_plant_run_eval(op_plant_run *pr)
     const int fresh = pr->k == 0 || pr->jac_every <= 1 || pr->jac_age + 1 >= pr->jac_every || pr->last_steps != 1 ||
                       env->grade_rad != ej->grade_rad || env->mu_scale != ej->mu_scale ||
                       env->aero_factor != ej->aero_factor || env->v_wind_mps != ej->v_wind_mps ||
-                      env->T_brake_f_Nm != ej->T_brake_f_Nm || env->T_brake_r_Nm != ej->T_brake_r_Nm;
+                      env->T_brake_f_Nm != ej->T_brake_f_Nm || env->T_brake_r_Nm != ej->T_brake_r_Nm ||
+                      env->kappa_1pm != ej->kappa_1pm;
     op_plant_deriv(&pr->pm, env, y, pr->T_req_Nm, pr->f, &pr->o, fresh ? pr->jac : 0);
     if (fresh) {
         pr->jac_age = 0;
@@ -272,6 +282,11 @@ op_status op_plant_run_eval(op_plant_run *pr)
     if (fabs(y[OP_V]) > pr->v_max_mps || fabs(y[OP_WF]) > pr->w_max_radps || fabs(y[OP_WR]) > pr->w_max_radps)
         return OP_ERR_DIVERGED;
     if (pr->o.Fz_f_N < 0.0 || pr->o.Fz_r_N < 0.0) return OP_ERR_WHEEL_LIFT;
+    /* the curve asks an axle for more than its friction: it cannot follow the path (docs/model.md, "Curves") */
+    if (pr->env.kappa_1pm != 0.0 &&
+        (fabs(pr->o.Fy_f_N) > pr->pm.vp.D_f * pr->env.mu_scale * pr->o.Fz_f_N ||
+         fabs(pr->o.Fy_r_N) > pr->pm.vp.D_r * pr->env.mu_scale * pr->o.Fz_r_N))
+        return OP_ERR_OFF_PATH;
     return OP_OK;
 }
 
@@ -305,6 +320,7 @@ void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr)
      * the wheel's motion: Fbrk carries its sign) */
     tr->T_hub_r_Nm = (pr->pm.drive2 != 0.0 ? y[OP_T2] : 0.0) - (rear ? o->Fbrk_f_Nm : o->Fbrk_r_Nm);
     tr->Fz_r_N = rear ? o->Fz_f_N : o->Fz_r_N;
+    tr->kappa_1pm = pr->env.kappa_1pm;
     tr->mu_hat = NAN; /* estimates come from an estimator stage */
     tr->mu_conf = NAN;
 }
@@ -408,6 +424,12 @@ static void record_metrics(op_real *M, op_metrics_acc *acc, int32_t k, op_real d
     if (fabs(ev) > M[OP_M_max_abs_speed_error]) M[OP_M_max_abs_speed_error] = fabs(ev);
     if (fabs(o->mu_f) > M[OP_M_peak_mu_front]) M[OP_M_peak_mu_front] = fabs(o->mu_f);
     if (fabs(o->mu_r) > M[OP_M_peak_mu_rear]) M[OP_M_peak_mu_rear] = fabs(o->mu_r);
+    {
+        const op_real cf = op_combined_mu(o->mu_f, o->Fx_f_N, o->Fy_f_N, o->Fz_f_N);
+        const op_real cr = op_combined_mu(o->mu_r, o->Fx_r_N, o->Fy_r_N, o->Fz_r_N);
+        if (cf > M[OP_M_peak_combined_mu_front]) M[OP_M_peak_combined_mu_front] = cf;
+        if (cr > M[OP_M_peak_combined_mu_rear]) M[OP_M_peak_combined_mu_rear] = cr;
+    }
     if (fabs(y[OP_T]) > M[OP_M_max_abs_torque]) M[OP_M_max_abs_torque] = fabs(y[OP_T]);
     if (fabs(y[OP_T2]) > M[OP_M_max_abs_torque]) M[OP_M_max_abs_torque] = fabs(y[OP_T2]);
     if (fabs(o->slip_f) > M[OP_M_max_abs_slip_front]) M[OP_M_max_abs_slip_front] = fabs(o->slip_f);
@@ -580,6 +602,7 @@ op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertra
     op_cursor_reset(&s->cur.wind);
     op_cursor_reset(&s->cur.aero);
     op_cursor_reset(&s->cur.mu);
+    op_cursor_reset(&s->cur.curv);
     op_cursor_reset(&s->cur.pedal);
     metrics_begin(&s->acc, vp, x0[OP_X]);
     s->limited = 0;

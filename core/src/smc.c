@@ -37,7 +37,7 @@ static void step_(const void *pv, void *sv, const op_ctrl_input *in, op_ctrl_out
     if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, m->r_w_m, in, 0);
     if (in->demand) {
         d = op_ctrl_net_force(m, &s->grade, in);
-        op_ctrl_arbitrate(m, &s->grade, in, p->friction_limit ? mu * (d.Fz_f_N > 0.0 ? d.Fz_f_N : 0.0) : NAN, out);
+        op_ctrl_arbitrate(m, &s->grade, in, p->friction_limit ? mu : NAN, out);
         s->T_prev_Nm = out->T_req_Nm;
         s->F_cut_N = 0.0;
         return;

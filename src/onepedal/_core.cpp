@@ -261,6 +261,8 @@ op_env to_env(const nb::dict &d) {
     e.mu_scale = get_num(d, "mu_scale", "env");
     e.T_brake_f_Nm = d.contains("T_brake_f_Nm") ? get_num(d, "T_brake_f_Nm", "env") : 0.0;
     e.T_brake_r_Nm = d.contains("T_brake_r_Nm") ? get_num(d, "T_brake_r_Nm", "env") : 0.0;
+    e.T_req2_Nm = d.contains("T_req2_Nm") ? get_num(d, "T_req2_Nm", "env") : 0.0;
+    e.kappa_1pm = d.contains("kappa_1pm") ? get_num(d, "kappa_1pm", "env") : 0.0;
     op_env_update(&e);
     return e;
 }
@@ -272,6 +274,7 @@ nb::dict plant_out_dict(const op_plant_out &o) {
     d["slip_f"] = o.slip_f; d["slip_r"] = o.slip_r; d["Fa_N"] = o.Fa_N;
     d["Froll_f_Nm"] = o.Froll_f_Nm; d["Froll_r_Nm"] = o.Froll_r_Nm;
     d["Fbrk_f_Nm"] = o.Fbrk_f_Nm; d["Fbrk_r_Nm"] = o.Fbrk_r_Nm;
+    d["Fy_f_N"] = o.Fy_f_N; d["Fy_r_N"] = o.Fy_r_N;
     return d;
 }
 
@@ -290,7 +293,8 @@ const std::vector<std::string> &profile_keys() {
     static const std::vector<std::string> keys = {
         "ref_kind", "ref_s", "ref_y", "ref_x0_m", "ref_v0_mps",
         "grade_s", "grade_y", "grade_by", "wind_s", "wind_y", "wind_by",
-        "aero_s", "aero_y", "aero_by", "mu_s", "mu_y", "mu_by", "grade_offset_rad", "pedal_s", "pedal_y", "pedal_by"};
+        "aero_s", "aero_y", "aero_by", "mu_s", "mu_y", "mu_by", "grade_offset_rad", "pedal_s", "pedal_y", "pedal_by",
+        "curv_s", "curv_y", "curv_by"};
     return keys;
 }
 
@@ -343,6 +347,7 @@ void fill_profiles(op_profiles &pr, const nb::dict &profiles, std::vector<nb::ob
     pr.mu_scale = get_signal(profiles, "mu", keep);
     pr.grade_offset_rad = get_num(profiles, "grade_offset_rad", "profiles");
     if (profiles.contains("pedal_s")) pr.pedal = get_signal(profiles, "pedal", keep); /* optional: n = 0 */
+    if (profiles.contains("curv_s")) pr.curvature_1pm = get_signal(profiles, "curv", keep); /* n = 0: straight */
 }
 
 void fill_config(op_sim_config &cfg, const nb::dict &config) {
@@ -612,6 +617,8 @@ std::vector<op_env> env_list(Arr grade, Arr wind, Arr aero, size_t n) {
         env[k].mu_scale = 1.0;
         env[k].T_brake_f_Nm = 0.0;
         env[k].T_brake_r_Nm = 0.0;
+        env[k].T_req2_Nm = 0.0;
+        env[k].kappa_1pm = 0.0;
         op_env_update(&env[k]);
     }
     return env;

@@ -320,6 +320,10 @@ def compile_scenario(sc: Scenario, *, controller: str | None = None, trace: bool
         raise ScenarioError([f"road.friction: peak friction D*scale must be in (0, 1.5], got "
                              f"{float(np.min(fvals * tire.D)):g}..{float(np.max(fvals * tire.D)):g}"], source)
     profiles.update(_signal("mu", ffun, fr.by, dt))
+    cv = sc.road.curvature
+    cfun = profile_fn(cv, 1.0, base_dir, "road.curvature", source=source)
+    if np.any(cfun.y != 0.0):  # a straight road runs the paper's plant, no signal
+        profiles.update(_signal("curv", cfun, cv.by, dt))
     w = sc.wind.speed
     wfun = profile_fn(w, prof.unit_scale(w.unit), base_dir, "wind.speed", source=source)
     profiles.update(_signal("wind", wfun, w.by, dt))  # by position: a gust tied to a place (a bridge, a gap)

@@ -340,7 +340,7 @@ def cli_reference() -> str:
         L += [f"## onepedal {name}", "", "```text", sp.format_help().rstrip(), "```", ""]
     L += ["## Output files", "",
           "`onepedal run` writes `OUT/metrics.json`, a flat JSON object: `scenario`, `mode`, `controller`,",
-          "`status` (`ok`, `diverged`, `nonfinite`, `wheel_lift`), `t_end` [s] and the metrics below (SI units).",
+          "`status` (`ok`, `diverged`, `nonfinite`, `wheel_lift`, `off_path`), `t_end` [s] and the metrics below (SI units).",
           "", "| metric | unit | description |", "|---|---|---|"]
     L += [f"| `{n}` | {_cell(u)} | {_cell(d)} |" for n, u, d in METRICS] + [""]
     L += ["`OUT/trace.csv` (or `trace.parquet` with `--format parquet`) has one header row and one row per",

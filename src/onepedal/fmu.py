@@ -55,7 +55,7 @@ _DEST = dict(vehicle=0, powertrain=1, stage=2, config=3, x0=4, ref_x0=5, ref_v0=
              env_source=8, ref_source=9)
 _ROLE_INDEX = {r: i for i, r in enumerate(stg.ROLES)}
 #: Slots of the resource file's signals (op_fmu_load.c).
-_SLOTS = (("ref", 0), ("grade", 1), ("wind", 2), ("aero", 3), ("mu", 4), ("pedal", 5))
+_SLOTS = (("ref", 0), ("grade", 1), ("wind", 2), ("aero", 3), ("mu", 4), ("pedal", 5), ("curv", 6))
 _RESOURCE = "onepedal.txt"
 #: The FMU layer's files (core/fmu/, docs/architecture.md): the model, which needs no FMI header (the fuzz
 #: harness builds it alone), then the instance lifecycle and the FMI 2 and FMI 3 wrappers over it.

@@ -227,7 +227,7 @@ def read_series_csv(path: str | Path, value_column: str | None = None,
 #: Units a value column's name can state by its suffix (``v_kmh``, ``grade_pct``, ``mu``).
 _COLUMN_UNITS = {"mps2": "m/s^2", "ms2": "m/s^2", "mps": "m/s", "ms": "m/s", "kmh": "km/h", "kph": "km/h",
                  "deg": "deg", "rad": "rad", "pct": "percent", "percent": "percent", "mu": "mu", "scale": "scale",
-                 "m": "m"}
+                 "m": "m", "1pm": "1/m"}
 
 
 def _is_number(text: str) -> bool:

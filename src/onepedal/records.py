@@ -23,7 +23,7 @@ TRACE_COLUMNS: list[tuple[str, str, str]] = [tuple(c) for c in _core.trace_colum
 #: Metrics (name, unit, description), in the C core's order.
 METRICS: list[tuple[str, str, str]] = [tuple(m) for m in _core.metric_list()]
 #: Run status codes of the core.
-STATUS_NAMES = {0: "ok", 1: "nonfinite", 2: "diverged", 3: "wheel_lift", 4: "bad_input", 5: "buffer"}
+STATUS_NAMES = {0: "ok", 1: "nonfinite", 2: "diverged", 3: "wheel_lift", 4: "bad_input", 5: "buffer", 6: "off_path"}
 #: Metrics that count something (written as integers).
 INTEGER_METRICS = frozenset(name for name, _, desc in METRICS if "an integer" in desc)
 #: Metrics that are a number of ticks times dt [s] (written without float noise).

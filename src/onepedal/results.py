@@ -36,7 +36,8 @@ class Result:
     controller : str
         The registered controller (``"fcts"``, ``"fc"``, ...), or ``"python:<class>"`` for a Python one.
     status : str
-        ``"ok"``, or why the run stopped (``"diverged"``, ``"nonfinite"``, ``"wheel_lift"``).
+        ``"ok"``, or why the run stopped (``"diverged"``, ``"nonfinite"``, ``"wheel_lift"``, ``"off_path"``: the
+        curve asked an axle for more lateral force than its friction).
     t_end : float
         Time of the last tick reached [s].
     metrics : dict

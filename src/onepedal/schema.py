@@ -531,6 +531,14 @@ class FrictionProfile(ProfileBase):
                                      "either way D times the scale must lie in (0, 1.5]")
 
 
+class CurvatureProfile(ProfileBase):
+    """Curvature of the path the car follows, 1 / radius, positive to the left (docs/model.md, curves)."""
+
+    VALUE_RANGES: ClassVar[Dict[str, Tuple[float, float, bool, bool]]] = {"1/m": (-0.5, 0.5, False, False)}
+    unit: Literal["1/m"] = Key("1/m", "SI", "unit of base, segment values and the CSV value column (radius 2 m at "
+                                          "most: a parking manoeuvre is beyond the steady single-track model)")
+
+
 class WindProfile(ProfileBase):
     """Wind speed, positive = head wind (Eq. 2)."""
 
@@ -555,6 +563,7 @@ PROFILE_MODELS = {
     "reference.pedal": PedalProfile,
     "road.grade": GradeProfile,
     "road.friction": FrictionProfile,
+    "road.curvature": CurvatureProfile,
     "wind.speed": WindProfile,
     "wind.aero_factor": AeroFactorProfile,
 }
@@ -593,10 +602,12 @@ class Reference(_Base):
 
 
 class Road(_Base):
-    """Road: grade and friction."""
+    """Road: grade, friction and the path's curvature."""
 
     grade: GradeProfile = T(GradeProfile, "road slope")
     friction: FrictionProfile = T(FrictionProfile, "road friction scale")
+    curvature: CurvatureProfile = T(CurvatureProfile, "curvature of the path, 1 / radius (0: a straight road, the "
+                                                      "paper's; docs/model.md, curves)")
     grade_offset: float = P(0.0, "deg", -45.0, 45.0, "assumption: none (the paper's roads are flat outside the grade segments)",
                             "constant grade added to the grade profile, positive uphill")
 

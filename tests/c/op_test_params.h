@@ -69,6 +69,7 @@ static inline op_env op_test_env(double grade_rad, double wind_mps)
     env.T_brake_f_Nm = 0.0;
     env.T_brake_r_Nm = 0.0;
     env.T_req2_Nm = 0.0;
+    env.kappa_1pm = 0.0;
     op_env_update(&env);
     return env;
 }
@@ -88,10 +89,12 @@ static inline int op_test_loop(op_loop *L, const op_vehicle_params *vp, const ch
                            "e_scale", "edot_scale_mps", "m_kg", "r_w_m", "J_w_kgm2", "f_roll",
                            "v_roll_eps_mps", "g_mps2", "lf_m", "lr_m", "h_cg_m",
                            "mu_source", "mu_margin", "mu_conf_min", "mu_fallback", "slip_feedback", "slip_start", "release_slip", "slip_lead_s",
-                           "slip_rate_tau_s", "slip_recovery_s", "B_model", "C_model", "v_slip_eps_mps", "friction_limit"};
+                           "slip_rate_tau_s", "slip_recovery_s", "B_model", "C_model", "v_slip_eps_mps", "friction_limit",
+                           "lateral"};
     const double vals[] = {OP_MODE_SPEED, OP_FZ_IDEAL, 0.45, 2.0, 3.0, 1.0, 3.0, 1.0, 1.0, vp->m_kg, vp->r_w_m,
                            vp->J_w_kgm2, vp->f_roll, vp->v_roll_eps_mps, vp->g_mps2, vp->lf_m, vp->lr_m, vp->h_cg_m,
-                           0.0, 0.9, 0.3, 0.1, 0.0, 0.6, 0.08, 0.067, 0.05, 1.0, vp->B_f, vp->C_f, vp->v_slip_eps_mps, 0.0};
+                           0.0, 0.9, 0.3, 0.1, 0.0, 0.6, 0.08, 0.067, 0.05, 1.0, vp->B_f, vp->C_f, vp->v_slip_eps_mps, 0.0,
+                           1.0};
     const op_torque_limit_params tl = op_test_torque_limit();
     size_t i;
     int n_set = 0;

@@ -385,6 +385,100 @@ static void test_driven_axle(void)
 
 /* (f) actuator limits and speed derating. */
 
+/* (g) A path with curvature (docs/model.md, "Curves"): the steady single-track model's lateral forces, the
+ * friction ellipse's longitudinal force, Eq. 1 with the loads of Eqs 4-5 solved, the combined use within the
+ * road's friction at any slip, the straight road's limit, and the Jacobian against central differences. */
+static void test_curve(void)
+{
+    op_vehicle_params vp = op_test_vehicle();
+    const op_powertrain_params pt = op_test_powertrain();
+    op_plant_model pm;
+    unsigned long long seed = 777ULL;
+    int n, tested = 0, jtested = 0;
+    double worst = 0.0;
+    op_plant_init(&pm, &vp, &pt, 0.0);
+    for (n = 0; n < 4000; ++n) {
+        const double v = 2.0 + 30.0 * op_test_rand(&seed);
+        double sf = -0.3 + 0.6 * op_test_rand(&seed);
+        double sr = -0.3 + 0.6 * op_test_rand(&seed);
+        const double th = -0.1 + 0.2 * op_test_rand(&seed);
+        const double use = 0.95 * op_test_rand(&seed); /* the lateral acceleration's share of D g */
+        const double kap = (n % 2 ? 1.0 : -1.0) * use * vp.D_f * vp.g_mps2 / (v * v);
+        const double L = vp.lf_m + vp.lr_m;
+        op_env env = op_test_env(th, 0.0);
+        double y[OP_NX], dy[OP_NX], dy0[OP_NX], jac[9];
+        op_plant_out o, o0;
+        const op_tire_params tf = {vp.D_f > 0 ? vp.B_f : 0, vp.C_f, vp.D_f}, tr = {vp.B_r, vp.C_r, vp.D_r};
+        if (fabs(sf) < 2e-3) sf = 2e-3;
+        if (fabs(sr) < 2e-3) sr = -2e-3;
+        make_state(&vp, v, sf, sr, 300.0, y);
+        env.kappa_1pm = kap;
+        op_plant_deriv(&pm, &env, y, 0.0, dy, &o, jac);
+        if (o.Fz_f_N <= 0.0 || o.Fz_r_N <= 0.0) continue;
+        /* the lateral forces: F_yf + F_yr = m v^2 kappa, F_yf l_f = F_yr l_r */
+        CHECK_NEAR(o.Fy_f_N, vp.m_kg * v * v * kap * vp.lr_m / L, 1e-9 * fabs(o.Fy_f_N) + 1e-9);
+        CHECK_NEAR(o.Fy_r_N, vp.m_kg * v * v * kap * vp.lf_m / L, 1e-9 * fabs(o.Fy_r_N) + 1e-9);
+        CHECK_NEAR(o.Fy_f_N * vp.lf_m, o.Fy_r_N * vp.lr_m, 1e-9 * fabs(o.Fy_f_N * vp.lf_m) + 1e-9);
+        /* Eq. 1 with the solved loads: m a = F_xf + F_xr - m g sin - F_a, and F_zf + F_zr = m g cos */
+        CHECK_NEAR(vp.m_kg * o.a_mps2, o.Fx_f_N + o.Fx_r_N - vp.m_kg * vp.g_mps2 * sin(th) - o.Fa_N,
+                   1e-9 * vp.m_kg * vp.g_mps2);
+        CHECK_NEAR(o.Fz_f_N + o.Fz_r_N, vp.m_kg * vp.g_mps2 * cos(th), 1e-9 * vp.m_kg * vp.g_mps2);
+        /* the ellipse: F_x = mu(sigma) F_z sqrt(1 - (F_y / (D F_z))^2), within D F_z combined */
+        {
+            const double muf = op_tire_mu_i(&tf, 1.0, o.slip_f, 0), mur = op_tire_mu_i(&tr, 1.0, o.slip_r, 0);
+            const double uf = o.Fy_f_N / (vp.D_f * o.Fz_f_N), ur = o.Fy_r_N / (vp.D_r * o.Fz_r_N);
+            if (fabs(uf) < 1.0)
+                CHECK_NEAR(o.Fx_f_N, muf * o.Fz_f_N * sqrt(1.0 - uf * uf), 1e-9 * o.Fz_f_N);
+            if (fabs(ur) < 1.0)
+                CHECK_NEAR(o.Fx_r_N, mur * o.Fz_r_N * sqrt(1.0 - ur * ur), 1e-9 * o.Fz_r_N);
+            /* within the road's friction where the path can be held (beyond it the run stops: off_path) */
+            if (fabs(uf) <= 1.0) CHECK(op_combined_mu(o.mu_f, o.Fx_f_N, o.Fy_f_N, o.Fz_f_N) <= vp.D_f * (1.0 + 1e-12));
+            else CHECK(o.Fx_f_N == 0.0);
+            if (fabs(ur) <= 1.0) CHECK(op_combined_mu(o.mu_r, o.Fx_r_N, o.Fy_r_N, o.Fz_r_N) <= vp.D_r * (1.0 + 1e-12));
+            else CHECK(o.Fx_r_N == 0.0);
+            CHECK_NEAR(o.mu_f, o.Fx_f_N / o.Fz_f_N, 1e-15);
+        }
+        /* the straight road's limit: a vanishing curvature gives the paper's plant */
+        env.kappa_1pm = 1e-12;
+        op_plant_deriv(&pm, &env, y, 0.0, dy, &o, NULL);
+        env.kappa_1pm = 0.0;
+        op_plant_deriv(&pm, &env, y, 0.0, dy0, &o0, NULL);
+        CHECK_NEAR(dy[OP_V], dy0[OP_V], 1e-9);
+        CHECK_NEAR(dy[OP_WF], dy0[OP_WF], 1e-9 * (1.0 + fabs(dy0[OP_WF])));
+        CHECK(o0.Fy_f_N == 0.0 && o0.Fy_r_N == 0.0);
+        ++tested;
+        /* the Jacobian in the curve, away from the ellipse's edge (where F_x's slope in F_z has a root) */
+        env.kappa_1pm = kap;
+        if (use < 0.85 && fabs(v) > 3.0) {
+            int i, j;
+            op_plant_deriv(&pm, &env, y, 0.0, dy, &o, jac);
+            for (j = 0; j < 3; ++j) {
+                const int col = 1 + j;
+                const double h = 1e-7 * fabs(y[col]) + 1e-9;
+                double yp[OP_NX], ym[OP_NX], fp[OP_NX], fm[OP_NX];
+                for (i = 0; i < OP_NX; ++i) { yp[i] = y[i]; ym[i] = y[i]; }
+                yp[col] += h;
+                ym[col] -= h;
+                op_plant_deriv(&pm, &env, yp, 0.0, fp, NULL, NULL);
+                op_plant_deriv(&pm, &env, ym, 0.0, fm, NULL, NULL);
+                for (i = 0; i < 3; ++i) {
+                    const double rowmax = fmax(fabs(jac[3 * i]), fmax(fabs(jac[3 * i + 1]), fabs(jac[3 * i + 2])));
+                    const double fd = (fp[1 + i] - fm[1 + i]) / (2.0 * h);
+                    const double err = fabs(jac[3 * i + j] - fd) / rowmax;
+                    if (err > worst) worst = err;
+                    if (err > 1e-5) {
+                        CHECK_MSG(err <= 1e-5, jac[3 * i + j], fd);
+                        fprintf(stderr, "  curve v=%g sf=%g sr=%g use=%g entry (%d,%d)\n", v, sf, sr, use, i, j);
+                    }
+                }
+            }
+            ++jtested;
+        }
+    }
+    CHECK(tested > 3000 && jtested > 2000);
+    printf("curve: %d states (%d Jacobians), worst row-relative error %.3g\n", tested, jtested, worst);
+}
+
 int main(void)
 {
     test_load_transfer();
@@ -394,5 +488,6 @@ int main(void)
     test_brakes();
     test_powertrain_rows();
     test_driven_axle();
+    test_curve();
     OP_TEST_DONE();
 }

@@ -45,7 +45,9 @@ typedef enum { OP_FZ_IDEAL = 0, OP_FZ_STATIC = 1 } op_fz_source;
     X(real, lr_m, "vehicle.lr", "m", 0.0, 10.0, OP_OPEN_LO, "", OP_NO_DEFAULT, "", "", \
       "model CG to rear axle (static load)")  \
     X(real, h_cg_m, "vehicle.h_cg", "m", 0.0, 5.0, 0, "", OP_NO_DEFAULT, "", "", \
-      "model CG height (static load)")
+      "model CG height (static load)") \
+    X(int, lateral, "controller.lateral", "-", 0, 1, 0, "false,true", 1, "assumption: a car knows the curve it drives (its map, or its yaw rate over its speed) and its speed; false: the straight road's bound, for comparison", "", \
+      "the friction bound counts the lateral force the path asks: sqrt((mu F_z)^2 - F_y^2) per axle, F_y = m v^2 kappa l / L from the known speed and the path's curvature (docs/model.md, curves); on a straight road the paper's mu F_z")
 
 /** Rows of the paper's tracking laws (FCTS and FC): the mode and the scales inside tanh. Each law puts
  *  them into its own field table with its gains (the C members sit in the law's params struct). */
@@ -154,15 +156,25 @@ void op_ctrl_finish(const op_ctrl_model *m, const op_grade_cache *g, const op_ct
 
 /**
  * @brief A driver's torque demand (in->demand = 1) arbitrated by a friction bound: the demand
- *        itself while the front force it implies is within +-Fmax_N, else the inverse-dynamics torque
- *        (Eq. 3) of the bound. Fmax_N = NaN: no bound, the demand passes unchanged (FC).
+ *        itself while the front force it implies is within +-Fmax_N (the driven axle's capacity at the
+ *        friction mu, op_ctrl_axle_capacity), else the inverse-dynamics torque (Eq. 3) of the bound. mu = NaN:
+ *        no bound, the demand passes unchanged (FC).
  * With a bound, the rear axle's bound Fmax_r_N is the same friction on the rear load, and braking
  * the front cannot carry is asked of the rear friction brakes (T_rear_Nm, within -Fmax_r r).
  * Fills every output (T_rear_Nm 0 and Fmax_r_N NaN without a bound); error 0 (no reference), saturated 1
  * where the bound cut the front's demand.
  */
-void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, op_real Fmax_N,
+void op_ctrl_arbitrate(const op_ctrl_model *m, const op_grade_cache *g, const op_ctrl_input *in, op_real mu,
                        op_ctrl_output *out);
+
+/** The lateral forces the path asks of the loop's 'f' and 'r' axles as the law knows them: the steady
+ *  single-track model, F_y = m v^2 kappa l / L (l_r for the car's front, l_f for its rear), at the known speed
+ *  and the path's curvature; 0 where controller.lateral is off or the road is straight [N]. */
+void op_ctrl_lateral(const op_ctrl_model *m, const op_ctrl_input *in, op_real *Fy_f_N, op_real *Fy_r_N);
+
+/** What an axle can carry along the road with F_y taken sideways: sqrt((mu F_z)^2 - F_y^2) (0 where F_y
+ *  takes it all), mu F_z itself where F_y = 0 [N]. */
+op_real op_ctrl_axle_capacity(op_real mu, op_real Fz_N, op_real Fy_N);
 
 /** Reset the capacity's memory (the model's peak slip from B_model and C_model). */
 void op_ctrl_capacity_reset(const op_ctrl_capacity *c, op_ctrl_capacity_state *s);

@@ -99,6 +99,8 @@ typedef struct {
     op_real T_brake_r_Nm;/**< the same on the rear axle [N m] */
     op_real T_req2_Nm;   /**< the rear motor's torque request of an all-wheel-drive car, held over the tick like the
                               brakes (the first motor's is op_plant_deriv's T_req); 0 with one motor [N m] */
+    op_real kappa_1pm;   /**< curvature of the path the car follows, held over the tick (its sign: the side; 0 on a
+                              straight road, where the plant is the paper's) [1/m] */
 } op_env;
 
 /** Refresh the cached sin/cos of the grade after grade_rad changed. */
@@ -114,6 +116,7 @@ typedef struct {
     op_real Fa_N;        /**< aero force (positive = resisting forward motion) [N] */
     op_real Froll_f_Nm, Froll_r_Nm; /**< rolling resistance torques [N m] */
     op_real Fbrk_f_Nm, Fbrk_r_Nm;   /**< friction brake torques acting (opposing rotation, sign of omega) [N m] */
+    op_real Fy_f_N, Fy_r_N;         /**< lateral axle forces the path asks (steady single-track model) [N] */
 } op_plant_out;
 
 /** Largest number of step halvings inside one substep (h_min = h / 2^this). */
@@ -214,6 +217,10 @@ int32_t op_plant_step_w(const op_plant_model *pm, const op_env *env, op_real T_r
 
 /** Aero force of Eq. 2 with sign: 0.5 rho Cd A k (v + v_wind)|v + v_wind| [N]. */
 op_real op_aero_force(const op_vehicle_params *vp, const op_env *env, op_real v_mps);
+
+/** A tire's combined friction use sqrt(F_x^2 + F_y^2) / F_z; |mu| itself where F_y = 0 (a straight road: the
+ *  longitudinal usage exactly) [-]. */
+op_real op_combined_mu(op_real mu, op_real Fx_N, op_real Fy_N, op_real Fz_N);
 
 /** Smooth sign u/sqrt(1+u^2) used for rolling resistance through zero speed. */
 op_real op_smooth_sign(op_real u, op_real *du);

@@ -74,7 +74,12 @@ extern "C" {
     X(P_batt, "W", "power drawn from the battery (negative: charging); the hub's T*omega_f with an actuator without a motor model (torque-limit)") \
     X(soc, "-", "battery state of charge (NaN with an actuator without a battery model)") \
     X(brake_f, "N*m", "front friction brake torque held over the tick (it opposes the rotation; 0 without friction brakes)") \
-    X(brake_r, "N*m", "rear friction brake torque held over the tick")
+    X(brake_r, "N*m", "rear friction brake torque held over the tick")                \
+    X(kappa, "1/m", "curvature of the path (road.curvature; 0 on a straight road)")  \
+    X(Fy_f, "N", "front axle lateral force the path asks (steady single-track: m v^2 kappa l_r / L)") \
+    X(Fy_r, "N", "rear axle lateral force the path asks (m v^2 kappa l_f / L)")       \
+    X(mu_comb_f, "-", "front tire's combined friction use sqrt(Fx_f^2 + Fy_f^2) / Fz_f") \
+    X(mu_comb_r, "-", "rear tire's combined friction use sqrt(Fx_r^2 + Fy_r^2) / Fz_r")
 
 enum {
 #define OP_TRACE_ENUM(name, unit, desc) OP_TR_##name,
@@ -93,6 +98,8 @@ enum {
     X(max_abs_speed_error, "m/s", "max |v - v_ref|")                                           \
     X(peak_mu_front, "-", "max |mu_f|")                                                        \
     X(peak_mu_rear, "-", "max |mu_r| (the driven tire's where the motor drives the rear)")     \
+    X(peak_combined_mu_front, "-", "max sqrt(Fx_f^2 + Fy_f^2) / Fz_f: the front tire's combined friction use (peak_mu_front on a straight road)") \
+    X(peak_combined_mu_rear, "-", "max sqrt(Fx_r^2 + Fy_r^2) / Fz_r (peak_mu_rear on a straight road)") \
     X(time_above_mu_usable, "s", "time the driven tire (the front on the paper's car; either with a motor on each axle) worked beyond the usable region: |mu| above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it), or past the tire's peak slip (where |mu_f| falls while the tire uses all the road offers)") \
     X(time_mu_above_usable, "s", "time the driven tire's |mu| was above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it): the friction part of time_above_mu_usable, without the time past the peak slip") \
     X(torque_rate_rms, "N*m/s", "RMS of dT/dt of the hub torque")                              \
@@ -185,6 +192,7 @@ typedef struct {
     op_real grade_offset_rad;/**< constant grade added to the grade signal [rad] */
     op_signal pedal;         /**< the driver's pedal position against time [-] (n = 0: none; the driver
                                   stage reads it, NaN without one) */
+    op_signal curvature_1pm; /**< curvature of the path, by time or position [1/m] (n = 0: a straight road) */
 } op_profiles;
 
 typedef struct {
@@ -214,7 +222,7 @@ int32_t op_sim_trace_rows(const op_sim_config *cfg);
 
 /** Cursors of the environment signals (one per channel). */
 typedef struct {
-    op_cursor grade, wind, aero, mu, pedal;
+    op_cursor grade, wind, aero, mu, pedal, curv;
 } op_env_cursors;
 
 /**
@@ -242,11 +250,12 @@ typedef struct {
 /** Start the plant at x0 (the wheels rolling with zero slip), tick 0; the environment zero. */
 void op_plant_run_begin(op_plant_run *pr, const op_vehicle_params *vp, const op_powertrain_params *pt,
                         const op_sim_config *cfg, const op_real x0[OP_NX]);
-/** Set the environment of the tick (grade incl. offset [rad], wind [m/s], aero factor, friction scale). */
+/** Set the environment of the tick (grade incl. offset [rad], wind [m/s], aero factor, friction scale, the path's
+ *  curvature [1/m]). */
 void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps, op_real aero_factor,
-                          op_real mu_scale);
+                          op_real mu_scale, op_real kappa_1pm);
 /** Evaluate the plant at the tick (the Jacobian when due) and check the state:
- *  OP_OK, OP_ERR_NONFINITE, OP_ERR_DIVERGED or OP_ERR_WHEEL_LIFT. */
+ *  OP_OK, OP_ERR_NONFINITE, OP_ERR_DIVERGED, OP_ERR_WHEEL_LIFT or OP_ERR_OFF_PATH. */
 op_status op_plant_run_eval(op_plant_run *pr);
 /** The true outputs at the tick, what a sensor stage looks at. */
 void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr);

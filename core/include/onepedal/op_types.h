@@ -23,7 +23,10 @@ typedef enum {
     OP_ERR_DIVERGED = 2,    /**< a state left its sane range (|v| or |omega| too large) */
     OP_ERR_WHEEL_LIFT = 3,  /**< an axle load became negative: outside the model */
     OP_ERR_BAD_INPUT = 4,   /**< a precondition on the inputs failed */
-    OP_ERR_BUFFER = 5       /**< the trace buffer is too small for the requested decimation */
+    OP_ERR_BUFFER = 5,      /**< the trace buffer is too small for the requested decimation */
+    OP_ERR_OFF_PATH = 6     /**< the path's curve asks an axle for more lateral force than its tire's friction
+                                 (sqrt(F_x^2 + F_y^2) would exceed D F_z with F_x = 0): the car leaves the path,
+                                 outside the model */
 } op_status;
 
 /** The driven axles (powertrain.layout, a row of the plant's and of every stage that reads it): the motor drives
