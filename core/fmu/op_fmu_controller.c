@@ -49,6 +49,15 @@ static void ctrl_truth(const op_fmu *m, int32_t k, op_truth *tr)
     tr->T_hub_r_Nm = (op_loop_drive_both(&m->loop) ? u[OP_FMU_CI_torque2] : 0.0) - fabs(m->io.ao.T_brake_r_Nm);
     tr->Fz_r_N = rear ? u[OP_FMU_CI_Fz_f] : u[OP_FMU_CI_Fz_r];
     tr->kappa_1pm = u[OP_FMU_CI_kappa];
+    {
+        /* the plant's lateral forces: its steady single-track model (op_plant.h) at the inputs' v and kappa */
+        const op_vehicle_params *vp = &m->vp;
+        const op_real may = vp->m_kg * tr->v_mps * tr->v_mps * tr->kappa_1pm, inv_L = 1.0 / (vp->lf_m + vp->lr_m);
+        const op_real Fyf = tr->kappa_1pm != 0.0 ? may * vp->lr_m * inv_L : 0.0;
+        const op_real Fyr = tr->kappa_1pm != 0.0 ? may * vp->lf_m * inv_L : 0.0;
+        tr->Fy_f_N = rear ? Fyr : Fyf;
+        tr->Fy_r_N = rear ? Fyf : Fyr;
+    }
     tr->mu_hat = NAN;
     tr->mu_conf = NAN;
 }

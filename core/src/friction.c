@@ -14,7 +14,7 @@ void op_friction_restart(op_friction_state *s)
     int a;
     s->have_prev = 0;
     s->win_s = 0.0;
-    for (a = 0; a < 2; ++a) s->ax[a].win_F_Ns = s->ax[a].win_Fz_Ns = s->ax[a].win_fFz_Ns = 0.0;
+    for (a = 0; a < 2; ++a) s->ax[a].win_F_Ns = s->ax[a].win_Fz_Ns = s->ax[a].win_fFz_Ns = s->ax[a].win_Fy_Ns = 0.0;
 }
 
 void op_friction_reset(const op_friction_params *p, op_friction_state *s)
@@ -23,7 +23,7 @@ void op_friction_reset(const op_friction_params *p, op_friction_state *s)
     s->t_prev_s = 0.0;
     for (a = 0; a < 2; ++a) {
         op_friction_axle *x = &s->ax[a];
-        x->omega_prev_radps = x->T_prev_Nm = x->slip_prev = x->Fz_prev_N = x->win_omega0_radps = 0.0;
+        x->omega_prev_radps = x->T_prev_Nm = x->slip_prev = x->Fz_prev_N = x->Fy_prev_N = x->win_omega0_radps = 0.0;
     }
     op_friction_restart(s);
     s->theta = p->mu_prior;
@@ -55,6 +55,7 @@ static void gather(const op_friction_params *p, const op_friction_state *s, op_f
     x->win_F_Ns += dt * (T - roll) * s->inv_r;
     x->win_Fz_Ns += dt * Fz;
     x->win_fFz_Ns += dt * f * Fz;
+    x->win_Fy_Ns += dt * 0.5 * (in->Fy_N + x->Fy_prev_N);
 }
 
 /* One sample of Eq. 3 over the closed window of length Tw into the fit (the wheel's acceleration over the
@@ -69,10 +70,27 @@ static void fit(const op_friction_params *p, op_friction_state *s, const op_fric
     if (Fzm > 0.0 && fabs(fw) >= p->min_excitation && fabs(v_mps) >= p->min_speed_mps && isfinite(Fx)) {
         const op_real mu_x = Fx / Fzm;
         op_real K;
-        if (fabs(mu_x - s->theta * fw) > p->jump) s->P = s->P0; /* a step: forget the old road */
-        K = s->P * fw * wgt / (1.0 + s->P * fw * fw * wgt);
-        s->theta += K * (mu_x - s->theta * fw);
-        s->P *= 1.0 - K * fw;
+        const op_real mu_y = x->win_Fy_Ns / Tw / Fzm;
+        if (mu_y == 0.0) {
+            if (fabs(mu_x - s->theta * fw) > p->jump) s->P = s->P0; /* a step: forget the old road */
+            K = s->P * fw * wgt / (1.0 + s->P * fw * fw * wgt);
+            s->theta += K * (mu_x - s->theta * fw);
+            s->P *= 1.0 - K * fw;
+        } else {
+            /* in a curve: the ellipse linearised at the estimate (op_friction.h) */
+            const op_real ay = fabs(mu_y);
+            op_real th, root, res, h;
+            if (s->theta <= ay * (1.0 + 1e-6)) s->theta = ay * (1.0 + 1e-6); /* the curve alone uses this much */
+            th = s->theta;
+            root = sqrt(th * th - ay * ay);
+            res = mu_x - fw * root;
+            h = fw * th / root;
+            if (fabs(res) > p->jump) s->P = s->P0;
+            K = s->P * h * wgt / (1.0 + s->P * h * h * wgt);
+            s->theta += K * res;
+            s->P *= 1.0 - K * h;
+            if (s->theta <= ay) s->theta = ay * (1.0 + 1e-6);
+        }
     }
 }
 
@@ -116,6 +134,7 @@ void op_friction_update(const op_friction_params *p, op_friction_state *s, op_re
         x->T_prev_Nm = ax[a].T_hub_Nm;
         x->slip_prev = slip[a];
         x->Fz_prev_N = ax[a].Fz_N;
+        x->Fy_prev_N = ax[a].Fy_N;
     }
     op_friction_output(p, s, mu_hat, mu_conf);
 }
@@ -129,9 +148,11 @@ void op_friction_step(const op_friction_params *p, op_friction_state *s, const o
     ax[OP_FRICTION_F].omega_radps = in->omega_f_radps;
     ax[OP_FRICTION_F].T_hub_Nm = in->T_hub_Nm;
     ax[OP_FRICTION_F].Fz_N = in->Fz_f_N;
+    ax[OP_FRICTION_F].Fy_N = isfinite(in->Fy_f_N) ? in->Fy_f_N : 0.0;
     ax[OP_FRICTION_R].omega_radps = in->omega_r_radps;
     ax[OP_FRICTION_R].T_hub_Nm = in->T_hub_r_Nm;
     ax[OP_FRICTION_R].Fz_N = in->Fz_r_N;
+    ax[OP_FRICTION_R].Fy_N = isfinite(in->Fy_r_N) ? in->Fy_r_N : 0.0;
     op_friction_update(p, s, in->t_s, in->v_mps, ax, cos(in->grade_rad), &out->mu_hat, &out->mu_conf);
 }
 

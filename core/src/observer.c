@@ -82,6 +82,7 @@ static void predict(const op_observer_params *p, op_observer_state *s, op_real a
 static void fit_friction(const op_observer_params *p, op_observer_state *s, const op_meas *in, op_real Fzf, op_real Fzr,
                          op_real cg, op_knowledge *out)
 {
+    const op_real Fyf = isfinite(out->Fy_f_N) ? out->Fy_f_N : 0.0, Fyr = isfinite(out->Fy_r_N) ? out->Fy_r_N : 0.0;
     if (in->t_s - s->t0_s >= p->warmup_s) {
         /* the fit reads the filtered speed: not before the filter has settled from its first guess, and
          * not while the speed is too uncertain to tell the slip (it holds; its confidence says so) */
@@ -92,9 +93,11 @@ static void fit_friction(const op_observer_params *p, op_observer_state *s, cons
             ax[OP_FRICTION_F].omega_radps = in->omega_f_radps;
             ax[OP_FRICTION_F].T_hub_Nm = in->T_hub_Nm;
             ax[OP_FRICTION_F].Fz_N = Fzf;
+            ax[OP_FRICTION_F].Fy_N = Fyf;
             ax[OP_FRICTION_R].omega_radps = in->omega_r_radps;
             ax[OP_FRICTION_R].T_hub_Nm = in->T_hub_r_Nm;
             ax[OP_FRICTION_R].Fz_N = Fzr;
+            ax[OP_FRICTION_R].Fy_N = Fyr;
             op_friction_update(&p->fr, &s->fr, in->t_s, s->x[0], ax, cg, &out->mu_hat, &out->mu_conf);
         } else {
             /* no sample: the window restarts when the speed is known again, the variance forgets */
@@ -228,6 +231,14 @@ void op_observer_step(const op_observer_params *p, op_observer_state *s, const o
     out->T_hub_r_Nm = in->T_hub_r_Nm;
     out->Fz_r_N = Fzr;
     out->kappa_1pm = in->kappa_1pm;
+    out->Fy_f_N = out->Fy_r_N = 0.0;
+    if (isfinite(in->kappa_1pm) && in->kappa_1pm != 0.0) {
+        /* the path's lateral forces at the estimated speed (the steady single-track model, op_plant.h) */
+        const op_real may = p->m_kg * s->x[0] * s->x[0] * in->kappa_1pm / (p->lf_m + p->lr_m);
+        const int32_t rear = p->fr.layout == OP_LAYOUT_RWD;
+        out->Fy_f_N = may * (rear ? p->lf_m : p->lr_m);
+        out->Fy_r_N = may * (rear ? p->lr_m : p->lf_m);
+    }
     fit_friction(p, s, in, Fzf, Fzr, cg, out);
 }
 

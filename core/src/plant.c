@@ -192,39 +192,72 @@ done:
     *Fxr = mur * cv->Sr;
 }
 
-/* The 3x3 Jacobian of (v, omega_f, omega_r) rates in a curve: the implicit a of curve_forces differentiated
- * (m da = d(mu_f S_f) + d(mu_r S_r) - dW with dS = (F_z dF_z - q dq) / S). */
-static void curve_jacobian(const op_plant_model *pm, const op_env *env, const op_curve *cv, op_real muf, op_real mur,
-                           op_real dmuf_dv, op_real dmuf_dwf, op_real dmur_dv, op_real dmur_dwr, op_real dFa_dv,
-                           op_real a, op_real Fzf, op_real Fzr, op_real kroll, op_real ssf, op_real ssr, op_real dssf,
-                           op_real dssr, op_real jac[9])
+/* What both Jacobians read of the right-hand side: the tires' mu and their derivatives by v and the wheel's
+ * speed, the aero force's by v, the loads' parts, the rolling resistance's smooth signs. */
+typedef struct {
+    op_real dmuf_dv, dmuf_dwf, dmur_dv, dmur_dwr, dFa_dv;
+    op_real muf, mur, Af, Ar, a, Dn, Fzf, Fzr;
+    op_real kroll, ssf, ssr, dssf, dssr;
+} op_jac_in;
+
+/* The 3x3 Jacobian of (v, omega_f, omega_r) rates on a straight road: the chain rule through mu, F_a and the
+ * closed-form a (the brakes' terms are added by the caller). */
+static void straight_jacobian(const op_plant_model *pm, const op_jac_in *j, op_real jac[9])
 {
     const op_vehicle_params *vp = &pm->vp;
-    const op_real m = vp->m_kg, c = pm->c_lt, r = vp->r_w_m, inv_J = pm->inv_J, inv_L = pm->inv_L;
-    const op_real gf = cv->Sf > 0.0 ? Fzf / cv->Sf : 0.0, gr = cv->Sr > 0.0 ? Fzr / cv->Sr : 0.0;
-    const op_real hf = cv->Sf > 0.0 ? cv->qf / cv->Sf : 0.0, hr = cv->Sr > 0.0 ? cv->qr / cv->Sr : 0.0;
-    const op_real dmuf_dz[3] = {dmuf_dv, dmuf_dwf, 0.0};
-    const op_real dmur_dz[3] = {dmur_dv, 0.0, dmur_dwr};
-    const op_real dFa_dz[3] = {dFa_dv, 0.0, 0.0};
-    const op_real dq_f[3] = {cv->dqf, 0.0, 0.0}, dq_r[3] = {cv->dqr, 0.0, 0.0};
-    const op_real dss_f[3] = {0.0, dssf * r * pm->inv_vroll, 0.0};
-    const op_real dss_r[3] = {0.0, 0.0, dssr * r * pm->inv_vroll};
-    const op_real Dn = m + muf * c * gf - mur * c * gr;
+    const op_real r = vp->r_w_m, inv_J = pm->inv_J, inv_L = pm->inv_L, c_lt = pm->c_lt;
+    const op_real dmuf_dz[3] = {j->dmuf_dv, j->dmuf_dwf, 0.0};
+    const op_real dmur_dz[3] = {j->dmur_dv, 0.0, j->dmur_dwr};
+    const op_real dFa_dz[3] = {j->dFa_dv, 0.0, 0.0};
+    const op_real dss_f[3] = {0.0, j->dssf * r * pm->inv_vroll, 0.0};
+    const op_real dss_r[3] = {0.0, 0.0, j->dssr * r * pm->inv_vroll};
     int i;
-    (void)env;
-    (void)a;
     for (i = 0; i < 3; ++i) {
         const op_real dAf = -vp->h_a_m * inv_L * dFa_dz[i];
         const op_real dAr = vp->h_a_m * inv_L * dFa_dz[i];
-        const op_real rhs = dmuf_dz[i] * cv->Sf + muf * (gf * dAf - hf * dq_f[i]) + dmur_dz[i] * cv->Sr +
-                            mur * (gr * dAr - hr * dq_r[i]) - dFa_dz[i];
+        const op_real dN = dmuf_dz[i] * j->Af + j->muf * dAf + dmur_dz[i] * j->Ar + j->mur * dAr - dFa_dz[i];
+        const op_real dD = (dmuf_dz[i] - dmur_dz[i]) * c_lt;
+        const op_real da = (dN - j->a * dD) / j->Dn;
+        const op_real dFzf = dAf - c_lt * da;
+        const op_real dFzr = dAr + c_lt * da;
+        const op_real dFxf = dmuf_dz[i] * j->Fzf + j->muf * dFzf;
+        const op_real dFxr = dmur_dz[i] * j->Fzr + j->mur * dFzr;
+        const op_real dRf = j->kroll * (dFzf * j->ssf + j->Fzf * dss_f[i]);
+        const op_real dRr = j->kroll * (dFzr * j->ssr + j->Fzr * dss_r[i]);
+        jac[0 * 3 + i] = da;
+        jac[1 * 3 + i] = (-r * dFxf - dRf) * inv_J;
+        jac[2 * 3 + i] = (-r * dFxr - dRr) * inv_J;
+    }
+}
+
+/* The same in a curve: the implicit a of curve_forces differentiated (m da = d(mu_f S_f) + d(mu_r S_r) - dW with
+ * dS = (F_z dF_z - q dq) / S). */
+static void curve_jacobian(const op_plant_model *pm, const op_curve *cv, const op_jac_in *j, op_real jac[9])
+{
+    const op_vehicle_params *vp = &pm->vp;
+    const op_real m = vp->m_kg, c = pm->c_lt, r = vp->r_w_m, inv_J = pm->inv_J, inv_L = pm->inv_L;
+    const op_real gf = cv->Sf > 0.0 ? j->Fzf / cv->Sf : 0.0, gr = cv->Sr > 0.0 ? j->Fzr / cv->Sr : 0.0;
+    const op_real hf = cv->Sf > 0.0 ? cv->qf / cv->Sf : 0.0, hr = cv->Sr > 0.0 ? cv->qr / cv->Sr : 0.0;
+    const op_real dmuf_dz[3] = {j->dmuf_dv, j->dmuf_dwf, 0.0};
+    const op_real dmur_dz[3] = {j->dmur_dv, 0.0, j->dmur_dwr};
+    const op_real dFa_dz[3] = {j->dFa_dv, 0.0, 0.0};
+    const op_real dq_f[3] = {cv->dqf, 0.0, 0.0}, dq_r[3] = {cv->dqr, 0.0, 0.0};
+    const op_real dss_f[3] = {0.0, j->dssf * r * pm->inv_vroll, 0.0};
+    const op_real dss_r[3] = {0.0, 0.0, j->dssr * r * pm->inv_vroll};
+    const op_real Dn = m + j->muf * c * gf - j->mur * c * gr;
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const op_real dAf = -vp->h_a_m * inv_L * dFa_dz[i];
+        const op_real dAr = vp->h_a_m * inv_L * dFa_dz[i];
+        const op_real rhs = dmuf_dz[i] * cv->Sf + j->muf * (gf * dAf - hf * dq_f[i]) + dmur_dz[i] * cv->Sr +
+                            j->mur * (gr * dAr - hr * dq_r[i]) - dFa_dz[i];
         const op_real da = rhs / Dn;
         const op_real dFzf = dAf - c * da;
         const op_real dFzr = dAr + c * da;
-        const op_real dFxf = dmuf_dz[i] * cv->Sf + muf * (gf * dFzf - hf * dq_f[i]);
-        const op_real dFxr = dmur_dz[i] * cv->Sr + mur * (gr * dFzr - hr * dq_r[i]);
-        const op_real dRf = kroll * (dFzf * ssf + Fzf * dss_f[i]);
-        const op_real dRr = kroll * (dFzr * ssr + Fzr * dss_r[i]);
+        const op_real dFxf = dmuf_dz[i] * cv->Sf + j->muf * (gf * dFzf - hf * dq_f[i]);
+        const op_real dFxr = dmur_dz[i] * cv->Sr + j->mur * (gr * dFzr - hr * dq_r[i]);
+        const op_real dRf = j->kroll * (dFzf * j->ssf + j->Fzf * dss_f[i]);
+        const op_real dRr = j->kroll * (dFzr * j->ssr + j->Fzr * dss_r[i]);
         jac[0 * 3 + i] = da;
         jac[1 * 3 + i] = (-r * dFxf - dRf) * inv_J;
         jac[2 * 3 + i] = (-r * dFxr - dRr) * inv_J;
@@ -328,35 +361,11 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
             out->mu_r = Fzr != 0.0 ? Fxr / Fzr : 0.0;
         }
     }
-    if (jac && cv.on) {
-        curve_jacobian(pm, env, &cv, muf, mur, dmuf * dsf_dv, dmuf * dsf_dvrw * r, dmur * dsr_dv, dmur * dsr_dvrw * r,
-                       dFa_dv, a, Fzf, Fzr, kroll, ssf, ssr, dssf, dssr, jac);
-        jac[1 * 3 + 1] -= env->T_brake_f_Nm * dsbf * r * pm->inv_vbrake * inv_J;
-        jac[2 * 3 + 2] -= env->T_brake_r_Nm * dsbr * r * pm->inv_vbrake * inv_J;
-    } else if (jac) {
-        /* z = (v, omega_f, omega_r); chain rule through mu, F_a and the closed-form a */
-        const op_real dmuf_dz[3] = {dmuf * dsf_dv, dmuf * dsf_dvrw * r, 0.0};
-        const op_real dmur_dz[3] = {dmur * dsr_dv, 0.0, dmur * dsr_dvrw * r};
-        const op_real dFa_dz[3] = {dFa_dv, 0.0, 0.0};
-        const op_real dss_f[3] = {0.0, dssf * r * pm->inv_vroll, 0.0};
-        const op_real dss_r[3] = {0.0, 0.0, dssr * r * pm->inv_vroll};
-        int i;
-        for (i = 0; i < 3; ++i) {
-            const op_real dAf = -vp->h_a_m * inv_L * dFa_dz[i];
-            const op_real dAr = vp->h_a_m * inv_L * dFa_dz[i];
-            const op_real dN = dmuf_dz[i] * Af + muf * dAf + dmur_dz[i] * Ar + mur * dAr - dFa_dz[i];
-            const op_real dD = (dmuf_dz[i] - dmur_dz[i]) * c_lt;
-            const op_real da = (dN - a * dD) / Dn;
-            const op_real dFzf = dAf - c_lt * da;
-            const op_real dFzr = dAr + c_lt * da;
-            const op_real dFxf = dmuf_dz[i] * Fzf + muf * dFzf;
-            const op_real dFxr = dmur_dz[i] * Fzr + mur * dFzr;
-            const op_real dRf = kroll * (dFzf * ssf + Fzf * dss_f[i]);
-            const op_real dRr = kroll * (dFzr * ssr + Fzr * dss_r[i]);
-            jac[0 * 3 + i] = da;
-            jac[1 * 3 + i] = (-r * dFxf - dRf) * inv_J;
-            jac[2 * 3 + i] = (-r * dFxr - dRr) * inv_J;
-        }
+    if (jac) {
+        const op_jac_in ji = {dmuf * dsf_dv, dmuf * dsf_dvrw * r, dmur * dsr_dv, dmur * dsr_dvrw * r, dFa_dv, muf, mur,
+                              Af, Ar, a, Dn, Fzf, Fzr, kroll, ssf, ssr, dssf, dssr};
+        if (cv.on) curve_jacobian(pm, &cv, &ji, jac);
+        else straight_jacobian(pm, &ji, jac);
         jac[1 * 3 + 1] -= env->T_brake_f_Nm * dsbf * r * pm->inv_vbrake * inv_J;
         jac[2 * 3 + 2] -= env->T_brake_r_Nm * dsbr * r * pm->inv_vbrake * inv_J;
     }

@@ -181,6 +181,8 @@ void op_sensors_step(const op_sensors_params *p, op_sensors_state *s, const op_t
     out->Fx_r_N = NAN;
     out->Fz_f_N = NAN;
     out->Fz_r_N = NAN;
+    out->Fy_f_N = NAN;
+    out->Fy_r_N = NAN;
     out->mu_peak = NAN;
     out->mu_hat = NAN;
     out->mu_conf = NAN;

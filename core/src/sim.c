@@ -321,6 +321,8 @@ void op_plant_run_truth(const op_plant_run *pr, op_real t_s, op_truth *tr)
     tr->T_hub_r_Nm = (pr->pm.drive2 != 0.0 ? y[OP_T2] : 0.0) - (rear ? o->Fbrk_f_Nm : o->Fbrk_r_Nm);
     tr->Fz_r_N = rear ? o->Fz_f_N : o->Fz_r_N;
     tr->kappa_1pm = pr->env.kappa_1pm;
+    tr->Fy_f_N = rear ? o->Fy_r_N : o->Fy_f_N;
+    tr->Fy_r_N = rear ? o->Fy_f_N : o->Fy_r_N;
     tr->mu_hat = NAN; /* estimates come from an estimator stage */
     tr->mu_conf = NAN;
 }

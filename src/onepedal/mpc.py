@@ -6,7 +6,7 @@ reports held over the horizon) and asks, every controller tick, for the torque r
 minimises the tracking error and the request's rate, subject to
 
 * the torque range ``[powertrain.torque_min, powertrain.torque_max]`` and a rate limit on the request;
-* the friction constraint ``abs(F_xf) <= mu_usable F_zf`` on the predicted torque, with the front force and
+* the friction constraint ``abs(F_xf) <= mu_usable F_zf`` (in a curve the friction it leaves, ``MPC.mu_left``) on the predicted torque, with the front force and
   load affine in it (Eq. 3 with the wheel following the car, Eqs 4-5 with the load transfer of the
   predicted acceleration), softened by slack variables with an exact penalty so that a state the lag
   cannot leave in time keeps the problem feasible.
@@ -96,6 +96,11 @@ class MPC:
         self.c_lt = self.m * veh.h_cg / (veh.lf + veh.lr) * (-1.0 if sc.powertrain.layout == "rwd" else 1.0)
         self.m_eff = self.m + self.J / self.r ** 2          # the front wheel turns with the car
         self.mu = ctl.mu_usable
+        # in a curve the driven tire carries the path's lateral force too (docs/model.md, curves): F_y = m v^2 kappa
+        # l / L, l the other axle's distance (l_r for the front), as the C laws count it (controller.lateral)
+        self.lateral = bool(ctl.lateral)
+        L = veh.lf + veh.lr
+        self.ky = self.m * (veh.lf if sc.powertrain.layout == "rwd" else veh.lr) / L
         self.T_lo, self.T_hi = pt.torque_min, pt.torque_max
         self.wn, self.zeta = pt.omega_n, pt.zeta
         h = self.tuning["step"]
@@ -223,10 +228,31 @@ class MPC:
         a0 = -W / self.m_eff
         dFx, Fx0 = 1.0 / r - self.J / r ** 2 * dA, -R_f - self.J / r ** 2 * a0
         dFz, Fz0 = -self.c_lt * dA, Fzf + self.c_lt * (a_now - a0)
-        mu = self.mu
+        mu = self.mu_left(k)
         T_hi = (mu * Fz0 - Fx0) / (dFx - mu * dFz)       # F_x <= mu F_z
         T_lo = -(mu * Fz0 + Fx0) / (dFx + mu * dFz)      # -F_x <= mu F_z
         return W, T_lo, T_hi, dFx, Fx0
+
+    def mu_left(self, k: Mapping[str, Any]) -> float:
+        """The friction a curve leaves along the road at this tick's load, sqrt(mu^2 - (F_y / F_z)^2) [-].
+
+        The friction ellipse of the C laws (``controller.lateral``) at the driven axle's load now, held over the
+        horizon as the resistances are; ``mu_usable`` itself on a straight road.
+
+        Parameters
+        ----------
+        k : Mapping[str, Any]
+            What the controller knows this tick (``kappa_1pm``, ``v_mps``, ``Fz_f_N``).
+
+        Returns
+        -------
+        float
+        """
+        kap = k.get("kappa_1pm", 0.0)
+        if not self.lateral or not kap or not math.isfinite(kap) or k["Fz_f_N"] <= 0.0:
+            return self.mu
+        uy = self.ky * k["v_mps"] ** 2 * kap / k["Fz_f_N"]
+        return math.sqrt(self.mu ** 2 - uy ** 2) if abs(uy) < self.mu else 0.0
 
     def step(self, inputs: Mapping[str, Any]) -> dict:
         """The request for this tick from what the estimator knows (``onepedal.protocol``).
@@ -250,7 +276,7 @@ class MPC:
         self._T_prev = T
         Fzf = k["Fz_f_N"]
         W, T_lo, T_hi, dFx, Fx0 = self.torque_bounds(k)
-        mu = self.mu
+        mu = self.mu_left(k)
         # vectors of this tick
         l, u, q = self._l, self._u, self._q
         S = self.S

@@ -626,6 +626,50 @@ static void test_friction_fit_rear_axle(void)
     }
 }
 
+/* In a curve the fit reads the lateral use (op_friction.h): a tire on the friction ellipse, F_x = f sqrt((D F_z)^2 -
+ * F_y^2), tells D where the fit knows F_y; told nothing of it, the fit finds what is left along the road,
+ * sqrt(D^2 - mu_y^2). Loaded on both sides of the peak, and with the prior below the curve's use. */
+static void test_friction_fit_in_a_curve(void)
+{
+    const double D = 0.5, mu_y = 0.3, v = 20.0, Fz = 5000.0;
+    const double slips[3] = {0.03, 0.2, 0.03};
+    const double priors[3] = {0.5, 0.5, 0.2};
+    int k, know;
+    for (k = 0; k < 3; ++k) {
+        for (know = 0; know <= 1; ++know) {
+            op_friction_params p;
+            op_friction_state s;
+            op_knowledge kn;
+            int i;
+            memset(&p, 0, sizeof p);
+            p.r_w_m = 0.282; p.J_w_kgm2 = 3.264; p.f_roll = 0.015; p.v_roll_eps_mps = 0.1; p.v_slip_eps_mps = 0.1;
+            p.B_model = 25.0; p.C_model = 1.5; p.mu_prior = priors[k]; p.mu_prior_std = 0.5; p.mu_noise = 0.05;
+            p.window_s = 0.01; p.memory_s = 0.3; p.min_excitation = 0.05; p.min_speed_mps = 1.0; p.jump = 0.2;
+            p.mu_lo = 0.05; p.mu_hi = 1.5; p.layout = OP_LAYOUT_FWD;
+            op_friction_reset(&p, &s);
+            for (i = 0; i < 300; ++i) {
+                op_meas m;
+                const double sl = slips[k];
+                const double w = (v / (1.0 - sl)) / p.r_w_m;
+                const double f = sin(p.C_model * atan(p.B_model * sl));
+                const double u = p.r_w_m * w / p.v_roll_eps_mps;
+                const double Fy = mu_y * Fz;
+                memset(&m, 0, sizeof m);
+                m.t_s = 0.01 * i;
+                m.v_mps = v;
+                m.omega_f_radps = w;
+                m.Fz_f_N = Fz;
+                m.Fy_f_N = know ? Fy : NAN;
+                m.Fy_r_N = NAN;
+                m.T_hub_Nm = p.r_w_m * f * sqrt(D * D * Fz * Fz - Fy * Fy) +
+                             p.r_w_m * p.f_roll * Fz * (u / sqrt(1.0 + u * u));
+                op_friction_step(&p, &s, &m, &kn);
+            }
+            CHECK_NEAR(kn.mu_hat, know ? D : sqrt(D * D - mu_y * mu_y), 1e-3);
+        }
+    }
+}
+
 /* The friction fit's samples are windows of a physical length: exact readings of a loaded tire (slip 0.03)
  * for 1 s, from a prior well off, at ticks of 1, 10, 20 and 40 ms (the last two longer than the 10 ms
  * window, each tick a window of its own weighted by its length) leave the same confidence: the information
@@ -1641,6 +1685,7 @@ int main(void)
     test_fcts_fallback();
     test_friction_fit_window();
     test_friction_fit_rear_axle();
+    test_friction_fit_in_a_curve();
     test_observer_braked_wheel();
     test_observer_tick_independent();
     test_observer_model_update_closed_form();

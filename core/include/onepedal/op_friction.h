@@ -25,6 +25,14 @@
  * axle's force is its friction brake's alone, whose torque from the brake pressure carries the pads'
  * friction coefficient (tens of percent): the fit does not read it.
  *
+ * In a curve the tire carries a lateral force F_y too, and the friction ellipse (op_plant.h) leaves
+ * mu_x = f sqrt(mu_max^2 - mu_y^2), mu_y = F_y / F_z: the fit linearises it at its estimate (an extended
+ * least squares step: residual mu_x - f sqrt(theta^2 - mu_y^2), regressor f theta / sqrt(theta^2 - mu_y^2)),
+ * which is the straight road's mu_x = mu_max f where mu_y = 0. A window whose lateral use alone is at or above
+ * the estimate tells that mu_max is above mu_y: the estimate is raised to it before the step. The lateral
+ * force is the knowledge's (Fy_f_N, Fy_r_N: the plant's with ideal sensing; the observer computes its own from
+ * the path's curvature and its speed); unknown (NaN), the fit takes the road as straight.
+ *
  * Outputs: knowledge mu_hat (clamped to [mu_lo, mu_hi]) and mu_conf = 1 - P/P0 in [0, 1], held
  * between windows.
  */
@@ -79,9 +87,9 @@ typedef struct { OP_FRICTION_FIELDS(OP_STAGE_MEMBER) } op_friction_params;
 
 /** One axle's part of the fit: its last sample and its integrals over the open window. */
 typedef struct {
-    op_real omega_prev_radps, T_prev_Nm, slip_prev, Fz_prev_N; /**< last sample */
+    op_real omega_prev_radps, T_prev_Nm, slip_prev, Fz_prev_N, Fy_prev_N; /**< last sample */
     op_real win_omega0_radps; /**< the wheel speed at the window's start */
-    op_real win_F_Ns, win_Fz_Ns, win_fFz_Ns; /**< integrals over the window: (T - roll) / r, F_z, f F_z */
+    op_real win_F_Ns, win_Fz_Ns, win_fFz_Ns, win_Fy_Ns; /**< integrals over the window: (T - roll) / r, F_z, f F_z, F_y */
 } op_friction_axle;
 
 /** The axles the fit can read: the loop's 'f' (driven) and 'r'. */
@@ -104,6 +112,7 @@ typedef struct {
     op_real omega_radps; /**< its wheel speed [rad/s] */
     op_real T_hub_Nm;    /**< the torque its hub gets [N m] */
     op_real Fz_N;        /**< its load [N] */
+    op_real Fy_N;        /**< the lateral force it carries (a curve; 0 on a straight road) [N] */
 } op_friction_sample;
 
 extern const op_stage op_friction_stage;

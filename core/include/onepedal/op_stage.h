@@ -124,6 +124,8 @@ typedef struct {
     X(T_hub_r_Nm, "N*m", "torque at the 'r' axle's hub: its motor's (a motor on each axle; the inverter's estimate) less its friction brake's") \
     X(Fz_r_N, "N", "the 'r' axle's load (not measurable: ideal sensing only)")           \
     X(kappa_1pm, "1/m", "curvature of the path at the car (the navigation map's at its position; 0 on a straight road)") \
+    X(Fy_f_N, "N", "lateral force on the 'f' axle (ideal sensing: the plant's; the observer's from kappa and its speed; NaN: unknown)") \
+    X(Fy_r_N, "N", "lateral force on the 'r' axle (as Fy_f_N)")                       \
     X(mu_hat, "-", "estimated peak friction of the front axle (an estimator's output; NaN without one)") \
     X(mu_conf, "-", "confidence of mu_hat in [0, 1] (an estimator's output; NaN without one)")
 
