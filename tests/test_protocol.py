@@ -57,7 +57,8 @@ def test_reset_before_every_run_and_a_step_per_tick():
         assert r.ok and ctl.steps == 201
     assert ctl.resets == 2
     keys = {"t_s", "x_m", "v_mps", "omega_f_radps", "omega_r_radps", "a_mps2", "T_hub_Nm", "grade_rad", "Fa_N",
-            "Fx_r_N", "Fz_f_N", "mu_peak", "T_brake_r_Nm", "T_hub_r_Nm", "Fz_r_N", "mu_hat", "mu_conf", "x_ref_m",
+            "Fx_r_N", "Fz_f_N", "mu_peak", "T_brake_r_Nm", "T_hub_r_Nm", "Fz_r_N", "kappa_1pm",
+            "Fy_f_N", "Fy_r_N", "mu_hat", "mu_conf", "x_ref_m",
             "v_ref_mps", "a_ref_mps2",
             "T_applied_Nm", "dt_s", "demand", "T_dem_Nm", "brake_rear"}
     assert set(ctl.seen) == keys and ctl.seen["demand"] is False and math.isnan(ctl.seen["T_dem_Nm"])

@@ -181,7 +181,67 @@ def _awd_accel(sc, ctrl, m):
         assert m["time_past_peak_slip"] > 2.0 and m["max_abs_slip_rear"] > 0.5
 
 
+PEAK_SLIP = math.tan(math.pi / 3.0) / 25.0  # the Magic Formula's peak slip for B 25, C 1.5 (0.0693)
+
+
+def _without_lateral(sc, ctrl):
+    """The same run with the straight road's bound (controller.lateral = false)."""
+    return onepedal.simulate(sc.name, controller=ctrl, overrides={"controller.lateral": False}, trace=False).metrics
+
+
+def _curve_brake(sc, ctrl, m):
+    """Braking at -3 m/s^2 in a 150 m curve at 20 m/s on D 0.5: FCTS with the lateral term keeps the front's
+    combined use at mu_usable (1 % for the lag); the straight road's bound asks the front for mu_usable F_z along
+    the road on top of the curve's quarter, and its combined use goes to the road's peak. FC, unbounded, too."""
+    if ctrl == "fcts":
+        assert m["peak_combined_mu_front"] <= 1.01 * sc.controller.mu_usable  # measured 0.4507 of 0.45
+        assert m["peak_combined_mu_rear"] <= 1.01 * sc.controller.mu_usable
+        assert _without_lateral(sc, ctrl)["peak_combined_mu_front"] > 1.05 * sc.controller.mu_usable  # 0.494
+    else:
+        assert m["peak_combined_mu_front"] > 1.05 * sc.controller.mu_usable
+    assert m["max_abs_speed_error"] < 0.5
+
+
+def _curve_exit(sc, ctrl, m):
+    """Accelerating out of a 50 m curve on D 0.5 (friction-limited, by design): FCTS with the lateral term holds
+    the driven front at mu_usable combined and below its peak slip; with the straight road's bound the front,
+    asked for mu_usable F_z along the road in the curve, spins (past the peak slip); FC spins it too."""
+    if ctrl == "fcts":
+        assert m["peak_combined_mu_front"] <= 1.01 * sc.controller.mu_usable and m["time_past_peak_slip"] == 0.0
+        assert _without_lateral(sc, ctrl)["max_abs_slip_front"] > 0.5  # measured 0.755
+    else:
+        assert m["max_abs_slip_front"] > 0.5
+
+
+def _curve_lap(sc, ctrl, m):
+    """A lap of the clothoid oval at a 25 m/s reference with the curve-speed limit: the lap is driven (877 m),
+    FCTS with the lateral term keeps the front within 2 % of mu_usable combined (the curve's force grows within
+    the powertrain's lag) and below its peak slip; with the straight road's bound the front goes past its peak
+    slip in the turns. FC, unbounded, takes the front to the road's peak."""
+    assert m["distance"] > 877.0
+    if ctrl == "fcts":
+        assert m["peak_combined_mu_front"] <= 1.02 * sc.controller.mu_usable and m["time_past_peak_slip"] == 0.0
+        assert _without_lateral(sc, ctrl)["time_past_peak_slip"] > 0.0
+    else:
+        assert m["peak_combined_mu_front"] > 0.99 * sc.tire.D
+
+
+def _curve_liftoff(sc, ctrl, m):
+    """One-pedal lift-off in a 300 m curve on ice: FCTS with the friction estimator keeps both tires below their
+    peak slip and the front's combined use at mu_margin of the road's peak; FC passes the map's demand and locks
+    the front."""
+    if ctrl == "fcts":
+        assert max(m["max_abs_slip_front"], m["max_abs_slip_rear"]) < PEAK_SLIP and m["time_past_peak_slip"] == 0.0
+        assert m["peak_combined_mu_front"] <= 1.01 * sc.controller.mu_margin * sc.tire.D  # measured 0.1353
+    else:
+        assert m["max_abs_slip_front"] > 0.9
+
+
 CHECKS = {
+    "curve-brake-wet": _curve_brake,
+    "curve-exit-accel": _curve_exit,
+    "curve-lap": _curve_lap,
+    "curve-liftoff-ice": _curve_liftoff,
     "awd-accel-ice": _awd_accel,
     "rwd-liftoff-ice": _rwd_liftoff,
     "rwd-accel-ice": _rwd_accel,
@@ -392,7 +452,7 @@ def test_show_is_accepted_back_unchanged(tmp_path, capsys, name):
     assert main(["show", str(f)]) == EXIT_OK
     assert capsys.readouterr().out == text                      # a fixed point
     a, b = load_scenario(name), load_scenario(f)
-    assert a.model_dump() == b.model_dump()                      # the same scenario
+    assert a == b                       # the same scenario (a CSV's path compared as the file it names)
     ca, cb = compile_scenario(a), compile_scenario(b)
     for k, v in ca.profiles.items():
         assert np.array_equal(np.asarray(v), np.asarray(cb.profiles[k])), k

@@ -74,6 +74,7 @@ static int32_t ctrl_reference(op_fmu *m, int32_t k, op_real t_s, op_driver_input
         di->a_ref_mps2 = u[OP_FMU_CI_ref_a];
         di->pedal = m->prof.pedal.n > 0 ? u[OP_FMU_CI_ref_pedal] : NAN; /* no pedal: NaN, as a run without one */
         di->ref = 0;
+        di->curv = 0; /* the road ahead is the scenario's: not read with the reference from the inputs */
     } else {
         if (k > m->cfg.n_steps)
             return op_fmu_fail(m, "the scenario's reference ends at t = %g s (sim.t_end)", (op_real)m->cfg.n_steps * dt);
@@ -81,6 +82,7 @@ static int32_t ctrl_reference(op_fmu *m, int32_t k, op_real t_s, op_driver_input
                     &di->v_ref_mps, &di->a_ref_mps2);
         di->pedal = m->prof.pedal.n > 0 ? op_signal_eval(&m->prof.pedal, &m->cur.pedal, t_s, last) : NAN;
         di->ref = &m->prof.ref;
+        di->curv = m->prof.curvature_1pm.n > 0 ? &m->prof.curvature_1pm : 0;
     }
     di->dt_s = dt;
     return OP_OK;

@@ -1,31 +1,119 @@
 /* Driver stages: `reference` (the run's reference, passed on) and `pedal-map` (a one-pedal map's
  * wheel torque demand; op_driver.h). ECU part. */
 #include "onepedal/op_driver.h"
+#include "onepedal/op_control.h" /* op_mode */
 
 #include <math.h>
+
+#define OP_PARAMS_TYPE op_reference_driver_params
+static const op_field k_ref_fields[] = {OP_REFERENCE_DRIVER_FIELDS(OP_STAGE_FIELD)};
+#undef OP_PARAMS_TYPE
+
+/* The signal's value at s, j the index of its first knot above s (0..n): held past its ends, linear between. */
+static op_real sig_at(const op_signal *sg, int32_t j, op_real s)
+{
+    if (j <= 0) return sg->y[0];
+    if (j >= sg->n) return sg->y[sg->n - 1];
+    if (sg->s[j] <= sg->s[j - 1]) return sg->y[j];
+    return sg->y[j - 1] + (sg->y[j] - sg->y[j - 1]) * (s - sg->s[j - 1]) / (sg->s[j] - sg->s[j - 1]);
+}
+
+/* The speed that reaches a curve's v_lim at d ahead braking at a (op_driver.h). */
+static op_real reach(op_real kappa, op_real d, op_real ay, op_real a, int32_t by_pos)
+{
+    const op_real k = fabs(kappa);
+    if (!(k > 0.0)) return INFINITY;
+    return by_pos ? sqrt(ay / k + 2.0 * a * d) : sqrt(ay / k) + a * d;
+}
+
+op_real op_curve_speed_allowed(const op_signal *sg, op_real s0, op_real window, op_real ay_mps2, op_real a_dec_mps2)
+{
+    const int32_t by_pos = sg->by == OP_BY_POSITION;
+    const op_real s1 = s0 + window;
+    int32_t lo = 0, hi = sg->n, j, q, count = 0;
+    op_real best, prev = s0, v;
+    while (lo < hi) { /* the first knot above s0 */
+        const int32_t mid = lo + (hi - lo) / 2;
+        if (sg->s[mid] <= s0) lo = mid + 1; else hi = mid;
+    }
+    j = lo;
+    best = reach(sig_at(sg, j, s0), 0.0, ay_mps2, a_dec_mps2, by_pos);
+    while (prev < s1 && count < OP_CURVE_SCAN_MAX) {
+        const op_real next = j < sg->n && sg->s[j] < s1 ? sg->s[j] : s1;
+        for (q = 1; q <= OP_CURVE_SUB; ++q) {
+            const op_real p = prev + (next - prev) * (op_real)q / (op_real)(OP_CURVE_SUB + 1);
+            v = reach(sig_at(sg, j, p), p - s0, ay_mps2, a_dec_mps2, by_pos);
+            if (v < best) best = v;
+        }
+        v = reach(sig_at(sg, j, next), next - s0, ay_mps2, a_dec_mps2, by_pos);
+        if (v < best) best = v;
+        while (j < sg->n && sg->s[j] <= next) { /* the knots at next (both sides of a jump) */
+            v = reach(sg->y[j], next - s0, ay_mps2, a_dec_mps2, by_pos);
+            if (v < best) best = v;
+            ++j;
+            ++count;
+        }
+        if (next >= s1) break;
+        prev = next;
+    }
+    return best;
+}
 
 static void ref_reset_(const void *p, void *s)
 {
     (void)p;
-    ((op_reference_driver_state *)s)->unused = 0;
+    ((op_reference_driver_state *)s)->v_lim_prev_mps = NAN;
 }
 
-static void ref_step_(const void *p, void *s, const op_driver_input *in, op_driver_output *out)
+static void ref_step_(const void *pv, void *sv, const op_driver_input *in, op_driver_output *out)
 {
-    (void)p;
-    (void)s;
+    const op_reference_driver_params *p = (const op_reference_driver_params *)pv;
+    op_reference_driver_state *s = (op_reference_driver_state *)sv;
     out->x_ref_m = in->x_ref_m;
     out->v_ref_mps = in->v_ref_mps;
     out->a_ref_mps2 = in->a_ref_mps2;
     out->demand = 0; /* track the reference */
     out->T_dem_Nm = NAN;
     out->pedal = NAN;
+    if (p->curve_speed && in->curv && isfinite(in->v_ref_mps)) {
+        /* the curve-speed limit (op_driver.h): the friction circle at mu g less the planned deceleration */
+        const op_real a = p->a_dec_mps2, mg = p->mu_usable * p->g_mps2;
+        const op_real ay2 = mg * mg - a * a; /* the friction circle: a_y^2 + a_dec^2 = (mu g)^2 */
+        const int32_t by_pos = in->curv->by == OP_BY_POSITION;
+        const op_real vr = fabs(in->v_ref_mps);
+        const op_real window = by_pos ? vr * vr / (2.0 * a) + 1.0 : vr / a + 1.0; /* beyond it none binds */
+        const op_real v_lim = op_curve_speed_allowed(in->curv, by_pos ? in->k.x_m : in->k.t_s, window,
+                                                     ay2 > 0.0 ? sqrt(ay2) : 0.0, a);
+        if (v_lim < in->v_ref_mps) {
+            op_real rate = isfinite(s->v_lim_prev_mps) && in->dt_s > 0.0 ? (v_lim - s->v_lim_prev_mps) / in->dt_s : 0.0;
+            rate = rate > a ? a : (rate < -a ? -a : rate);
+            out->v_ref_mps = v_lim;
+            out->a_ref_mps2 = rate < in->a_ref_mps2 ? rate : in->a_ref_mps2; /* never faster than the reference */
+        }
+        s->v_lim_prev_mps = v_lim;
+    }
+}
+
+static int32_t ref_check_(const void *pv, const char **why)
+{
+    const op_reference_driver_params *p = (const op_reference_driver_params *)pv;
+    if (!p->curve_speed) return OP_OK;
+    if (p->mode != OP_MODE_SPEED) {
+        if (why) *why = "driver.reference.curve_speed: limits a speed reference; mode = 'position' tracks a position";
+        return OP_ERR_BAD_INPUT;
+    }
+    if (!(p->a_dec_mps2 < p->mu_usable * p->g_mps2)) {
+        if (why) *why = "driver.reference.curve_decel: must be below controller.mu_usable * vehicle.g (the planned braking leaves the curve no friction)";
+        return OP_ERR_BAD_INPUT;
+    }
+    return OP_OK;
 }
 
 const op_stage op_reference_driver_stage = {
-    "reference", OP_ROLE_DRIVER, "the run's reference trajectory, passed to the controller (the paper's loop)",
-    0, 0, sizeof(op_reference_driver_params), sizeof(op_reference_driver_state), 0, ref_reset_, 0, 0, 0, 0,
-    ref_step_, 0, 0};
+    "reference", OP_ROLE_DRIVER,
+    "the run's reference trajectory, passed to the controller (the paper's loop); optionally limited to the speed the curves ahead allow",
+    k_ref_fields, OP_COUNT(k_ref_fields), sizeof(op_reference_driver_params), sizeof(op_reference_driver_state),
+    ref_check_, ref_reset_, 0, 0, 0, 0, ref_step_, 0, 0};
 
 #define OP_PARAMS_TYPE op_pedal_map_params
 static const op_field k_fields[] = {OP_PEDAL_MAP_FIELDS(OP_STAGE_FIELD)};

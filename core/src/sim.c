@@ -496,8 +496,10 @@ static void count_held(op_metrics_acc *a, const op_sim_config *cfg, const op_pla
     const int rear = driven_rear(pr), both = pr->pm.drive2 != 0.0;
     const op_real slip = both ? (fabs(o->slip_f) > fabs(o->slip_r) ? fabs(o->slip_f) : fabs(o->slip_r))
                               : fabs(rear ? o->slip_r : o->slip_f);
-    const op_real mu = both ? (fabs(o->mu_f) > fabs(o->mu_r) ? fabs(o->mu_f) : fabs(o->mu_r))
-                            : fabs(rear ? o->mu_r : o->mu_f);
+    /* the tires' combined use: in a curve the lateral force counts (|mu| itself on a straight road) */
+    const op_real cf = op_combined_mu(o->mu_f, o->Fx_f_N, o->Fy_f_N, o->Fz_f_N);
+    const op_real cr = op_combined_mu(o->mu_r, o->Fx_r_N, o->Fy_r_N, o->Fz_r_N);
+    const op_real mu = both ? (cf > cr ? cf : cr) : (rear ? cr : cf);
     const int32_t past_peak = slip > a->slip_peak;
     const op_real allowed = cfg->mu_margin_road > 0.0 ? cfg->mu_margin_road * pr->pm.vp.D_f * pr->env.mu_scale
                                                       : cfg->mu_usable;
@@ -645,6 +647,7 @@ op_status op_sim_tick(op_sim *s, op_real *row)
     di.pedal = prof->pedal.n > 0 ? op_signal_eval(&prof->pedal, &s->cur.pedal, t, last) : NAN;
     di.dt_s = dt;
     di.ref = &prof->ref;
+    di.curv = prof->curvature_1pm.n > 0 ? &prof->curvature_1pm : 0;
     op_loop_tick(s->loop, &truth, y[OP_T], y[OP_T2], &di, pr->T_req_Nm, io);
     T_req = io->ao.T_Nm;
     if (k == 0 && cfg->torque_steady_init) {

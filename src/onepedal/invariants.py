@@ -199,7 +199,10 @@ def _mu_within_road(r):
     tr = r.trace
     peak = r.scenario.tire.D * tr["mu_scale"]  # both axles run the scenario's tire on the same road
     out = []
-    for c in ("mu_f", "mu_r"):
+    # the combined use sqrt(Fx^2 + Fy^2) / Fz counts the curve's lateral force (|mu| on a straight road)
+    for c in ("mu_f", "mu_r", "mu_comb_f", "mu_comb_r"):
+        if c not in tr:
+            continue
         bad = np.abs(tr[c]) > peak * (1 + 1e-12) + 1e-12
         if np.any(bad):
             out.append(f"|{c}| above the road's peak friction D * mu_scale: {_where(tr['t'], bad)}, worst "
@@ -298,6 +301,9 @@ def _metrics_match_trace(r):
     close("final_error", float(e[-1]))
     close("peak_mu_front", float(np.max(np.abs(tr["mu_f"]))))
     close("peak_mu_rear", float(np.max(np.abs(tr["mu_r"]))))
+    if "mu_comb_f" in tr:
+        close("peak_combined_mu_front", float(np.max(tr["mu_comb_f"])))
+        close("peak_combined_mu_rear", float(np.max(tr["mu_comb_r"])))
     close("max_abs_slip_front", float(np.max(np.abs(tr["slip_f"]))))
     close("max_abs_slip_rear", float(np.max(np.abs(tr["slip_r"]))))
     close("distance", float(tr["x"][-1] - tr["x"][0]))
@@ -327,7 +333,8 @@ INVARIANTS: dict = {iv.name: iv for iv in (
               _x_integral_of_v),
     Invariant("x_ref_is_integral_of_v_ref", "the reference position is the integral of the reference speed "
               "(speed, acceleration and cycle references)", _x_ref_integral_of_v_ref),
-    Invariant("mu_within_road", "|mu_f| and |mu_r| never above the road's peak friction D * mu_scale",
+    Invariant("mu_within_road", "|mu_f| and |mu_r|, and in a curve the tires' combined use, never above the road's "
+              "peak friction D * mu_scale",
               _mu_within_road),
     Invariant("law_bound", "a law with a friction bound (FCTS: Fx_max) never commands beyond it", _law_bound),
     Invariant("released_pedal_never_drives", "with the pedal at or below its coast point, no drive torque above the "

@@ -7,6 +7,7 @@ integrated exactly (piecewise quadratic and cubic), not by quadrature.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -39,7 +40,7 @@ def csv_path(csv: str, base_dir: Path | None) -> Path:
     """A profile's CSV path: relative paths are relative to the scenario file (else the working directory)."""
     path = Path(csv).expanduser()
     if not path.is_absolute() and base_dir is not None:
-        path = base_dir / path
+        path = Path(os.path.normpath(base_dir / path))  # "scenarios/../data/x.csv" as data/x.csv
     return path
 
 

@@ -6,7 +6,8 @@ and actuator stages as usual and calls ``step`` once per controller tick (the sl
 prototyping a law before it is written as a C stage: docs/extending.md measures its cost per tick).
 
 ``inputs`` has the knowledge channels (``t_s``, ``x_m``, ``v_mps``, ``omega_f_radps``, ``omega_r_radps``,
-``a_mps2``, ``T_hub_Nm``, ``grade_rad``, ``Fa_N``, ``Fx_r_N``, ``Fz_f_N``, ``mu_peak``, ``T_brake_r_Nm``, ``T_hub_r_Nm``, ``Fz_r_N``, ``mu_hat``,
+``a_mps2``, ``T_hub_Nm``, ``grade_rad``, ``Fa_N``, ``Fx_r_N``, ``Fz_f_N``, ``mu_peak``, ``T_brake_r_Nm``, ``T_hub_r_Nm``, ``Fz_r_N``, ``kappa_1pm``
+(the path's curvature), ``Fy_f_N``, ``Fy_r_N`` (the lateral forces), ``mu_hat``,
 ``mu_conf``: what the estimator says, NaN where it says nothing), the reference ``x_ref_m``,
 ``v_ref_mps``, ``a_ref_mps2``, ``T_applied_Nm`` (the torque the actuator applied over the previous tick),
 ``dt_s``, a driver's ``demand`` (bool) and ``T_dem_Nm``, and ``brake_rear`` (bool: the actuator can brake the

@@ -74,6 +74,18 @@ static inline op_env op_test_env(double grade_rad, double wind_mps)
     return env;
 }
 
+/* The reference driver as a scenario's defaults leave it: the reference passed on, the curve-speed limit off. */
+static inline op_reference_driver_params op_test_reference_driver(void)
+{
+    op_reference_driver_params d;
+    d.curve_speed = 0;
+    d.a_dec_mps2 = 2.0;
+    d.mu_usable = 0.45;
+    d.g_mps2 = 9.81;
+    d.mode = 0;
+    return d;
+}
+
 /* Set a field of the loop; a failure (unknown field, out of range) is returned to the caller's CHECK. */
 static inline int op_test_set(op_loop *L, int32_t role, const char *field, double v)
 {
@@ -110,6 +122,7 @@ static inline int op_test_loop(op_loop *L, const op_vehicle_params *vp, const ch
     }
     if (n_set != L->stage[OP_ROLE_CONTROLLER]->n_fields) return 0; /* every field of the table was given */
     L->params[OP_ROLE_ACTUATOR].op_torque_limit = tl;
+    L->params[OP_ROLE_DRIVER].op_reference_driver = op_test_reference_driver();
     return op_loop_check(L) == OP_OK;
 }
 

@@ -480,6 +480,10 @@ static void test_registry(void)
     L.params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = -2000.0;
     L.params[OP_ROLE_ACTUATOR].op_torque_limit.omega_max_radps = 200.0;
     L.params[OP_ROLE_ACTUATOR].op_torque_limit.rear_scale = 1.0;
+    { /* the reference driver as the scenario's defaults leave it: the curve-speed limit off */
+        op_reference_driver_params *d = &L.params[OP_ROLE_DRIVER].op_reference_driver;
+        d->curve_speed = 0; d->a_dec_mps2 = 2.0; d->mu_usable = 0.45; d->g_mps2 = 9.81; d->mode = 0;
+    }
     CHECK_EQ_INT(op_loop_check(&L), OP_OK);
     CHECK(op_loop_set(&L, OP_ROLE_ACTUATOR, "T_min_Nm", -3000.0) == OP_OK);
     CHECK(op_loop_set(&L, OP_ROLE_ACTUATOR, "T_max_Nm", 20001.0) == OP_ERR_BAD_INPUT);
@@ -667,6 +671,43 @@ static void test_friction_fit_in_a_curve(void)
             }
             CHECK_NEAR(kn.mu_hat, know ? D : sqrt(D * D - mu_y * mu_y), 1e-3);
         }
+    }
+}
+
+/* The reference driver's curve-speed limit (op_driver.h): in a curve sqrt(a_y / kappa); a curve ahead at d, what
+ * braking at a reaches its limit from, sqrt(a_y / kappa + 2 a d); a clothoid against a brute-force minimum; by
+ * time v_lim + a dt; a straight road none. */
+static void test_curve_speed_limit(void)
+{
+    const double ay = 4.0, a = 2.0;
+    {
+        const op_real s[1] = {0.0}, y[1] = {1.0 / 100.0};
+        op_signal g;
+        g.s = s; g.y = y; g.n = 1; g.by = OP_BY_POSITION;
+        CHECK_NEAR(op_curve_speed_allowed(&g, 50.0, 100.0, ay, a), sqrt(ay * 100.0), 1e-12);
+    }
+    {
+        /* straight to 200 m, a 50 m radius from there (a step) */
+        const op_real s[2] = {200.0, 200.0}, y[2] = {0.0, 1.0 / 50.0};
+        op_signal g;
+        g.s = s; g.y = y; g.n = 2; g.by = OP_BY_POSITION;
+        CHECK_NEAR(op_curve_speed_allowed(&g, 120.0, 300.0, ay, a), sqrt(ay * 50.0 + 2.0 * a * 80.0), 1e-12);
+        CHECK(isinf(op_curve_speed_allowed(&g, 0.0, 150.0, ay, a))); /* the curve beyond the window */
+        g.by = OP_BY_TIME; /* by time: v_lim + a (t' - t) */
+        CHECK_NEAR(op_curve_speed_allowed(&g, 190.0, 30.0, ay, a), sqrt(ay * 50.0) + a * 10.0, 1e-12);
+    }
+    {
+        /* a clothoid: kappa from 0 to 1/40 over 100 m, then the arc */
+        const op_real s[3] = {100.0, 200.0, 400.0}, y[3] = {0.0, 1.0 / 40.0, 1.0 / 40.0};
+        op_signal g;
+        double best = INFINITY, x;
+        g.s = s; g.y = y; g.n = 3; g.by = OP_BY_POSITION;
+        for (x = 100.0; x <= 400.0; x += 0.01) {
+            const double k = x < 200.0 ? (x - 100.0) / 100.0 / 40.0 : 1.0 / 40.0;
+            const double v = k > 0.0 ? sqrt(ay / k + 2.0 * a * (x - 60.0)) : INFINITY;
+            if (v < best) best = v;
+        }
+        CHECK_NEAR(op_curve_speed_allowed(&g, 60.0, 400.0, ay, a), best, 5e-3 * best);
     }
 }
 
@@ -1686,6 +1727,7 @@ int main(void)
     test_friction_fit_window();
     test_friction_fit_rear_axle();
     test_friction_fit_in_a_curve();
+    test_curve_speed_limit();
     test_observer_braked_wheel();
     test_observer_tick_independent();
     test_observer_model_update_closed_form();

@@ -32,11 +32,43 @@
 extern "C" {
 #endif
 
-#define OP_REFERENCE_DRIVER_FIELDS(X)
+/** The reference driver's curve-speed limit (off by default), as ADAS curve speed control plans it: the friction
+ *  the planner may use, mu g (controller.mu_usable), is shared between the curve and a planned deceleration
+ *  a_dec (curve_decel) by the friction circle, a_y,max = sqrt((mu g)^2 - a_dec^2); a curve of curvature kappa then
+ *  allows v_lim = sqrt(a_y,max / |kappa|), and the speed now may be at most what braking at a_dec reaches v_lim
+ *  with: min over the road ahead of sqrt(v_lim(s')^2 + 2 a_dec (s' - s)) (a curvature by position, read from the
+ *  car's known position) or v_lim(t') + a_dec (t' - t) (by time). The window ahead is the braking distance from the
+ *  reference speed (beyond it no curve can bind); kappa is piecewise linear: read at the window's ends, its knots
+ *  and OP_CURVE_SUB points between each two. Where the limit binds the driver asks for it, with its rate (the
+ *  change over the tick, within +-a_dec) as the reference acceleration; a speed reference only.
+ *  @note The scan is bounded by OP_CURVE_SCAN_MAX knots per tick (a longer window is cut, the limit then reads
+ *  that far only). */
+#define OP_REFERENCE_DRIVER_FIELDS(X)                                                                        \
+    X(int, curve_speed, "driver.reference.curve_speed", "-", 0, 1, 0, "false,true", 0, "assumption: off, the scenario's reference as it is (the paper's loop); ADAS speed planners limit the speed ahead of a curve", "", \
+      "limit the reference speed to what the curves ahead allow (the friction circle's a_y at mu g less the planned deceleration)") \
+    X(real, a_dec_mps2, "driver.reference.curve_decel", "m/s^2", 0.0, 10.0, OP_OPEN_LO, "", 2.0, "assumption: a comfortable braking ahead of a curve, below ISO 15622's 3.5 m/s^2 for automatic deceleration", "driver.reference.curve_speed=true", \
+      "the deceleration the curve-speed planner brakes at ahead of a curve (and keeps the friction for)") \
+    X(real, mu_usable, "controller.mu_usable", "-", 0.0, 1.5, OP_OPEN_LO, "", OP_NO_DEFAULT, "", "driver.reference.curve_speed=true", \
+      "the friction the planner may use, shared between the curve and the deceleration") \
+    X(real, g_mps2, "vehicle.g", "m/s^2", 0.0, 30.0, OP_OPEN_LO, "", OP_NO_DEFAULT, "", "", \
+      "gravity") \
+    X(int, mode, "mode", "-", 0, 1, 0, "speed,position", OP_NO_DEFAULT, "", "", \
+      "what the controller tracks (the curve-speed limit is a speed reference's)")
 
-typedef struct { int32_t unused; } op_reference_driver_params;
-typedef struct { int32_t unused; } op_reference_driver_state;
+/** Points read between two breakpoints of the curvature ahead, and the most knots one tick reads. */
+#define OP_CURVE_SUB 4
+#define OP_CURVE_SCAN_MAX 4096
+
+typedef struct { OP_REFERENCE_DRIVER_FIELDS(OP_STAGE_MEMBER) } op_reference_driver_params;
+typedef struct {
+    op_real v_lim_prev_mps; /**< the limit at the previous tick (NaN: none yet) */
+} op_reference_driver_state;
 extern const op_stage op_reference_driver_stage;
+
+/** The speed the curves ahead allow now (+inf where none binds): op_reference_driver_params' rule over the
+ *  curvature @p sg from @p s0 (position [m] or time [s], as sg->by) over @p window [m or s].
+ *  @param ay_mps2 the lateral acceleration a curve may take [m/s^2]; @param a_dec_mps2 the planned deceleration */
+op_real op_curve_speed_allowed(const op_signal *sg, op_real s0, op_real window, op_real ay_mps2, op_real a_dec_mps2);
 
 #define OP_PEDAL_MAP_FIELDS(X)                                                                               \
     X(real, m_kg, "vehicle.mass", "kg", 0.0, 1e5, OP_OPEN_LO, "", OP_NO_DEFAULT, "", "", \

@@ -100,8 +100,8 @@ enum {
     X(peak_mu_rear, "-", "max |mu_r| (the driven tire's where the motor drives the rear)")     \
     X(peak_combined_mu_front, "-", "max sqrt(Fx_f^2 + Fy_f^2) / Fz_f: the front tire's combined friction use (peak_mu_front on a straight road)") \
     X(peak_combined_mu_rear, "-", "max sqrt(Fx_r^2 + Fy_r^2) / Fz_r (peak_mu_rear on a straight road)") \
-    X(time_above_mu_usable, "s", "time the driven tire (the front on the paper's car; either with a motor on each axle) worked beyond the usable region: |mu| above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it), or past the tire's peak slip (where |mu_f| falls while the tire uses all the road offers)") \
-    X(time_mu_above_usable, "s", "time the driven tire's |mu| was above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it): the friction part of time_above_mu_usable, without the time past the peak slip") \
+    X(time_above_mu_usable, "s", "time the driven tire (the front on the paper's car; either with a motor on each axle) worked beyond the usable region: |mu| (in a curve its combined use sqrt(Fx^2 + Fy^2) / Fz) above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it), or past the tire's peak slip (where |mu_f| falls while the tire uses all the road offers)") \
+    X(time_mu_above_usable, "s", "time the driven tire's |mu| (combined, in a curve) was above the usable friction by more than OP_MU_TOL (mu_usable, or mu_margin times the road's peak where the run knows or estimates it): the friction part of time_above_mu_usable, without the time past the peak slip") \
     X(torque_rate_rms, "N*m/s", "RMS of dT/dt of the hub torque")                              \
     X(max_abs_torque, "N*m", "max |T|")                                                        \
     X(traction_energy, "J", "integral of max(T*omega_f, 0) dt")                                \

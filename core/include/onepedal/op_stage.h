@@ -147,6 +147,8 @@ typedef struct {
     op_real pedal;         /**< the pedal profile's position in [0, 1] (NaN: the run has none) */
     op_real dt_s;          /**< controller sample time [s] */
     const op_reference *ref; /**< the run's reference, for a driver who reads it ahead (NULL: none) */
+    const op_signal *curv;   /**< the path's curvature, for a driver who reads the road ahead (the map's horizon;
+                                  NULL: a straight road) */
 } op_driver_input;
 
 /** Driver output: what the controller is asked for. */
