@@ -191,7 +191,8 @@ def test_tracking_scenarios_are_the_built_ins_with_a_reference():
     assert "paper-speed" in names and "paper-position" in names
     assert "liftoff-ice" not in names and "hill-hold-pedal" not in names and "rwd-liftoff-ice" not in names
     assert "rwd-accel-ice" in names and "awd-accel-ice" in names  # rear- and all-wheel-driven cars track too
-    assert len(names) == len(onepedal.list_scenarios()) - 3  # the three driven by a pedal
+    assert "curve-liftoff-ice" not in names and "curve-lap" in names
+    assert len(names) == len(onepedal.list_scenarios()) - 4  # the four driven by a pedal
 
 
 def test_the_tuned_gains_meet_the_procedures_constraints_on_the_training_set():

@@ -203,11 +203,11 @@ def test_random_toml_files_raise_only_scenario_errors(raw, cut, junk, csv, use_c
             Path(d, "p.csv").write_text(csv, encoding="utf-8")
             where = raw.setdefault("road", {})
             if isinstance(where, dict):
-                prof = where.setdefault("friction" if cut % 2 else "grade", {})
+                prof = where.setdefault(("friction", "grade", "curvature")[cut % 3], {})
                 if isinstance(prof, dict):
                     prof["csv"] = "p.csv"
                     prof.pop("segments", None)
-                    if cut % 3 == 0:
+                    if cut % 2 == 0:
                         prof["by"] = "position"
         text = _toml_text(raw)
         if text is None:
