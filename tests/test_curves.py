@@ -236,3 +236,88 @@ def test_curvature_csv_errors_name_the_key_the_file_and_the_line(tmp_path):
         onepedal.simulate({"road": {"curvature": {"by": "position", "csv": str(back)}}, "sim": {"t_end": 1.0}})
     with pytest.raises(ScenarioError, match="road.curvature"):
         load_scenario("paper-speed", {"road.curvature.base": math.nan})
+
+
+def test_the_report_section_says_what_its_numbers_say(tmp_path):
+    """The curves section's sentences follow from its rows: with the real runs the lateral term holds every
+    scenario within 2 % and the straight road's bound goes beyond on the braking, the exit and the lap; flipped
+    numbers remove the claims; the lap's figure is written."""
+    from onepedal.report.curves import curve_blocks, curve_figure, curve_rows, curve_runs
+    from onepedal.report.rules import fmt
+    runs = curve_runs()
+    rows = curve_rows(runs)
+    text = " ".join(b[1] for b in curve_blocks(rows, fmt) if b[0] == "p")
+    assert "stays within 2 % of the usable friction on curve-brake-wet, curve-exit-accel, curve-lap" in text
+    assert "goes beyond it on curve-brake-wet, curve-exit-accel, curve-lap" in text
+    assert "Past the tire's peak slip" in text and "curve-exit-accel" in text
+    lap = {r["lateral"]: r for r in rows if r["scenario"] == "curve-lap"}
+    assert lap[True]["lap_s"] == pytest.approx(36.83, abs=0.05) and lap[False]["lap_s"] == pytest.approx(36.76, abs=0.05)
+    bad = [dict(r, comb_f=0.5 * r["usable"], slip_f=0.01) if not r["lateral"] else dict(r, comb_f=2.0 * r["usable"])
+           for r in rows]
+    text2 = " ".join(b[1] for b in curve_blocks(bad, fmt) if b[0] == "p")
+    assert "within 2 % of the usable friction on none" in text2 and "goes beyond it on none" in text2
+    assert "Past the tire's peak slip" not in text2
+    assert curve_figure(runs, tmp_path / "lap.png").stat().st_size > 10_000
+
+
+def test_the_plant_and_controller_fmus_reproduce_a_curve(tmp_path):
+    """curve-brake-wet split into the plant FMU and the controller FMU (the controller reads the path's curvature
+    as its input kappa, the plant its scenario's road): the co-simulation gives the native loop's lateral forces,
+    combined use and torque (to 1e-6)."""
+    pytest.importorskip("fmpy")
+    from onepedal import fmu as F
+    pl = F.export_fmu("plant", tmp_path / "p.fmu", scenario="curve-brake-wet", fmi=2)
+    ct = F.export_fmu("controller", tmp_path / "c.fmu", scenario="curve-brake-wet", fmi=2)
+    out = F.cosimulate(pl, ct)
+    r = onepedal.simulate("curve-brake-wet")
+    for col in ("v", "Fy_f", "Fy_r", "mu_comb_f", "mu_comb_r", "torque", "kappa"):
+        got = np.asarray(out[col], float)
+        np.testing.assert_allclose(got, r.trace[col][: len(got)], rtol=1e-6, atol=1e-9, err_msg=col)
+
+
+def test_the_plant_fmus_curvature_from_its_input_equals_the_scenarios():
+    """fmu.environment = 1 with env_curvature the scenario's constant curvature: the same plant, bit for bit."""
+    fmpy = pytest.importorskip("fmpy")
+    import tempfile
+    from fmpy.fmi2 import FMU2Slave
+    from onepedal import fmu as F
+    with tempfile.TemporaryDirectory() as d:
+        path = F.export_fmu("plant", Path(d) / "p.fmu", scenario="curve-brake-wet", fmi=2)
+        md = fmpy.read_model_description(str(path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+
+        def run(env_inputs: bool) -> np.ndarray:
+            f = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(path)),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+            f.instantiate()
+            f.setupExperiment(startTime=0.0)
+            f.enterInitializationMode()
+            if env_inputs:
+                f.setInteger([vr["fmu.environment"]], [1])
+                f.setReal([vr["env_curvature"]], [1.0 / 150.0])
+            f.exitInitializationMode()
+            xs = []
+            for k in range(300):
+                f.setReal([vr["torque_request"]], [-300.0])
+                f.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+                xs.append(f.getReal([vr["v"], vr["Fy_f"], vr["mu_comb_f"], vr["kappa"]]))
+            f.terminate()
+            f.freeInstance()
+            return np.array(xs)
+
+        a, b = run(False), run(True)
+    np.testing.assert_allclose(b, a, rtol=1e-15, atol=0)
+    assert a[-1, 3] == pytest.approx(1.0 / 150.0) and a[-1, 1] > 0.0
+
+
+def test_a_batch_in_a_curve_gives_each_run_what_simulate_gives():
+    """simulate_batch over tire.D on curve-brake-wet: each run what simulate gives (to the last bit); a profile's
+    base cannot be varied in a batch, and the refusal says what can."""
+    Ds = [0.45, 0.5, 0.7]
+    b = onepedal.simulate_batch("curve-brake-wet", {"tire.D": Ds})
+    for i, D in enumerate(Ds):
+        m = onepedal.simulate("curve-brake-wet", overrides={"tire.D": D}, trace=False).metrics
+        for name, v in m.items():
+            assert b.metrics[name][i] == v or (math.isnan(v) and math.isnan(b.metrics[name][i])), (D, name)
+    with pytest.raises(ScenarioError, match="road.curvature.base"):
+        onepedal.simulate_batch("curve-brake-wet", {"road.curvature.base": [0.01]})

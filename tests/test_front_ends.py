@@ -87,11 +87,12 @@ ALL_SCENARIOS = BUILTINS + list(CUSTOM)
 
 def test_every_builtin_is_covered():
     # the brief's 13 built-ins, the friction-estimation ones, the one-pedal ones, the braking one with every
-    # axle, the three with the rear axle driven and the one with both; a new built-in is picked up by
-    # list_scenarios() automatically
-    assert len(BUILTINS) == 26, BUILTINS
+    # axle, the three with the rear axle driven and the one with both, the four in curves; a new built-in is
+    # picked up by list_scenarios() automatically
+    assert len(BUILTINS) == 30, BUILTINS
     assert {"brake-wet-motor", "ice-step-drive", "ice-step-regen", "ice-to-dry", "wet-step", "paper-speed-sensors",
-            "paper-position-sensors", "liftoff-ice", "hill-hold-pedal"} <= set(BUILTINS)
+            "paper-position-sensors", "liftoff-ice", "hill-hold-pedal", "curve-brake-wet", "curve-exit-accel",
+            "curve-lap", "curve-liftoff-ice"} <= set(BUILTINS)
 
 
 def source(name):

@@ -39,7 +39,7 @@ FLOORS: list[tuple[str, list[str]]] = [
     ("the report: how it decides and prints", ["onepedal.report.rules"]),
     ("the report's sections, the assumption study, the sweep's report",
      ["onepedal.report.bounds", "onepedal.report.friction", "onepedal.report.league", "onepedal.report.pedal",
-      "onepedal.report.study", "onepedal.report.sweep", "onepedal.report.vehicles"]),
+      "onepedal.report.study", "onepedal.report.sweep", "onepedal.report.vehicles", "onepedal.report.curves"]),
     ("the report", ["onepedal.report.build"]),
     ("the report's face", ["onepedal.report"]),
     ("front ends: the command line, the generated pages", ["onepedal.cli", "onepedal.docs"]),

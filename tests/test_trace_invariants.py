@@ -276,6 +276,16 @@ def check_reference(d: dict, r) -> None:
         want_v = f(t, last)
         want_x = x0 + I1
         want_a = slope_at(f, t, last)
+    if sc.driver.kind == "reference" and sc.driver.reference.curve_speed:
+        # the curve-speed limit (docs/model.md, curves): the driver asks for at most the scenario's speed, and
+        # the position its speeds integrate to (trapezoids over the ticks)
+        dt = sc.controller.sample_time
+        tol_v = 16 * EPS * (n_pieces + 2) * (float(np.max(np.abs(want_v))) + 1.0)
+        assert np.all(tr["v_ref"] <= want_v + tol_v), "v_ref at most the scenario's"
+        assert np.any(tr["v_ref"] < want_v - 0.1), "the limit acts somewhere"
+        xi = tr["x_ref"][0] + np.concatenate([[0.0], np.cumsum(0.5 * dt * (tr["v_ref"][1:] + tr["v_ref"][:-1]))])
+        np.testing.assert_allclose(tr["x_ref"], xi, rtol=1e-12, atol=1e-9, err_msg="x_ref = integral of v_ref")
+        return
     # at t = 0 the kind implies the constants exactly
     assert tr["x_ref"][0] == x0, "x_ref(0) = initial.x0"
     if kind == "acceleration":
@@ -351,20 +361,24 @@ def check_force_balance(d: dict, r) -> None:
     lhs = m * tr["a"]
     rhs = tr["Fx_f"] + tr["Fx_r"] - tr["Fa"] - grav
     scale = np.abs(tr["Fx_f"]) + np.abs(tr["Fx_r"]) + np.abs(tr["Fa"]) + np.abs(grav) + np.abs(lhs) + m * g * EPS
-    bad = np.abs(lhs - rhs) > 16 * EPS * scale
+    # in a curve Eq. 1 is solved by Newton's method to the rounding of a (a few more roundings of the sum)
+    bad = np.abs(lhs - rhs) > np.where(tr["kappa"] != 0.0, 64, 16) * EPS * scale
     assert not bad.any(), f"Eq. 1 broken at t = {tr['t'][np.argmax(bad)]:g}: m a - sum F = {(lhs - rhs)[bad][0]:.3g} N"
     # axle loads: the car's weight on the grade (Eqs 4-5: the transfer terms cancel in the sum)
     np.testing.assert_allclose(tr["Fz_f"] + tr["Fz_r"], m * g * np.cos(tr["grade"]), rtol=1e-12,
                                err_msg="Fz_f + Fz_r = m g cos(grade)")
 
 
-def plant_forces(sc, v, wf, wr, grade, wind, aero, mu_scale) -> dict:
+def plant_forces(sc, v, wf, wr, grade, wind, aero, mu_scale, kappa=None) -> dict:
     """The plant's algebra (docs/model.md, Eqs 2, 4-8, NOTES 2-4), written here from the docs.
 
     Slip sigma = (r omega - v) / sqrt(max((r omega)^2, v^2) + v_eps^2); mu = D s_road
     sin(C atan(B sigma)); F_a = 1/2 rho C_d A f_aero (v + v_w)|v + v_w|; axle loads affine
     in a, F_z = A -/+ (m h / L) a, and a from Eq. 1 in closed form; F_x = mu F_z; rolling
     resistance torque R = r f_roll F_z cos(theta) s(r omega / v_roll_eps), s(u) = u/sqrt(1+u^2).
+    In a curve (docs/model.md, curves): F_yf = m v^2 kappa l_r / L, F_yr = m v^2 kappa l_f / L, and the friction
+    ellipse F_x = mu F_z sqrt(1 - (F_y / (D s_road F_z))^2), Eq. 1 with the loads solved here by bisection (the
+    core uses Newton's method in a bracket).
     """
     veh, ti = sc.vehicle, sc.tire
     m, g, rw = veh.mass, veh.g, veh.wheel_radius
@@ -384,14 +398,40 @@ def plant_forces(sc, v, wf, wr, grade, wind, aero, mu_scale) -> dict:
     c = m * veh.h_cg / L
     a = (muf * Af + mur * Ar - m * g * sth - Fa) / (m + (muf - mur) * c)
     Fzf, Fzr = Af - c * a, Ar + c * a
+    Fxf, Fxr = muf * Fzf, mur * Fzr
+    Fyf = Fyr = np.zeros_like(np.asarray(v, float))
+    if kappa is not None and np.any(kappa != 0.0):
+        curve = kappa != 0.0
+        may = m * v * v * kappa
+        Fyf, Fyr = may * veh.lr / L, may * veh.lf / L
+        qf, qr = np.abs(Fyf) / (ti.D * mu_scale), np.abs(Fyr) / (ti.D * mu_scale)
+
+        def Sx(z, q):
+            return np.sqrt(np.maximum(z * z - q * q, 0.0)) * (z > q)
+
+        def h(x):
+            return m * x - muf * Sx(Af - c * x, qf) - mur * Sx(Ar + c * x, qr) + m * g * sth + Fa
+
+        lo, hi = a - 60.0, a + 60.0  # h(lo) < 0 < h(hi): the tires' part grows slower than m a
+        for _ in range(120):
+            mid = 0.5 * (lo + hi)
+            up = h(mid) > 0.0
+            hi, lo = np.where(up, mid, hi), np.where(up, lo, mid)
+        ac = 0.5 * (lo + hi)
+        a = np.where(curve, ac, a)
+        Fzf, Fzr = Af - c * a, Ar + c * a
+        Fxf = np.where(curve, muf * Sx(Fzf, qf), Fxf)
+        Fxr = np.where(curve, mur * Sx(Fzr, qr), Fxr)
+        muf = np.where(curve, Fxf / Fzf, muf)
+        mur = np.where(curve, Fxr / Fzr, mur)
 
     def s(u):
         return u / np.sqrt(1.0 + u * u)
 
     kr = rw * veh.f_roll * cth
-    return dict(slip_f=sf, slip_r=sr, mu_f=muf, mu_r=mur, Fa=Fa, a=a, Fz_f=Fzf, Fz_r=Fzr, Fx_f=muf * Fzf,
-                Fx_r=mur * Fzr, R_f=kr * Fzf * s(rw * wf / veh.v_roll_eps), R_r=kr * Fzr * s(rw * wr / veh.v_roll_eps),
-                grav=m * g * sth)
+    return dict(slip_f=sf, slip_r=sr, mu_f=muf, mu_r=mur, Fa=Fa, a=a, Fz_f=Fzf, Fz_r=Fzr, Fx_f=Fxf,
+                Fx_r=Fxr, R_f=kr * Fzf * s(rw * wf / veh.v_roll_eps), R_r=kr * Fzr * s(rw * wr / veh.v_roll_eps),
+                grav=m * g * sth, Fy_f=Fyf, Fy_r=Fyr)
 
 
 def check_plant_algebra(d: dict, r) -> None:
@@ -401,11 +441,11 @@ def check_plant_algebra(d: dict, r) -> None:
     closed form divides by m + (mu_f - mu_r) m h/L > 0: 1e-12 of the force scale."""
     tr, sc = r.trace, r.scenario
     f = plant_forces(sc, tr["v"], tr["omega_f"], tr["omega_r"], tr["grade"], tr["wind"], tr["aero_factor"],
-                     tr["mu_scale"])
+                     tr["mu_scale"], tr["kappa"])
     m, g = sc.vehicle.mass, sc.vehicle.g
     for col, scale in (("slip_f", 1.0), ("slip_r", 1.0), ("mu_f", sc.tire.D * 10), ("mu_r", sc.tire.D * 10),
                        ("Fa", np.abs(tr["Fa"]) + 1.0), ("a", g), ("Fz_f", m * g), ("Fz_r", m * g),
-                       ("Fx_f", m * g), ("Fx_r", m * g)):
+                       ("Fx_f", m * g), ("Fx_r", m * g), ("Fy_f", m * g), ("Fy_r", m * g)):
         err = np.abs(tr[col] - f[col]) / scale
         k = int(np.argmax(err))
         assert err[k] <= 1e-12, f"{col} at t = {tr['t'][k]:g}: trace {tr[col][k]!r}, model {f[col][k]!r}"
@@ -469,7 +509,7 @@ def hub_energy(r):
         # the powertrain's motor on the driven axle, and an all-wheel-drive car's second on the rear
         return T * (wr if sc.powertrain.layout == "rwd" else wf) + T2 * wr - out
 
-    env = (tr["grade"], tr["wind"], tr["aero_factor"], tr["mu_scale"])
+    env = (tr["grade"], tr["wind"], tr["aero_factor"], tr["mu_scale"], tr["kappa"])
     Bf, Br = tr["brake_f"], tr["brake_r"]  # held over the tick that starts at the row
     now = plant_forces(sc, v, wf, wr, *env)
     P_start = power(now, v, wf, wr, T, T2, Bf, Br)[:-1]
@@ -566,6 +606,8 @@ def check_metrics(d: dict, r) -> None:
     assert M["max_abs_speed_error"] == np.max(np.abs(np.where(np.isnan(tr["v_ref"]), 0.0, v - tr["v_ref"])))
     assert M["peak_mu_front"] == np.max(np.abs(tr["mu_f"]))
     assert M["peak_mu_rear"] == np.max(np.abs(tr["mu_r"]))
+    assert M["peak_combined_mu_front"] == np.max(tr["mu_comb_f"])
+    assert M["peak_combined_mu_rear"] == np.max(tr["mu_comb_r"])
     # one-pedal metrics: the largest roll back from the furthest point, the pedal's travel, the body's jerk
     x = tr["x"]
     assert M["rollback"] == pytest.approx(np.max(np.maximum.accumulate(x) - x), abs=1e-12)
@@ -624,7 +666,7 @@ def check_metrics(d: dict, r) -> None:
 
     ct = sc.controller
     usable = (ct.mu_usable if ct.mu_source == "constant" else ct.mu_margin * sc.tire.D * tr["mu_scale"][held])
-    mu_above = driven_abs(tr, sc, "mu")[held] > usable * (1 + MU_TOL)
+    mu_above = driven_abs(tr, sc, "mu_comb")[held] > usable * (1 + MU_TOL)  # combined: a curve's force counts
     above = mu_above | past
     sat = tr["saturated"][held] != 0
     # on the 1e-9 s grid, as every front end reports them (3165 * 0.01 = 31.650000000000002 is 31.65)
@@ -644,7 +686,15 @@ def check_saturation_flags(d: dict, r) -> None:
     if kind == "fc":  # FC has no friction bound: the column says so rather than show one it ignores
         assert np.all(np.isnan(tr["Fx_max"])), "Fx_max is NaN for FC"
     elif kind == "fcts" and sc.controller.fz_source == "ideal" and sc.sensor.kind == sc.estimator.kind == "ideal":
-        assert np.array_equal(tr["Fx_max"], sc.controller.mu_usable * fz), "Fx_max = mu_usable Fz_f"
+        cap = sc.controller.mu_usable * fz
+        if sc.controller.lateral and np.any(tr["kappa"] != 0.0):
+            # what the curve leaves (docs/model.md, curves): sqrt((mu F_z)^2 - F_y^2) with the law's F_y, from the
+            # known speed and curvature (ideal sensing: the plant's, to a rounding)
+            fy = np.abs(driven(tr, sc, "Fy"))
+            cap = np.where(tr["kappa"] != 0.0, np.sqrt(np.maximum(cap * cap - fy * fy, 0.0)), cap)
+            np.testing.assert_allclose(tr["Fx_max"], cap, rtol=1e-9, atol=1e-9, err_msg="Fx_max in a curve")
+        else:
+            assert np.array_equal(tr["Fx_max"], cap), "Fx_max = mu_usable Fz_f"
     demand = np.isfinite(tr["torque_demand"])  # a driver's demand: the arbiter saturates where it cuts it
     if kind in ("fcts", "fc"):  # the paper's laws: FCTS saturates when |F| > F_max, FC never
         # braking with the rear axle's friction brakes (a motor with them): the rear's bound adds to F_max below

@@ -62,7 +62,10 @@ op_real op_curve_speed_allowed(const op_signal *sg, op_real s0, op_real window, 
 static void ref_reset_(const void *p, void *s)
 {
     (void)p;
-    ((op_reference_driver_state *)s)->v_lim_prev_mps = NAN;
+    op_reference_driver_state *st = (op_reference_driver_state *)s;
+    st->v_lim_prev_mps = NAN;
+    st->x_ref_m = NAN;
+    st->v_out_prev_mps = NAN;
 }
 
 static void ref_step_(const void *pv, void *sv, const op_driver_input *in, op_driver_output *out)
@@ -91,6 +94,11 @@ static void ref_step_(const void *pv, void *sv, const op_driver_input *in, op_dr
             out->a_ref_mps2 = rate < in->a_ref_mps2 ? rate : in->a_ref_mps2; /* never faster than the reference */
         }
         s->v_lim_prev_mps = v_lim;
+        /* the position the given speeds integrate to (the run's own x_ref is the unlimited speed's) */
+        s->x_ref_m = isfinite(s->x_ref_m) ? s->x_ref_m + 0.5 * in->dt_s * (s->v_out_prev_mps + out->v_ref_mps)
+                                          : in->x_ref_m;
+        s->v_out_prev_mps = out->v_ref_mps;
+        out->x_ref_m = s->x_ref_m;
     }
 }
 

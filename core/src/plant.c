@@ -175,7 +175,8 @@ static void curve_forces(const op_plant_model *pm, const op_env *env, op_real v,
         for (it = 0; it < 200; ++it) {
             op_real xn = dh != 0.0 ? x - hx / dh : 0.5 * (lo + hi);
             if (!(xn > lo && xn < hi)) xn = 0.5 * (lo + hi); /* outside the bracket: bisect */
-            if (fabs(xn - x) <= 1e-14 * (1.0 + fabs(x)) || hi - lo <= 1e-14 * (1.0 + fabs(x))) { x = xn; break; }
+            /* to the rounding: Eq. 1 then holds as the straight road's closed form does */
+            if (fabs(xn - x) <= 4e-16 * (1.0 + fabs(x)) || hi - lo <= 4e-16 * (1.0 + fabs(x))) { x = xn; break; }
             x = xn;
             curve_h(m, c, muf, mur, Af, Ar, W, cv->qf, cv->qr, x, &hx, &dh);
             if (hx == 0.0) break;

@@ -40,7 +40,9 @@ extern "C" {
  *  car's known position) or v_lim(t') + a_dec (t' - t) (by time). The window ahead is the braking distance from the
  *  reference speed (beyond it no curve can bind); kappa is piecewise linear: read at the window's ends, its knots
  *  and OP_CURVE_SUB points between each two. Where the limit binds the driver asks for it, with its rate (the
- *  change over the tick, within +-a_dec) as the reference acceleration; a speed reference only.
+ *  change over the tick, within +-a_dec) as the reference acceleration, and the reference position the
+ *  speeds it gives integrate to (trapezoids over the ticks, from the run's x_ref at the first); a speed
+ *  reference only.
  *  @note The scan is bounded by OP_CURVE_SCAN_MAX knots per tick (a longer window is cut, the limit then reads
  *  that far only). */
 #define OP_REFERENCE_DRIVER_FIELDS(X)                                                                        \
@@ -62,6 +64,8 @@ extern "C" {
 typedef struct { OP_REFERENCE_DRIVER_FIELDS(OP_STAGE_MEMBER) } op_reference_driver_params;
 typedef struct {
     op_real v_lim_prev_mps; /**< the limit at the previous tick (NaN: none yet) */
+    op_real x_ref_m;        /**< the reference position the limited speed integrates to (NaN: none yet) [m] */
+    op_real v_out_prev_mps; /**< the reference speed given at the previous tick [m/s] */
 } op_reference_driver_state;
 extern const op_stage op_reference_driver_stage;
 

@@ -42,6 +42,7 @@ from .data import (CONTROLLERS, FLOOR_TRACKING, KMH, MANEUVERS, PAPER, PAPER_TEX
 from .friction import friction_blocks, friction_figure, friction_rows, friction_runs
 from .league import league_blocks, league_layout_rows, league_rows, league_run
 from .pedal import pedal_blocks, pedal_figure, pedal_rows, pedal_runs
+from .curves import curve_blocks, curve_figure, curve_rows, curve_runs
 from .vehicles import vehicle_blocks, vehicle_rows
 from .rules import (APPROX_TOL, MARGIN_FACTOR, MARGIN_MIN, MU_TOL, OSC_MIN_CHANGES, OSC_THRESHOLD,  # noqa: F401
                     REFINEMENTS, check_workers, fmt, fmt_u, ratio, verdict_lower)
@@ -351,6 +352,8 @@ class ReportData:
         The section beyond the paper: FCTS against the baselines.
     vehicles : dict
         The section beyond the paper: the vehicle presets' consumption and the layouts on ice.
+    curves : list
+        The section beyond the paper: the friction a curve leaves (FCTS with and without the lateral term).
     """
 
     runs: dict[tuple[str, str], Result]
@@ -375,6 +378,7 @@ class ReportData:
     pedal: dict = field(default_factory=dict)
     league: dict = field(default_factory=dict)
     vehicles: dict = field(default_factory=dict)
+    curves: list = field(default_factory=list)
 
 
 DERATE_VARIANT = "motor-speed limit doubled (powertrain.omega_max = 400 rad/s)"
@@ -811,7 +815,7 @@ def _paper_figures(runs: dict, figs_dir: Path) -> dict:
 
 #: The report's stages, as its progress shows them (reproduce takes a minute or two).
 BUILD_STAGES = ("the paper's runs", "numerical accuracy (refined reruns)", "bounds of the tire-road limits",
-                "variants", "figures", "friction estimation", "one-pedal driving", "the league", "the cars people drive",
+                "variants", "figures", "friction estimation", "one-pedal driving", "the league", "the cars people drive", "curves",
                 "assumption study", "claims")
 
 
@@ -872,6 +876,10 @@ def _build_stages(out: Path, fit: bool, workers: int | None, fit_budget: int, qu
     step()
     vehicles = vehicle_rows()
     step()
+    cruns = curve_runs()
+    curves = curve_rows(cruns)
+    figures["curve_lap"] = curve_figure(cruns, figs_dir / "curve_lap.png")
+    step()
     fit_res = None
     if fit:
         # the study scores every set in the units chosen above (from FCTS and the physical
@@ -886,7 +894,8 @@ def _build_stages(out: Path, fit: bool, workers: int | None, fit_budget: int, qu
     data = ReportData(runs, tables, extras, units, unav, claims, _assumption_rows(figs, variants, runs), figures,
                       variants, fit_res, unit_candidates=unit_cands, floors=floors, floors_2x=floors_2x,
                       accuracy=acc, trace_figs=figs, meta=_reproducibility(fit, fit_budget, workers),
-                      friction=friction, pedal=pedal, league=league, vehicles=vehicles)
+                      friction=friction, pedal=pedal, league=league, vehicles=vehicles,
+                      curves=curves)
     data.blocks = _blocks(data)
     data.elapsed_s = time.perf_counter() - t0
     step()
@@ -1234,6 +1243,8 @@ def _beyond_blocks(d: ReportData) -> list[tuple]:
         B += league_blocks(d.league, fmt)
     if d.vehicles:
         B += vehicle_blocks(d.vehicles, fmt)
+    if d.curves:
+        B += curve_blocks(d.curves, fmt)
     B.append(("h", 2, "Assumptions: values the paper leaves open"))
     B.append(("table", ["key", "value used", "unit", "why"],
               [[a["key"], str(a["value"]), a["unit"], a["why"]] for a in d.assumptions]))
