@@ -95,6 +95,8 @@ def curve_blocks(rows: list[dict], fmt) -> list[tuple]:
                 f"{fmt(r['comb_f'])}, {fmt(r['comb_r'])}", fmt(r["slip_f"]), fmt(r["past_peak_s"]),
                 fmt(r["lap_s"]) if "lap_s" in r else "", fmt(r["energy_kJ"]) if "energy_kJ" in r else ""]
                for r in rows]))
+    B.append(("img", "curve_lap", f"{LAP}: the front tire's combined use (top) and the speed along the lap, FCTS "
+                                  "with the bound a curve leaves and with the straight road's."))
     by = {(r["scenario"], r["lateral"]): r for r in rows}
     # the tolerance of a bound held through the powertrain's lag: 2 % where the curve's force grows (the lap)
     held = [n for n in dict.fromkeys(r["scenario"] for r in rows)
