@@ -143,11 +143,11 @@ int main(int argc, char **argv)
                                "edot_scale_mps", "m_kg", "r_w_m", "J_w_kgm2", "f_roll", "v_roll_eps_mps", "g_mps2",
                                "lf_m", "lr_m", "h_cg_m", "mu_source", "mu_margin", "slip_feedback", "slip_start",
                                "release_slip", "slip_lead_s", "slip_recovery_s", "B_model", "C_model", "v_slip_eps_mps",
-                               "mu_conf_min", "mu_fallback", "slip_rate_tau_s", "friction_limit"};
+                               "mu_conf_min", "mu_fallback", "slip_rate_tau_s", "friction_limit", "lateral"};
         const double vals[] = {mode, OP_FZ_IDEAL, 0.45, 2.0, 3.0, 1.0, 3.0, 1.0, 1.0, vp.m_kg, vp.r_w_m, vp.J_w_kgm2,
                                vp.f_roll, vp.v_roll_eps_mps, vp.g_mps2, vp.lf_m, vp.lr_m, vp.h_cg_m,
                                0.0, 0.9, 0.0, 0.6, 0.08, 0.067, 1.0, vp.B_f, vp.C_f, vp.v_slip_eps_mps,
-                               0.3, 0.1, 0.05, 0.0};
+                               0.3, 0.1, 0.05, 0.0, 1.0};
         for (i = 0; i < (int)(sizeof vals / sizeof vals[0]); ++i) {
             /* each controller takes the fields it has (fcts: mu_usable, r; fc: the K's) */
             if (op_stage_field(loop.stage[OP_ROLE_CONTROLLER], names[i]) &&
@@ -156,8 +156,17 @@ int main(int argc, char **argv)
         }
         if (op_loop_set(&loop, OP_ROLE_ACTUATOR, "T_max_Nm", 2500.0) ||
             op_loop_set(&loop, OP_ROLE_ACTUATOR, "T_min_Nm", -2000.0) ||
-            op_loop_set(&loop, OP_ROLE_ACTUATOR, "omega_max_radps", 200.0) || op_loop_check(&loop))
+            op_loop_set(&loop, OP_ROLE_ACTUATOR, "omega_max_radps", 200.0) || op_loop_set(&loop, OP_ROLE_ACTUATOR, "rear_scale", 1.0) ||
+            /* the reference driver as a scenario's defaults leave it: the curve-speed limit off */
+            op_loop_set(&loop, OP_ROLE_DRIVER, "a_dec_mps2", 2.0) || op_loop_set(&loop, OP_ROLE_DRIVER, "mu_usable", 0.45) ||
+            op_loop_set(&loop, OP_ROLE_DRIVER, "g_mps2", vp.g_mps2) || op_loop_set(&loop, OP_ROLE_DRIVER, "mode", mode) ||
+            op_loop_check(&loop)) {
+            int32_t role = -1;
+            const char *why = 0;
+            (void)op_loop_check_why(&loop, &role, &why);
+            fprintf(stderr, "the loop is refused: role %d: %s\n", (int)role, why ? why : "(a field out of range)");
             return 2;
+        }
     }
     /* the paper maneuver as knots: acceleration reference from v0 at x = 0 */
     grade_y[0] = grade_y[3] = 0.0;
