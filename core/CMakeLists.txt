@@ -8,7 +8,9 @@ function(op_c99_target tgt)
   if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
     # -fno-math-errno: the core never reads errno (it checks isfinite), so sqrt can be inlined
     target_compile_options(${tgt} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
-      -Wno-sign-conversion -fno-math-errno $<$<CONFIG:Release>:-O3>)
+      -Wno-sign-conversion -fno-math-errno -ffp-contract=off $<$<CONFIG:Release>:-O3>)
+    # -ffp-contract=off: no fused multiply-add where the source has a product and a sum, so the SIMD lanes
+    # (op_lanes.h) and the scalar path round alike on every CPU
   endif()
   if(NOT WIN32)
     target_link_libraries(${tgt} PUBLIC m)
@@ -21,7 +23,7 @@ endfunction()
 
 # The loop's stages (registry, ECU part): every C file of src/ but the plant's and the runner's, so that a new
 # stage's file is built without a list to edit (the registry, op_loop.h, is the one list of stages).
-set(OP_PLANT_SOURCES src/tire.c src/plant.c src/sim.c src/bound.c)
+set(OP_PLANT_SOURCES src/tire.c src/plant.c src/sim.c src/bound.c src/lanes.c)
 file(GLOB OP_STAGE_SOURCES CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} src/*.c)
 list(REMOVE_ITEM OP_STAGE_SOURCES ${OP_PLANT_SOURCES})
 list(SORT OP_STAGE_SOURCES)

@@ -260,18 +260,28 @@ void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps,
     if (pr->k == 0 || pr->env.grade_rad != grade_prev) op_env_update(&pr->env);
 }
 
-op_status op_plant_run_eval(op_plant_run *pr)
+int32_t op_plant_run_jac_fresh(const op_plant_run *pr)
 {
     const op_env *env = &pr->env, *ej = &pr->env_jac;
-    const op_real *y = pr->y;
     /* ROS2 is a W-method: reuse the Jacobian of a recent tick unless the
      * environment changed or the last tick needed step control */
-    const int fresh = pr->k == 0 || pr->jac_every <= 1 || pr->jac_age + 1 >= pr->jac_every || pr->last_steps != 1 ||
-                      env->grade_rad != ej->grade_rad || env->mu_scale != ej->mu_scale ||
-                      env->aero_factor != ej->aero_factor || env->v_wind_mps != ej->v_wind_mps ||
-                      env->T_brake_f_Nm != ej->T_brake_f_Nm || env->T_brake_r_Nm != ej->T_brake_r_Nm ||
-                      env->kappa_1pm != ej->kappa_1pm;
-    op_plant_deriv(&pr->pm, env, y, pr->T_req_Nm, pr->f, &pr->o, fresh ? pr->jac : 0);
+    return pr->k == 0 || pr->jac_every <= 1 || pr->jac_age + 1 >= pr->jac_every || pr->last_steps != 1 ||
+           env->grade_rad != ej->grade_rad || env->mu_scale != ej->mu_scale ||
+           env->aero_factor != ej->aero_factor || env->v_wind_mps != ej->v_wind_mps ||
+           env->T_brake_f_Nm != ej->T_brake_f_Nm || env->T_brake_r_Nm != ej->T_brake_r_Nm ||
+           env->kappa_1pm != ej->kappa_1pm;
+}
+
+op_status op_plant_run_eval(op_plant_run *pr)
+{
+    const int32_t fresh = op_plant_run_jac_fresh(pr);
+    op_plant_deriv(&pr->pm, &pr->env, pr->y, pr->T_req_Nm, pr->f, &pr->o, fresh ? pr->jac : 0);
+    return op_plant_run_evaluated(pr, fresh);
+}
+
+op_status op_plant_run_evaluated(op_plant_run *pr, int32_t fresh)
+{
+    const op_real *y = pr->y;
     if (fresh) {
         pr->jac_age = 0;
         pr->env_jac = pr->env;
@@ -617,6 +627,20 @@ op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertra
 
 op_status op_sim_tick(op_sim *s, op_real *row)
 {
+    if (s->status != OP_OK) return s->status;
+    op_sim_tick_env(s);
+    return op_sim_tick_loop(s, op_plant_run_eval(&s->plant), row);
+}
+
+void op_sim_tick_env(op_sim *s)
+{
+    const op_plant_run *pr = &s->plant;
+    const int32_t k = pr->k;
+    sample_env(s->prof, &s->cur, (op_real)k * s->cfg->dt_s, k == s->cfg->n_steps, &s->plant);
+}
+
+op_status op_sim_tick_loop(op_sim *s, op_status eval_status, op_real *row)
+{
     op_plant_run *pr = &s->plant;
     op_tick_io *io = &s->io;
     const op_sim_config *cfg = s->cfg;
@@ -630,14 +654,9 @@ op_status op_sim_tick(op_sim *s, op_real *row)
     op_truth truth;
     op_driver_input di;
     op_real e, ev, T_req, P_before, P_after;
-    op_status st;
-
-    if (s->status != OP_OK) return s->status;
-    sample_env(prof, &s->cur, t, last, pr);
-    st = op_plant_run_eval(pr);
-    if (st != OP_OK) {
-        s->status = st;
-        return st;
+    if (eval_status != OP_OK) {
+        s->status = eval_status;
+        return eval_status;
     }
 
     /* the loop's stages (Fig. 7): sensor -> estimator -> driver -> controller -> actuator */

@@ -18,6 +18,7 @@
 extern "C" {
 #include "onepedal/op_bound.h"
 #include "onepedal/op_sim.h"
+#include "onepedal/op_lanes.h"
 #include "op_fmu.h"
 }
 
@@ -534,7 +535,7 @@ const std::vector<std::string> &batch_run_columns() {
 // like a single run. The GIL is released: Python threads run chunks in parallel
 // (the core is reentrant, no globals).
 nb::dict run_batch(Mat vehicle, Mat powertrain, nb::dict loop, Mat loop_values, nb::dict config, nb::dict profiles,
-                   Mat x0, Mat runs) {
+                   Mat x0, Mat runs, bool simd) {
     const size_t n = vehicle.shape(0);
     const size_t nv = vehicle_fields().size(), np_ = powertrain_fields().size();
     const size_t nl = loop_columns(loop).size(), nr = batch_run_columns().size();
@@ -569,33 +570,47 @@ nb::dict run_batch(Mat vehicle, Mat powertrain, nb::dict loop, Mat loop_values, 
     auto t_end = owned_array({n});
     {
         nb::gil_scoped_release release;
-        for (size_t i = 0; i < n; ++i) {
-            op_vehicle_params vp;
-            op_powertrain_params pt;
-            op_loop L = a.loop;
-            op_sim_config cfg = a.cfg;
-            op_profiles pr = a.pr;
-            const double *rv = vehicle.data() + i * nv, *rp = powertrain.data() + i * np_,
-                         *rl = loop_values.data() + i * nl, *rr = runs.data() + i * nr;
-            size_t j = 0;
-#define X(name, unit) vp.name = rv[j++];
-            OP_VEHICLE_FIELDS(X)
+        // the runs in groups of OP_LANES, ticked together (op_lanes.h: each run's numbers are op_sim_run's)
+        std::vector<op_sim> sims(OP_LANES);
+        std::vector<op_loop> loops(OP_LANES, a.loop);
+        op_vehicle_params vp[OP_LANES];
+        op_powertrain_params pt[OP_LANES];
+        op_sim_config cfg[OP_LANES];
+        op_profiles pr[OP_LANES];
+        op_loop *lp[OP_LANES];
+        op_sim_result res[OP_LANES];
+        const int32_t lanes_simd = simd && op_lanes_simd() ? 1 : 0;
+        for (size_t g = 0; g < n; g += OP_LANES) {
+            const size_t w = n - g < (size_t)OP_LANES ? n - g : (size_t)OP_LANES;
+            for (size_t l = 0; l < w; ++l) {
+                const size_t i = g + l;
+                const double *rv = vehicle.data() + i * nv, *rp = powertrain.data() + i * np_,
+                             *rl = loop_values.data() + i * nl, *rr = runs.data() + i * nr;
+                size_t j = 0;
+#define X(name, unit) vp[l].name = rv[j++];
+                OP_VEHICLE_FIELDS(X)
 #undef X
-            j = 0;
-#define X(name, unit) pt.name = rp[j++];
-            OP_POWERTRAIN_FIELDS(X)
+                j = 0;
+#define X(name, unit) pt[l].name = rp[j++];
+                OP_POWERTRAIN_FIELDS(X)
 #undef X
-            for (size_t c = 0; c < nl; ++c) op_field_set(lf[c], &L.params[lrole[c]], rl[c]);
-            pr.grade_offset_rad = rr[0];
-            pr.ref.x0_m = rr[1];      // integration constants of the run's reference
-            pr.ref.v0_mps = rr[2];
-            cfg.mu_usable = rr[3];
-            cfg.mu_margin_road = rr[4];
-            op_sim_result res;
-            op_sim_run(&vp, &pt, &L, &cfg, &pr, x0.data() + i * OP_NX, nullptr, 0, &res);
-            std::memcpy(metrics.data() + i * OP_N_METRICS, res.metrics, sizeof(double) * OP_N_METRICS);
-            status.data()[i] = res.status;
-            t_end.data()[i] = res.t_end_s;
+                loops[l] = a.loop;
+                for (size_t c = 0; c < nl; ++c) op_field_set(lf[c], &loops[l].params[lrole[c]], rl[c]);
+                lp[l] = &loops[l];
+                cfg[l] = a.cfg;
+                pr[l] = a.pr;
+                pr[l].grade_offset_rad = rr[0];
+                pr[l].ref.x0_m = rr[1];      // integration constants of the run's reference
+                pr[l].ref.v0_mps = rr[2];
+                cfg[l].mu_usable = rr[3];
+                cfg[l].mu_margin_road = rr[4];
+            }
+            op_sim_run_lanes((int32_t)w, sims.data(), vp, pt, lp, cfg, pr, x0.data() + g * OP_NX, res, lanes_simd);
+            for (size_t l = 0; l < w; ++l) {
+                std::memcpy(metrics.data() + (g + l) * OP_N_METRICS, res[l].metrics, sizeof(double) * OP_N_METRICS);
+                status.data()[g + l] = res[l].status;
+                t_end.data()[g + l] = res[l].t_end_s;
+            }
         }
     }
     nb::dict out;
@@ -694,8 +709,12 @@ NB_MODULE(_core, m) {
           nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("py_controller") = nb::none(),
           "Run one closed-loop simulation in C; returns status, metrics and the trace array.");
     m.def("run_batch", &run_batch, nb::arg("vehicle"), nb::arg("powertrain"), nb::arg("loop"), nb::arg("loop_values"),
-          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("runs"),
-          "Run N simulations that share profiles and stage kinds; returns metrics (N, M), status and t_end.");
+          nb::arg("config"), nb::arg("profiles"), nb::arg("x0"), nb::arg("runs"), nb::arg("simd") = true,
+          "Run N simulations that share profiles and stage kinds, in groups of lanes (op_lanes.h; simd = False: the "
+          "scalar step in every lane, the same numbers); returns metrics (N, M), status and t_end.");
+    m.def("lanes_simd", []() { return op_lanes_simd() != 0; },
+          "True where the batch's vector kernel (AVX2) runs on this CPU.");
+    m.attr("LANES") = OP_LANES;
     m.def("loop_columns", &loop_columns, nb::arg("loop"), "(role, field) of the loop matrix of run_batch.");
     m.attr("MU_TOL") = OP_MU_TOL;
     m.def("capacity_fields", &capacity_fields, "The friction capacity's rows (op_control.h) as field dicts.");

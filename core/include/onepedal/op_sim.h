@@ -254,6 +254,10 @@ void op_plant_run_begin(op_plant_run *pr, const op_vehicle_params *vp, const op_
  *  curvature [1/m]). */
 void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps, op_real aero_factor,
                           op_real mu_scale, op_real kappa_1pm);
+/** 1 where the tick evaluates the Jacobian afresh (the W-method reuses a recent one otherwise). */
+int32_t op_plant_run_jac_fresh(const op_plant_run *pr);
+/** The bookkeeping and checks of op_plant_run_eval after its right-hand side (f, o and, where @p fresh, jac set). */
+op_status op_plant_run_evaluated(op_plant_run *pr, int32_t fresh);
 /** Evaluate the plant at the tick (the Jacobian when due) and check the state:
  *  OP_OK, OP_ERR_NONFINITE, OP_ERR_DIVERGED, OP_ERR_WHEEL_LIFT or OP_ERR_OFF_PATH. */
 op_status op_plant_run_eval(op_plant_run *pr);
@@ -315,6 +319,10 @@ op_status op_sim_begin(op_sim *s, const op_vehicle_params *vp, const op_powertra
                        const op_sim_config *cfg, const op_profiles *prof, const op_real x0[OP_NX]);
 /** Evaluate tick s->plant.k: environment, plant, stages, metrics; a trace row into @p row unless NULL. */
 op_status op_sim_tick(op_sim *s, op_real *row);
+/** op_sim_tick in its parts, for runs ticked side by side (op_lanes.h): the tick's environment ... */
+void op_sim_tick_env(op_sim *s);
+/** ... and, after op_plant_run_eval (its status @p eval_status), the stages and the metrics. */
+op_status op_sim_tick_loop(op_sim *s, op_status eval_status, op_real *row);
 /** Integrate to the next tick (after op_sim_tick returned OP_OK and the run is not at its last tick). */
 void op_sim_advance(op_sim *s);
 /** The run's metrics over the ticks evaluated so far (a run's final metrics at its end). */

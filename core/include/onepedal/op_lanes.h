@@ -1,0 +1,61 @@
+/**
+ * @file op_lanes.h
+ * @brief Runs side by side: the plant of up to OP_LANES runs advanced over a tick together, in SIMD lanes.
+ *
+ * A batch advances its runs in groups of OP_LANES: each tick every run's loop (sensor, estimator, driver,
+ * controller, actuator) and metrics are its own, and the plants' step over the tick (op_plant_run_advance: ROS2
+ * with its step control, the stage-2 right-hand side, the Jacobian where a step needs it) goes through
+ * op_plant_run_advance_lanes, one lane per run. Each lane does the scalar step's arithmetic in the scalar step's
+ * order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects): the results are the scalar path's bit for
+ * bit (tests/c/test_lanes.c compares them over random states, every built-in compares batch and single). A lane
+ * the vector right-hand side does not cover (a curve, a Magic Formula shape C other than 1.5, an argument beyond
+ * the closed form's range) takes the scalar right-hand side for that evaluation; each lane keeps its own step size
+ * and finishes its tick on its own (a lane that has finished, or a run that has stopped, is masked).
+ *
+ * The vector kernel is AVX2 (4 doubles), chosen at run time from what the CPU has (op_lanes_simd); without it, or
+ * on another architecture, each lane takes the scalar step (the same numbers).
+ * @note The core's flags keep floating-point contraction off (-ffp-contract=off): an FMA would round differently
+ * in the lanes and in the scalar path.
+ */
+#ifndef ONEPEDAL_OP_LANES_H
+#define ONEPEDAL_OP_LANES_H
+
+#include "op_sim.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Runs a group advances together (AVX2: 4 doubles). */
+#define OP_LANES 4
+
+/** 1 where the vector kernel runs on this CPU (AVX2), 0 where each lane takes the scalar step. */
+int32_t op_lanes_simd(void);
+
+/** op_plant_run_eval of n <= OP_LANES plants at once (their statuses into @p st), as the scalar calls give them. */
+void op_plant_run_eval_lanes(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[]);
+
+/**
+ * @brief op_plant_run_advance of n <= OP_LANES plants at once: each plant's tick, its last_steps and k, as the
+ *        scalar call gives them.
+ * @param pr the plants (distinct; NULL entries are skipped)
+ * @param n  how many
+ * @param simd 1: the vector kernel where the CPU has it; 0: the scalar step in every lane (the same numbers)
+ */
+void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t simd);
+
+/**
+ * @brief op_sim_run of n runs in groups of OP_LANES ticked together (metrics only, no trace): each result is the
+ *        one op_sim_run gives for that run.
+ * @param sims caller-owned scratch of n op_sim (each run's state)
+ * @param simd as op_plant_run_advance_lanes
+ * @note O(n) caller memory; each run's loop, config, profiles and x0 as op_sim_run takes them.
+ */
+void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, const op_powertrain_params *pt,
+                      op_loop *const loop[], const op_sim_config *cfg, const op_profiles *prof, const op_real *x0,
+                      op_sim_result *res, int32_t simd);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,584 @@
+/* Runs side by side (op_lanes.h): the plants of OP_LANES runs stepped together, the scalar step's arithmetic in
+ * AVX2 lanes, bit for bit. */
+#include "onepedal/op_lanes.h"
+
+#include <math.h>
+#include <string.h>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(OP_NO_SIMD)
+#define OP_HAVE_AVX2_KERNEL 1
+#include <immintrin.h>
+#else
+#define OP_HAVE_AVX2_KERNEL 0
+#endif
+
+int32_t op_lanes_simd(void)
+{
+#if OP_HAVE_AVX2_KERNEL
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+#else
+    return 0;
+#endif
+}
+
+#if OP_HAVE_AVX2_KERNEL
+#define OP_AVX2 __attribute__((target("avx2")))
+typedef __m256d V;
+
+/* The lane constants of a plant and its environment for the tick (each an array over the lanes). */
+typedef struct {
+    double m[4], r[4], inv_J[4], inv_L[4], c_lt[4], sth[4], cth[4], veps[4];
+    double Bf[4], Df[4], Br[4], Dr[4], mus[4], wind[4], ka[4], h_a[4], mhg[4], mglr[4], mglf[4], mg[4];
+    double kroll_f[4], inv_vroll[4], inv_vbrake[4], Tbf[4], Tbr[4], drive_f[4], drive_r[4], wn2[4], two_zw[4];
+    double T_req[4], T_req2[4];
+} lane_consts;
+
+OP_AVX2 static inline V ld(const double *p) { return _mm256_loadu_pd(p); }
+OP_AVX2 static inline V bc(double x) { return _mm256_set1_pd(x); }
+OP_AVX2 static inline V vabs(V x) { return _mm256_andnot_pd(_mm256_set1_pd(-0.0), x); }
+OP_AVX2 static inline V neg(V x) { return _mm256_xor_pd(_mm256_set1_pd(-0.0), x); }
+/* m ? a : b */
+OP_AVX2 static inline V sel(V m, V a, V b) { return _mm256_blendv_pd(b, a, m); }
+
+/* op_smooth_sign: q = 1 / sqrt(1 + u^2), u q (its derivative q^3 where asked) */
+OP_AVX2 static inline V smooth_sign(V u, V *du)
+{
+    const V q = _mm256_div_pd(bc(1.0), _mm256_sqrt_pd(_mm256_add_pd(bc(1.0), _mm256_mul_pd(u, u))));
+    if (du) *du = _mm256_mul_pd(_mm256_mul_pd(q, q), q);
+    return _mm256_mul_pd(u, q);
+}
+
+/* op_tire_slip_i */
+OP_AVX2 static inline V slip(V vrw, V v, V eps, V *ds_dvrw, V *ds_dv)
+{
+    const V a2 = _mm256_mul_pd(vrw, vrw), b2 = _mm256_mul_pd(v, v);
+    const V larger = _mm256_cmp_pd(a2, b2, _CMP_GE_OQ);
+    const V den = _mm256_sqrt_pd(_mm256_add_pd(sel(larger, a2, b2), _mm256_mul_pd(eps, eps)));
+    const V inv = _mm256_div_pd(bc(1.0), den);
+    const V s = _mm256_mul_pd(_mm256_sub_pd(vrw, v), inv);
+    if (ds_dvrw) {
+        const V t = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(s, vrw), inv), inv);
+        *ds_dvrw = _mm256_sub_pd(inv, sel(larger, t, bc(0.0)));
+        {
+            const V t2 = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(s, v), inv), inv);
+            *ds_dv = _mm256_sub_pd(neg(inv), sel(larger, bc(0.0), t2));
+        }
+    }
+    return s;
+}
+
+/* op_tire_mu_i with C = 1.5 (op_sin_c_atan's closed form); *ok clears a lane whose argument is beyond the closed
+ * form's range (|B slip| > 1e150, or not a number): the scalar right-hand side takes it */
+OP_AVX2 static inline V mu15(V B, V D, V mus, V sl, V *dmu, V *ok)
+{
+    const V bs = _mm256_mul_pd(B, sl);
+    const V d = _mm256_mul_pd(D, mus);
+    const V s = _mm256_sqrt_pd(_mm256_add_pd(bc(1.0), _mm256_mul_pd(bs, bs)));
+    const V s3 = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(bc(2.0), s), s), s);
+    const V q = _mm256_sqrt_pd(_mm256_mul_pd(s3, _mm256_add_pd(s, bc(1.0))));
+    const V sn = _mm256_div_pd(_mm256_mul_pd(bs, _mm256_add_pd(s, bc(2.0))), q);
+    *ok = _mm256_and_pd(*ok, _mm256_cmp_pd(vabs(bs), bc(1e150), _CMP_LE_OQ));
+    if (dmu) {
+        /* cos = (2 - s) q / (2 s s s); d C B cos / (1 + bs^2) */
+        const V ss = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(bc(2.0), s), s), s);
+        const V cs = _mm256_div_pd(_mm256_mul_pd(_mm256_sub_pd(bc(2.0), s), q), ss);
+        *dmu = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(d, bc(1.5)), B), cs),
+                             _mm256_add_pd(bc(1.0), _mm256_mul_pd(bs, bs)));
+    }
+    return _mm256_mul_pd(d, sn);
+}
+
+/* op_plant_deriv's straight road (no out), every lane; ok clears the lanes it does not cover (the caller takes the
+ * scalar right-hand side there): the expressions in the scalar function's order */
+/* op_plant_out's members deriv_lanes fills (a straight road: no lateral force) */
+enum { LO_A, LO_FXF, LO_FXR, LO_FZF, LO_FZR, LO_MUF, LO_MUR, LO_SF, LO_SR, LO_FA, LO_RF, LO_RR, LO_BF, LO_BR, LO_N };
+
+OP_AVX2 static void deriv_lanes(const lane_consts *c, const double y[OP_NX][4], double dy[OP_NX][4], double jac[9][4],
+                                double ok_out[4], double out[LO_N][4])
+{
+    const V one = bc(1.0), zero = bc(0.0);
+    const V m = ld(c->m), r = ld(c->r), inv_J = ld(c->inv_J), inv_L = ld(c->inv_L), c_lt = ld(c->c_lt);
+    const V sth = ld(c->sth), cth = ld(c->cth), eps = ld(c->veps);
+    const V v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]);
+    V ok = _mm256_cmp_pd(one, one, _CMP_EQ_OQ); /* all set */
+    V dsf_dvrw = zero, dsf_dv = zero, dsr_dvrw = zero, dsr_dv = zero, dmuf = zero, dmur = zero;
+    const V sf = slip(_mm256_mul_pd(r, wf), v, eps, jac ? &dsf_dvrw : 0, &dsf_dv);
+    const V sr = slip(_mm256_mul_pd(r, wr), v, eps, jac ? &dsr_dvrw : 0, &dsr_dv);
+    const V muf = mu15(ld(c->Bf), ld(c->Df), ld(c->mus), sf, jac ? &dmuf : 0, &ok);
+    const V mur = mu15(ld(c->Br), ld(c->Dr), ld(c->mus), sr, jac ? &dmur : 0, &ok);
+    const V va = _mm256_add_pd(v, ld(c->wind));
+    const V ka = ld(c->ka);
+    const V Fa = _mm256_mul_pd(_mm256_mul_pd(ka, va), vabs(va));
+    const V dFa_dv = _mm256_mul_pd(_mm256_mul_pd(bc(2.0), ka), vabs(va));
+    const V h_a = ld(c->h_a), mhg = ld(c->mhg);
+    const V Af = _mm256_mul_pd(_mm256_add_pd(_mm256_sub_pd(neg(_mm256_mul_pd(mhg, sth)), _mm256_mul_pd(Fa, h_a)),
+                                             _mm256_mul_pd(ld(c->mglr), cth)), inv_L);
+    const V Ar = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mhg, sth), _mm256_mul_pd(Fa, h_a)),
+                                             _mm256_mul_pd(ld(c->mglf), cth)), inv_L);
+    const V W = _mm256_add_pd(_mm256_mul_pd(ld(c->mg), sth), Fa);
+    const V N = _mm256_sub_pd(_mm256_add_pd(_mm256_mul_pd(muf, Af), _mm256_mul_pd(mur, Ar)), W);
+    const V Dn = _mm256_add_pd(m, _mm256_mul_pd(_mm256_sub_pd(muf, mur), c_lt));
+    const V a = _mm256_div_pd(N, Dn);
+    const V Fzf = _mm256_sub_pd(Af, _mm256_mul_pd(c_lt, a));
+    const V Fzr = _mm256_add_pd(Ar, _mm256_mul_pd(c_lt, a));
+    const V Fxf = _mm256_mul_pd(muf, Fzf), Fxr = _mm256_mul_pd(mur, Fzr);
+    const V kroll = _mm256_mul_pd(ld(c->kroll_f), cth);
+    const V inv_vroll = ld(c->inv_vroll), inv_vbrake = ld(c->inv_vbrake);
+    V dssf, dssr, dsbf, dsbr;
+    const V ssf = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wf), inv_vroll), &dssf);
+    const V ssr = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wr), inv_vroll), &dssr);
+    const V Rf = _mm256_mul_pd(_mm256_mul_pd(kroll, Fzf), ssf);
+    const V Rr = _mm256_mul_pd(_mm256_mul_pd(kroll, Fzr), ssr);
+    const V Tbf = ld(c->Tbf), Tbr = ld(c->Tbr);
+    const V hasf = _mm256_cmp_pd(Tbf, zero, _CMP_NEQ_UQ), hasr = _mm256_cmp_pd(Tbr, zero, _CMP_NEQ_UQ);
+    const V sbf = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wf), inv_vbrake), &dsbf);
+    const V sbr = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wr), inv_vbrake), &dsbr);
+    const V Bf = sel(hasf, _mm256_mul_pd(Tbf, sbf), zero), Br = sel(hasr, _mm256_mul_pd(Tbr, sbr), zero);
+    const V T = ld(y[OP_T]), T2 = ld(y[OP_T2]), wn2 = ld(c->wn2), two_zw = ld(c->two_zw);
+    dsbf = sel(hasf, dsbf, zero);
+    dsbr = sel(hasr, dsbr, zero);
+    _mm256_storeu_pd(dy[OP_X], v);
+    _mm256_storeu_pd(dy[OP_V], a);
+    _mm256_storeu_pd(dy[OP_WF], _mm256_mul_pd(_mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(
+        _mm256_mul_pd(ld(c->drive_f), T), _mm256_mul_pd(r, Fxf)), Rf), Bf), inv_J));
+    _mm256_storeu_pd(dy[OP_WR], _mm256_mul_pd(_mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(_mm256_add_pd(
+        _mm256_mul_pd(ld(c->drive_r), T), T2), _mm256_mul_pd(r, Fxr)), Rr), Br), inv_J));
+    _mm256_storeu_pd(dy[OP_T], ld(y[OP_DT]));
+    _mm256_storeu_pd(dy[OP_DT], _mm256_sub_pd(_mm256_mul_pd(wn2, _mm256_sub_pd(ld(c->T_req), T)),
+                                              _mm256_mul_pd(two_zw, ld(y[OP_DT]))));
+    _mm256_storeu_pd(dy[OP_T2], ld(y[OP_DT2]));
+    _mm256_storeu_pd(dy[OP_DT2], _mm256_sub_pd(_mm256_mul_pd(wn2, _mm256_sub_pd(ld(c->T_req2), T2)),
+                                               _mm256_mul_pd(two_zw, ld(y[OP_DT2]))));
+    if (out) {
+        _mm256_storeu_pd(out[LO_A], a);
+        _mm256_storeu_pd(out[LO_FXF], Fxf);
+        _mm256_storeu_pd(out[LO_FXR], Fxr);
+        _mm256_storeu_pd(out[LO_FZF], Fzf);
+        _mm256_storeu_pd(out[LO_FZR], Fzr);
+        _mm256_storeu_pd(out[LO_MUF], muf);
+        _mm256_storeu_pd(out[LO_MUR], mur);
+        _mm256_storeu_pd(out[LO_SF], sf);
+        _mm256_storeu_pd(out[LO_SR], sr);
+        _mm256_storeu_pd(out[LO_FA], Fa);
+        _mm256_storeu_pd(out[LO_RF], Rf);
+        _mm256_storeu_pd(out[LO_RR], Rr);
+        _mm256_storeu_pd(out[LO_BF], Bf);
+        _mm256_storeu_pd(out[LO_BR], Br);
+    }
+    if (jac) {
+        /* straight_jacobian (plant.c), then the brakes' terms */
+        const V dmuf_dz[3] = {_mm256_mul_pd(dmuf, dsf_dv), _mm256_mul_pd(_mm256_mul_pd(dmuf, dsf_dvrw), r), zero};
+        const V dmur_dz[3] = {_mm256_mul_pd(dmur, dsr_dv), zero, _mm256_mul_pd(_mm256_mul_pd(dmur, dsr_dvrw), r)};
+        const V dFa_dz[3] = {dFa_dv, zero, zero};
+        const V dss_f[3] = {zero, _mm256_mul_pd(_mm256_mul_pd(dssf, r), inv_vroll), zero};
+        const V dss_r[3] = {zero, zero, _mm256_mul_pd(_mm256_mul_pd(dssr, r), inv_vroll)};
+        const V mr = neg(r);
+        int i;
+        for (i = 0; i < 3; ++i) {
+            const V dAf = _mm256_mul_pd(_mm256_mul_pd(neg(h_a), inv_L), dFa_dz[i]);
+            const V dAr = _mm256_mul_pd(_mm256_mul_pd(h_a, inv_L), dFa_dz[i]);
+            const V dN = _mm256_sub_pd(_mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dmuf_dz[i], Af),
+                                                                                 _mm256_mul_pd(muf, dAf)),
+                                                                   _mm256_mul_pd(dmur_dz[i], Ar)),
+                                                     _mm256_mul_pd(mur, dAr)), dFa_dz[i]);
+            const V dD = _mm256_mul_pd(_mm256_sub_pd(dmuf_dz[i], dmur_dz[i]), c_lt);
+            const V da = _mm256_div_pd(_mm256_sub_pd(dN, _mm256_mul_pd(a, dD)), Dn);
+            const V dFzf = _mm256_sub_pd(dAf, _mm256_mul_pd(c_lt, da));
+            const V dFzr = _mm256_add_pd(dAr, _mm256_mul_pd(c_lt, da));
+            const V dFxf = _mm256_add_pd(_mm256_mul_pd(dmuf_dz[i], Fzf), _mm256_mul_pd(muf, dFzf));
+            const V dFxr = _mm256_add_pd(_mm256_mul_pd(dmur_dz[i], Fzr), _mm256_mul_pd(mur, dFzr));
+            const V dRf = _mm256_mul_pd(kroll, _mm256_add_pd(_mm256_mul_pd(dFzf, ssf), _mm256_mul_pd(Fzf, dss_f[i])));
+            const V dRr = _mm256_mul_pd(kroll, _mm256_add_pd(_mm256_mul_pd(dFzr, ssr), _mm256_mul_pd(Fzr, dss_r[i])));
+            _mm256_storeu_pd(jac[0 * 3 + i], da);
+            _mm256_storeu_pd(jac[1 * 3 + i], _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(mr, dFxf), dRf), inv_J));
+            _mm256_storeu_pd(jac[2 * 3 + i], _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(mr, dFxr), dRr), inv_J));
+        }
+        _mm256_storeu_pd(jac[4], _mm256_sub_pd(ld(jac[4]), _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(
+            _mm256_mul_pd(Tbf, dsbf), r), inv_vbrake), inv_J)));
+        _mm256_storeu_pd(jac[8], _mm256_sub_pd(ld(jac[8]), _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(
+            _mm256_mul_pd(Tbr, dsbr), r), inv_vbrake), inv_J)));
+    }
+    _mm256_storeu_pd(ok_out, ok);
+}
+
+
+/* ---- the step over a tick, lane by lane (op_plant_step_w's control, each lane its own) ---- */
+
+/* What a lane of the group carries through the tick. */
+typedef struct {
+    op_plant_run *pr;
+    op_real h_base;
+    int64_t total, tu;
+    int32_t lvl, iter, taken, have_f, jac_current, done;
+} lane_state;
+
+/* One lane's plant constants and environment for the tick into lane l of c. */
+static void load_lane(lane_consts *c, int l, const op_plant_run *pr)
+{
+    const op_plant_model *pm = &pr->pm;
+    const op_vehicle_params *vp = &pm->vp;
+    const op_env *env = &pr->env;
+    c->m[l] = vp->m_kg; c->r[l] = vp->r_w_m; c->inv_J[l] = pm->inv_J; c->inv_L[l] = pm->inv_L; c->c_lt[l] = pm->c_lt;
+    c->sth[l] = env->sin_grade; c->cth[l] = env->cos_grade; c->veps[l] = vp->v_slip_eps_mps;
+    c->Bf[l] = vp->B_f; c->Df[l] = vp->D_f; c->Br[l] = vp->B_r; c->Dr[l] = vp->D_r; c->mus[l] = env->mu_scale;
+    c->wind[l] = env->v_wind_mps; c->ka[l] = pm->ka * env->aero_factor; c->h_a[l] = vp->h_a_m; c->mhg[l] = pm->mhg;
+    c->mglr[l] = pm->mglr; c->mglf[l] = pm->mglf; c->mg[l] = pm->mg; c->kroll_f[l] = vp->r_w_m * vp->f_roll;
+    c->inv_vroll[l] = pm->inv_vroll; c->inv_vbrake[l] = pm->inv_vbrake; c->Tbf[l] = env->T_brake_f_Nm;
+    c->Tbr[l] = env->T_brake_r_Nm; c->drive_f[l] = pm->drive_f; c->drive_r[l] = pm->drive_r; c->wn2[l] = pm->wn2;
+    c->two_zw[l] = pm->two_zw; c->T_req[l] = pr->T_req_Nm; c->T_req2[l] = env->T_req2_Nm;
+}
+
+/* inv3 of plant.c on each lane */
+OP_AVX2 static void inv3_lanes(const V a[9], V o[9])
+{
+#define M(x, y) _mm256_mul_pd(x, y)
+#define S(x, y) _mm256_sub_pd(x, y)
+    const V c0 = S(M(a[4], a[8]), M(a[5], a[7]));
+    const V c1 = S(M(a[5], a[6]), M(a[3], a[8]));
+    const V c2 = S(M(a[3], a[7]), M(a[4], a[6]));
+    const V id = _mm256_div_pd(bc(1.0), _mm256_add_pd(_mm256_add_pd(M(a[0], c0), M(a[1], c1)), M(a[2], c2)));
+    o[0] = M(c0, id);
+    o[1] = M(S(M(a[2], a[7]), M(a[1], a[8])), id);
+    o[2] = M(S(M(a[1], a[5]), M(a[2], a[4])), id);
+    o[3] = M(c1, id);
+    o[4] = M(S(M(a[0], a[8]), M(a[2], a[6])), id);
+    o[5] = M(S(M(a[2], a[3]), M(a[0], a[5])), id);
+    o[6] = M(c2, id);
+    o[7] = M(S(M(a[1], a[6]), M(a[0], a[7])), id);
+    o[8] = M(S(M(a[0], a[4]), M(a[1], a[3])), id);
+#undef M
+#undef S
+}
+
+/* ros2_step of plant.c on every lane: from y, f, jac (each [OP_NX][4] / [9][4]) with the lane's h, E and tol, the
+ * new state yn and the error norm err; a lane the vector right-hand side does not cover takes op_plant_deriv */
+OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[4], const double *const E[4],
+                               const double tol_[4], const double y[OP_NX][4], const double f[OP_NX][4],
+                               const double jac[9][4], double yn[OP_NX][4], double err_[4])
+{
+    const V h = ld(h_), gh = _mm256_mul_pd(bc(1.0 + 0.70710678118654752440), h);
+    const V inv_J = ld(c->inv_J);
+    const V ft = _mm256_mul_pd(ld(y[OP_DT]), inv_J);
+    const V ft_f = _mm256_mul_pd(ld(c->drive_f), ft);
+    const V ft_r = _mm256_add_pd(_mm256_mul_pd(ld(c->drive_r), ft), _mm256_mul_pd(ld(y[OP_DT2]), inv_J));
+    V wm[9], mi[9], k1[4], k2[4];
+    double Ed[6][4], y1[OP_NX][4], f2[OP_NX][4], ok[4];
+    int i, l;
+    for (i = 0; i < 9; ++i) wm[i] = _mm256_mul_pd(neg(gh), ld(jac[i]));
+    wm[0] = _mm256_add_pd(wm[0], bc(1.0));
+    wm[4] = _mm256_add_pd(wm[4], bc(1.0));
+    wm[8] = _mm256_add_pd(wm[8], bc(1.0));
+    inv3_lanes(wm, mi);
+    {
+        const V b0 = ld(f[OP_V]);
+        const V b1 = _mm256_add_pd(ld(f[OP_WF]), _mm256_mul_pd(gh, ft_f));
+        const V b2 = _mm256_add_pd(ld(f[OP_WR]), _mm256_mul_pd(gh, ft_r));
+        k1[1] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[0], b0), _mm256_mul_pd(mi[1], b1)), _mm256_mul_pd(mi[2], b2));
+        k1[2] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[3], b0), _mm256_mul_pd(mi[4], b1)), _mm256_mul_pd(mi[5], b2));
+        k1[3] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[6], b0), _mm256_mul_pd(mi[7], b1)), _mm256_mul_pd(mi[8], b2));
+        k1[0] = _mm256_add_pd(ld(f[OP_X]), _mm256_mul_pd(gh, k1[1]));
+    }
+    for (i = 0; i < 6; ++i)
+        for (l = 0; l < 4; ++l) Ed[i][l] = E[l][i];
+    {
+        const V E0 = ld(Ed[0]), E1 = ld(Ed[1]), E2 = ld(Ed[2]), E3 = ld(Ed[3]), E4 = ld(Ed[4]), E5 = ld(Ed[5]);
+        const V Tq = ld(c->T_req), Tq2 = ld(c->T_req2);
+        const V T = ld(y[OP_T]), dT = ld(y[OP_DT]), T2 = ld(y[OP_T2]), dT2 = ld(y[OP_DT2]);
+        const V nT = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E0, T), _mm256_mul_pd(E1, dT)), _mm256_mul_pd(E4, Tq));
+        const V ndT = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E2, T), _mm256_mul_pd(E3, dT)), _mm256_mul_pd(E5, Tq));
+        const V nT2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E0, T2), _mm256_mul_pd(E1, dT2)), _mm256_mul_pd(E4, Tq2));
+        const V ndT2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E2, T2), _mm256_mul_pd(E3, dT2)), _mm256_mul_pd(E5, Tq2));
+        _mm256_storeu_pd(yn[OP_T], nT);
+        _mm256_storeu_pd(yn[OP_DT], ndT);
+        _mm256_storeu_pd(yn[OP_T2], nT2);
+        _mm256_storeu_pd(yn[OP_DT2], ndT2);
+        for (i = 0; i < 4; ++i) _mm256_storeu_pd(y1[i], _mm256_add_pd(ld(y[i]), _mm256_mul_pd(h, k1[i])));
+        _mm256_storeu_pd(y1[OP_T], nT);
+        _mm256_storeu_pd(y1[OP_DT], ndT);
+        _mm256_storeu_pd(y1[OP_T2], nT2);
+        _mm256_storeu_pd(y1[OP_DT2], ndT2);
+    }
+    deriv_lanes(c, (const double(*)[4])y1, f2, 0, ok, 0);
+    for (l = 0; l < 4; ++l) {
+        if (ls[l].done || (ok[l] != 0.0 && ls[l].pr->env.kappa_1pm == 0.0)) continue;
+        { /* the scalar right-hand side where the lanes' does not reach */
+            op_real yl[OP_NX], fl[OP_NX];
+            for (i = 0; i < OP_NX; ++i) yl[i] = y1[i][l];
+            op_plant_deriv(&ls[l].pr->pm, &ls[l].pr->env, yl, ls[l].pr->T_req_Nm, fl, 0, 0);
+            for (i = 0; i < OP_NX; ++i) f2[i][l] = fl[i];
+        }
+    }
+    {
+        const V two = bc(2.0);
+        const V b0 = _mm256_sub_pd(ld(f2[OP_V]), _mm256_mul_pd(two, k1[1]));
+        const V b1 = _mm256_sub_pd(_mm256_sub_pd(ld(f2[OP_WF]), _mm256_mul_pd(two, k1[2])), _mm256_mul_pd(gh, ft_f));
+        const V b2 = _mm256_sub_pd(_mm256_sub_pd(ld(f2[OP_WR]), _mm256_mul_pd(two, k1[3])), _mm256_mul_pd(gh, ft_r));
+        k2[1] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[0], b0), _mm256_mul_pd(mi[1], b1)), _mm256_mul_pd(mi[2], b2));
+        k2[2] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[3], b0), _mm256_mul_pd(mi[4], b1)), _mm256_mul_pd(mi[5], b2));
+        k2[3] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[6], b0), _mm256_mul_pd(mi[7], b1)), _mm256_mul_pd(mi[8], b2));
+        k2[0] = _mm256_add_pd(_mm256_sub_pd(ld(f2[OP_X]), _mm256_mul_pd(two, k1[0])), _mm256_mul_pd(gh, k2[1]));
+    }
+    for (i = 0; i < 4; ++i)
+        _mm256_storeu_pd(yn[i], _mm256_add_pd(ld(y[i]), _mm256_mul_pd(h, _mm256_add_pd(_mm256_mul_pd(bc(1.5), k1[i]),
+                                                                                       _mm256_mul_pd(bc(0.5), k2[i])))));
+    {
+        const V r = ld(c->r), tol = ld(tol_), one = bc(1.0), hh = _mm256_mul_pd(bc(0.5), h);
+        const V vn = ld(yn[OP_V]);
+        const V ev = _mm256_mul_pd(hh, _mm256_add_pd(k1[1], k2[1]));
+        const V e0 = _mm256_div_pd(vabs(ev), _mm256_mul_pd(tol, _mm256_add_pd(one, vabs(vn))));
+        const V e1 = _mm256_div_pd(vabs(_mm256_sub_pd(_mm256_mul_pd(_mm256_mul_pd(hh, r), _mm256_add_pd(k1[2], k2[2])), ev)),
+                                   _mm256_mul_pd(tol, _mm256_add_pd(one, vabs(_mm256_sub_pd(_mm256_mul_pd(r, ld(yn[OP_WF])), vn)))));
+        const V e2 = _mm256_div_pd(vabs(_mm256_sub_pd(_mm256_mul_pd(_mm256_mul_pd(hh, r), _mm256_add_pd(k1[3], k2[3])), ev)),
+                                   _mm256_mul_pd(tol, _mm256_add_pd(one, vabs(_mm256_sub_pd(_mm256_mul_pd(r, ld(yn[OP_WR])), vn)))));
+        V err = sel(_mm256_cmp_pd(e0, e1, _CMP_GT_OQ), e0, e1);
+        err = sel(_mm256_cmp_pd(err, e2, _CMP_GT_OQ), err, e2);
+        err = sel(_mm256_cmp_pd(tol, bc(0.0), _CMP_GT_OQ), err, bc(0.0)); /* tol <= 0: fixed steps */
+        _mm256_storeu_pd(err_, err);
+    }
+}
+
+/* op_plant_step_w on the lanes of ls (n of them), the Jacobian's refreshes and a step's new f and J by the scalar
+ * right-hand side (they come only where a tick takes more than one step) */
+OP_AVX2 static void step_lanes(lane_state *ls, int n)
+{
+    lane_consts c;
+    double y[OP_NX][4], f[OP_NX][4], jac[9][4], yn[OP_NX][4], h[4], tol[4], err[4];
+    const double *E[4];
+    const int64_t unit_per_base = (int64_t)1 << OP_MAX_HALVINGS;
+    int l, i, active = n;
+    for (l = 0; l < 4; ++l) {
+        const op_plant_run *pr = ls[l < n ? l : 0].pr;
+        load_lane(&c, l, pr);
+        for (i = 0; i < OP_NX; ++i) {
+            y[i][l] = pr->y[i];
+            f[i][l] = pr->f[i];
+        }
+        for (i = 0; i < 9; ++i) jac[i][l] = pr->jac[i];
+        tol[l] = pr->tol_mps;
+    }
+    for (l = n; l < 4; ++l) {
+        memset(&ls[l], 0, sizeof ls[l]); /* an empty lane: computed with lane 0's numbers, never read */
+        ls[l].pr = ls[0].pr;
+        ls[l].done = 1;
+    }
+    while (active > 0) {
+        for (l = 0; l < 4; ++l) {
+            lane_state *s = &ls[l];
+            if (s->done) { h[l] = 0.0; E[l] = ls[0].pr->pm.pt_exact[0]; continue; }
+            if (!s->have_f) {
+                /* a new step inside the tick: f and J at the lane's state */
+                op_real yl[OP_NX], fl[OP_NX], jl[9];
+                for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
+                op_plant_deriv(&s->pr->pm, &s->pr->env, yl, s->pr->T_req_Nm, fl, 0, jl);
+                for (i = 0; i < OP_NX; ++i) f[i][l] = fl[i];
+                for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
+                s->have_f = 1;
+            }
+            h[l] = s->pr->pm.h_lvl[s->lvl];
+            E[l] = s->pr->pm.pt_exact[s->lvl];
+        }
+        ros2_lanes(&c, ls, h, E, tol, (const double(*)[4])y, (const double(*)[4])f, (const double(*)[4])jac, yn, err);
+        for (l = 0; l < 4; ++l) {
+            lane_state *s = &ls[l];
+            int64_t hu;
+            if (s->done) continue;
+            hu = unit_per_base >> s->lvl;
+            ++s->iter; /* the scalar loop's ++iter, every attempt */
+            if (err[l] > 1.0 && s->lvl < OP_MAX_HALVINGS && s->iter - 1 < OP_MAX_STEP_ITER) {
+                if (!s->jac_current) {
+                    /* a reused Jacobian may be what failed: refresh it at y, keep the step */
+                    op_real yl[OP_NX], dummy[OP_NX], jl[9];
+                    for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
+                    op_plant_deriv(&s->pr->pm, &s->pr->env, yl, s->pr->T_req_Nm, dummy, 0, jl);
+                    for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
+                    s->jac_current = 1;
+                    continue;
+                }
+                ++s->lvl;
+                continue;
+            }
+            for (i = 0; i < OP_NX; ++i) y[i][l] = yn[i][l];
+            s->have_f = 0;
+            s->tu += hu;
+            ++s->taken;
+            if (err[l] < 0.25 && s->lvl > 0 && (s->tu % (2 * hu)) == 0) --s->lvl;
+            if (s->tu >= s->total) {
+                s->done = 1;
+                --active;
+            }
+        }
+    }
+    for (l = 0; l < n; ++l)
+        for (i = 0; i < OP_NX; ++i) ls[l].pr->y[i] = y[i][l];
+}
+#endif /* OP_HAVE_AVX2_KERNEL */
+
+#if OP_HAVE_AVX2_KERNEL
+/* op_plant_run_eval of the lanes' plants: f, o and (where fresh) jac at the tick, then its checks */
+OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st[])
+{
+    lane_consts c;
+    double y[OP_NX][4], f[OP_NX][4], jac[9][4], ok[4], out[LO_N][4];
+    int32_t fresh[4];
+    int l, i;
+    for (l = 0; l < 4; ++l) {
+        const op_plant_run *p = pr[l < n ? l : 0];
+        load_lane(&c, l, p);
+        for (i = 0; i < OP_NX; ++i) y[i][l] = p->y[i];
+    }
+    deriv_lanes(&c, (const double(*)[4])y, f, jac, ok, out);
+    for (l = 0; l < n; ++l) {
+        op_plant_run *p = pr[l];
+        fresh[l] = op_plant_run_jac_fresh(p);
+        if (ok[l] == 0.0 || p->env.kappa_1pm != 0.0 || p->pm.vp.C_f != 1.5 || p->pm.vp.C_r != 1.5) {
+            op_plant_deriv(&p->pm, &p->env, p->y, p->T_req_Nm, p->f, &p->o, fresh[l] ? p->jac : 0);
+        } else {
+            op_plant_out *o = &p->o;
+            for (i = 0; i < OP_NX; ++i) p->f[i] = f[i][l];
+            if (fresh[l])
+                for (i = 0; i < 9; ++i) p->jac[i] = jac[i][l];
+            o->a_mps2 = out[LO_A][l];
+            o->Fx_f_N = out[LO_FXF][l];
+            o->Fx_r_N = out[LO_FXR][l];
+            o->Fz_f_N = out[LO_FZF][l];
+            o->Fz_r_N = out[LO_FZR][l];
+            o->mu_f = out[LO_MUF][l];
+            o->mu_r = out[LO_MUR][l];
+            o->slip_f = out[LO_SF][l];
+            o->slip_r = out[LO_SR][l];
+            o->Fa_N = out[LO_FA][l];
+            o->Froll_f_Nm = out[LO_RF][l];
+            o->Froll_r_Nm = out[LO_RR][l];
+            o->Fbrk_f_Nm = out[LO_BF][l];
+            o->Fbrk_r_Nm = out[LO_BR][l];
+            o->Fy_f_N = o->Fy_r_N = 0.0;
+        }
+        st[l] = op_plant_run_evaluated(p, fresh[l]);
+    }
+}
+#endif
+
+void op_plant_run_eval_lanes(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[])
+{
+    int32_t i;
+#if OP_HAVE_AVX2_KERNEL
+    if (simd && op_lanes_simd() && n > 0) {
+        eval_lanes(pr, n, st);
+        return;
+    }
+#else
+    (void)simd;
+#endif
+    for (i = 0; i < n; ++i) st[i] = op_plant_run_eval(pr[i]);
+}
+
+void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t simd)
+{
+#if OP_HAVE_AVX2_KERNEL
+    lane_state ls[OP_LANES];
+    int32_t l, m = 0;
+    if (simd && op_lanes_simd()) {
+        for (l = 0; l < n; ++l) {
+            op_plant_run *p = pr[l];
+            const op_real h_base = p ? p->dt_s / (op_real)p->substeps : 0.0;
+            /* the lanes take a plant whose Magic Formula is the closed form's and whose powertrain table is this
+             * tick's; any other is stepped by the scalar path */
+            if (!p) continue;
+            if (p->pm.vp.C_f != 1.5 || p->pm.vp.C_r != 1.5 || !(p->pm.h_base > 0.0) ||
+                !(fabs(p->pm.h_base - h_base) <= 1e-12 * h_base)) {
+                (void)op_plant_run_advance(p);
+                continue;
+            }
+            memset(&ls[m], 0, sizeof ls[m]);
+            ls[m].pr = p;
+            ls[m].h_base = h_base;
+            ls[m].total = ((int64_t)1 << OP_MAX_HALVINGS) * p->substeps;
+            ls[m].have_f = 1; /* the runner's f and J at the tick */
+            ls[m].jac_current = p->jac_age == 0;
+            ++m;
+        }
+        if (m > 0) {
+            step_lanes(ls, m);
+            for (l = 0; l < m; ++l) {
+                ls[l].pr->last_steps = ls[l].taken;
+                ++ls[l].pr->k;
+            }
+        }
+        return;
+    }
+#else
+    (void)simd;
+#endif
+    {
+        int32_t i;
+        for (i = 0; i < n; ++i)
+            if (pr[i]) (void)op_plant_run_advance(pr[i]);
+    }
+}
+
+void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, const op_powertrain_params *pt,
+                      op_loop *const loop[], const op_sim_config *cfg, const op_profiles *prof, const op_real *x0,
+                      op_sim_result *res, int32_t simd)
+{
+    int32_t g, l, i;
+    for (g = 0; g < n; g += OP_LANES) {
+        const int32_t w = n - g < OP_LANES ? n - g : OP_LANES;
+        int32_t live = 0;
+        op_plant_run *group[OP_LANES];
+        int32_t running[OP_LANES];
+        for (l = 0; l < w; ++l) {
+            op_sim_result *r = &res[g + l];
+            op_status st;
+            r->status = OP_OK;
+            r->k_end = 0;
+            r->t_end_s = 0.0;
+            r->n_trace_rows = 0;
+            for (i = 0; i < OP_N_METRICS; ++i) r->metrics[i] = 0.0;
+            st = op_sim_begin(&sims[g + l], &vp[g + l], &pt[g + l], loop[g + l], &cfg[g + l], &prof[g + l],
+                              x0 + (int64_t)(g + l) * OP_NX);
+            running[l] = st == OP_OK;
+            if (st != OP_OK) r->status = st;
+            live += running[l];
+        }
+        while (live > 0) {
+            int32_t m = 0;
+            op_plant_run *evals[OP_LANES];
+            op_status est[OP_LANES];
+            int32_t who[OP_LANES], ne = 0, e;
+            for (l = 0; l < w; ++l) {
+                if (!running[l]) continue;
+                op_sim_tick_env(&sims[g + l]);
+                evals[ne] = &sims[g + l].plant;
+                who[ne++] = l;
+            }
+            op_plant_run_eval_lanes(evals, ne, simd, est); /* the plants at the tick, side by side */
+            for (e = 0; e < ne; ++e) {
+                op_sim *s = &sims[g + who[e]];
+                const int32_t k = s->plant.k;
+                if (op_sim_tick_loop(s, est[e], 0) != OP_OK || k == s->cfg->n_steps) {
+                    running[who[e]] = 0; /* stopped, or its last tick: the lane is masked from here on */
+                    --live;
+                    continue;
+                }
+                group[m++] = &s->plant;
+            }
+            if (m > 0) {
+                op_plant_run_advance_lanes(group, m, simd);
+                for (l = 0, i = 0; l < w; ++l) {
+                    if (!running[l]) continue;
+                    sims[g + l].acc.plant_steps += (op_real)sims[g + l].plant.last_steps; /* op_sim_advance's */
+                    ++i;
+                }
+            }
+        }
+        for (l = 0; l < w; ++l) {
+            op_sim *s = &sims[g + l];
+            op_sim_result *r = &res[g + l];
+            if (r->status != OP_OK && s->k_end < 0) continue; /* refused at the start */
+            r->status = s->status;
+            r->k_end = s->k_end > 0 ? s->k_end : 0;
+            r->t_end_s = (op_real)r->k_end * s->cfg->dt_s;
+            op_sim_metrics(s, r->metrics);
+        }
+    }
+}

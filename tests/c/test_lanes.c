@@ -1,0 +1,114 @@
+/* Runs side by side (op_lanes.h): the lanes' step and the lane runner give the scalar path's numbers bit for bit,
+ * over random plant states and over whole runs that differ (mass, friction, an ice patch that spins the wheel and
+ * halves the step, another Magic Formula shape, a curve, fixed steps, substeps, a reused Jacobian, a run that
+ * stops early), in groups of every size. */
+#include "onepedal/op_lanes.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "op_test.h"
+#include "op_test_params.h"
+
+static const op_real k_zero = 0.0, k_one = 1.0;
+/* acceleration steps +3 m/s^2 on [2, 6), -2.5 on [9, 11); an ice patch (x 0.3) on [4, 5); a 6 deg grade [7, 8) */
+static const op_real a_s[] = {2, 2, 6, 6, 9, 9, 11, 11}, a_y[] = {0, 3, 3, 0, 0, -2.5, -2.5, 0};
+static const op_real mu_s[] = {4, 4, 5, 5}, mu_y[] = {1, 0.3, 0.3, 1};
+static const op_real g_s[] = {7, 7, 8, 8}, g_y[] = {0, 0.10471975511965977, 0.10471975511965977, 0};
+static const op_real w_s[] = {0, 12}, w_y[] = {-3, 5};
+
+
+static op_profiles manoeuvre(void)
+{
+    op_profiles pr;
+    memset(&pr, 0, sizeof pr);
+    pr.ref.kind = OP_REF_ACCELERATION;
+    pr.ref.sig = op_test_signal(a_s, a_y, 8, OP_BY_TIME);
+    pr.ref.x0_m = 0.0;
+    pr.ref.v0_mps = 12.0;
+    pr.grade_rad = op_test_signal(g_s, g_y, 4, OP_BY_TIME);
+    pr.wind_mps = op_test_signal(w_s, w_y, 2, OP_BY_TIME);
+    pr.aero_factor = op_test_signal(&k_zero, &k_one, 1, OP_BY_TIME);
+    pr.mu_scale = op_test_signal(mu_s, mu_y, 4, OP_BY_TIME);
+    return pr;
+}
+
+#define N_RUNS 11
+#define N_TICKS 1300
+
+static void test_runs_in_lanes_are_the_scalar_runs(void)
+{
+    static op_sim sims[N_RUNS];
+    static op_loop loops[N_RUNS];
+    op_vehicle_params vp[N_RUNS];
+    op_powertrain_params pt[N_RUNS];
+    op_sim_config cfg[N_RUNS];
+    op_profiles pr[N_RUNS];
+    op_loop *lp[N_RUNS];
+    op_real x0[N_RUNS * OP_NX];
+    op_sim_result lanes[N_RUNS], scal;
+    static const op_real kap[1] = {1.0 / 40.0};
+    int i, n, j;
+    for (i = 0; i < N_RUNS; ++i) {
+        vp[i] = op_test_vehicle();
+        vp[i].m_kg = 1200.0 + 40.0 * i;
+        vp[i].D_f = vp[i].D_r = 0.5 + 0.05 * i;
+        pt[i] = op_test_powertrain();
+        cfg[i] = (op_sim_config){0};
+        cfg[i].dt_s = 0.01;
+        cfg[i].n_steps = N_TICKS;
+        cfg[i].substeps = 1;
+        cfg[i].tol_mps = 1e-4;
+        cfg[i].jac_every = 1;
+        cfg[i].torque_steady_init = 1;
+        cfg[i].v_max_mps = 200.0;
+        cfg[i].mu_usable = 0.45;
+        pr[i] = manoeuvre();
+        CHECK(op_test_loop(&loops[i], &vp[i], i % 3 == 1 ? "fc" : "fcts"));
+        lp[i] = &loops[i];
+        for (j = 0; j < OP_NX; ++j) x0[i * OP_NX + j] = 0.0;
+        x0[i * OP_NX + OP_V] = 12.0;
+    }
+    vp[2].C_f = 1.7;                 /* another shape: the scalar right-hand side in that lane */
+    cfg[3].jac_every = 4;            /* a reused Jacobian, refreshed where a step fails */
+    cfg[4].tol_mps = 0.0;            /* fixed steps */
+    cfg[5].substeps = 2;
+    pr[6].curvature_1pm = op_test_signal(&k_zero, kap, 1, OP_BY_TIME); /* a 40 m curve: the scalar right-hand side */
+    vp[7].D_f = vp[7].D_r = 0.12;    /* low friction: the wheel spins, the step halves */
+    pr[8].curvature_1pm = op_test_signal(&k_zero, kap, 1, OP_BY_TIME);
+    x0[8 * OP_NX + OP_V] = 30.0;     /* 30 m/s in a 40 m curve: off the path at once (a lane stops) */
+    cfg[9].n_steps = 700;            /* a shorter run: its lane is masked for the rest */
+    for (n = 1; n <= N_RUNS; n += (n < 5 ? 1 : 6)) {
+        op_sim_run_lanes(n, sims, vp, pt, lp, cfg, pr, x0, lanes, 1);
+        for (i = 0; i < n; ++i) {
+            op_sim_run(&vp[i], &pt[i], lp[i], &cfg[i], &pr[i], x0 + i * OP_NX, 0, 0, &scal);
+            CHECK_EQ_INT(lanes[i].status, scal.status);
+            CHECK_EQ_INT(lanes[i].k_end, scal.k_end);
+            CHECK(memcmp(lanes[i].metrics, scal.metrics, sizeof scal.metrics) == 0);
+            if (memcmp(lanes[i].metrics, scal.metrics, sizeof scal.metrics) != 0) {
+                for (j = 0; j < OP_N_METRICS; ++j)
+                    if (lanes[i].metrics[j] != scal.metrics[j])
+                        fprintf(stderr, "  run %d of %d: %s %.17g vs %.17g\n", i, n, op_metric_name(j),
+                                lanes[i].metrics[j], scal.metrics[j]);
+            }
+        }
+    }
+    CHECK_EQ_INT(lanes[8].status, OP_ERR_OFF_PATH);
+    CHECK(lanes[7].metrics[OP_M_plant_steps] > (op_real)N_TICKS); /* the step control did halve */
+    CHECK_EQ_INT(lanes[9].k_end, 700);
+    /* the scalar path through the same runner: the same numbers again */
+    op_sim_run_lanes(N_RUNS, sims, vp, pt, lp, cfg, pr, x0, lanes, 0);
+    for (i = 0; i < N_RUNS; ++i) {
+        op_sim_run(&vp[i], &pt[i], lp[i], &cfg[i], &pr[i], x0 + i * OP_NX, 0, 0, &scal);
+        CHECK(memcmp(lanes[i].metrics, scal.metrics, sizeof scal.metrics) == 0);
+    }
+    printf("lanes: %d runs in groups of %d, the vector kernel %s on this CPU\n", N_RUNS, OP_LANES,
+           op_lanes_simd() ? "active" : "absent (scalar in every lane)");
+}
+
+int main(void)
+{
+    test_runs_in_lanes_are_the_scalar_runs();
+    OP_TEST_DONE();
+}
