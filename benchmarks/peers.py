@@ -68,7 +68,7 @@ METRIC_KEYS = ["tracking_error_integral", "torque_integral", "power_integral", "
 
 @dataclass
 class Problem:
-    """One closed-loop run, as flat arrays taken from ``onepedal.scenario.compile_scenario``."""
+    """One closed-loop run, as flat arrays taken from ``onepedal.compile.compile_scenario``."""
 
     p: np.ndarray            # parameter vector (P_NAMES)
     prof: np.ndarray         # (7, n+1) profiles on the tick grid (PROF_KEYS)
@@ -124,7 +124,7 @@ def sampled_rows(c) -> np.ndarray:
 
 
 def problem_from_compiled(c) -> Problem:
-    """Build a :class:`Problem` from ``onepedal.scenario.compile_scenario(...)`` (the exact C inputs)."""
+    """Build a :class:`Problem` from ``onepedal.compile.compile_scenario(...)`` (the exact C inputs)."""
     prof = sampled_rows(c)
     return Problem(param_vector(c.vehicle, c.powertrain, c.loop, c.config), prof, 0.0,
                    np.asarray(c.x0, dtype=float).copy(), int(c.config["n_steps"]),
@@ -135,7 +135,8 @@ def references_for_v0(sc, v0, controller: str | None = None) -> tuple[np.ndarray
     """Reference rows (x_ref, v_ref, a_ref) for runs with initial speeds ``v0``: the scenario compiled
     with each distinct ``initial.v0`` (an acceleration reference starts at v0) and sampled by the core.
     Returns ``(REF, gi)``: REF of shape (G, 3, n+1) for the G distinct values, gi the group of each run."""
-    from onepedal.scenario import compile_scenario, load_scenario
+    from onepedal.compile import compile_scenario
+    from onepedal.scenario import load_scenario
 
     v0 = np.asarray(v0, dtype=float)
     if sc.reference.kind != "acceleration":  # the reference does not depend on v0

@@ -19,7 +19,7 @@ Workloads (benchmarks/README.md explains the method):
       sim.t_end raised; WLTC 3b repeated as a CSV speed profile): cost per simulated second and peak
       memory (fresh subprocess each), and simulate vs the C core for paper-speed in the same process.
 
-The maneuvers reach the core as knots (onepedal.scenario.compile_scenario -> Compiled.profiles);
+The maneuvers reach the core as knots (onepedal.compile.compile_scenario -> Compiled.profiles);
 the peers, which take per-tick arrays, get them from Compiled.sampled() (the core's own evaluation).
 
 Every comparison is a ratio measured in the same process, repetitions interleaved, medians taken.
@@ -49,7 +49,8 @@ sys.path.insert(0, str(HERE))
 import numpy as np  # noqa: E402
 
 import onepedal  # noqa: E402
-from onepedal.scenario import compile_scenario, load_scenario  # noqa: E402
+from onepedal.compile import compile_scenario  # noqa: E402
+from onepedal.scenario import load_scenario  # noqa: E402
 from onepedal.simulate import run_compiled  # noqa: E402
 
 import peers  # noqa: E402
