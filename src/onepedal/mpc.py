@@ -33,7 +33,7 @@ __all__ = ["MPC", "MPC_DEFAULTS"]
 #: Tuning of the MPC: name -> (default, unit, lo, hi, source). The weights are those of the documented
 #: tuning procedure (tools/tune_baselines.py, docs/model.md "Baselines: tuning").
 MPC_DEFAULTS: dict[str, tuple[float, str, float, float, str]] = {
-    "horizon": (1.0, "s", 0.1, 10.0, "the issue's minimum horizon (1 s): seven times the powertrain's settling"),
+    "horizon": (1.0, "s", 0.1, 10.0, "the minimum horizon asked of the baseline (1 s): seven times the powertrain's settling"),
     "step": (0.05, "s", 0.005, 1.0, "assumption: 20 prediction steps over the horizon, five controller ticks each"),
     "q": (1.0, "1/(m/s)^2 or 1/m^2", 0.0, 1e6, "the scale of the cost: the tracking error's weight is 1"),
     "r_rate": (1e-8, "1/(N*m)^2", 0.0, 1.0, "tools/tune_baselines.py (training set, docs/model.md)"),

@@ -23,7 +23,7 @@ __all__ = ["FRICTION_SCENARIOS", "LOOPS", "friction_runs", "friction_rows", "fri
            "PEAK_SLIP_GOAL", "RECOVERY_GOAL_S"]
 
 FRICTION_SCENARIOS = ("ice-step-drive", "ice-step-regen")
-#: The goals of the issue: peak |slip_f| and the time past the tire's peak slip after the ice.
+#: The goals: peak |slip_f| and the time past the tire's peak slip after the ice.
 PEAK_SLIP_GOAL = 0.25
 RECOVERY_GOAL_S = 0.5
 _CONST = {"controller.mu_source": "constant", "controller.mu_usable": 0.9, "estimator.kind": "ideal"}
@@ -45,7 +45,7 @@ def friction_runs() -> dict[tuple[str, str], Any]:
 
 def friction_rows(runs: dict) -> list[dict]:
     """One row per run: peak slip, time past the peak slip, detection time, tracking error integral, and
-    whether the issue's goals hold (peak <= 0.25, back below the peak within 0.5 s)."""
+    whether the goals hold (peak <= 0.25, back below the peak within 0.5 s)."""
     rows = []
     for (s, lab), r in runs.items():
         m, sc = r.metrics, r.scenario

@@ -23,7 +23,7 @@ __all__ = ["LIFTOFF", "CYCLE_OVERRIDES", "WLTC_RMS_GOAL_KMH", "pedal_runs", "ped
 LIFTOFF = "liftoff-ice"
 #: How the drive cycles are driven: the pedal driver, FCTS arbitrating, the motor and battery.
 CYCLE_OVERRIDES = {"driver.kind": "pedal-driver", "actuator.kind": "motor"}
-#: The issue's goal for WLTC 3b driven by the pedal driver: speed error RMS [km/h].
+#: The goal for WLTC 3b driven by the pedal driver: speed error RMS [km/h].
 WLTC_RMS_GOAL_KMH = 1.0
 #: |slip_f| beyond this is a locked wheel (a sliding tire; slip -1 is a stopped wheel).
 LOCKED_SLIP = 0.9
