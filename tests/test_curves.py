@@ -321,3 +321,30 @@ def test_a_batch_in_a_curve_gives_each_run_what_simulate_gives():
             assert b.metrics[name][i] == v or (math.isnan(v) and math.isnan(b.metrics[name][i])), (D, name)
     with pytest.raises(ScenarioError, match="road.curvature.base"):
         onepedal.simulate_batch("curve-brake-wet", {"road.curvature.base": [0.01]})
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.02])
+def test_an_unconfirmed_estimate_still_brakes_in_a_curve(dt):
+    """FCTS on the friction estimator in curve-brake-wet: until the fit is confirmed the friction falls back to
+    what the road is taken to give along it beyond the curve's use (the tire carries the curve, so the road offers
+    at least that), so the car brakes, the braking confirms the estimate, and the speed is tracked as on the
+    straight road. A fallback below the curve's use (0.1 against 0.27) left no braking at all: 13.8 m/s off."""
+    over = {"estimator.kind": "friction", "controller.mu_source": "estimated", "controller.slip_feedback": "capacity",
+            "controller.sample_time": dt}
+    r = onepedal.simulate("curve-brake-wet", overrides=over)
+    straight = onepedal.simulate("curve-brake-wet", overrides={**over, "road.curvature.base": 0.0}, trace=False)
+    m, tr = r.metrics, r.trace
+    assert m["max_abs_speed_error"] < 0.5 and m["max_abs_speed_error"] < straight.metrics["max_abs_speed_error"] + 0.1
+    assert m["peak_combined_mu_front"] <= 1.01 * 0.9 * 0.5 and m["time_past_peak_slip"] == 0.0
+    assert tr["mu_conf"][np.searchsorted(tr["t"], 4.0)] > 0.9
+
+
+def test_the_observer_in_a_curve_bounds_as_on_the_straight_road():
+    """The car's sensors and the observer in curve-brake-wet: the combined use within 1 % of the same run's on
+    the straight road (the estimate-based bound's own excess there), below the peak slip."""
+    over = {"estimator.kind": "observer", "sensor.kind": "vehicle", "controller.mu_source": "estimated",
+            "controller.slip_feedback": "capacity"}
+    curve = onepedal.simulate("curve-brake-wet", overrides=over, trace=False).metrics
+    straight = onepedal.simulate("curve-brake-wet", overrides={**over, "road.curvature.base": 0.0}, trace=False).metrics
+    assert curve["peak_combined_mu_front"] <= 1.01 * straight["peak_combined_mu_front"]  # 0.4801 against 0.4809
+    assert curve["time_past_peak_slip"] == 0.0 and curve["max_abs_speed_error"] < 0.5

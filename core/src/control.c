@@ -102,9 +102,10 @@ op_real op_ctrl_capacity_share(op_real abs_slip, op_real slip_start_share, op_re
     return (slip_peak - abs_slip) / (slip_peak - s1);
 }
 
-op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s, op_real r_w_m,
+op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s, const op_ctrl_model *md,
                             const op_ctrl_input *in, op_real *slip_out)
 {
+    const op_real r_w_m = md->r_w_m;
     op_real mu = c->mu_usable, slip = 0.0;
     /* the friction F_max trusts: constant (the paper), the road's (oracle) or the estimate; an
      * estimate not there yet (NaN) leaves mu_usable, the prior */
@@ -115,7 +116,13 @@ op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s
         op_real m = in->k.mu_hat;
         if (c->mu_conf_min > 0.0 && isfinite(in->k.mu_conf) && in->k.mu_conf < c->mu_conf_min) {
             const op_real w = in->k.mu_conf > 0.0 ? in->k.mu_conf / c->mu_conf_min : 0.0;
-            const op_real safe = c->mu_fallback < m ? c->mu_fallback : m;
+            op_real fb = c->mu_fallback, safe;
+            if (md->lateral && isfinite(in->k.Fy_f_N) && in->k.Fy_f_N != 0.0 && in->k.Fz_f_N > 0.0) {
+                /* in a curve: the fallback beyond the curve's use (op_control.h) */
+                const op_real uy = in->k.Fy_f_N / in->k.Fz_f_N / c->mu_margin;
+                fb = sqrt(fb * fb + uy * uy);
+            }
+            safe = fb < m ? fb : m;
             m = w * m + (1.0 - w) * safe;
         }
         mu = c->mu_margin * m;
@@ -301,7 +308,7 @@ void op_ctrl_limit(const op_ctrl_model *m, int32_t friction_limit, const op_ctrl
     op_ctrl_output o2;
     op_real mu;
     if (!friction_limit) return;
-    mu = op_ctrl_capacity_mu(c, cs, m->r_w_m, in, 0);
+    mu = op_ctrl_capacity_mu(c, cs, m, in, 0);
     /* the law's torque as a demand, arbitrated as FCTS arbitrates a driver's (its force within mu F_zf, braking
      * beyond it to the rear's friction brakes) */
     in2 = *in;

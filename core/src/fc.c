@@ -21,7 +21,7 @@ void op_fc_step(const op_fc_params *p, op_fc_state *s, const op_ctrl_input *in, 
     const op_real m = p->model.m_kg;
     const op_real ev = in->k.v_mps - in->v_ref_mps;
     op_grade_cache_update(&s->grade, in->k.grade_rad);
-    if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, p->model.r_w_m, in, 0);
+    if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, &p->model, in, 0);
     d = op_ctrl_net_force(&p->model, &s->grade, in);
     if (in->demand) {
         /* no friction bound: the demand passes (held within the capacity with the friction limit) */

@@ -34,7 +34,7 @@ void op_fcts_step(const op_fcts_params *p, op_fcts_state *s, const op_ctrl_input
     int32_t sat = 0;
     op_grade_cache_update(&s->grade, in->k.grade_rad);
     d = op_ctrl_net_force(&p->model, &s->grade, in);
-    mu = op_ctrl_capacity_mu(&p->cap, &s->cap, p->model.r_w_m, in, &slip);
+    mu = op_ctrl_capacity_mu(&p->cap, &s->cap, &p->model, in, &slip);
     if (in->demand) {
         /* a driver's demand (one pedal): FCTS is the friction-aware arbiter, |F_xf| <= phi F_max */
         op_ctrl_arbitrate(&p->model, &s->grade, in, mu, out);

@@ -77,19 +77,15 @@ static void fit(const op_friction_params *p, op_friction_state *s, const op_fric
             s->theta += K * (mu_x - s->theta * fw);
             s->P *= 1.0 - K * fw;
         } else {
-            /* in a curve: the ellipse linearised at the estimate (op_friction.h) */
-            const op_real ay = fabs(mu_y);
-            op_real th, root, res, h;
-            if (s->theta <= ay * (1.0 + 1e-6)) s->theta = ay * (1.0 + 1e-6); /* the curve alone uses this much */
-            th = s->theta;
-            root = sqrt(th * th - ay * ay);
-            res = mu_x - fw * root;
-            h = fw * th / root;
-            if (fabs(res) > p->jump) s->P = s->P0;
-            K = s->P * h * wgt / (1.0 + s->P * h * h * wgt);
-            s->theta += K * res;
-            s->P *= 1.0 - K * h;
-            if (s->theta <= ay) s->theta = ay * (1.0 + 1e-6);
+            /* in a curve (op_friction.h): the ellipse mu_x = f sqrt(mu_max^2 - mu_y^2) is mu_x' = f mu_max with
+             * mu_x' = sign(f) sqrt(mu_x^2 + (f mu_y)^2): the same one-parameter fit, with no singularity where the
+             * curve takes nearly all the friction */
+            const op_real fy = fw * mu_y;
+            const op_real mx = copysign(sqrt(mu_x * mu_x + fy * fy), fw);
+            if (fabs(mx - s->theta * fw) > p->jump) s->P = s->P0;
+            K = s->P * fw * wgt / (1.0 + s->P * fw * fw * wgt);
+            s->theta += K * (mx - s->theta * fw);
+            s->P *= 1.0 - K * fw;
         }
     }
 }

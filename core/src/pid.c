@@ -33,7 +33,7 @@ void op_pid_step(const op_pid_params *p, op_pid_state *s, const op_ctrl_input *i
     op_real v_target, e, a_c, mu = NAN, lo, hi, F, excess;
     int32_t held_hi, held_lo;
     op_grade_cache_update(&s->grade, in->k.grade_rad);
-    if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, m->r_w_m, in, 0);
+    if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, m, in, 0);
     if (in->demand) {
         /* a driver's demand: passes, or held within the capacity with the friction limit */
         d = op_ctrl_net_force(m, &s->grade, in);

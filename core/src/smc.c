@@ -34,7 +34,7 @@ static void step_(const void *pv, void *sv, const op_ctrl_input *in, op_ctrl_out
     op_real sv_, a_eq, mu = NAN, lo, hi, F;
     const op_real ev = in->k.v_mps - in->v_ref_mps;
     op_grade_cache_update(&s->grade, in->k.grade_rad);
-    if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, m->r_w_m, in, 0);
+    if (p->friction_limit) mu = op_ctrl_capacity_mu(&p->cap, &s->cap, m, in, 0);
     if (in->demand) {
         d = op_ctrl_net_force(m, &s->grade, in);
         op_ctrl_arbitrate(m, &s->grade, in, p->friction_limit ? mu : NAN, out);

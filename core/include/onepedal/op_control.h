@@ -189,10 +189,16 @@ op_real op_ctrl_capacity_share(op_real abs_slip, op_real slip_start_share, op_re
 /**
  * @brief The friction the bound trusts this tick: mu_usable, the oracle's or the estimate (with the
  *        confidence fallback), times the slip feedback's share. Updates the slip feedback's memory.
+ * In a curve (controller.lateral) the fallback is what the road is taken to give along it beyond the curve's
+ * use: the tire carries mu_y = F_y / F_z sideways without leaving the path, so the road offers at least that, and
+ * the unconfirmed estimate falls back to sqrt(mu_fallback^2 + (mu_y / mu_margin)^2), whose capacity a curve
+ * leaves is mu_margin mu_fallback F_z, the straight road's (never above mu_hat). Without it a fallback below
+ * the curve's use would leave no braking at all, and no braking no excitation to confirm the estimate by.
+ * @param m the law's model (its wheel radius; its lateral switch)
  * @param slip optional output: the known front slip (0 when the slip feedback is off) [-]
- * @return mu [-]; the capacity of an axle is mu times its load
+ * @return mu [-]; the capacity of an axle is mu times its load (op_ctrl_axle_capacity in a curve)
  */
-op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s, op_real r_w_m,
+op_real op_ctrl_capacity_mu(const op_ctrl_capacity *c, op_ctrl_capacity_state *s, const op_ctrl_model *m,
                             const op_ctrl_input *in, op_real *slip);
 
 /** What the capacity needs of the loop (op_stage.needs of a law with its rows): an estimator's mu_hat where

@@ -26,10 +26,9 @@
  * friction coefficient (tens of percent): the fit does not read it.
  *
  * In a curve the tire carries a lateral force F_y too, and the friction ellipse (op_plant.h) leaves
- * mu_x = f sqrt(mu_max^2 - mu_y^2), mu_y = F_y / F_z: the fit linearises it at its estimate (an extended
- * least squares step: residual mu_x - f sqrt(theta^2 - mu_y^2), regressor f theta / sqrt(theta^2 - mu_y^2)),
- * which is the straight road's mu_x = mu_max f where mu_y = 0. A window whose lateral use alone is at or above
- * the estimate tells that mu_max is above mu_y: the estimate is raised to it before the step. The lateral
+ * mu_x = f sqrt(mu_max^2 - mu_y^2), mu_y = F_y / F_z: squared, mu_x^2 + (f mu_y)^2 = (f mu_max)^2, so the window's
+ * sample mu_x' = sign(f) sqrt(mu_x^2 + (f mu_y)^2) fits mu_x' = mu_max f, the straight road's one-parameter fit
+ * (linear in mu_max: no linearisation, no singularity where the curve takes nearly all the friction). The lateral
  * force is the knowledge's (Fy_f_N, Fy_r_N: the plant's with ideal sensing; the observer computes its own from
  * the path's curvature and its speed); unknown (NaN), the fit takes the road as straight.
  *
