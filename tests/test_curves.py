@@ -157,6 +157,12 @@ def test_the_curve_speed_limit_keeps_the_lateral_acceleration_within_the_frictio
     assert np.max(ay) <= 1.03 * ay_max and np.min(ay) >= 0.9 * ay_max  # drives the curve at the limit
     assert np.min(tr["v_ref"]) == pytest.approx(math.sqrt(ay_max * 60.0), rel=1e-6)
     assert r.metrics["peak_combined_mu_front"] <= 1.02 * sc.controller.mu_usable
+    # into the curve and out of it the speed asked changes at about curve_decel (read at the car's position, a
+    # little faster where the car is ahead of the plan), no step back to 25 m/s, which it reaches again
+    a_dec, dt = sc.driver.reference.curve_decel, sc.controller.sample_time
+    assert np.max(np.abs(np.diff(tr["v_ref"]))) <= 1.05 * a_dec * dt
+    later = onepedal.simulate("paper-speed", overrides={**over, "sim.t_end": 30.0}, trace=True).trace
+    assert later["v_ref"][-1] == 25.0 and np.max(np.diff(later["v_ref"])) <= a_dec * dt * (1 + 1e-9)
 
 
 def test_the_curve_speed_limit_is_off_by_default_and_refused_in_position_mode():
@@ -251,7 +257,7 @@ def test_the_report_section_says_what_its_numbers_say(tmp_path):
     assert "goes beyond it on curve-brake-wet, curve-exit-accel, curve-lap" in text
     assert "Past the tire's peak slip" in text and "curve-exit-accel" in text
     lap = {r["lateral"]: r for r in rows if r["scenario"] == "curve-lap"}
-    assert lap[True]["lap_s"] == pytest.approx(36.83, abs=0.05) and lap[False]["lap_s"] == pytest.approx(36.76, abs=0.05)
+    assert lap[True]["lap_s"] == pytest.approx(36.82, abs=0.05) and lap[False]["lap_s"] == pytest.approx(36.75, abs=0.05)
     bad = [dict(r, comb_f=0.5 * r["usable"], slip_f=0.01) if not r["lateral"] else dict(r, comb_f=2.0 * r["usable"])
            for r in rows]
     text2 = " ".join(b[1] for b in curve_blocks(bad, fmt) if b[0] == "p")

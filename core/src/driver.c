@@ -63,7 +63,7 @@ static void ref_reset_(const void *p, void *s)
 {
     (void)p;
     op_reference_driver_state *st = (op_reference_driver_state *)s;
-    st->v_lim_prev_mps = NAN;
+    st->limited = 0;
     st->x_ref_m = NAN;
     st->v_out_prev_mps = NAN;
 }
@@ -87,13 +87,17 @@ static void ref_step_(const void *pv, void *sv, const op_driver_input *in, op_dr
         const op_real window = by_pos ? vr * vr / (2.0 * a) + 1.0 : vr / a + 1.0; /* beyond it none binds */
         const op_real v_lim = op_curve_speed_allowed(in->curv, by_pos ? in->k.x_m : in->k.t_s, window,
                                                      ay2 > 0.0 ? sqrt(ay2) : 0.0, a);
-        if (v_lim < in->v_ref_mps) {
-            op_real rate = isfinite(s->v_lim_prev_mps) && in->dt_s > 0.0 ? (v_lim - s->v_lim_prev_mps) / in->dt_s : 0.0;
+        const int32_t have_prev = isfinite(s->v_out_prev_mps) && in->dt_s > 0.0;
+        op_real v = v_lim < in->v_ref_mps ? v_lim : in->v_ref_mps;
+        /* out of a curve the speed comes back to the reference at most at a_dec, the planner's comfort rate */
+        if (have_prev && s->limited && v > s->v_out_prev_mps + a * in->dt_s) v = s->v_out_prev_mps + a * in->dt_s;
+        s->limited = v < in->v_ref_mps;
+        if (s->limited) {
+            op_real rate = have_prev ? (v - s->v_out_prev_mps) / in->dt_s : 0.0;
             rate = rate > a ? a : (rate < -a ? -a : rate);
-            out->v_ref_mps = v_lim;
-            out->a_ref_mps2 = rate < in->a_ref_mps2 ? rate : in->a_ref_mps2; /* never faster than the reference */
+            out->v_ref_mps = v;
+            out->a_ref_mps2 = rate;
         }
-        s->v_lim_prev_mps = v_lim;
         /* the position the given speeds integrate to (the run's own x_ref is the unlimited speed's) */
         s->x_ref_m = isfinite(s->x_ref_m) ? s->x_ref_m + 0.5 * in->dt_s * (s->v_out_prev_mps + out->v_ref_mps)
                                           : in->x_ref_m;

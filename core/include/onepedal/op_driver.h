@@ -39,8 +39,9 @@ extern "C" {
  *  with: min over the road ahead of sqrt(v_lim(s')^2 + 2 a_dec (s' - s)) (a curvature by position, read from the
  *  car's known position) or v_lim(t') + a_dec (t' - t) (by time). The window ahead is the braking distance from the
  *  reference speed (beyond it no curve can bind); kappa is piecewise linear: read at the window's ends, its knots
- *  and OP_CURVE_SUB points between each two. Where the limit binds the driver asks for it, with its rate (the
- *  change over the tick, within +-a_dec) as the reference acceleration, and the reference position the
+ *  and OP_CURVE_SUB points between each two. Where the limit binds the driver asks for it, and out of the curve
+ *  the speed comes back to the reference at most at a_dec; with its rate (the change over the tick, within
+ *  +-a_dec) as the reference acceleration, and the reference position the
  *  speeds it gives integrate to (trapezoids over the ticks, from the run's x_ref at the first); a speed
  *  reference only.
  *  @note The scan is bounded by OP_CURVE_SCAN_MAX knots per tick (a longer window is cut, the limit then reads
@@ -63,7 +64,7 @@ extern "C" {
 
 typedef struct { OP_REFERENCE_DRIVER_FIELDS(OP_STAGE_MEMBER) } op_reference_driver_params;
 typedef struct {
-    op_real v_lim_prev_mps; /**< the limit at the previous tick (NaN: none yet) */
+    int32_t limited;        /**< 1 while the speed given is below the run's reference (a curve, or coming back) */
     op_real x_ref_m;        /**< the reference position the limited speed integrates to (NaN: none yet) [m] */
     op_real v_out_prev_mps; /**< the reference speed given at the previous tick [m/s] */
 } op_reference_driver_state;
