@@ -1,7 +1,7 @@
 """Runs side by side (core/include/onepedal/op_lanes.h): a batch advances its runs in groups of lanes, the plant's
 right-hand side and step in SIMD lanes where the CPU has AVX2; every number is the scalar path's, bit for bit.
 
-Every built-in as a batch of runs that differ (five masses: a group of four and a group of one), with the vector
+Every built-in as a batch of runs that differ (nine masses: a group of eight and a group of one), with the vector
 kernel and with the scalar step in every lane, and each run against ``simulate``; the C test (tests/c/test_lanes.c)
 covers the step control, the fallbacks and masking over random states.
 """
@@ -16,7 +16,7 @@ import onepedal
 from onepedal import _core
 
 BUILTINS = list(onepedal.list_scenarios())
-MASSES = [1200.0, 1300.0, 1346.0, 1450.0, 1600.0]
+MASSES = [1200.0, 1250.0, 1346.0, 1350.0, 1400.0, 1450.0, 1500.0, 1550.0, 1600.0]
 
 
 def _batch(name, simd):
@@ -38,11 +38,11 @@ def test_a_batch_in_lanes_is_the_scalar_batch_and_each_single_run(name):
     for k in vec.metrics:
         assert np.array_equal(vec.metrics[k], sca.metrics[k], equal_nan=True), k
     assert np.array_equal(vec.status, sca.status)
-    for i in (0, 2, 4):  # a lane of the first group, the paper's own mass, the second group's one lane
+    for i in (0, 2, 8):  # a lane of the first group, the paper's own mass, the second group's one lane
         r = onepedal.simulate(name, overrides={"vehicle.mass": MASSES[i]}, trace=False)
         for k, v in r.metrics.items():
             assert _same(vec.metrics[k][i], v), (name, i, k, vec.metrics[k][i], v)
 
 
-def test_the_cpu_is_named_and_the_lanes_are_four():
-    assert _core.LANES == 4 and isinstance(_core.lanes_simd(), bool)
+def test_the_cpu_is_named_and_the_lanes_are_eight():
+    assert _core.LANES == 8 and isinstance(_core.lanes_simd(), bool)

@@ -23,45 +23,123 @@ int32_t op_lanes_simd(void)
 
 #if OP_HAVE_AVX2_KERNEL
 #define OP_AVX2 __attribute__((target("avx2")))
-typedef __m256d V;
+/* A lane vector: OP_LANES = 8 doubles as two AVX2 registers. The sqrt and division chains of the right-hand side
+ * are latency-bound: two independent registers keep the divider busy while the other waits (measured on a Zen
+ * VM: a dependent 4-lane right-hand side 73 ns, two interleaved 44 ns each). */
+#define NL OP_LANES
+typedef struct {
+    __m256d a, b;
+} V;
+
+#define OP_V2(name, expr)                                                                                         \
+    OP_AVX2 static inline V name(V x, V y)                                                                        \
+    {                                                                                                             \
+        V r;                                                                                                      \
+        r.a = expr(x.a, y.a);                                                                                     \
+        r.b = expr(x.b, y.b);                                                                                     \
+        return r;                                                                                                 \
+    }
+OP_V2(vadd, _mm256_add_pd)
+OP_V2(vsub, _mm256_sub_pd)
+OP_V2(vmul, _mm256_mul_pd)
+OP_V2(vdiv, _mm256_div_pd)
+OP_V2(vand, _mm256_and_pd)
+OP_V2(vor, _mm256_or_pd)
+#undef OP_V2
+#define OP_VCMP(name, pred)                                                                                       \
+    OP_AVX2 static inline V name(V x, V y)                                                                        \
+    {                                                                                                             \
+        V r;                                                                                                      \
+        r.a = _mm256_cmp_pd(x.a, y.a, pred);                                                                      \
+        r.b = _mm256_cmp_pd(x.b, y.b, pred);                                                                      \
+        return r;                                                                                                 \
+    }
+OP_VCMP(vge, _CMP_GE_OQ)
+OP_VCMP(vle, _CMP_LE_OQ)
+OP_VCMP(vgt, _CMP_GT_OQ)
+OP_VCMP(vne, _CMP_NEQ_UQ)
+OP_VCMP(veq, _CMP_EQ_OQ)
+#undef OP_VCMP
+OP_AVX2 static inline V vsqrt(V x)
+{
+    V r;
+    r.a = _mm256_sqrt_pd(x.a);
+    r.b = _mm256_sqrt_pd(x.b);
+    return r;
+}
+OP_AVX2 static inline V ld(const double *p)
+{
+    V r;
+    r.a = _mm256_loadu_pd(p);
+    r.b = _mm256_loadu_pd(p + 4);
+    return r;
+}
+OP_AVX2 static inline void st(double *p, V x)
+{
+    _mm256_storeu_pd(p, x.a);
+    _mm256_storeu_pd(p + 4, x.b);
+}
+OP_AVX2 static inline V bc(double x)
+{
+    V r;
+    r.a = r.b = _mm256_set1_pd(x);
+    return r;
+}
+OP_AVX2 static inline V vabs(V x)
+{
+    V r;
+    r.a = _mm256_andnot_pd(_mm256_set1_pd(-0.0), x.a);
+    r.b = _mm256_andnot_pd(_mm256_set1_pd(-0.0), x.b);
+    return r;
+}
+OP_AVX2 static inline V neg(V x)
+{
+    V r;
+    r.a = _mm256_xor_pd(_mm256_set1_pd(-0.0), x.a);
+    r.b = _mm256_xor_pd(_mm256_set1_pd(-0.0), x.b);
+    return r;
+}
+/* m ? a : b */
+OP_AVX2 static inline V sel(V m, V x, V y)
+{
+    V r;
+    r.a = _mm256_blendv_pd(y.a, x.a, m.a);
+    r.b = _mm256_blendv_pd(y.b, x.b, m.b);
+    return r;
+}
+/* any lane set */
+OP_AVX2 static inline int vany(V m) { return (_mm256_movemask_pd(m.a) | _mm256_movemask_pd(m.b)) != 0; }
 
 /* The lane constants of a plant and its environment for the tick (each an array over the lanes). */
 typedef struct {
-    double m[4], r[4], inv_J[4], inv_L[4], c_lt[4], sth[4], cth[4], veps[4];
-    double Bf[4], Df[4], Br[4], Dr[4], mus[4], wind[4], ka[4], h_a[4], mhg[4], mglr[4], mglf[4], mg[4];
-    double kroll_f[4], inv_vroll[4], inv_vbrake[4], Tbf[4], Tbr[4], drive_f[4], drive_r[4], wn2[4], two_zw[4];
-    double T_req[4], T_req2[4];
+    double m[NL], r[NL], inv_J[NL], inv_L[NL], c_lt[NL], sth[NL], cth[NL], veps[NL];
+    double Bf[NL], Df[NL], Br[NL], Dr[NL], mus[NL], wind[NL], ka[NL], h_a[NL], mhg[NL], mglr[NL], mglf[NL], mg[NL];
+    double kroll_f[NL], inv_vroll[NL], inv_vbrake[NL], Tbf[NL], Tbr[NL], drive_f[NL], drive_r[NL], wn2[NL], two_zw[NL];
+    double T_req[NL], T_req2[NL];
 } lane_consts;
-
-OP_AVX2 static inline V ld(const double *p) { return _mm256_loadu_pd(p); }
-OP_AVX2 static inline V bc(double x) { return _mm256_set1_pd(x); }
-OP_AVX2 static inline V vabs(V x) { return _mm256_andnot_pd(_mm256_set1_pd(-0.0), x); }
-OP_AVX2 static inline V neg(V x) { return _mm256_xor_pd(_mm256_set1_pd(-0.0), x); }
-/* m ? a : b */
-OP_AVX2 static inline V sel(V m, V a, V b) { return _mm256_blendv_pd(b, a, m); }
 
 /* op_smooth_sign: q = 1 / sqrt(1 + u^2), u q (its derivative q^3 where asked) */
 OP_AVX2 static inline V smooth_sign(V u, V *du)
 {
-    const V q = _mm256_div_pd(bc(1.0), _mm256_sqrt_pd(_mm256_add_pd(bc(1.0), _mm256_mul_pd(u, u))));
-    if (du) *du = _mm256_mul_pd(_mm256_mul_pd(q, q), q);
-    return _mm256_mul_pd(u, q);
+    const V q = vdiv(bc(1.0), vsqrt(vadd(bc(1.0), vmul(u, u))));
+    if (du) *du = vmul(vmul(q, q), q);
+    return vmul(u, q);
 }
 
 /* op_tire_slip_i */
 OP_AVX2 static inline V slip(V vrw, V v, V eps, V *ds_dvrw, V *ds_dv)
 {
-    const V a2 = _mm256_mul_pd(vrw, vrw), b2 = _mm256_mul_pd(v, v);
-    const V larger = _mm256_cmp_pd(a2, b2, _CMP_GE_OQ);
-    const V den = _mm256_sqrt_pd(_mm256_add_pd(sel(larger, a2, b2), _mm256_mul_pd(eps, eps)));
-    const V inv = _mm256_div_pd(bc(1.0), den);
-    const V s = _mm256_mul_pd(_mm256_sub_pd(vrw, v), inv);
+    const V a2 = vmul(vrw, vrw), b2 = vmul(v, v);
+    const V larger = vge(a2, b2);
+    const V den = vsqrt(vadd(sel(larger, a2, b2), vmul(eps, eps)));
+    const V inv = vdiv(bc(1.0), den);
+    const V s = vmul(vsub(vrw, v), inv);
     if (ds_dvrw) {
-        const V t = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(s, vrw), inv), inv);
-        *ds_dvrw = _mm256_sub_pd(inv, sel(larger, t, bc(0.0)));
+        const V t = vmul(vmul(vmul(s, vrw), inv), inv);
+        *ds_dvrw = vsub(inv, sel(larger, t, bc(0.0)));
         {
-            const V t2 = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(s, v), inv), inv);
-            *ds_dv = _mm256_sub_pd(neg(inv), sel(larger, bc(0.0), t2));
+            const V t2 = vmul(vmul(vmul(s, v), inv), inv);
+            *ds_dv = vsub(neg(inv), sel(larger, bc(0.0), t2));
         }
     }
     return s;
@@ -71,21 +149,21 @@ OP_AVX2 static inline V slip(V vrw, V v, V eps, V *ds_dvrw, V *ds_dv)
  * form's range (|B slip| > 1e150, or not a number): the scalar right-hand side takes it */
 OP_AVX2 static inline V mu15(V B, V D, V mus, V sl, V *dmu, V *ok)
 {
-    const V bs = _mm256_mul_pd(B, sl);
-    const V d = _mm256_mul_pd(D, mus);
-    const V s = _mm256_sqrt_pd(_mm256_add_pd(bc(1.0), _mm256_mul_pd(bs, bs)));
-    const V s3 = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(bc(2.0), s), s), s);
-    const V q = _mm256_sqrt_pd(_mm256_mul_pd(s3, _mm256_add_pd(s, bc(1.0))));
-    const V sn = _mm256_div_pd(_mm256_mul_pd(bs, _mm256_add_pd(s, bc(2.0))), q);
-    *ok = _mm256_and_pd(*ok, _mm256_cmp_pd(vabs(bs), bc(1e150), _CMP_LE_OQ));
+    const V bs = vmul(B, sl);
+    const V d = vmul(D, mus);
+    const V s = vsqrt(vadd(bc(1.0), vmul(bs, bs)));
+    const V s3 = vmul(vmul(vmul(bc(2.0), s), s), s);
+    const V q = vsqrt(vmul(s3, vadd(s, bc(1.0))));
+    const V sn = vdiv(vmul(bs, vadd(s, bc(2.0))), q);
+    *ok = vand(*ok, vle(vabs(bs), bc(1e150)));
     if (dmu) {
         /* cos = (2 - s) q / (2 s s s); d C B cos / (1 + bs^2) */
-        const V ss = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(bc(2.0), s), s), s);
-        const V cs = _mm256_div_pd(_mm256_mul_pd(_mm256_sub_pd(bc(2.0), s), q), ss);
-        *dmu = _mm256_div_pd(_mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(d, bc(1.5)), B), cs),
-                             _mm256_add_pd(bc(1.0), _mm256_mul_pd(bs, bs)));
+        const V ss = vmul(vmul(vmul(bc(2.0), s), s), s);
+        const V cs = vdiv(vmul(vsub(bc(2.0), s), q), ss);
+        *dmu = vdiv(vmul(vmul(vmul(d, bc(1.5)), B), cs),
+                             vadd(bc(1.0), vmul(bs, bs)));
     }
-    return _mm256_mul_pd(d, sn);
+    return vmul(d, sn);
 }
 
 /* op_plant_deriv's straight road (no out), every lane; ok clears the lanes it does not cover (the caller takes the
@@ -93,112 +171,121 @@ OP_AVX2 static inline V mu15(V B, V D, V mus, V sl, V *dmu, V *ok)
 /* op_plant_out's members deriv_lanes fills (a straight road: no lateral force) */
 enum { LO_A, LO_FXF, LO_FXR, LO_FZF, LO_FZR, LO_MUF, LO_MUR, LO_SF, LO_SR, LO_FA, LO_RF, LO_RR, LO_BF, LO_BR, LO_N };
 
-OP_AVX2 static void deriv_lanes(const lane_consts *c, const double y[OP_NX][4], double dy[OP_NX][4], double jac[9][4],
-                                double ok_out[4], double out[LO_N][4])
+OP_AVX2 static void deriv_lanes(const lane_consts *c, const double y[OP_NX][NL], double dy[OP_NX][NL], double jac[9][NL],
+                                double ok_out[NL], double out[LO_N][NL])
 {
     const V one = bc(1.0), zero = bc(0.0);
     const V m = ld(c->m), r = ld(c->r), inv_J = ld(c->inv_J), inv_L = ld(c->inv_L), c_lt = ld(c->c_lt);
     const V sth = ld(c->sth), cth = ld(c->cth), eps = ld(c->veps);
     const V v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]);
-    V ok = _mm256_cmp_pd(one, one, _CMP_EQ_OQ); /* all set */
+    V ok = veq(one, one); /* all set */
     V dsf_dvrw = zero, dsf_dv = zero, dsr_dvrw = zero, dsr_dv = zero, dmuf = zero, dmur = zero;
-    const V sf = slip(_mm256_mul_pd(r, wf), v, eps, jac ? &dsf_dvrw : 0, &dsf_dv);
-    const V sr = slip(_mm256_mul_pd(r, wr), v, eps, jac ? &dsr_dvrw : 0, &dsr_dv);
+    const V sf = slip(vmul(r, wf), v, eps, jac ? &dsf_dvrw : 0, &dsf_dv);
+    const V sr = slip(vmul(r, wr), v, eps, jac ? &dsr_dvrw : 0, &dsr_dv);
     const V muf = mu15(ld(c->Bf), ld(c->Df), ld(c->mus), sf, jac ? &dmuf : 0, &ok);
     const V mur = mu15(ld(c->Br), ld(c->Dr), ld(c->mus), sr, jac ? &dmur : 0, &ok);
-    const V va = _mm256_add_pd(v, ld(c->wind));
+    const V va = vadd(v, ld(c->wind));
     const V ka = ld(c->ka);
-    const V Fa = _mm256_mul_pd(_mm256_mul_pd(ka, va), vabs(va));
-    const V dFa_dv = _mm256_mul_pd(_mm256_mul_pd(bc(2.0), ka), vabs(va));
+    const V Fa = vmul(vmul(ka, va), vabs(va));
+    const V dFa_dv = vmul(vmul(bc(2.0), ka), vabs(va));
     const V h_a = ld(c->h_a), mhg = ld(c->mhg);
-    const V Af = _mm256_mul_pd(_mm256_add_pd(_mm256_sub_pd(neg(_mm256_mul_pd(mhg, sth)), _mm256_mul_pd(Fa, h_a)),
-                                             _mm256_mul_pd(ld(c->mglr), cth)), inv_L);
-    const V Ar = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mhg, sth), _mm256_mul_pd(Fa, h_a)),
-                                             _mm256_mul_pd(ld(c->mglf), cth)), inv_L);
-    const V W = _mm256_add_pd(_mm256_mul_pd(ld(c->mg), sth), Fa);
-    const V N = _mm256_sub_pd(_mm256_add_pd(_mm256_mul_pd(muf, Af), _mm256_mul_pd(mur, Ar)), W);
-    const V Dn = _mm256_add_pd(m, _mm256_mul_pd(_mm256_sub_pd(muf, mur), c_lt));
-    const V a = _mm256_div_pd(N, Dn);
-    const V Fzf = _mm256_sub_pd(Af, _mm256_mul_pd(c_lt, a));
-    const V Fzr = _mm256_add_pd(Ar, _mm256_mul_pd(c_lt, a));
-    const V Fxf = _mm256_mul_pd(muf, Fzf), Fxr = _mm256_mul_pd(mur, Fzr);
-    const V kroll = _mm256_mul_pd(ld(c->kroll_f), cth);
+    const V Af = vmul(vadd(vsub(neg(vmul(mhg, sth)), vmul(Fa, h_a)),
+                                             vmul(ld(c->mglr), cth)), inv_L);
+    const V Ar = vmul(vadd(vadd(vmul(mhg, sth), vmul(Fa, h_a)),
+                                             vmul(ld(c->mglf), cth)), inv_L);
+    const V W = vadd(vmul(ld(c->mg), sth), Fa);
+    const V N = vsub(vadd(vmul(muf, Af), vmul(mur, Ar)), W);
+    const V Dn = vadd(m, vmul(vsub(muf, mur), c_lt));
+    const V a = vdiv(N, Dn);
+    const V Fzf = vsub(Af, vmul(c_lt, a));
+    const V Fzr = vadd(Ar, vmul(c_lt, a));
+    const V Fxf = vmul(muf, Fzf), Fxr = vmul(mur, Fzr);
+    const V kroll = vmul(ld(c->kroll_f), cth);
     const V inv_vroll = ld(c->inv_vroll), inv_vbrake = ld(c->inv_vbrake);
     V dssf, dssr, dsbf, dsbr;
-    const V ssf = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wf), inv_vroll), &dssf);
-    const V ssr = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wr), inv_vroll), &dssr);
-    const V Rf = _mm256_mul_pd(_mm256_mul_pd(kroll, Fzf), ssf);
-    const V Rr = _mm256_mul_pd(_mm256_mul_pd(kroll, Fzr), ssr);
+    const V ssf = smooth_sign(vmul(vmul(r, wf), inv_vroll), &dssf);
+    const V ssr = smooth_sign(vmul(vmul(r, wr), inv_vroll), &dssr);
+    const V Rf = vmul(vmul(kroll, Fzf), ssf);
+    const V Rr = vmul(vmul(kroll, Fzr), ssr);
     const V Tbf = ld(c->Tbf), Tbr = ld(c->Tbr);
-    const V hasf = _mm256_cmp_pd(Tbf, zero, _CMP_NEQ_UQ), hasr = _mm256_cmp_pd(Tbr, zero, _CMP_NEQ_UQ);
-    const V sbf = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wf), inv_vbrake), &dsbf);
-    const V sbr = smooth_sign(_mm256_mul_pd(_mm256_mul_pd(r, wr), inv_vbrake), &dsbr);
-    const V Bf = sel(hasf, _mm256_mul_pd(Tbf, sbf), zero), Br = sel(hasr, _mm256_mul_pd(Tbr, sbr), zero);
+    const V hasf = vne(Tbf, zero), hasr = vne(Tbr, zero);
+    /* the brakes' smooth signs only where a lane brakes (as the scalar function: no brakes, no cost) */
+    const int brakes = vany(vor(hasf, hasr));
+    V Bf = zero, Br = zero;
     const V T = ld(y[OP_T]), T2 = ld(y[OP_T2]), wn2 = ld(c->wn2), two_zw = ld(c->two_zw);
-    dsbf = sel(hasf, dsbf, zero);
-    dsbr = sel(hasr, dsbr, zero);
-    _mm256_storeu_pd(dy[OP_X], v);
-    _mm256_storeu_pd(dy[OP_V], a);
-    _mm256_storeu_pd(dy[OP_WF], _mm256_mul_pd(_mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(
-        _mm256_mul_pd(ld(c->drive_f), T), _mm256_mul_pd(r, Fxf)), Rf), Bf), inv_J));
-    _mm256_storeu_pd(dy[OP_WR], _mm256_mul_pd(_mm256_sub_pd(_mm256_sub_pd(_mm256_sub_pd(_mm256_add_pd(
-        _mm256_mul_pd(ld(c->drive_r), T), T2), _mm256_mul_pd(r, Fxr)), Rr), Br), inv_J));
-    _mm256_storeu_pd(dy[OP_T], ld(y[OP_DT]));
-    _mm256_storeu_pd(dy[OP_DT], _mm256_sub_pd(_mm256_mul_pd(wn2, _mm256_sub_pd(ld(c->T_req), T)),
-                                              _mm256_mul_pd(two_zw, ld(y[OP_DT]))));
-    _mm256_storeu_pd(dy[OP_T2], ld(y[OP_DT2]));
-    _mm256_storeu_pd(dy[OP_DT2], _mm256_sub_pd(_mm256_mul_pd(wn2, _mm256_sub_pd(ld(c->T_req2), T2)),
-                                               _mm256_mul_pd(two_zw, ld(y[OP_DT2]))));
+    dsbf = dsbr = zero;
+    if (brakes) {
+        const V sbf = smooth_sign(vmul(vmul(r, wf), inv_vbrake), &dsbf);
+        const V sbr = smooth_sign(vmul(vmul(r, wr), inv_vbrake), &dsbr);
+        Bf = sel(hasf, vmul(Tbf, sbf), zero);
+        Br = sel(hasr, vmul(Tbr, sbr), zero);
+        dsbf = sel(hasf, dsbf, zero);
+        dsbr = sel(hasr, dsbr, zero);
+    }
+    st(dy[OP_X], v);
+    st(dy[OP_V], a);
+    st(dy[OP_WF], vmul(vsub(vsub(vsub(
+        vmul(ld(c->drive_f), T), vmul(r, Fxf)), Rf), Bf), inv_J));
+    st(dy[OP_WR], vmul(vsub(vsub(vsub(vadd(
+        vmul(ld(c->drive_r), T), T2), vmul(r, Fxr)), Rr), Br), inv_J));
+    st(dy[OP_T], ld(y[OP_DT]));
+    st(dy[OP_DT], vsub(vmul(wn2, vsub(ld(c->T_req), T)),
+                                              vmul(two_zw, ld(y[OP_DT]))));
+    st(dy[OP_T2], ld(y[OP_DT2]));
+    st(dy[OP_DT2], vsub(vmul(wn2, vsub(ld(c->T_req2), T2)),
+                                               vmul(two_zw, ld(y[OP_DT2]))));
     if (out) {
-        _mm256_storeu_pd(out[LO_A], a);
-        _mm256_storeu_pd(out[LO_FXF], Fxf);
-        _mm256_storeu_pd(out[LO_FXR], Fxr);
-        _mm256_storeu_pd(out[LO_FZF], Fzf);
-        _mm256_storeu_pd(out[LO_FZR], Fzr);
-        _mm256_storeu_pd(out[LO_MUF], muf);
-        _mm256_storeu_pd(out[LO_MUR], mur);
-        _mm256_storeu_pd(out[LO_SF], sf);
-        _mm256_storeu_pd(out[LO_SR], sr);
-        _mm256_storeu_pd(out[LO_FA], Fa);
-        _mm256_storeu_pd(out[LO_RF], Rf);
-        _mm256_storeu_pd(out[LO_RR], Rr);
-        _mm256_storeu_pd(out[LO_BF], Bf);
-        _mm256_storeu_pd(out[LO_BR], Br);
+        st(out[LO_A], a);
+        st(out[LO_FXF], Fxf);
+        st(out[LO_FXR], Fxr);
+        st(out[LO_FZF], Fzf);
+        st(out[LO_FZR], Fzr);
+        st(out[LO_MUF], muf);
+        st(out[LO_MUR], mur);
+        st(out[LO_SF], sf);
+        st(out[LO_SR], sr);
+        st(out[LO_FA], Fa);
+        st(out[LO_RF], Rf);
+        st(out[LO_RR], Rr);
+        st(out[LO_BF], Bf);
+        st(out[LO_BR], Br);
     }
     if (jac) {
         /* straight_jacobian (plant.c), then the brakes' terms */
-        const V dmuf_dz[3] = {_mm256_mul_pd(dmuf, dsf_dv), _mm256_mul_pd(_mm256_mul_pd(dmuf, dsf_dvrw), r), zero};
-        const V dmur_dz[3] = {_mm256_mul_pd(dmur, dsr_dv), zero, _mm256_mul_pd(_mm256_mul_pd(dmur, dsr_dvrw), r)};
+        const V dmuf_dz[3] = {vmul(dmuf, dsf_dv), vmul(vmul(dmuf, dsf_dvrw), r), zero};
+        const V dmur_dz[3] = {vmul(dmur, dsr_dv), zero, vmul(vmul(dmur, dsr_dvrw), r)};
         const V dFa_dz[3] = {dFa_dv, zero, zero};
-        const V dss_f[3] = {zero, _mm256_mul_pd(_mm256_mul_pd(dssf, r), inv_vroll), zero};
-        const V dss_r[3] = {zero, zero, _mm256_mul_pd(_mm256_mul_pd(dssr, r), inv_vroll)};
+        const V dss_f[3] = {zero, vmul(vmul(dssf, r), inv_vroll), zero};
+        const V dss_r[3] = {zero, zero, vmul(vmul(dssr, r), inv_vroll)};
         const V mr = neg(r);
         int i;
         for (i = 0; i < 3; ++i) {
-            const V dAf = _mm256_mul_pd(_mm256_mul_pd(neg(h_a), inv_L), dFa_dz[i]);
-            const V dAr = _mm256_mul_pd(_mm256_mul_pd(h_a, inv_L), dFa_dz[i]);
-            const V dN = _mm256_sub_pd(_mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dmuf_dz[i], Af),
-                                                                                 _mm256_mul_pd(muf, dAf)),
-                                                                   _mm256_mul_pd(dmur_dz[i], Ar)),
-                                                     _mm256_mul_pd(mur, dAr)), dFa_dz[i]);
-            const V dD = _mm256_mul_pd(_mm256_sub_pd(dmuf_dz[i], dmur_dz[i]), c_lt);
-            const V da = _mm256_div_pd(_mm256_sub_pd(dN, _mm256_mul_pd(a, dD)), Dn);
-            const V dFzf = _mm256_sub_pd(dAf, _mm256_mul_pd(c_lt, da));
-            const V dFzr = _mm256_add_pd(dAr, _mm256_mul_pd(c_lt, da));
-            const V dFxf = _mm256_add_pd(_mm256_mul_pd(dmuf_dz[i], Fzf), _mm256_mul_pd(muf, dFzf));
-            const V dFxr = _mm256_add_pd(_mm256_mul_pd(dmur_dz[i], Fzr), _mm256_mul_pd(mur, dFzr));
-            const V dRf = _mm256_mul_pd(kroll, _mm256_add_pd(_mm256_mul_pd(dFzf, ssf), _mm256_mul_pd(Fzf, dss_f[i])));
-            const V dRr = _mm256_mul_pd(kroll, _mm256_add_pd(_mm256_mul_pd(dFzr, ssr), _mm256_mul_pd(Fzr, dss_r[i])));
-            _mm256_storeu_pd(jac[0 * 3 + i], da);
-            _mm256_storeu_pd(jac[1 * 3 + i], _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(mr, dFxf), dRf), inv_J));
-            _mm256_storeu_pd(jac[2 * 3 + i], _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(mr, dFxr), dRr), inv_J));
+            const V dAf = vmul(vmul(neg(h_a), inv_L), dFa_dz[i]);
+            const V dAr = vmul(vmul(h_a, inv_L), dFa_dz[i]);
+            const V dN = vsub(vadd(vadd(vadd(vmul(dmuf_dz[i], Af),
+                                                                                 vmul(muf, dAf)),
+                                                                   vmul(dmur_dz[i], Ar)),
+                                                     vmul(mur, dAr)), dFa_dz[i]);
+            const V dD = vmul(vsub(dmuf_dz[i], dmur_dz[i]), c_lt);
+            const V da = vdiv(vsub(dN, vmul(a, dD)), Dn);
+            const V dFzf = vsub(dAf, vmul(c_lt, da));
+            const V dFzr = vadd(dAr, vmul(c_lt, da));
+            const V dFxf = vadd(vmul(dmuf_dz[i], Fzf), vmul(muf, dFzf));
+            const V dFxr = vadd(vmul(dmur_dz[i], Fzr), vmul(mur, dFzr));
+            const V dRf = vmul(kroll, vadd(vmul(dFzf, ssf), vmul(Fzf, dss_f[i])));
+            const V dRr = vmul(kroll, vadd(vmul(dFzr, ssr), vmul(Fzr, dss_r[i])));
+            st(jac[0 * 3 + i], da);
+            st(jac[1 * 3 + i], vmul(vsub(vmul(mr, dFxf), dRf), inv_J));
+            st(jac[2 * 3 + i], vmul(vsub(vmul(mr, dFxr), dRr), inv_J));
         }
-        _mm256_storeu_pd(jac[4], _mm256_sub_pd(ld(jac[4]), _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(
-            _mm256_mul_pd(Tbf, dsbf), r), inv_vbrake), inv_J)));
-        _mm256_storeu_pd(jac[8], _mm256_sub_pd(ld(jac[8]), _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(
-            _mm256_mul_pd(Tbr, dsbr), r), inv_vbrake), inv_J)));
+        if (brakes) { /* without brakes the scalar function subtracts an exact 0 */
+            st(jac[4], vsub(ld(jac[4]), vmul(vmul(vmul(
+                vmul(Tbf, dsbf), r), inv_vbrake), inv_J)));
+            st(jac[8], vsub(ld(jac[8]), vmul(vmul(vmul(
+                vmul(Tbr, dsbr), r), inv_vbrake), inv_J)));
+        }
     }
-    _mm256_storeu_pd(ok_out, ok);
+    st(ok_out, ok);
 }
 
 
@@ -231,12 +318,12 @@ static void load_lane(lane_consts *c, int l, const op_plant_run *pr)
 /* inv3 of plant.c on each lane */
 OP_AVX2 static void inv3_lanes(const V a[9], V o[9])
 {
-#define M(x, y) _mm256_mul_pd(x, y)
-#define S(x, y) _mm256_sub_pd(x, y)
+#define M(x, y) vmul(x, y)
+#define S(x, y) vsub(x, y)
     const V c0 = S(M(a[4], a[8]), M(a[5], a[7]));
     const V c1 = S(M(a[5], a[6]), M(a[3], a[8]));
     const V c2 = S(M(a[3], a[7]), M(a[4], a[6]));
-    const V id = _mm256_div_pd(bc(1.0), _mm256_add_pd(_mm256_add_pd(M(a[0], c0), M(a[1], c1)), M(a[2], c2)));
+    const V id = vdiv(bc(1.0), vadd(vadd(M(a[0], c0), M(a[1], c1)), M(a[2], c2)));
     o[0] = M(c0, id);
     o[1] = M(S(M(a[2], a[7]), M(a[1], a[8])), id);
     o[2] = M(S(M(a[1], a[5]), M(a[2], a[4])), id);
@@ -250,56 +337,56 @@ OP_AVX2 static void inv3_lanes(const V a[9], V o[9])
 #undef S
 }
 
-/* ros2_step of plant.c on every lane: from y, f, jac (each [OP_NX][4] / [9][4]) with the lane's h, E and tol, the
+/* ros2_step of plant.c on every lane: from y, f, jac (each [OP_NX][NL] / [9][NL]) with the lane's h, E and tol, the
  * new state yn and the error norm err; a lane the vector right-hand side does not cover takes op_plant_deriv */
-OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[4], const double *const E[4],
-                               const double tol_[4], const double y[OP_NX][4], const double f[OP_NX][4],
-                               const double jac[9][4], double yn[OP_NX][4], double err_[4])
+OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[NL], const double *const E[NL],
+                               const double tol_[NL], const double y[OP_NX][NL], const double f[OP_NX][NL],
+                               const double jac[9][NL], double yn[OP_NX][NL], double err_[NL])
 {
-    const V h = ld(h_), gh = _mm256_mul_pd(bc(1.0 + 0.70710678118654752440), h);
+    const V h = ld(h_), gh = vmul(bc(1.0 + 0.70710678118654752440), h);
     const V inv_J = ld(c->inv_J);
-    const V ft = _mm256_mul_pd(ld(y[OP_DT]), inv_J);
-    const V ft_f = _mm256_mul_pd(ld(c->drive_f), ft);
-    const V ft_r = _mm256_add_pd(_mm256_mul_pd(ld(c->drive_r), ft), _mm256_mul_pd(ld(y[OP_DT2]), inv_J));
+    const V ft = vmul(ld(y[OP_DT]), inv_J);
+    const V ft_f = vmul(ld(c->drive_f), ft);
+    const V ft_r = vadd(vmul(ld(c->drive_r), ft), vmul(ld(y[OP_DT2]), inv_J));
     V wm[9], mi[9], k1[4], k2[4];
-    double Ed[6][4], y1[OP_NX][4], f2[OP_NX][4], ok[4];
+    double Ed[6][NL], y1[OP_NX][NL], f2[OP_NX][NL], ok[NL];
     int i, l;
-    for (i = 0; i < 9; ++i) wm[i] = _mm256_mul_pd(neg(gh), ld(jac[i]));
-    wm[0] = _mm256_add_pd(wm[0], bc(1.0));
-    wm[4] = _mm256_add_pd(wm[4], bc(1.0));
-    wm[8] = _mm256_add_pd(wm[8], bc(1.0));
+    for (i = 0; i < 9; ++i) wm[i] = vmul(neg(gh), ld(jac[i]));
+    wm[0] = vadd(wm[0], bc(1.0));
+    wm[4] = vadd(wm[4], bc(1.0));
+    wm[8] = vadd(wm[8], bc(1.0));
     inv3_lanes(wm, mi);
     {
         const V b0 = ld(f[OP_V]);
-        const V b1 = _mm256_add_pd(ld(f[OP_WF]), _mm256_mul_pd(gh, ft_f));
-        const V b2 = _mm256_add_pd(ld(f[OP_WR]), _mm256_mul_pd(gh, ft_r));
-        k1[1] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[0], b0), _mm256_mul_pd(mi[1], b1)), _mm256_mul_pd(mi[2], b2));
-        k1[2] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[3], b0), _mm256_mul_pd(mi[4], b1)), _mm256_mul_pd(mi[5], b2));
-        k1[3] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[6], b0), _mm256_mul_pd(mi[7], b1)), _mm256_mul_pd(mi[8], b2));
-        k1[0] = _mm256_add_pd(ld(f[OP_X]), _mm256_mul_pd(gh, k1[1]));
+        const V b1 = vadd(ld(f[OP_WF]), vmul(gh, ft_f));
+        const V b2 = vadd(ld(f[OP_WR]), vmul(gh, ft_r));
+        k1[1] = vadd(vadd(vmul(mi[0], b0), vmul(mi[1], b1)), vmul(mi[2], b2));
+        k1[2] = vadd(vadd(vmul(mi[3], b0), vmul(mi[4], b1)), vmul(mi[5], b2));
+        k1[3] = vadd(vadd(vmul(mi[6], b0), vmul(mi[7], b1)), vmul(mi[8], b2));
+        k1[0] = vadd(ld(f[OP_X]), vmul(gh, k1[1]));
     }
     for (i = 0; i < 6; ++i)
-        for (l = 0; l < 4; ++l) Ed[i][l] = E[l][i];
+        for (l = 0; l < NL; ++l) Ed[i][l] = E[l][i];
     {
         const V E0 = ld(Ed[0]), E1 = ld(Ed[1]), E2 = ld(Ed[2]), E3 = ld(Ed[3]), E4 = ld(Ed[4]), E5 = ld(Ed[5]);
         const V Tq = ld(c->T_req), Tq2 = ld(c->T_req2);
         const V T = ld(y[OP_T]), dT = ld(y[OP_DT]), T2 = ld(y[OP_T2]), dT2 = ld(y[OP_DT2]);
-        const V nT = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E0, T), _mm256_mul_pd(E1, dT)), _mm256_mul_pd(E4, Tq));
-        const V ndT = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E2, T), _mm256_mul_pd(E3, dT)), _mm256_mul_pd(E5, Tq));
-        const V nT2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E0, T2), _mm256_mul_pd(E1, dT2)), _mm256_mul_pd(E4, Tq2));
-        const V ndT2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(E2, T2), _mm256_mul_pd(E3, dT2)), _mm256_mul_pd(E5, Tq2));
-        _mm256_storeu_pd(yn[OP_T], nT);
-        _mm256_storeu_pd(yn[OP_DT], ndT);
-        _mm256_storeu_pd(yn[OP_T2], nT2);
-        _mm256_storeu_pd(yn[OP_DT2], ndT2);
-        for (i = 0; i < 4; ++i) _mm256_storeu_pd(y1[i], _mm256_add_pd(ld(y[i]), _mm256_mul_pd(h, k1[i])));
-        _mm256_storeu_pd(y1[OP_T], nT);
-        _mm256_storeu_pd(y1[OP_DT], ndT);
-        _mm256_storeu_pd(y1[OP_T2], nT2);
-        _mm256_storeu_pd(y1[OP_DT2], ndT2);
+        const V nT = vadd(vadd(vmul(E0, T), vmul(E1, dT)), vmul(E4, Tq));
+        const V ndT = vadd(vadd(vmul(E2, T), vmul(E3, dT)), vmul(E5, Tq));
+        const V nT2 = vadd(vadd(vmul(E0, T2), vmul(E1, dT2)), vmul(E4, Tq2));
+        const V ndT2 = vadd(vadd(vmul(E2, T2), vmul(E3, dT2)), vmul(E5, Tq2));
+        st(yn[OP_T], nT);
+        st(yn[OP_DT], ndT);
+        st(yn[OP_T2], nT2);
+        st(yn[OP_DT2], ndT2);
+        for (i = 0; i < 4; ++i) st(y1[i], vadd(ld(y[i]), vmul(h, k1[i])));
+        st(y1[OP_T], nT);
+        st(y1[OP_DT], ndT);
+        st(y1[OP_T2], nT2);
+        st(y1[OP_DT2], ndT2);
     }
-    deriv_lanes(c, (const double(*)[4])y1, f2, 0, ok, 0);
-    for (l = 0; l < 4; ++l) {
+    deriv_lanes(c, (const double(*)[NL])y1, f2, 0, ok, 0);
+    for (l = 0; l < NL; ++l) {
         if (ls[l].done || (ok[l] != 0.0 && ls[l].pr->env.kappa_1pm == 0.0)) continue;
         { /* the scalar right-hand side where the lanes' does not reach */
             op_real yl[OP_NX], fl[OP_NX];
@@ -310,30 +397,30 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
     }
     {
         const V two = bc(2.0);
-        const V b0 = _mm256_sub_pd(ld(f2[OP_V]), _mm256_mul_pd(two, k1[1]));
-        const V b1 = _mm256_sub_pd(_mm256_sub_pd(ld(f2[OP_WF]), _mm256_mul_pd(two, k1[2])), _mm256_mul_pd(gh, ft_f));
-        const V b2 = _mm256_sub_pd(_mm256_sub_pd(ld(f2[OP_WR]), _mm256_mul_pd(two, k1[3])), _mm256_mul_pd(gh, ft_r));
-        k2[1] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[0], b0), _mm256_mul_pd(mi[1], b1)), _mm256_mul_pd(mi[2], b2));
-        k2[2] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[3], b0), _mm256_mul_pd(mi[4], b1)), _mm256_mul_pd(mi[5], b2));
-        k2[3] = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(mi[6], b0), _mm256_mul_pd(mi[7], b1)), _mm256_mul_pd(mi[8], b2));
-        k2[0] = _mm256_add_pd(_mm256_sub_pd(ld(f2[OP_X]), _mm256_mul_pd(two, k1[0])), _mm256_mul_pd(gh, k2[1]));
+        const V b0 = vsub(ld(f2[OP_V]), vmul(two, k1[1]));
+        const V b1 = vsub(vsub(ld(f2[OP_WF]), vmul(two, k1[2])), vmul(gh, ft_f));
+        const V b2 = vsub(vsub(ld(f2[OP_WR]), vmul(two, k1[3])), vmul(gh, ft_r));
+        k2[1] = vadd(vadd(vmul(mi[0], b0), vmul(mi[1], b1)), vmul(mi[2], b2));
+        k2[2] = vadd(vadd(vmul(mi[3], b0), vmul(mi[4], b1)), vmul(mi[5], b2));
+        k2[3] = vadd(vadd(vmul(mi[6], b0), vmul(mi[7], b1)), vmul(mi[8], b2));
+        k2[0] = vadd(vsub(ld(f2[OP_X]), vmul(two, k1[0])), vmul(gh, k2[1]));
     }
     for (i = 0; i < 4; ++i)
-        _mm256_storeu_pd(yn[i], _mm256_add_pd(ld(y[i]), _mm256_mul_pd(h, _mm256_add_pd(_mm256_mul_pd(bc(1.5), k1[i]),
-                                                                                       _mm256_mul_pd(bc(0.5), k2[i])))));
+        st(yn[i], vadd(ld(y[i]), vmul(h, vadd(vmul(bc(1.5), k1[i]),
+                                                                                       vmul(bc(0.5), k2[i])))));
     {
-        const V r = ld(c->r), tol = ld(tol_), one = bc(1.0), hh = _mm256_mul_pd(bc(0.5), h);
+        const V r = ld(c->r), tol = ld(tol_), one = bc(1.0), hh = vmul(bc(0.5), h);
         const V vn = ld(yn[OP_V]);
-        const V ev = _mm256_mul_pd(hh, _mm256_add_pd(k1[1], k2[1]));
-        const V e0 = _mm256_div_pd(vabs(ev), _mm256_mul_pd(tol, _mm256_add_pd(one, vabs(vn))));
-        const V e1 = _mm256_div_pd(vabs(_mm256_sub_pd(_mm256_mul_pd(_mm256_mul_pd(hh, r), _mm256_add_pd(k1[2], k2[2])), ev)),
-                                   _mm256_mul_pd(tol, _mm256_add_pd(one, vabs(_mm256_sub_pd(_mm256_mul_pd(r, ld(yn[OP_WF])), vn)))));
-        const V e2 = _mm256_div_pd(vabs(_mm256_sub_pd(_mm256_mul_pd(_mm256_mul_pd(hh, r), _mm256_add_pd(k1[3], k2[3])), ev)),
-                                   _mm256_mul_pd(tol, _mm256_add_pd(one, vabs(_mm256_sub_pd(_mm256_mul_pd(r, ld(yn[OP_WR])), vn)))));
-        V err = sel(_mm256_cmp_pd(e0, e1, _CMP_GT_OQ), e0, e1);
-        err = sel(_mm256_cmp_pd(err, e2, _CMP_GT_OQ), err, e2);
-        err = sel(_mm256_cmp_pd(tol, bc(0.0), _CMP_GT_OQ), err, bc(0.0)); /* tol <= 0: fixed steps */
-        _mm256_storeu_pd(err_, err);
+        const V ev = vmul(hh, vadd(k1[1], k2[1]));
+        const V e0 = vdiv(vabs(ev), vmul(tol, vadd(one, vabs(vn))));
+        const V e1 = vdiv(vabs(vsub(vmul(vmul(hh, r), vadd(k1[2], k2[2])), ev)),
+                                   vmul(tol, vadd(one, vabs(vsub(vmul(r, ld(yn[OP_WF])), vn)))));
+        const V e2 = vdiv(vabs(vsub(vmul(vmul(hh, r), vadd(k1[3], k2[3])), ev)),
+                                   vmul(tol, vadd(one, vabs(vsub(vmul(r, ld(yn[OP_WR])), vn)))));
+        V err = sel(vgt(e0, e1), e0, e1);
+        err = sel(vgt(err, e2), err, e2);
+        err = sel(vgt(tol, bc(0.0)), err, bc(0.0)); /* tol <= 0: fixed steps */
+        st(err_, err);
     }
 }
 
@@ -342,11 +429,11 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
 OP_AVX2 static void step_lanes(lane_state *ls, int n)
 {
     lane_consts c;
-    double y[OP_NX][4], f[OP_NX][4], jac[9][4], yn[OP_NX][4], h[4], tol[4], err[4];
-    const double *E[4];
+    double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], tol[NL], err[NL];
+    const double *E[NL];
     const int64_t unit_per_base = (int64_t)1 << OP_MAX_HALVINGS;
     int l, i, active = n;
-    for (l = 0; l < 4; ++l) {
+    for (l = 0; l < NL; ++l) {
         const op_plant_run *pr = ls[l < n ? l : 0].pr;
         load_lane(&c, l, pr);
         for (i = 0; i < OP_NX; ++i) {
@@ -356,13 +443,13 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n)
         for (i = 0; i < 9; ++i) jac[i][l] = pr->jac[i];
         tol[l] = pr->tol_mps;
     }
-    for (l = n; l < 4; ++l) {
+    for (l = n; l < NL; ++l) {
         memset(&ls[l], 0, sizeof ls[l]); /* an empty lane: computed with lane 0's numbers, never read */
         ls[l].pr = ls[0].pr;
         ls[l].done = 1;
     }
     while (active > 0) {
-        for (l = 0; l < 4; ++l) {
+        for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             if (s->done) { h[l] = 0.0; E[l] = ls[0].pr->pm.pt_exact[0]; continue; }
             if (!s->have_f) {
@@ -377,8 +464,8 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n)
             h[l] = s->pr->pm.h_lvl[s->lvl];
             E[l] = s->pr->pm.pt_exact[s->lvl];
         }
-        ros2_lanes(&c, ls, h, E, tol, (const double(*)[4])y, (const double(*)[4])f, (const double(*)[4])jac, yn, err);
-        for (l = 0; l < 4; ++l) {
+        ros2_lanes(&c, ls, h, E, tol, (const double(*)[NL])y, (const double(*)[NL])f, (const double(*)[NL])jac, yn, err);
+        for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             int64_t hu;
             if (s->done) continue;
@@ -418,15 +505,15 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n)
 OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st[])
 {
     lane_consts c;
-    double y[OP_NX][4], f[OP_NX][4], jac[9][4], ok[4], out[LO_N][4];
-    int32_t fresh[4];
+    double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], ok[NL], out[LO_N][NL];
+    int32_t fresh[NL];
     int l, i;
-    for (l = 0; l < 4; ++l) {
+    for (l = 0; l < NL; ++l) {
         const op_plant_run *p = pr[l < n ? l : 0];
         load_lane(&c, l, p);
         for (i = 0; i < OP_NX; ++i) y[i][l] = p->y[i];
     }
-    deriv_lanes(&c, (const double(*)[4])y, f, jac, ok, out);
+    deriv_lanes(&c, (const double(*)[NL])y, f, jac, ok, out);
     for (l = 0; l < n; ++l) {
         op_plant_run *p = pr[l];
         fresh[l] = op_plant_run_jac_fresh(p);

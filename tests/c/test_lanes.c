@@ -34,7 +34,7 @@ static op_profiles manoeuvre(void)
     return pr;
 }
 
-#define N_RUNS 11
+#define N_RUNS 19 /* two groups of OP_LANES and a part of a third */
 #define N_TICKS 1300
 
 static void test_runs_in_lanes_are_the_scalar_runs(void)
@@ -49,7 +49,7 @@ static void test_runs_in_lanes_are_the_scalar_runs(void)
     op_real x0[N_RUNS * OP_NX];
     op_sim_result lanes[N_RUNS], scal;
     static const op_real kap[1] = {1.0 / 40.0};
-    int i, n, j;
+    int i, n, j, g;
     for (i = 0; i < N_RUNS; ++i) {
         vp[i] = op_test_vehicle();
         vp[i].m_kg = 1200.0 + 40.0 * i;
@@ -79,7 +79,9 @@ static void test_runs_in_lanes_are_the_scalar_runs(void)
     pr[8].curvature_1pm = op_test_signal(&k_zero, kap, 1, OP_BY_TIME);
     x0[8 * OP_NX + OP_V] = 30.0;     /* 30 m/s in a 40 m curve: off the path at once (a lane stops) */
     cfg[9].n_steps = 700;            /* a shorter run: its lane is masked for the rest */
-    for (n = 1; n <= N_RUNS; n += (n < 5 ? 1 : 6)) {
+    for (g = 0; g < 8; ++g) {
+        static const int sizes[8] = {1, 2, 3, 4, 5, OP_LANES, OP_LANES + 1, N_RUNS}; /* part, whole, part + whole */
+        n = sizes[g];
         op_sim_run_lanes(n, sims, vp, pt, lp, cfg, pr, x0, lanes, 1);
         for (i = 0; i < n; ++i) {
             op_sim_run(&vp[i], &pt[i], lp[i], &cfg[i], &pr[i], x0 + i * OP_NX, 0, 0, &scal);

@@ -12,8 +12,8 @@
  * the closed form's range) takes the scalar right-hand side for that evaluation; each lane keeps its own step size
  * and finishes its tick on its own (a lane that has finished, or a run that has stopped, is masked).
  *
- * The vector kernel is AVX2 (4 doubles), chosen at run time from what the CPU has (op_lanes_simd); without it, or
- * on another architecture, each lane takes the scalar step (the same numbers).
+ * The vector kernel is AVX2 (two registers of 4 doubles per lane vector), chosen at run time from what the CPU
+ * has (op_lanes_simd); without it, or on another architecture, each lane takes the scalar step (the same numbers).
  * @note The core's flags keep floating-point contraction off (-ffp-contract=off): an FMA would round differently
  * in the lanes and in the scalar path.
  */
@@ -26,8 +26,9 @@
 extern "C" {
 #endif
 
-/** Runs a group advances together (AVX2: 4 doubles). */
-#define OP_LANES 4
+/** Runs a group advances together: 8, two AVX2 registers of 4 doubles (the right-hand side's square roots and
+ * divisions are latency-bound: a second independent register fills the divider's wait). */
+#define OP_LANES 8
 
 /** 1 where the vector kernel runs on this CPU (AVX2), 0 where each lane takes the scalar step. */
 int32_t op_lanes_simd(void);
