@@ -17,7 +17,9 @@ Workloads (benchmarks/README.md explains the method):
   (e) peak memory per run with and without traces (subprocesses: tracemalloc + ru_maxrss);
   (f) long runs, metrics only: onepedal.simulate for 120 s, 12,000 s and 100,000 s (paper-speed with
       sim.t_end raised; WLTC 3b repeated as a CSV speed profile): cost per simulated second and peak
-      memory (fresh subprocess each), and simulate vs the C core for paper-speed in the same process.
+      memory (fresh subprocess each), and simulate vs the C core for paper-speed in the same process;
+  (g) the harder peers: the single run from v0 = 15 m/s against numba RK4 at its equal-accuracy step (1 step
+      per tick converges there), and 4,000 paper-speed-wind runs against a numba prange RK4 at 2 steps per tick.
 
 The maneuvers reach the core as knots (onepedal.compile.compile_scenario -> Compiled.profiles);
 the peers, which take per-tick arrays, get them from Compiled.sampled() (the core's own evaluation).
@@ -66,7 +68,7 @@ NSUB_LADDER = [1, 2, 4, 8, 16, 32, 64, 128, 256, 512]
 WORKERS = 2
 TARGETS = {
     "single_run_ms": 3.0,
-    "batch_10k_s": 15.0,
+    "batch_10k_s": 3.0,
     "batch_1e6_min": 30.0,
     "speedup_single": 3.0,
     "speedup_batch": 3.0,
@@ -725,6 +727,96 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
                      + ("" if sp_res["equal_accuracy"] else "; not equal accuracy")))
 
 
+# ----------------------------------------------------------------------------- the harder peers
+
+def workload_harder_peers(R: dict, rows: list, quick: bool) -> None:
+    """(g) The pair that decides: the single run from v0 = 15 m/s, where a whole-run numba RK4 converges at one
+    step per tick (its equal-accuracy setting is searched from 1 up), and 4,000 paper-speed-wind runs against a
+    numba prange RK4 at 2 steps per tick (1 step is unstable for D > 0.6), both on this machine's CPU."""
+    import numba
+
+    numba.set_num_threads(WORKERS)
+    log("(g) the harder peers: single run from v0 = 15 m/s, 4,000 paper-speed-wind runs")
+    V0 = 15.0
+    ov = {"initial.v0": V0}
+    sc = load_scenario("paper-speed", ov)
+    c = compile_scenario(sc, trace=False)
+    prob = peers.problem_from_compiled(c)
+    ref = onepedal.simulate("paper-speed", overrides=ov, trace=False).metrics
+    conv = onepedal.simulate("paper-speed", overrides={**ov, **CONVERGED}, trace=False).metrics
+    peers.numba_funcs()
+    peers.numba_rk4(prob, 1)  # JIT
+    chosen, tried = None, []
+    for ns in NSUB_LADDER:
+        m = peers.numba_rk4(prob, ns)
+        err = max_rel(m, ref) if m.get("status") == "ok" else math.inf
+        tried.append({"setting": f"{ns} steps/tick", "max_rel_err_vs_onepedal": err,
+                      "max_rel_err_vs_converged": max_rel(m, conv)})
+        if err <= REL_TOL:
+            chosen = ns
+            break
+    sim = lambda: onepedal.simulate("paper-speed", overrides=ov, trace=False)  # noqa: E731
+    raw = lambda: run_compiled(c)  # noqa: E731
+    nb = lambda: peers.numba_rk4(prob, chosen)  # noqa: E731
+    time_calls(sim, 5)
+    rounds, n = (2, 30) if quick else (3, 60)
+    ts, tr, tp = [], [], []
+    for _ in range(rounds):
+        ts.append(median(time_calls(sim, n)))
+        tr.append(median(time_calls(raw, n)))
+        tp.append(median(time_calls(nb, n)) if chosen else math.nan)
+    t_sim, t_raw, t_nb = median(ts), median(tr), median(tp)
+    single = {"v0_mps": V0, "numba_rk4_setting": f"{chosen} steps/tick" if chosen else None, "tried": tried,
+              "simulate_ms": t_sim * 1e3, "run_compiled_ms": t_raw * 1e3, "numba_rk4_ms": t_nb * 1e3,
+              "speedup_simulate": t_nb / t_sim, "speedup_run_compiled": t_nb / t_raw,
+              "onepedal_vs_converged_max_rel": max_rel(ref, conv)}
+
+    # the 4,000-run batch
+    N = 1000 if quick else 4000
+    rng = np.random.default_rng(1)
+    mass, D = rng.uniform(1200.0, 1600.0, N), rng.uniform(0.5, 1.0, N)
+    name = "paper-speed-wind"
+    scw = load_scenario(name, ov)
+    base = peers.problem_from_compiled(compile_scenario(scw, trace=False))
+    P, goff, X0 = peers.batch_params(base, mass, D, np.full(N, base.extra.get("scenario_grade_offset_rad", 0.0)),
+                                     np.full(N, V0))
+    REF, gi = peers.references_for_v0(scw, X0[:, 1])
+    env = base.prof[3:]
+    params = {"vehicle.mass": mass, "tire.D": D}
+    op_run = lambda: onepedal.simulate_batch(name, params, overrides=ov, workers=WORKERS)  # noqa: E731
+    nb_run = lambda: peers.numba_batch(P, REF, gi, env, goff, X0, base.n_steps, "rk4", nsub=2)  # noqa: E731
+    onepedal.simulate_batch(name, {k: v[:40] for k, v in params.items()}, overrides=ov, workers=WORKERS)
+    peers.numba_batch(P[:8], REF, gi[:8], env, goff[:8], X0[:8], base.n_steps, "rk4", nsub=2)  # JIT
+    tb, tn = [], []
+    for _ in range(1 if quick else 2):
+        t = now()
+        b = op_run()
+        tb.append(now() - t)
+        t = now()
+        out = nb_run()
+        tn.append(now() - t)
+    opm = np.column_stack([b.metrics[k] for k in peers.METRIC_KEYS])
+    e = batch_errors(out[:, :5], opm)
+    e[out[:, 5] != 0] = np.inf
+    t_b, t_n = min(tb), min(tn)
+    batch = {"scenario": name, "n_runs": N, "workers": WORKERS, "v0_mps": V0,
+             "params": {"vehicle.mass": "U(1200, 1600) kg", "tire.D": "U(0.5, 1.0)"},
+             "onepedal_s": t_b, "onepedal_s_rounds": tb, "numba_rk4_2_steps_s": t_n, "numba_s_rounds": tn,
+             "speedup": t_n / t_b, "numba_fraction_runs_above_1e-3": float((e > REL_TOL).mean()),
+             "numba_max_rel_err_vs_onepedal": float(np.max(e))}
+    R["harder_peers"] = {"cpu": R["environment"].get("cpu"), "single": single, "batch": batch}
+
+    rows.append(("section", f"(g) the harder peers (CPU: {R['environment'].get('cpu') or 'unknown'})"))
+    rows.append(("onepedal.simulate, v0 = 15 m/s", "default", f"{single['onepedal_vs_converged_max_rel']:.1e}*",
+                 fmt_s(t_sim), "1", f"run_compiled {fmt_s(t_raw)}"))
+    if chosen:
+        rows.append(("numba RK4, whole run jitted", f"{chosen} steps/tick", f"{tried[-1]['max_rel_err_vs_onepedal']:.1e}",
+                     fmt_s(t_nb), f"{t_nb / t_sim:.2f}", "the equal-accuracy step at this speed"))
+    rows.append((f"onepedal.simulate_batch, {N:,} {name}", "default", "", fmt_s(t_b), "1", f"{WORKERS} workers"))
+    rows.append(("numba RK4, prange", "2 steps/tick", f"{np.max(e):.1e}", fmt_s(t_n), f"{t_n / t_b:.1f}",
+                 f"{batch['numba_fraction_runs_above_1e-3'] * 100:.1f}% of runs > 1e-3 from onepedal"))
+
+
 # ----------------------------------------------------------------------------- scaling
 
 def workload_length(R: dict, rows: list, quick: bool) -> None:
@@ -1136,12 +1228,20 @@ def evaluate_targets(R: dict) -> list[dict]:
     b = R.get("batch")
     if b:
         T.append({"target": "10,000 maneuvers, metrics only, 2 cores", "measured": f"{b['onepedal_s']:.1f} s",
-                  "goal": "<= 15 s", "pass": b["onepedal_s"] <= TARGETS["batch_10k_s"]})
+                  "goal": "<= 3 s", "pass": b["onepedal_s"] <= TARGETS["batch_10k_s"]})
         T.append({"target": "1e6 maneuvers (extrapolated x100)", "measured": f"{b['extrapolated_1e6_min']:.1f} min",
                   "goal": "< 30 min", "pass": b["extrapolated_1e6_min"] < TARGETS["batch_1e6_min"]})
         sp = b["speedup_vs_fastest_peer"]
         T.append({"target": f"batch vs fastest equal-accuracy peer ({b['fastest_peer']})",
                   "measured": f"{sp:.2f}x" if sp else "-", "goal": ">= 3x faster", "pass": bool(sp and sp >= 3.0)})
+    H = R.get("harder_peers")
+    if H:
+        s1, b1 = H["single"], H["batch"]
+        T.append({"target": f"single run from v0 = 15 m/s vs numba RK4 at its equal-accuracy step "
+                            f"({s1['numba_rk4_setting']})", "measured": f"{s1['speedup_simulate']:.2f}x",
+                  "goal": ">= 3x faster", "pass": s1["speedup_simulate"] >= 3.0})
+        T.append({"target": f"{b1['n_runs']:,} paper-speed-wind runs vs numba prange RK4 at 2 steps/tick",
+                  "measured": f"{b1['speedup']:.2f}x", "goal": ">= 10x faster", "pass": b1["speedup"] >= 10.0})
     L = R.get("length_scaling")
     if L:
         r = L["core_cost_ratio_x100_vs_x1_per_sim_s"]
@@ -1196,12 +1296,12 @@ def evaluate_targets(R: dict) -> list[dict]:
     return T
 
 
-def print_table(rows: list, targets: list[dict], elapsed: float, quick: bool) -> None:
+def print_table(rows: list, targets: list[dict], elapsed: float, quick: bool, cpu: str = "") -> None:
     from rich.console import Console
     from rich.table import Table
 
     t = Table(title=f"onepedal benchmarks ({'quick' if quick else 'full'}, {elapsed / 60:.1f} min, "
-                    f"{os.cpu_count()} cores)", show_lines=False)
+                    f"{os.cpu_count()} cores of {cpu or 'an unnamed CPU'})", show_lines=False)
     for col, kw in (("workload / implementation", {}), ("setting", {}), ("max rel err", {"justify": "right"}),
                     ("time (median)", {"justify": "right"}), ("time / onepedal", {"justify": "right"}),
                     ("note", {})):
@@ -1251,7 +1351,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short smoke version (about 2-3 min on 2 cores)")
     ap.add_argument("--out", default=str(HERE / "results.json"), help="results JSON (default benchmarks/results.json)")
-    ap.add_argument("--only", default="abcdef", help="workloads to run, e.g. 'a' or 'cf' (default all)")
+    ap.add_argument("--only", default="abcdefg", help="workloads to run, e.g. 'a' or 'cf' (default all)")
     ap.add_argument("--_mem", nargs=3, help=argparse.SUPPRESS)
     ap.add_argument("--_long", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -1293,6 +1393,9 @@ def main(argv=None) -> int:
         if "f" in args.only:
             load["f"] = list(os.getloadavg())
             workload_long(R, rows, args.quick, tmp)
+        if "g" in args.only:
+            load["g"] = list(os.getloadavg())
+            workload_harder_peers(R, rows, args.quick)
     targets = evaluate_targets(R)
     elapsed = now() - t0
     R["targets"] = targets
@@ -1301,7 +1404,7 @@ def main(argv=None) -> int:
     out = {k: v for k, v in R.items() if not k.startswith("_")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2, default=float) + "\n")
-    print_table(rows, targets, elapsed, args.quick)
+    print_table(rows, targets, elapsed, args.quick, R["environment"].get("cpu", ""))
     print(f"results: {args.out}")
     return 0
 
