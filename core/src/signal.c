@@ -132,11 +132,13 @@ void op_ref_reset(const op_reference *ref, op_ref_state *st)
         st->I1 = ref->x0_m;
         st->I2 = 0.0;
     }
+    piece_at(sg, st->next, st->tau, &st->f0, &st->k);
 }
 
 /* Advance the exact integrals to the last knot at or before t. */
 static void integrate_to(const op_signal *sg, op_ref_state *st, op_real t)
 {
+    if (!(st->next < sg->n && sg->s[st->next] <= t)) return; /* no knot passed: the piece at tau stays */
     while (st->next < sg->n && sg->s[st->next] <= t) {
         op_real f0, k;
         const op_real b = sg->s[st->next];
@@ -148,6 +150,7 @@ static void integrate_to(const op_signal *sg, op_ref_state *st, op_real t)
         st->tau = b;
         while (st->next < sg->n && sg->s[st->next] <= b) ++st->next;
     }
+    piece_at(sg, st->next, st->tau, &st->f0, &st->k);
 }
 
 void op_ref_eval(const op_reference *ref, op_ref_state *st, op_real t, op_real t_next_s, int32_t last,
@@ -168,9 +171,8 @@ void op_ref_eval(const op_reference *ref, op_ref_state *st, op_real t, op_real t
     }
     integrate_to(sg, st, t);
     {
-        op_real f0, k;
+        const op_real f0 = st->f0, k = st->k; /* piece_at(sg, st->next, st->tau), kept by integrate_to */
         const op_real h = t - st->tau;
-        piece_at(sg, st->next, st->tau, &f0, &k);
         if (ref->kind == OP_REF_ACCELERATION) {
             *x_m = st->I2 + st->I1 * h + f0 * h * h * 0.5 + k * h * h * h / 6.0;
             *v_mps = st->I1 + f0 * h + k * h * h * 0.5;

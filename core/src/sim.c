@@ -419,17 +419,32 @@ static void record_metrics(op_real *M, op_metrics_acc *acc, int32_t k, op_real d
 {
     /* the powertrain's power at the driven wheels (an all-wheel-drive car's rear motor's added: 0 with one) */
     const op_real P = y[OP_T] * (rear ? y[OP_WR] : y[OP_WF]) + y[OP_T2] * y[OP_WR];
-    const op_real cur[7] = {fabs(e), fabs(y[OP_T]) + fabs(y[OP_T2]), fabs(P), P > 0.0 ? P : 0.0, P < 0.0 ? -P : 0.0,
-                            ao->P_batt_W, ao->P_regen_W};
+    /* the integrands as scalars, not an array on the stack: a vectorised sum that reloads an array just stored
+     * element by element stalls on the store forwarding (measured: a sixth of this function's time) */
+    const op_real c0 = fabs(e), c1 = fabs(y[OP_T]) + fabs(y[OP_T2]), c2 = fabs(P), c3 = P > 0.0 ? P : 0.0;
+    const op_real c4 = P < 0.0 ? -P : 0.0, c5 = ao->P_batt_W, c6 = ao->P_regen_W;
     const op_real rate = y[OP_DT] + y[OP_DT2]; /* the driven wheels' torque's rate */
     const op_real e2 = e * e, dT2 = rate * rate;
-    int i;
+    op_real *I = acc->integ, *p = acc->prev;
     if (k > 0) {
-        for (i = 0; i < 7; ++i) acc->integ[i] += 0.5 * dt * (acc->prev[i] + cur[i]);
-        acc->e2 += 0.5 * dt * (acc->prev_e2 + e2);
-        acc->dT2 += 0.5 * dt * (acc->prev_dT2 + dT2);
+        const op_real hdt = 0.5 * dt;
+        I[0] += hdt * (p[0] + c0);
+        I[1] += hdt * (p[1] + c1);
+        I[2] += hdt * (p[2] + c2);
+        I[3] += hdt * (p[3] + c3);
+        I[4] += hdt * (p[4] + c4);
+        I[5] += hdt * (p[5] + c5);
+        I[6] += hdt * (p[6] + c6);
+        acc->e2 += hdt * (acc->prev_e2 + e2);
+        acc->dT2 += hdt * (acc->prev_dT2 + dT2);
     }
-    for (i = 0; i < 7; ++i) acc->prev[i] = cur[i];
+    p[0] = c0;
+    p[1] = c1;
+    p[2] = c2;
+    p[3] = c3;
+    p[4] = c4;
+    p[5] = c5;
+    p[6] = c6;
     acc->prev_e2 = e2;
     acc->prev_dT2 = dT2;
     if (fabs(e) > M[OP_M_max_abs_error]) M[OP_M_max_abs_error] = fabs(e);

@@ -91,6 +91,7 @@ typedef struct {
     int32_t next;     /**< index of the first knot after tau */
     op_real tau;      /**< time the integrals below refer to [s] */
     op_real I1, I2;   /**< first and second integral of the signal from 0 to tau, with the constants */
+    op_real f0, k;    /**< the piece at tau: its value and slope, kept from knot to knot (no division per tick) */
 } op_ref_state;
 
 /** 1 when the reference is well formed (known kind, a time signal that is ok, finite constants). */
