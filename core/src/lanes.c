@@ -299,20 +299,50 @@ typedef struct {
     int32_t lvl, iter, taken, have_f, jac_current, done;
 } lane_state;
 
-/* One lane's plant constants and environment for the tick into lane l of c. */
-static void load_lane(lane_consts *c, int l, const op_plant_run *pr)
+/* One lane's plant constants (fixed over a run) into lane l of c. */
+static void load_lane_const(lane_consts *c, int l, const op_plant_run *pr)
 {
     const op_plant_model *pm = &pr->pm;
     const op_vehicle_params *vp = &pm->vp;
-    const op_env *env = &pr->env;
     c->m[l] = vp->m_kg; c->r[l] = vp->r_w_m; c->inv_J[l] = pm->inv_J; c->inv_L[l] = pm->inv_L; c->c_lt[l] = pm->c_lt;
-    c->sth[l] = env->sin_grade; c->cth[l] = env->cos_grade; c->veps[l] = vp->v_slip_eps_mps;
-    c->Bf[l] = vp->B_f; c->Df[l] = vp->D_f; c->Br[l] = vp->B_r; c->Dr[l] = vp->D_r; c->mus[l] = env->mu_scale;
-    c->wind[l] = env->v_wind_mps; c->ka[l] = pm->ka * env->aero_factor; c->h_a[l] = vp->h_a_m; c->mhg[l] = pm->mhg;
+    c->veps[l] = vp->v_slip_eps_mps;
+    c->Bf[l] = vp->B_f; c->Df[l] = vp->D_f; c->Br[l] = vp->B_r; c->Dr[l] = vp->D_r;
+    c->h_a[l] = vp->h_a_m; c->mhg[l] = pm->mhg;
     c->mglr[l] = pm->mglr; c->mglf[l] = pm->mglf; c->mg[l] = pm->mg; c->kroll_f[l] = vp->r_w_m * vp->f_roll;
-    c->inv_vroll[l] = pm->inv_vroll; c->inv_vbrake[l] = pm->inv_vbrake; c->Tbf[l] = env->T_brake_f_Nm;
-    c->Tbr[l] = env->T_brake_r_Nm; c->drive_f[l] = pm->drive_f; c->drive_r[l] = pm->drive_r; c->wn2[l] = pm->wn2;
-    c->two_zw[l] = pm->two_zw; c->T_req[l] = pr->T_req_Nm; c->T_req2[l] = env->T_req2_Nm;
+    c->inv_vroll[l] = pm->inv_vroll; c->inv_vbrake[l] = pm->inv_vbrake;
+    c->drive_f[l] = pm->drive_f; c->drive_r[l] = pm->drive_r; c->wn2[l] = pm->wn2; c->two_zw[l] = pm->two_zw;
+}
+
+/* One lane's environment and held requests for the tick into lane l of c. */
+static void load_lane_env(lane_consts *c, int l, const op_plant_run *pr)
+{
+    const op_env *env = &pr->env;
+    c->sth[l] = env->sin_grade; c->cth[l] = env->cos_grade; c->mus[l] = env->mu_scale;
+    c->wind[l] = env->v_wind_mps; c->ka[l] = pr->pm.ka * env->aero_factor;
+    c->Tbf[l] = env->T_brake_f_Nm; c->Tbr[l] = env->T_brake_r_Nm; c->T_req[l] = pr->T_req_Nm;
+    c->T_req2[l] = env->T_req2_Nm;
+}
+
+/* The lanes' constants kept from tick to tick: a slot whose plant is the one it was loaded for reloads only its
+ * environment (a plant's constants are fixed over its run; op_sim_run_lanes owns one for its call). */
+typedef struct {
+    const op_plant_run *pr[NL]; /* the plant each slot holds (NULL: none yet) */
+    lane_consts c;
+} lane_cache;
+
+static void cache_reset(lane_cache *lc)
+{
+    int l;
+    for (l = 0; l < NL; ++l) lc->pr[l] = 0;
+}
+
+static void load_lane(lane_cache *lc, int l, const op_plant_run *pr)
+{
+    if (lc->pr[l] != pr) {
+        load_lane_const(&lc->c, l, pr);
+        lc->pr[l] = pr;
+    }
+    load_lane_env(&lc->c, l, pr);
 }
 
 /* inv3 of plant.c on each lane */
@@ -426,16 +456,16 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
 
 /* op_plant_step_w on the lanes of ls (n of them), the Jacobian's refreshes and a step's new f and J by the scalar
  * right-hand side (they come only where a tick takes more than one step) */
-OP_AVX2 static void step_lanes(lane_state *ls, int n)
+OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
 {
-    lane_consts c;
+    const lane_consts *const c = &lc->c;
     double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], tol[NL], err[NL];
     const double *E[NL];
     const int64_t unit_per_base = (int64_t)1 << OP_MAX_HALVINGS;
     int l, i, active = n;
     for (l = 0; l < NL; ++l) {
         const op_plant_run *pr = ls[l < n ? l : 0].pr;
-        load_lane(&c, l, pr);
+        load_lane(lc, l, pr);
         for (i = 0; i < OP_NX; ++i) {
             y[i][l] = pr->y[i];
             f[i][l] = pr->f[i];
@@ -464,7 +494,7 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n)
             h[l] = s->pr->pm.h_lvl[s->lvl];
             E[l] = s->pr->pm.pt_exact[s->lvl];
         }
-        ros2_lanes(&c, ls, h, E, tol, (const double(*)[NL])y, (const double(*)[NL])f, (const double(*)[NL])jac, yn, err);
+        ros2_lanes(c, ls, h, E, tol, (const double(*)[NL])y, (const double(*)[NL])f, (const double(*)[NL])jac, yn, err);
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             int64_t hu;
@@ -502,18 +532,17 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n)
 
 #if OP_HAVE_AVX2_KERNEL
 /* op_plant_run_eval of the lanes' plants: f, o and (where fresh) jac at the tick, then its checks */
-OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st[])
+OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st[], lane_cache *lc)
 {
-    lane_consts c;
     double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], ok[NL], out[LO_N][NL];
     int32_t fresh[NL];
     int l, i;
     for (l = 0; l < NL; ++l) {
         const op_plant_run *p = pr[l < n ? l : 0];
-        load_lane(&c, l, p);
+        load_lane(lc, l, p);
         for (i = 0; i < OP_NX; ++i) y[i][l] = p->y[i];
     }
-    deriv_lanes(&c, (const double(*)[NL])y, f, jac, ok, out);
+    deriv_lanes(&lc->c, (const double(*)[NL])y, f, jac, ok, out);
     for (l = 0; l < n; ++l) {
         op_plant_run *p = pr[l];
         fresh[l] = op_plant_run_jac_fresh(p);
@@ -543,23 +572,29 @@ OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st
         st[l] = op_plant_run_evaluated(p, fresh[l]);
     }
 }
+#else
+typedef struct {
+    int unused;
+} lane_cache; /* no kernel: nothing to keep */
+static void cache_reset(lane_cache *lc) { (void)lc; }
 #endif
 
-void op_plant_run_eval_lanes(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[])
+static void eval_lanes_c(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[], lane_cache *lc)
 {
     int32_t i;
 #if OP_HAVE_AVX2_KERNEL
     if (simd && op_lanes_simd() && n > 0) {
-        eval_lanes(pr, n, st);
+        eval_lanes(pr, n, st, lc);
         return;
     }
 #else
     (void)simd;
+    (void)lc;
 #endif
     for (i = 0; i < n; ++i) st[i] = op_plant_run_eval(pr[i]);
 }
 
-void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t simd)
+static void advance_lanes_c(op_plant_run *const pr[], int32_t n, int32_t simd, lane_cache *lc)
 {
 #if OP_HAVE_AVX2_KERNEL
     lane_state ls[OP_LANES];
@@ -585,7 +620,7 @@ void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t sim
             ++m;
         }
         if (m > 0) {
-            step_lanes(ls, m);
+            step_lanes(ls, m, lc);
             for (l = 0; l < m; ++l) {
                 ls[l].pr->last_steps = ls[l].taken;
                 ++ls[l].pr->k;
@@ -595,6 +630,7 @@ void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t sim
     }
 #else
     (void)simd;
+    (void)lc;
 #endif
     {
         int32_t i;
@@ -603,11 +639,26 @@ void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t sim
     }
 }
 
+void op_plant_run_eval_lanes(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[])
+{
+    lane_cache lc;
+    cache_reset(&lc);
+    eval_lanes_c(pr, n, simd, st, &lc);
+}
+
+void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t simd)
+{
+    lane_cache lc;
+    cache_reset(&lc);
+    advance_lanes_c(pr, n, simd, &lc);
+}
+
 void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, const op_powertrain_params *pt,
                       op_loop *const loop[], const op_sim_config *cfg, const op_profiles *prof, const op_real *x0,
                       op_sim_result *res, int32_t simd)
 {
     int32_t g, l, i;
+    lane_cache lc; /* the group's plant constants, loaded once per run (its slot keeps its plant) */
     for (g = 0; g < n; g += OP_LANES) {
         const int32_t w = n - g < OP_LANES ? n - g : OP_LANES;
         int32_t live = 0;
@@ -627,6 +678,7 @@ void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, cons
             if (st != OP_OK) r->status = st;
             live += running[l];
         }
+        cache_reset(&lc); /* a new group: new plants */
         while (live > 0) {
             int32_t m = 0;
             op_plant_run *evals[OP_LANES];
@@ -638,7 +690,7 @@ void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, cons
                 evals[ne] = &sims[g + l].plant;
                 who[ne++] = l;
             }
-            op_plant_run_eval_lanes(evals, ne, simd, est); /* the plants at the tick, side by side */
+            eval_lanes_c(evals, ne, simd, est, &lc); /* the plants at the tick, side by side */
             for (e = 0; e < ne; ++e) {
                 op_sim *s = &sims[g + who[e]];
                 const int32_t k = s->plant.k;
@@ -650,7 +702,7 @@ void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, cons
                 group[m++] = &s->plant;
             }
             if (m > 0) {
-                op_plant_run_advance_lanes(group, m, simd);
+                advance_lanes_c(group, m, simd, &lc);
                 for (l = 0, i = 0; l < w; ++l) {
                     if (!running[l]) continue;
                     sims[g + l].acc.plant_steps += (op_real)sims[g + l].plant.last_steps; /* op_sim_advance's */

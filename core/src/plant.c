@@ -311,6 +311,7 @@ void op_plant_deriv(const op_plant_model *pm, const op_env *env, const op_real y
     op_real Fxf = muf * Fzf; /* Eq. 6 */
     op_real Fxr = mur * Fzr;
     cv.on = 0;
+    cv.Fyf = cv.Fyr = 0.0; /* read only where cv.on */
     if (kap != 0.0) curve_forces(pm, env, v, muf, mur, Af, Ar, W, &cv, &a, &Fzf, &Fzr, &Fxf, &Fxr);
 
     /* Rolling resistance opposing rotation, fading to 0 through standstill (docs/paper-notes.md 4) */
