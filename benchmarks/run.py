@@ -18,7 +18,7 @@ Workloads (benchmarks/README.md explains the method):
   (f) long runs, metrics only: onepedal.simulate for 120 s, 12,000 s and 100,000 s (paper-speed with
       sim.t_end raised; WLTC 3b repeated as a CSV speed profile): cost per simulated second and peak
       memory (fresh subprocess each), and simulate vs the C core for paper-speed in the same process;
-  (g) the harder peers: the single run from v0 = 15 m/s against numba RK4 at its equal-accuracy step (1 step
+  (h) the harder peers: the single run from v0 = 15 m/s against numba RK4 at its equal-accuracy step (1 step
       per tick converges there), and 4,000 paper-speed-wind runs against a numba prange RK4 at 2 steps per tick.
 
 The maneuvers reach the core as knots (onepedal.compile.compile_scenario -> Compiled.profiles);
@@ -730,13 +730,13 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
 # ----------------------------------------------------------------------------- the harder peers
 
 def workload_harder_peers(R: dict, rows: list, quick: bool) -> None:
-    """(g) The pair that decides: the single run from v0 = 15 m/s, where a whole-run numba RK4 converges at one
+    """(h) The pair that decides: the single run from v0 = 15 m/s, where a whole-run numba RK4 converges at one
     step per tick (its equal-accuracy setting is searched from 1 up), and 4,000 paper-speed-wind runs against a
     numba prange RK4 at 2 steps per tick (1 step is unstable for D > 0.6), both on this machine's CPU."""
     import numba
 
     numba.set_num_threads(WORKERS)
-    log("(g) the harder peers: single run from v0 = 15 m/s, 4,000 paper-speed-wind runs")
+    log("(h) the harder peers: single run from v0 = 15 m/s, 4,000 paper-speed-wind runs")
     V0 = 15.0
     ov = {"initial.v0": V0}
     sc = load_scenario("paper-speed", ov)
@@ -806,7 +806,7 @@ def workload_harder_peers(R: dict, rows: list, quick: bool) -> None:
              "numba_max_rel_err_vs_onepedal": float(np.max(e))}
     R["harder_peers"] = {"cpu": R["environment"].get("cpu"), "single": single, "batch": batch}
 
-    rows.append(("section", f"(g) the harder peers (CPU: {R['environment'].get('cpu') or 'unknown'})"))
+    rows.append(("section", f"(h) the harder peers (CPU: {R['environment'].get('cpu') or 'unknown'})"))
     rows.append(("onepedal.simulate, v0 = 15 m/s", "default", f"{single['onepedal_vs_converged_max_rel']:.1e}*",
                  fmt_s(t_sim), "1", f"run_compiled {fmt_s(t_raw)}"))
     if chosen:
@@ -1351,7 +1351,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short smoke version (about 2-3 min on 2 cores)")
     ap.add_argument("--out", default=str(HERE / "results.json"), help="results JSON (default benchmarks/results.json)")
-    ap.add_argument("--only", default="abcdefg", help="workloads to run, e.g. 'a' or 'cf' (default all)")
+    ap.add_argument("--only", default="abcdefh", help="workloads to run, e.g. 'a' or 'cf' (default all)")
     ap.add_argument("--_mem", nargs=3, help=argparse.SUPPRESS)
     ap.add_argument("--_long", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -1393,8 +1393,8 @@ def main(argv=None) -> int:
         if "f" in args.only:
             load["f"] = list(os.getloadavg())
             workload_long(R, rows, args.quick, tmp)
-        if "g" in args.only:
-            load["g"] = list(os.getloadavg())
+        if "h" in args.only:
+            load["h"] = list(os.getloadavg())
             workload_harder_peers(R, rows, args.quick)
     targets = evaluate_targets(R)
     elapsed = now() - t0
