@@ -35,6 +35,11 @@ if(ONEPEDAL_PYTHON)
   # op_fmu_vars.c: the FMU variable tables the exporter reads (the binding calls nothing else of the FMU)
   nanobind_add_module(_core NB_STATIC src/onepedal/_core.cpp core/fmu/op_fmu_vars.c)
   target_link_libraries(_core PRIVATE onepedal_core)
+  if(CMAKE_SYSTEM_NAME STREQUAL "Linux")
+    # the core's symbols stay inside the module (nothing dlopens them): its calls between files bind directly,
+    # not through the PLT
+    target_link_options(_core PRIVATE -Wl,--exclude-libs,ALL)
+  endif()
   # the FMU tables (core/fmu/op_fmu.h)
   target_include_directories(_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/core/fmu)
   install(TARGETS _core LIBRARY DESTINATION onepedal)

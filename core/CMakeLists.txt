@@ -11,6 +11,13 @@ function(op_c99_target tgt)
       -Wno-sign-conversion -fno-math-errno -ffp-contract=off $<$<CONFIG:Release>:-O3>)
     # -ffp-contract=off: no fused multiply-add where the source has a product and a sum, so the SIMD lanes
     # (op_lanes.h) and the scalar path round alike on every CPU
+    # -fno-semantic-interposition: the core is position-independent (linked into the Python module); without it
+    # every call between the core's own exported functions goes through the PLT and none is inlined
+    include(CheckCCompilerFlag)
+    check_c_compiler_flag(-fno-semantic-interposition OP_HAVE_NO_SEM_INTERPOSITION)
+    if(OP_HAVE_NO_SEM_INTERPOSITION)
+      target_compile_options(${tgt} PRIVATE -fno-semantic-interposition)
+    endif()
   endif()
   if(NOT WIN32)
     target_link_libraries(${tgt} PUBLIC m)
