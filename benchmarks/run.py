@@ -732,7 +732,7 @@ def workload_batch(R: dict, rows: list, quick: bool) -> None:
 def workload_harder_peers(R: dict, rows: list, quick: bool) -> None:
     """(h) The pair that decides: the single run from v0 = 15 m/s, where a whole-run numba RK4 converges at one
     step per tick (its equal-accuracy setting is searched from 1 up), and 4,000 paper-speed-wind runs against a
-    numba prange RK4 at 2 steps per tick (1 step is unstable for D > 0.6), both on this machine's CPU."""
+    numba prange RK4 at 2 steps per tick (the step the paper's single run from 10 m/s needs), on this machine's CPU."""
     import numba
 
     numba.set_num_threads(WORKERS)
