@@ -535,17 +535,18 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
 OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st[], lane_cache *lc)
 {
     double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], ok[NL], out[LO_N][NL];
-    int32_t fresh[NL];
+    int32_t fresh[NL], any_fresh = 0;
     int l, i;
     for (l = 0; l < NL; ++l) {
         const op_plant_run *p = pr[l < n ? l : 0];
         load_lane(lc, l, p);
         for (i = 0; i < OP_NX; ++i) y[i][l] = p->y[i];
     }
-    deriv_lanes(&lc->c, (const double(*)[NL])y, f, jac, ok, out);
+    for (l = 0; l < n; ++l) any_fresh |= fresh[l] = op_plant_run_jac_fresh(pr[l]);
+    /* the Jacobian only at a tick where some lane refreshes it (a W-method reuses it: 1 tick in jac_every) */
+    deriv_lanes(&lc->c, (const double(*)[NL])y, f, any_fresh ? jac : 0, ok, out);
     for (l = 0; l < n; ++l) {
         op_plant_run *p = pr[l];
-        fresh[l] = op_plant_run_jac_fresh(p);
         if (ok[l] == 0.0 || p->env.kappa_1pm != 0.0 || p->pm.vp.C_f != 1.5 || p->pm.vp.C_r != 1.5) {
             op_plant_deriv(&p->pm, &p->env, p->y, p->T_req_Nm, p->f, &p->o, fresh[l] ? p->jac : 0);
         } else {
