@@ -15,6 +15,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from machine import machine  # benchmarks/machine.py (the script's folder is on the path)
+
 CHUNK = 500
 
 
@@ -56,6 +58,7 @@ def main() -> None:
             print(f"\r{tot['n']:,} / {a.n:,} scenarios ({time.perf_counter() - t0:.0f} s)", end="", flush=True)
     print()
     tot["seconds"] = time.perf_counter() - t0
+    tot["machine"] = machine()  # the CPU beside the time
     tot["onepedal"] = onepedal.__file__
     print(f"{tot['n']:,} scenarios, {tot['refused']:,} refused by the schema, status {tot['status']}, "
           f"{tot['seconds']:.0f} s on {a.workers} workers")

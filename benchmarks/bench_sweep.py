@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import machine  # benchmarks/machine.py (the script's folder is on the path)
+
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -155,11 +157,7 @@ def main() -> int:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 100_000
     n_scale = int(sys.argv[2]) if len(sys.argv) > 2 else 20_000
     cores = os.cpu_count() or 1
-    try:  # the CPU beside every figure: timings from one CPU say little of another's
-        cpu = next(ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = "unknown"
-    out: dict = {"machine": {"cores": cores, "platform": sys.platform, "cpu": cpu}, "n": n}
+    out: dict = {"machine": {**machine(), "cores": cores}, "n": n}  # the CPU beside every figure
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         p = plan(spec(n), workers=cores)

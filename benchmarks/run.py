@@ -55,6 +55,7 @@ from onepedal.compile import compile_scenario  # noqa: E402
 from onepedal.scenario import load_scenario  # noqa: E402
 from onepedal.simulate import run_compiled  # noqa: E402
 
+import machine  # noqa: E402
 import peers  # noqa: E402
 
 #: Equal accuracy: largest relative difference of the compared metrics.
@@ -1329,11 +1330,7 @@ def environment() -> dict:
     import numba
     import scipy
 
-    cpu = ""
-    try:
-        cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
-    except Exception:  # pragma: no cover
-        pass
+    cpu = machine.cpu_name()
     gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0] if shutil.which("gcc") else None
     try:
         head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,

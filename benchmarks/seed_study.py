@@ -24,6 +24,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import onepedal  # noqa: E402
+from machine import machine  # noqa: E402
 from run import batch_inputs  # noqa: E402
 
 
@@ -80,7 +81,8 @@ def main(argv=None) -> int:
               f"(plant steps per run {rows[-1]['baseline_steps_per_run']:.0f} / {rows[-1]['study_steps_per_run']:.0f}; "
               f"study ok {rows[-1]['study_ok']}, past the peak slip in {rows[-1]['study_runs_past_peak_slip']})")
     ratio = float(np.median([r["ratio"] for r in rows]))
-    out = {"n": a.n, "rounds": rows, "median_ratio": ratio, "goal": "<= 2", "loadavg_at_start": list(os.getloadavg()),
+    out = {"n": a.n, "machine": machine(), "rounds": rows, "median_ratio": ratio, "goal": "<= 2",
+           "loadavg_at_start": list(os.getloadavg()),
            "tracking_vs_oracle": oracle}
     Path(a.out).write_text(json.dumps(out, indent=1))
     print(f"median ratio {ratio:.2f} (goal <= 2) -> {a.out}")
