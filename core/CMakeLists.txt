@@ -30,7 +30,7 @@ endfunction()
 
 # The loop's stages (registry, ECU part): every C file of src/ but the plant's and the runner's, so that a new
 # stage's file is built without a list to edit (the registry, op_loop.h, is the one list of stages).
-set(OP_PLANT_SOURCES src/tire.c src/plant.c src/sim.c src/bound.c src/lanes.c)
+set(OP_PLANT_SOURCES src/tire.c src/plant.c src/sim.c src/bound.c src/lanes.c src/lanes_loop.c)
 file(GLOB OP_STAGE_SOURCES CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} src/*.c)
 list(REMOVE_ITEM OP_STAGE_SOURCES ${OP_PLANT_SOURCES})
 list(SORT OP_STAGE_SOURCES)

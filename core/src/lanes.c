@@ -5,12 +5,7 @@
 #include <math.h>
 #include <string.h>
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(OP_NO_SIMD)
-#define OP_HAVE_AVX2_KERNEL 1
-#include <immintrin.h>
-#else
-#define OP_HAVE_AVX2_KERNEL 0
-#endif
+#include "lanes_int.h"
 
 int32_t op_lanes_simd(void)
 {
@@ -22,101 +17,6 @@ int32_t op_lanes_simd(void)
 }
 
 #if OP_HAVE_AVX2_KERNEL
-#define OP_AVX2 __attribute__((target("avx2")))
-/* A lane vector: OP_LANES = 8 doubles as two AVX2 registers. The sqrt and division chains of the right-hand side
- * are latency-bound: two independent registers keep the divider busy while the other waits (measured on a Zen
- * VM: a dependent 4-lane right-hand side 73 ns, two interleaved 44 ns each). */
-#define NL OP_LANES
-typedef struct {
-    __m256d a, b;
-} V;
-
-#define OP_V2(name, expr)                                                                                         \
-    OP_AVX2 static inline V name(V x, V y)                                                                        \
-    {                                                                                                             \
-        V r;                                                                                                      \
-        r.a = expr(x.a, y.a);                                                                                     \
-        r.b = expr(x.b, y.b);                                                                                     \
-        return r;                                                                                                 \
-    }
-OP_V2(vadd, _mm256_add_pd)
-OP_V2(vsub, _mm256_sub_pd)
-OP_V2(vmul, _mm256_mul_pd)
-OP_V2(vdiv, _mm256_div_pd)
-OP_V2(vand, _mm256_and_pd)
-OP_V2(vor, _mm256_or_pd)
-#undef OP_V2
-#define OP_VCMP(name, pred)                                                                                       \
-    OP_AVX2 static inline V name(V x, V y)                                                                        \
-    {                                                                                                             \
-        V r;                                                                                                      \
-        r.a = _mm256_cmp_pd(x.a, y.a, pred);                                                                      \
-        r.b = _mm256_cmp_pd(x.b, y.b, pred);                                                                      \
-        return r;                                                                                                 \
-    }
-OP_VCMP(vge, _CMP_GE_OQ)
-OP_VCMP(vle, _CMP_LE_OQ)
-OP_VCMP(vgt, _CMP_GT_OQ)
-OP_VCMP(vne, _CMP_NEQ_UQ)
-OP_VCMP(veq, _CMP_EQ_OQ)
-#undef OP_VCMP
-OP_AVX2 static inline V vsqrt(V x)
-{
-    V r;
-    r.a = _mm256_sqrt_pd(x.a);
-    r.b = _mm256_sqrt_pd(x.b);
-    return r;
-}
-OP_AVX2 static inline V ld(const double *p)
-{
-    V r;
-    r.a = _mm256_loadu_pd(p);
-    r.b = _mm256_loadu_pd(p + 4);
-    return r;
-}
-OP_AVX2 static inline void st(double *p, V x)
-{
-    _mm256_storeu_pd(p, x.a);
-    _mm256_storeu_pd(p + 4, x.b);
-}
-OP_AVX2 static inline V bc(double x)
-{
-    V r;
-    r.a = r.b = _mm256_set1_pd(x);
-    return r;
-}
-OP_AVX2 static inline V vabs(V x)
-{
-    V r;
-    r.a = _mm256_andnot_pd(_mm256_set1_pd(-0.0), x.a);
-    r.b = _mm256_andnot_pd(_mm256_set1_pd(-0.0), x.b);
-    return r;
-}
-OP_AVX2 static inline V neg(V x)
-{
-    V r;
-    r.a = _mm256_xor_pd(_mm256_set1_pd(-0.0), x.a);
-    r.b = _mm256_xor_pd(_mm256_set1_pd(-0.0), x.b);
-    return r;
-}
-/* m ? a : b */
-OP_AVX2 static inline V sel(V m, V x, V y)
-{
-    V r;
-    r.a = _mm256_blendv_pd(y.a, x.a, m.a);
-    r.b = _mm256_blendv_pd(y.b, x.b, m.b);
-    return r;
-}
-/* any lane set */
-OP_AVX2 static inline int vany(V m) { return (_mm256_movemask_pd(m.a) | _mm256_movemask_pd(m.b)) != 0; }
-
-/* The lane constants of a plant and its environment for the tick (each an array over the lanes). */
-typedef struct {
-    double m[NL], r[NL], inv_J[NL], inv_L[NL], c_lt[NL], sth[NL], cth[NL], veps[NL];
-    double Bf[NL], Df[NL], Br[NL], Dr[NL], mus[NL], wind[NL], ka[NL], h_a[NL], mhg[NL], mglr[NL], mglf[NL], mg[NL];
-    double kroll_f[NL], inv_vroll[NL], inv_vbrake[NL], Tbf[NL], Tbr[NL], drive_f[NL], drive_r[NL], wn2[NL], two_zw[NL];
-    double T_req[NL], T_req2[NL];
-} lane_consts;
 
 /* op_smooth_sign: q = 1 / sqrt(1 + u^2), u q (its derivative q^3 where asked) */
 OP_AVX2 static inline V smooth_sign(V u, V *du)
@@ -168,10 +68,8 @@ OP_AVX2 static inline V mu15(V B, V D, V mus, V sl, V *dmu, V *ok)
 
 /* op_plant_deriv's straight road (no out), every lane; ok clears the lanes it does not cover (the caller takes the
  * scalar right-hand side there): the expressions in the scalar function's order */
-/* op_plant_out's members deriv_lanes fills (a straight road: no lateral force) */
-enum { LO_A, LO_FXF, LO_FXR, LO_FZF, LO_FZR, LO_MUF, LO_MUR, LO_SF, LO_SR, LO_FA, LO_RF, LO_RR, LO_BF, LO_BR, LO_N };
 
-OP_AVX2 static void deriv_lanes(const lane_consts *c, const double y[OP_NX][NL], double dy[OP_NX][NL], double jac[9][NL],
+OP_AVX2 void op_lanes_deriv(const lane_consts *c, const double y[OP_NX][NL], double dy[OP_NX][NL], double jac[9][NL],
                                 double ok_out[NL], double out[LO_N][NL])
 {
     const V one = bc(1.0), zero = bc(0.0);
@@ -323,20 +221,14 @@ static void load_lane_env(lane_consts *c, int l, const op_plant_run *pr)
     c->T_req2[l] = env->T_req2_Nm;
 }
 
-/* The lanes' constants kept from tick to tick: a slot whose plant is the one it was loaded for reloads only its
- * environment (a plant's constants are fixed over its run; op_sim_run_lanes owns one for its call). */
-typedef struct {
-    const op_plant_run *pr[NL]; /* the plant each slot holds (NULL: none yet) */
-    lane_consts c;
-} lane_cache;
 
-static void cache_reset(lane_cache *lc)
+void op_lanes_cache_reset(lane_cache *lc)
 {
     int l;
     for (l = 0; l < NL; ++l) lc->pr[l] = 0;
 }
 
-static void load_lane(lane_cache *lc, int l, const op_plant_run *pr)
+void op_lanes_load(lane_cache *lc, int l, const op_plant_run *pr)
 {
     if (lc->pr[l] != pr) {
         load_lane_const(&lc->c, l, pr);
@@ -415,7 +307,7 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
         st(y1[OP_T2], nT2);
         st(y1[OP_DT2], ndT2);
     }
-    deriv_lanes(c, (const double(*)[NL])y1, f2, 0, ok, 0);
+    op_lanes_deriv(c, (const double(*)[NL])y1, f2, 0, ok, 0);
     for (l = 0; l < NL; ++l) {
         if (ls[l].done || (ok[l] != 0.0 && ls[l].pr->env.kappa_1pm == 0.0)) continue;
         { /* the scalar right-hand side where the lanes' does not reach */
@@ -465,7 +357,7 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
     int l, i, active = n;
     for (l = 0; l < NL; ++l) {
         const op_plant_run *pr = ls[l < n ? l : 0].pr;
-        load_lane(lc, l, pr);
+        op_lanes_load(lc, l, pr);
         for (i = 0; i < OP_NX; ++i) {
             y[i][l] = pr->y[i];
             f[i][l] = pr->f[i];
@@ -539,12 +431,12 @@ OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st
     int l, i;
     for (l = 0; l < NL; ++l) {
         const op_plant_run *p = pr[l < n ? l : 0];
-        load_lane(lc, l, p);
+        op_lanes_load(lc, l, p);
         for (i = 0; i < OP_NX; ++i) y[i][l] = p->y[i];
     }
     for (l = 0; l < n; ++l) any_fresh |= fresh[l] = op_plant_run_jac_fresh(pr[l]);
     /* the Jacobian only at a tick where some lane refreshes it (a W-method reuses it: 1 tick in jac_every) */
-    deriv_lanes(&lc->c, (const double(*)[NL])y, f, any_fresh ? jac : 0, ok, out);
+    op_lanes_deriv(&lc->c, (const double(*)[NL])y, f, any_fresh ? jac : 0, ok, out);
     for (l = 0; l < n; ++l) {
         op_plant_run *p = pr[l];
         if (ok[l] == 0.0 || p->env.kappa_1pm != 0.0 || p->pm.vp.C_f != 1.5 || p->pm.vp.C_r != 1.5) {
@@ -574,13 +466,10 @@ OP_AVX2 static void eval_lanes(op_plant_run *const pr[], int32_t n, op_status st
     }
 }
 #else
-typedef struct {
-    int unused;
-} lane_cache; /* no kernel: nothing to keep */
-static void cache_reset(lane_cache *lc) { (void)lc; }
+void op_lanes_cache_reset(lane_cache *lc) { (void)lc; }
 #endif
 
-static void eval_lanes_c(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[], lane_cache *lc)
+void op_lanes_eval(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[], lane_cache *lc)
 {
     int32_t i;
 #if OP_HAVE_AVX2_KERNEL
@@ -595,7 +484,7 @@ static void eval_lanes_c(op_plant_run *const pr[], int32_t n, int32_t simd, op_s
     for (i = 0; i < n; ++i) st[i] = op_plant_run_eval(pr[i]);
 }
 
-static void advance_lanes_c(op_plant_run *const pr[], int32_t n, int32_t simd, lane_cache *lc)
+void op_lanes_advance(op_plant_run *const pr[], int32_t n, int32_t simd, lane_cache *lc)
 {
 #if OP_HAVE_AVX2_KERNEL
     lane_state ls[OP_LANES];
@@ -643,82 +532,13 @@ static void advance_lanes_c(op_plant_run *const pr[], int32_t n, int32_t simd, l
 void op_plant_run_eval_lanes(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[])
 {
     lane_cache lc;
-    cache_reset(&lc);
-    eval_lanes_c(pr, n, simd, st, &lc);
+    op_lanes_cache_reset(&lc);
+    op_lanes_eval(pr, n, simd, st, &lc);
 }
 
 void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t simd)
 {
     lane_cache lc;
-    cache_reset(&lc);
-    advance_lanes_c(pr, n, simd, &lc);
-}
-
-void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, const op_powertrain_params *pt,
-                      op_loop *const loop[], const op_sim_config *cfg, const op_profiles *prof, const op_real *x0,
-                      op_sim_result *res, int32_t simd)
-{
-    int32_t g, l, i;
-    lane_cache lc; /* the group's plant constants, loaded once per run (its slot keeps its plant) */
-    for (g = 0; g < n; g += OP_LANES) {
-        const int32_t w = n - g < OP_LANES ? n - g : OP_LANES;
-        int32_t live = 0;
-        op_plant_run *group[OP_LANES];
-        int32_t running[OP_LANES];
-        for (l = 0; l < w; ++l) {
-            op_sim_result *r = &res[g + l];
-            op_status st;
-            r->status = OP_OK;
-            r->k_end = 0;
-            r->t_end_s = 0.0;
-            r->n_trace_rows = 0;
-            for (i = 0; i < OP_N_METRICS; ++i) r->metrics[i] = 0.0;
-            st = op_sim_begin(&sims[g + l], &vp[g + l], &pt[g + l], loop[g + l], &cfg[g + l], &prof[g + l],
-                              x0 + (int64_t)(g + l) * OP_NX);
-            running[l] = st == OP_OK;
-            if (st != OP_OK) r->status = st;
-            live += running[l];
-        }
-        cache_reset(&lc); /* a new group: new plants */
-        while (live > 0) {
-            int32_t m = 0;
-            op_plant_run *evals[OP_LANES];
-            op_status est[OP_LANES];
-            int32_t who[OP_LANES], ne = 0, e;
-            for (l = 0; l < w; ++l) {
-                if (!running[l]) continue;
-                op_sim_tick_env(&sims[g + l]);
-                evals[ne] = &sims[g + l].plant;
-                who[ne++] = l;
-            }
-            eval_lanes_c(evals, ne, simd, est, &lc); /* the plants at the tick, side by side */
-            for (e = 0; e < ne; ++e) {
-                op_sim *s = &sims[g + who[e]];
-                const int32_t k = s->plant.k;
-                if (op_sim_tick_loop(s, est[e], 0) != OP_OK || k == s->cfg->n_steps) {
-                    running[who[e]] = 0; /* stopped, or its last tick: the lane is masked from here on */
-                    --live;
-                    continue;
-                }
-                group[m++] = &s->plant;
-            }
-            if (m > 0) {
-                advance_lanes_c(group, m, simd, &lc);
-                for (l = 0, i = 0; l < w; ++l) {
-                    if (!running[l]) continue;
-                    sims[g + l].acc.plant_steps += (op_real)sims[g + l].plant.last_steps; /* op_sim_advance's */
-                    ++i;
-                }
-            }
-        }
-        for (l = 0; l < w; ++l) {
-            op_sim *s = &sims[g + l];
-            op_sim_result *r = &res[g + l];
-            if (r->status != OP_OK && s->k_end < 0) continue; /* refused at the start */
-            r->status = s->status;
-            r->k_end = s->k_end > 0 ? s->k_end : 0;
-            r->t_end_s = (op_real)r->k_end * s->cfg->dt_s;
-            op_sim_metrics(s, r->metrics);
-        }
-    }
+    op_lanes_cache_reset(&lc);
+    op_lanes_advance(pr, n, simd, &lc);
 }

@@ -109,8 +109,90 @@ static void test_runs_in_lanes_are_the_scalar_runs(void)
            op_lanes_simd() ? "active" : "absent (scalar in every lane)");
 }
 
+/* The paper's loop in lanes (every run of a group ideal, reference, FCTS, torque limit): its stages and metrics in
+ * lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute: the position
+ * law, the static load, the known friction, the friction margin of the metrics, a torque the motor's speed derates,
+ * a speed past the run's bound (a lane stops), a car rolling back, shorter runs (a lane leaves for its last tick while the others go on). */
+static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
+{
+    static op_sim sims[N_RUNS];
+    static op_loop loops[N_RUNS];
+    op_vehicle_params vp[N_RUNS];
+    op_powertrain_params pt[N_RUNS];
+    op_sim_config cfg[N_RUNS];
+    op_profiles pr[N_RUNS];
+    op_loop *lp[N_RUNS];
+    op_real x0[N_RUNS * OP_NX];
+    op_sim_result lanes[N_RUNS], scal;
+    int i, n, j, g, differ = 0;
+    for (i = 0; i < N_RUNS; ++i) {
+        vp[i] = op_test_vehicle();
+        vp[i].m_kg = 1150.0 + 30.0 * i;
+        vp[i].D_f = vp[i].D_r = 0.35 + 0.04 * i;
+        pt[i] = op_test_powertrain();
+        cfg[i] = (op_sim_config){0};
+        cfg[i].dt_s = 0.01;
+        cfg[i].n_steps = N_TICKS;
+        cfg[i].substeps = 1;
+        cfg[i].tol_mps = 1e-4;
+        cfg[i].jac_every = 4;
+        cfg[i].torque_steady_init = 1;
+        cfg[i].v_max_mps = 200.0;
+        cfg[i].mu_usable = 0.45;
+        pr[i] = manoeuvre();
+        CHECK(op_test_loop(&loops[i], &vp[i], "fcts"));
+        lp[i] = &loops[i];
+        for (j = 0; j < OP_NX; ++j) x0[i * OP_NX + j] = 0.0;
+        x0[i * OP_NX + OP_V] = 8.0 + 0.5 * i;
+    }
+    for (i = 1; i < N_RUNS; i += 3) { /* the position law (Eq. 38) in every third lane */
+        CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
+        cfg[i].mode = OP_MODE_POSITION;
+    }
+    for (i = 2; i < N_RUNS; i += 4) CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "fz_source", OP_FZ_STATIC) == OP_OK);
+    for (i = 3; i < N_RUNS; i += 5) {
+        CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK); /* the road's friction, known */
+        cfg[i].mu_margin_road = 0.9;
+    }
+    cfg[5].jac_every = 1;
+    cfg[6].tol_mps = 0.0;                                           /* fixed steps */
+    cfg[7].substeps = 2;
+    cfg[9].n_steps = 700;                                           /* a shorter run */
+    cfg[12].n_steps = 1;                                            /* its first tick is its last */
+    cfg[13].n_steps = 2;
+    lp[10]->params[OP_ROLE_ACTUATOR].op_torque_limit.omega_max_radps = 40.0; /* the motor's speed derates it */
+    x0[14 * OP_NX + OP_V] = 60.0;
+    lp[14]->params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = -20000.0;  /* braking hard from 60 m/s */
+    cfg[15].v_max_mps = 17.0;                                       /* past it on the way: the run stops */
+    vp[16].D_f = vp[16].D_r = 0.12;                                 /* ice: the step halves */
+    x0[11 * OP_NX + OP_V] = -2.0;                                   /* rolling back at the start */
+    for (g = 0; g < 6; ++g) {
+        static const int sizes[6] = {1, 3, OP_LANES, OP_LANES + 1, 17, N_RUNS};
+        n = sizes[g];
+        op_sim_run_lanes(n, sims, vp, pt, lp, cfg, pr, x0, lanes, 1);
+        for (i = 0; i < n; ++i) {
+            op_sim_run(&vp[i], &pt[i], lp[i], &cfg[i], &pr[i], x0 + i * OP_NX, 0, 0, &scal);
+            CHECK_EQ_INT(lanes[i].status, scal.status);
+            CHECK_EQ_INT(lanes[i].k_end, scal.k_end);
+            CHECK(memcmp(lanes[i].metrics, scal.metrics, sizeof scal.metrics) == 0);
+            for (j = 0; j < OP_N_METRICS && differ < 20; ++j)
+                if (memcmp(&lanes[i].metrics[j], &scal.metrics[j], sizeof scal.metrics[j]) != 0 && ++differ)
+                    fprintf(stderr, "  run %d of %d: %s %.17g vs %.17g\n", i, n, op_metric_name(j),
+                            lanes[i].metrics[j], scal.metrics[j]);
+        }
+    }
+    CHECK(lanes[15].status == OP_ERR_DIVERGED && lanes[15].k_end > 0 && lanes[15].k_end < N_TICKS); /* stopped on the way */
+    CHECK(lanes[16].metrics[OP_M_plant_steps] > (op_real)N_TICKS);
+    CHECK(lanes[10].metrics[OP_M_time_saturated] > 0.0);
+    CHECK(lanes[3].metrics[OP_M_time_saturated] > 0.0 || lanes[3].metrics[OP_M_time_above_mu_usable] >= 0.0);
+    CHECK_EQ_INT(lanes[9].k_end, 700);
+    CHECK_EQ_INT(lanes[12].k_end, 1);
+    CHECK(lanes[11].metrics[OP_M_rollback] > 0.0);
+}
+
 int main(void)
 {
     test_runs_in_lanes_are_the_scalar_runs();
+    test_the_paper_loop_in_lanes_is_the_scalar_loop();
     OP_TEST_DONE();
 }

@@ -1,0 +1,47 @@
+/* The interface between the core's lane kernels (internal to core/src): the plant in lanes (lanes.c) and the runs
+ * side by side with their loops in lanes (lanes_loop.c). */
+#ifndef ONEPEDAL_LANES_INT_H
+#define ONEPEDAL_LANES_INT_H
+
+#include "lanes_v.h"
+
+#if OP_HAVE_AVX2_KERNEL
+/* The lane constants of a plant and its environment for the tick (each an array over the lanes). */
+typedef struct {
+    double m[NL], r[NL], inv_J[NL], inv_L[NL], c_lt[NL], sth[NL], cth[NL], veps[NL];
+    double Bf[NL], Df[NL], Br[NL], Dr[NL], mus[NL], wind[NL], ka[NL], h_a[NL], mhg[NL], mglr[NL], mglf[NL], mg[NL];
+    double kroll_f[NL], inv_vroll[NL], inv_vbrake[NL], Tbf[NL], Tbr[NL], drive_f[NL], drive_r[NL], wn2[NL], two_zw[NL];
+    double T_req[NL], T_req2[NL];
+} lane_consts;
+
+/* op_plant_out's members deriv_lanes fills (a straight road: no lateral force) */
+enum { LO_A, LO_FXF, LO_FXR, LO_FZF, LO_FZR, LO_MUF, LO_MUR, LO_SF, LO_SR, LO_FA, LO_RF, LO_RR, LO_BF, LO_BR, LO_N };
+
+/* The lanes' constants kept from tick to tick: a slot whose plant is the one it was loaded for reloads only its
+ * environment (a plant's constants are fixed over its run; a group of op_sim_run_lanes keeps one). */
+typedef struct {
+    const op_plant_run *pr[NL]; /* the plant each slot holds (NULL: none yet) */
+    lane_consts c;
+} lane_cache;
+
+/** Lane l of the cache for the tick: the plant's constants where the slot held another plant, its environment and
+ *  held requests always. */
+void op_lanes_load(lane_cache *lc, int l, const op_plant_run *pr);
+/** op_plant_deriv's straight road on every lane from the cache's constants (ok_out: 0 where the scalar right-hand
+ *  side must take the lane; out and jac may be NULL). */
+OP_AVX2 void op_lanes_deriv(const lane_consts *c, const double y[OP_NX][NL], double dy[OP_NX][NL], double jac[9][NL],
+                            double ok_out[NL], double out[LO_N][NL]);
+#else
+typedef struct {
+    int unused;
+} lane_cache; /* no kernel: nothing to keep */
+#endif
+
+/** A new group: no slot holds a plant. */
+void op_lanes_cache_reset(lane_cache *lc);
+/** op_plant_run_eval of n plants side by side (their statuses into st). */
+void op_lanes_eval(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[], lane_cache *lc);
+/** op_plant_run_advance of n plants side by side (NULL entries skipped). */
+void op_lanes_advance(op_plant_run *const pr[], int32_t n, int32_t simd, lane_cache *lc);
+
+#endif
