@@ -189,13 +189,6 @@ OP_AVX2 void op_lanes_deriv(const lane_consts *c, const double y[OP_NX][NL], dou
 
 /* ---- the step over a tick, lane by lane (op_plant_step_w's control, each lane its own) ---- */
 
-/* What a lane of the group carries through the tick. */
-typedef struct {
-    op_plant_run *pr;
-    op_real h_base;
-    int64_t total, tu;
-    int32_t lvl, iter, taken, have_f, jac_current, done;
-} lane_state;
 
 /* One lane's plant constants (fixed over a run) into lane l of c. */
 static void load_lane_const(lane_consts *c, int l, const op_plant_run *pr)
@@ -348,28 +341,17 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
 
 /* op_plant_step_w on the lanes of ls (n of them), the Jacobian's refreshes and a step's new f and J by the scalar
  * right-hand side (they come only where a tick takes more than one step) */
-OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
+OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX][NL], const double f0[OP_NX][NL],
+                           const double jac0[9][NL], const double tol[NL])
 {
     const lane_consts *const c = &lc->c;
-    double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], tol[NL], err[NL];
+    double f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], err[NL];
     const double *E[NL];
     const int64_t unit_per_base = (int64_t)1 << OP_MAX_HALVINGS;
-    int l, i, active = n;
-    for (l = 0; l < NL; ++l) {
-        const op_plant_run *pr = ls[l < n ? l : 0].pr;
-        op_lanes_load(lc, l, pr);
-        for (i = 0; i < OP_NX; ++i) {
-            y[i][l] = pr->y[i];
-            f[i][l] = pr->f[i];
-        }
-        for (i = 0; i < 9; ++i) jac[i][l] = pr->jac[i];
-        tol[l] = pr->tol_mps;
-    }
-    for (l = n; l < NL; ++l) {
-        memset(&ls[l], 0, sizeof ls[l]); /* an empty lane: computed with lane 0's numbers, never read */
-        ls[l].pr = ls[0].pr;
-        ls[l].done = 1;
-    }
+    int l, i, active = 0;
+    memcpy(f, f0, sizeof f); /* the step's own f and J, as op_plant_step_w's (the runner's stay as they were) */
+    memcpy(jac, jac0, sizeof jac);
+    for (l = 0; l < NL; ++l) active += !ls[l].done;
     while (active > 0) {
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
@@ -417,6 +399,29 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
             }
         }
     }
+}
+
+/* op_lanes_step on the plants of ls (n of them, lanes 0 to n - 1): their states gathered into the lanes and back */
+OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
+{
+    double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], tol[NL];
+    int l, i;
+    for (l = 0; l < NL; ++l) {
+        const op_plant_run *pr = ls[l < n ? l : 0].pr;
+        op_lanes_load(lc, l, pr);
+        for (i = 0; i < OP_NX; ++i) {
+            y[i][l] = pr->y[i];
+            f[i][l] = pr->f[i];
+        }
+        for (i = 0; i < 9; ++i) jac[i][l] = pr->jac[i];
+        tol[l] = pr->tol_mps;
+    }
+    for (l = n; l < NL; ++l) {
+        memset(&ls[l], 0, sizeof ls[l]); /* an empty lane: computed with lane 0's numbers, never read */
+        ls[l].pr = ls[0].pr;
+        ls[l].done = 1;
+    }
+    op_lanes_step(ls, lc, y, (const double(*)[NL])f, (const double(*)[NL])jac, tol);
     for (l = 0; l < n; ++l)
         for (i = 0; i < OP_NX; ++i) ls[l].pr->y[i] = y[i][l];
 }

@@ -24,6 +24,14 @@ typedef struct {
     lane_consts c;
 } lane_cache;
 
+/* What a lane of the group carries through the tick. */
+typedef struct {
+    op_plant_run *pr;
+    op_real h_base;
+    int64_t total, tu;
+    int32_t lvl, iter, taken, have_f, jac_current, done;
+} lane_state;
+
 /** Lane l of the cache for the tick: the plant's constants where the slot held another plant, its environment and
  *  held requests always. */
 void op_lanes_load(lane_cache *lc, int l, const op_plant_run *pr);
@@ -31,6 +39,11 @@ void op_lanes_load(lane_cache *lc, int l, const op_plant_run *pr);
  *  side must take the lane; out and jac may be NULL). */
 OP_AVX2 void op_lanes_deriv(const lane_consts *c, const double y[OP_NX][NL], double dy[OP_NX][NL], double jac[9][NL],
                             double ok_out[NL], double out[LO_N][NL]);
+/** op_plant_step_w's tick on every lane not done (each with its own step control; done lanes are not read), from
+ *  the lanes' states y and the runner's f0 and jac0 at the tick, with the cache loaded for the tick: y becomes the
+ *  state at the next tick (f0 and jac0 are left as they were, as op_plant_step_w leaves the runner's). */
+OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX][NL], const double f0[OP_NX][NL],
+                           const double jac0[9][NL], const double tol[NL]);
 #else
 typedef struct {
     int unused;

@@ -10,6 +10,7 @@
 
 #include "lanes_int.h"
 #include "onepedal/op_loop.h"
+#include "onepedal/op_pid.h"
 
 /* One tick of the live runs of a group, each run's loop on its own (any stage set); the plants in lanes. */
 static void tick_generic(op_sim *sims, int32_t w, int32_t running[], int32_t *live, int32_t simd, lane_cache *lc)
@@ -55,6 +56,9 @@ enum { LM_ERR, LM_SPEED_ERR, LM_MU_F, LM_MU_R, LM_CMU_F, LM_CMU_R, LM_TORQUE, LM
 typedef struct {
     double m[NL], g[NL], r[NL], J[NL], froll[NL], vroll[NL], lf[NL], lr[NL], hcg[NL], fz_static[NL];
     double pos[NL], e_scale[NL], edot_scale[NL], r_ratio[NL], mu_usable[NL], known[NL], mu_margin[NL];
+    double law[NL], K[NL], K1[NL], K2[NL], bounded[NL]; /* LAW_*; FC's gains; a friction bound (FC's, PID's limit) */
+    double Kp[NL], Ki[NL], Tt[NL], Kx[NL];             /* the PID's gains */
+    double pid_I[NL], pid_T[NL], pid_F[NL];            /* the PID's integral, last request, friction cut */
     double T_max[NL], T_min[NL], w_max[NL];
     double dt[NL], cfg_pos[NL], margin_road[NL], mu_usable_cfg[NL], slip_peak[NL], v_max[NL], wheel_max[NL];
     double prev[7][NL], integ[7][NL], prev_e2[NL], prev_dT2[NL], e2[NL], dT2[NL];
@@ -62,22 +66,46 @@ typedef struct {
     double road_mu_min[NL], road_mu_prev[NL], slip_after[NL], x_last[NL], x_far[NL], rollback[NL];
     double a_prev[NL], jerk2[NL], E_brake[NL], P_left[NL], dropped[NL], detected[NL], k_drop[NL];
     double M[LM_N][NL];
+    /* the plants' states, their f and J at the tick, kept in the lanes from tick to tick (each run's op_plant_run
+     * takes them back when it leaves the lanes) */
+    double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], tol[NL];
+    /* runs whose environment (or reference) is the same profile on the same time grid share one evaluation: a
+     * class, named by its first lane r, whose cursors (integration state) the group keeps in cls_cur[r]
+     * (cls_rs[r]); env_cls[l] (ref_cls[l]) is lane l's class, -1 where it samples its own (a signal by position) */
+    int env_cls[NL], ref_cls[NL], env_members[NL], ref_members[NL];
+    op_env_cursors cls_cur[NL];
+    op_ref_state cls_rs[NL];
 } loop_lanes;
 
+/* The laws in lanes. */
+enum { LAW_FCTS = 0, LAW_FC = 1, LAW_PID = 2 };
+
+/* The controller's capacity a lane covers: no slip feedback, a constant or known friction. */
+static int cap_ok(const op_ctrl_capacity *c) { return c->slip_feedback == 0 && (c->mu_source == 0 || c->mu_source == 1); }
+
 /* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing and
- * estimation, the reference on a straight road, FCTS without slip feedback with a constant or known friction, the
- * torque limit of a front-driven car), no pedal. */
+ * estimation, the reference on a straight road, FCTS, FC or the PID (their friction limits too) without slip
+ * feedback with a constant or known friction, the torque limit of a front-driven car), no pedal. */
 static int32_t fast_ok(const op_sim *s)
 {
     const op_loop *L = s->loop;
     const op_plant_run *p = &s->plant;
-    const op_fcts_params *fp = &L->params[OP_ROLE_CONTROLLER].op_fcts;
+    const op_stage *ctrl = L->stage[OP_ROLE_CONTROLLER];
     const op_real h_base = p->dt_s / (op_real)p->substeps;
     if (L->stage[OP_ROLE_SENSOR] != &op_ideal_sensor_stage || L->stage[OP_ROLE_ESTIMATOR] != &op_ideal_estimator_stage ||
-        L->stage[OP_ROLE_DRIVER] != &op_reference_driver_stage || L->stage[OP_ROLE_CONTROLLER] != &op_fcts_stage ||
-        L->stage[OP_ROLE_ACTUATOR] != &op_torque_limit_stage)
+        L->stage[OP_ROLE_DRIVER] != &op_reference_driver_stage || L->stage[OP_ROLE_ACTUATOR] != &op_torque_limit_stage)
         return 0;
-    if (fp->cap.slip_feedback != 0 || (fp->cap.mu_source != 0 && fp->cap.mu_source != 1)) return 0;
+    if (ctrl == &op_fcts_stage) {
+        if (!cap_ok(&L->params[OP_ROLE_CONTROLLER].op_fcts.cap)) return 0;
+    } else if (ctrl == &op_fc_stage) {
+        const op_fc_params *fc = &L->params[OP_ROLE_CONTROLLER].op_fc;
+        if (fc->friction_limit && !cap_ok(&fc->cap)) return 0;
+    } else if (ctrl == &op_pid_stage) {
+        const op_pid_params *pp = &L->params[OP_ROLE_CONTROLLER].op_pid;
+        if (pp->friction_limit && !cap_ok(&pp->cap)) return 0;
+    } else {
+        return 0;
+    }
     if (L->params[OP_ROLE_ACTUATOR].op_torque_limit.layout != 0) return 0;
     if (s->prof->curvature_1pm.n != 0 || s->prof->pedal.n != 0) return 0;
     /* the plant as the lanes' step takes it (op_lanes_advance) */
@@ -88,16 +116,31 @@ static int32_t fast_ok(const op_sim *s)
 /* Lane l takes run s from its accumulators and its stages' parameters. */
 static void sync_in(loop_lanes *G, int l, const op_sim *s)
 {
-    const op_fcts_params *fp = &s->loop->params[OP_ROLE_CONTROLLER].op_fcts;
+    const op_stage_params *cp = &s->loop->params[OP_ROLE_CONTROLLER];
+    const op_stage *ctrl = s->loop->stage[OP_ROLE_CONTROLLER];
+    const int law = ctrl == &op_fc_stage ? LAW_FC : ctrl == &op_pid_stage ? LAW_PID : LAW_FCTS;
+    const int fc = law == LAW_FC, pid = law == LAW_PID;
+    const op_ctrl_model *md = fc ? &cp->op_fc.model : pid ? &cp->op_pid.model : &cp->op_fcts.model;
+    const op_ctrl_capacity *cap = fc ? &cp->op_fc.cap : pid ? &cp->op_pid.cap : &cp->op_fcts.cap;
+    const op_pid_state *ps = (const op_pid_state *)op_loop_state(s->loop, OP_ROLE_CONTROLLER);
     const op_torque_limit_params *tp = &s->loop->params[OP_ROLE_ACTUATOR].op_torque_limit;
     const op_metrics_acc *a = &s->acc;
     int i;
-    G->m[l] = fp->model.m_kg; G->g[l] = fp->model.g_mps2; G->r[l] = fp->model.r_w_m; G->J[l] = fp->model.J_w_kgm2;
-    G->froll[l] = fp->model.f_roll; G->vroll[l] = fp->model.v_roll_eps_mps; G->lf[l] = fp->model.lf_m;
-    G->lr[l] = fp->model.lr_m; G->hcg[l] = fp->model.h_cg_m; G->fz_static[l] = fp->model.fz_source == OP_FZ_STATIC;
-    G->pos[l] = fp->mode != OP_MODE_SPEED; G->e_scale[l] = fp->e_scale; G->edot_scale[l] = fp->edot_scale_mps;
-    G->r_ratio[l] = fp->r_ratio; G->mu_usable[l] = fp->cap.mu_usable; G->known[l] = fp->cap.mu_source == 1;
-    G->mu_margin[l] = fp->cap.mu_margin;
+    G->m[l] = md->m_kg; G->g[l] = md->g_mps2; G->r[l] = md->r_w_m; G->J[l] = md->J_w_kgm2;
+    G->froll[l] = md->f_roll; G->vroll[l] = md->v_roll_eps_mps; G->lf[l] = md->lf_m;
+    G->lr[l] = md->lr_m; G->hcg[l] = md->h_cg_m; G->fz_static[l] = md->fz_source == OP_FZ_STATIC;
+    G->pos[l] = (fc ? cp->op_fc.mode : pid ? cp->op_pid.mode : cp->op_fcts.mode) != OP_MODE_SPEED;
+    G->e_scale[l] = fc ? cp->op_fc.e_scale : pid ? 1.0 : cp->op_fcts.e_scale;
+    G->edot_scale[l] = fc ? cp->op_fc.edot_scale_mps : pid ? 1.0 : cp->op_fcts.edot_scale_mps;
+    G->r_ratio[l] = fc || pid ? 1.0 : cp->op_fcts.r_ratio;
+    G->mu_usable[l] = cap->mu_usable; G->known[l] = cap->mu_source == 1; G->mu_margin[l] = cap->mu_margin;
+    G->law[l] = law;
+    G->K[l] = fc ? cp->op_fc.K_mps2 : 0.0; G->K1[l] = fc ? cp->op_fc.K1_mps2 : 0.0;
+    G->K2[l] = fc ? cp->op_fc.K2_mps2 : 0.0;
+    G->bounded[l] = fc ? cp->op_fc.friction_limit : pid ? cp->op_pid.friction_limit : 1;
+    G->Kp[l] = pid ? cp->op_pid.Kp_ps : 0.0; G->Ki[l] = pid ? cp->op_pid.Ki_ps2 : 0.0;
+    G->Tt[l] = pid ? cp->op_pid.Tt_s : 1.0; G->Kx[l] = pid ? cp->op_pid.Kx_ps : 0.0;
+    G->pid_I[l] = pid ? ps->I_mps2 : 0.0; G->pid_T[l] = pid ? ps->T_prev_Nm : 0.0; G->pid_F[l] = pid ? ps->F_cut_N : 0.0;
     G->T_max[l] = tp->T_max_Nm; G->T_min[l] = tp->T_min_Nm; G->w_max[l] = tp->omega_max_radps;
     G->dt[l] = s->cfg->dt_s; G->cfg_pos[l] = s->cfg->mode != OP_MODE_SPEED; G->margin_road[l] = s->cfg->mu_margin_road;
     G->mu_usable_cfg[l] = s->cfg->mu_usable; G->slip_peak[l] = a->slip_peak;
@@ -114,6 +157,68 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     G->jerk2[l] = a->jerk2; G->E_brake[l] = a->E_brake; G->P_left[l] = a->P_brake_left;
     G->dropped[l] = a->dropped; G->detected[l] = a->detected; G->k_drop[l] = a->k_drop;
     for (i = 0; i < LM_N; ++i) G->M[i][l] = a->M[k_lm[i]];
+    for (i = 0; i < OP_NX; ++i) {
+        G->y[i][l] = s->plant.y[i];
+        G->f[i][l] = s->plant.f[i];
+    }
+    for (i = 0; i < 9; ++i) G->jac[i][l] = s->plant.jac[i];
+    G->tol[l] = s->plant.tol_mps;
+}
+
+/* The same signal: its knots and values (the same arrays, or equal ones). */
+static int sig_same(const op_signal *a, const op_signal *b)
+{
+    const size_t bytes = (size_t)a->n * sizeof(op_real);
+    return a->n == b->n && a->by == b->by && (a->s == b->s || memcmp(a->s, b->s, bytes) == 0) &&
+           (a->y == b->y || memcmp(a->y, b->y, bytes) == 0);
+}
+
+/* A signal sampled by time (or a constant): the same for every run on the same time grid. */
+static int by_time(const op_signal *a) { return a->n == 1 || a->by == OP_BY_TIME; }
+
+static int same_real(op_real a, op_real b) { return memcmp(&a, &b, sizeof a) == 0; }
+
+/* The classes of the lanes in @p fast (loop_lanes.env_cls): each lane joins the first lane whose profile is its
+ * own, the class's integration state that lane's at this tick (every member's is the same: the same calls on the
+ * same numbers since the run began). */
+static void classes_in(loop_lanes *G, const op_sim *sims, int fast)
+{
+    int l, j;
+    for (l = 0; l < NL; ++l) G->env_members[l] = G->ref_members[l] = 0;
+    for (l = 0; l < NL; ++l) {
+        const op_profiles *p;
+        if (!((fast >> l) & 1)) continue;
+        p = sims[l].prof;
+        G->env_cls[l] = G->ref_cls[l] = -1;
+        if (by_time(&p->grade_rad) && by_time(&p->wind_mps) && by_time(&p->aero_factor) && by_time(&p->mu_scale)) {
+            for (j = 0; j <= l && G->env_cls[l] < 0; ++j) {
+                const op_profiles *q = sims[j].prof;
+                if (!((fast >> j) & 1) || G->env_cls[j] != j) {
+                    if (j == l) G->env_cls[l] = l;
+                    continue;
+                }
+                if (same_real(sims[j].cfg->dt_s, sims[l].cfg->dt_s) && sig_same(&q->grade_rad, &p->grade_rad) &&
+                    sig_same(&q->wind_mps, &p->wind_mps) && sig_same(&q->aero_factor, &p->aero_factor) &&
+                    sig_same(&q->mu_scale, &p->mu_scale) && same_real(q->grade_offset_rad, p->grade_offset_rad))
+                    G->env_cls[l] = j;
+            }
+            if (G->env_cls[l] == l) G->cls_cur[l] = sims[l].cur;
+            G->env_members[G->env_cls[l]] |= 1 << l;
+        }
+        for (j = 0; j <= l && G->ref_cls[l] < 0; ++j) {
+            const op_profiles *q = sims[j].prof;
+            if (!((fast >> j) & 1) || G->ref_cls[j] != j) {
+                if (j == l) G->ref_cls[l] = l;
+                continue;
+            }
+            if (same_real(sims[j].cfg->dt_s, sims[l].cfg->dt_s) && sims[j].cfg->n_steps == sims[l].cfg->n_steps &&
+                q->ref.kind == p->ref.kind && sig_same(&q->ref.sig, &p->ref.sig) && same_real(q->ref.x0_m, p->ref.x0_m) &&
+                same_real(q->ref.v0_mps, p->ref.v0_mps))
+                G->ref_cls[l] = j;
+        }
+        if (G->ref_cls[l] == l) G->cls_rs[l] = sims[l].rs;
+        G->ref_members[G->ref_cls[l]] |= 1 << l;
+    }
 }
 
 /* Lane l's accumulators back into its run (it leaves the lanes: stopped, or its last tick next). */
@@ -121,6 +226,20 @@ static void sync_out(const loop_lanes *G, int l, op_sim *s)
 {
     op_metrics_acc *a = &s->acc;
     int i;
+    if (G->env_cls[l] >= 0) { /* its class's cursors: where its own would be */
+        const op_env_cursors *c = &G->cls_cur[G->env_cls[l]];
+        s->cur.grade = c->grade;
+        s->cur.wind = c->wind;
+        s->cur.aero = c->aero;
+        s->cur.mu = c->mu;
+    }
+    s->rs = G->cls_rs[G->ref_cls[l]];
+    if (s->loop->stage[OP_ROLE_CONTROLLER] == &op_pid_stage) { /* the PID's memory */
+        op_pid_state *ps = (op_pid_state *)op_loop_state(s->loop, OP_ROLE_CONTROLLER);
+        ps->I_mps2 = G->pid_I[l];
+        ps->T_prev_Nm = G->pid_T[l];
+        ps->F_cut_N = G->pid_F[l];
+    }
     for (i = 0; i < 7; ++i) {
         a->prev[i] = G->prev[i][l];
         a->integ[i] = G->integ[i][l];
@@ -133,14 +252,17 @@ static void sync_out(const loop_lanes *G, int l, op_sim *s)
     a->jerk2 = G->jerk2[l]; a->E_brake = G->E_brake[l]; a->P_brake_left = G->P_left[l];
     a->dropped = (int32_t)G->dropped[l]; a->detected = (int32_t)G->detected[l]; a->k_drop = (int32_t)G->k_drop[l];
     for (i = 0; i < LM_N; ++i) a->M[k_lm[i]] = G->M[i][l];
+    for (i = 0; i < OP_NX; ++i) {
+        s->plant.y[i] = G->y[i][l];
+        s->plant.f[i] = G->f[i][l];
+    }
+    for (i = 0; i < 9; ++i) s->plant.jac[i] = G->jac[i][l];
 }
 
-/* Lane l of the SoA outputs from a plant the scalar right-hand side evaluated. */
-static void soa_from_plant(int l, const op_plant_run *p, double f[OP_NX][NL], double out[LO_N][NL])
+/* Lane l of the SoA outputs from a plant's outputs the scalar right-hand side evaluated. */
+static void soa_from_plant(int l, const op_plant_run *p, double out[LO_N][NL])
 {
     const op_plant_out *o = &p->o;
-    int i;
-    for (i = 0; i < OP_NX; ++i) f[i][l] = p->f[i];
     out[LO_A][l] = o->a_mps2; out[LO_FXF][l] = o->Fx_f_N; out[LO_FXR][l] = o->Fx_r_N; out[LO_FZF][l] = o->Fz_f_N;
     out[LO_FZR][l] = o->Fz_r_N; out[LO_MUF][l] = o->mu_f; out[LO_MUR][l] = o->mu_r; out[LO_SF][l] = o->slip_f;
     out[LO_SR][l] = o->slip_r; out[LO_FA][l] = o->Fa_N; out[LO_RF][l] = o->Froll_f_Nm; out[LO_RR][l] = o->Froll_r_Nm;
@@ -171,56 +293,108 @@ OP_AVX2 static V vtanh(V x, int lanes)
 #define LDG(name) ld(G->name)
 #define MAXU(acc, x) st(acc, sel(vgt(x, ld(acc)), x, ld(acc))) /* if (x > acc) acc = x */
 
-/* One tick of the lanes in @p fast (bit l: lane l, each at tick k, not its first or last): op_sim_tick_env, then
- * op_plant_run_eval and op_sim_tick_loop of the paper's loop (fast_ok) in lanes. Returns the lanes that stopped (their
- * metrics out of the lanes, into their runs). */
-OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, lane_cache *lc)
+/* What a tick of the lanes passes from its stages to its metrics, lane by lane. */
+typedef struct {
+    double out[LO_N][NL];                     /* the plants' outputs at the tick */
+    double xr[NL], vr[NL], ar[NL];            /* the reference (op_ref_eval) */
+    double gs[NL], gc[NL];                    /* the controller's sin and cos of the grade (op_grade_cache) */
+    double T[NL], lim[NL], P[NL], Preg[NL], Pb[NL]; /* the torque held, limited (1: yes), the hub's and regen
+                                                       power, the brake power (op_plant_run_hold) */
+} tick_vals;
+
+/* The first lane of a mask (not empty): an empty lane takes its numbers, never read. */
+static int first_lane(int fast)
 {
-    double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], ok[NL], out[LO_N][NL], xr[NL], vr[NL], ar[NL], gs[NL], gc[NL];
-    double tmp[NL];
-    int32_t fresh[NL];
-    int any_fresh = 0, l, i, bad, stopped = 0, any_pos;
     int l0 = 0;
     while (!((fast >> l0) & 1)) ++l0;
-    for (l = 0; l < NL; ++l)
-        if ((fast >> l) & 1) op_sim_tick_env(&sims[l]);
+    return l0;
+}
+
+/* op_sim_tick_env of the lanes in @p fast: a class's signals evaluated once for its members (classes_in), a lane
+ * with a signal by position on its own. */
+static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
+{
+    op_real val[NL][4];
+    int l;
+    for (l = 0; l < NL; ++l) {
+        if (((fast >> l) & 1) && G->env_cls[l] < 0) {
+            sims[l].plant.y[OP_X] = G->y[OP_X][l]; /* the position a position signal is sampled at */
+            op_sim_tick_env(&sims[l]);
+        } else if (G->env_members[l] & fast) { /* a class's first lane (its own run may have stopped) */
+            /* sample_env (sim.c) of a time grid: the signals at t = k dt (never the last tick here) */
+            const op_profiles *p = sims[l].prof;
+            op_env_cursors *c = &G->cls_cur[l];
+            const op_real t = (op_real)k * sims[l].cfg->dt_s; /* its first lane's run may have stopped */
+            val[l][0] = op_signal_eval(&p->grade_rad, &c->grade, t, 0) + p->grade_offset_rad;
+            val[l][1] = op_signal_eval(&p->wind_mps, &c->wind, t, 0);
+            val[l][2] = op_signal_eval(&p->aero_factor, &c->aero, t, 0);
+            val[l][3] = op_signal_eval(&p->mu_scale, &c->mu, t, 0);
+        }
+    }
+    for (l = 0; l < NL; ++l) {
+        const int r = G->env_cls[l];
+        if (!((fast >> l) & 1) || r < 0) continue;
+        op_plant_run_set_env(&sims[l].plant, val[r][0], val[r][1], val[r][2], val[r][3], 0.0);
+    }
+}
+
+/* op_sim_tick_env and op_plant_run_eval of the lanes in @p fast, from the lanes' states: f, the outputs, the
+ * Jacobian where a lane refreshes it, the checks. Returns the lanes that stopped (their metrics into their runs). */
+OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, lane_cache *lc, tick_vals *tv)
+{
+    double (*const y)[NL] = G->y, (*const f)[NL] = G->f, (*const out)[NL] = tv->out;
+    double jac[9][NL], ok[NL], fresh_m[NL];
+    int32_t fresh[NL];
+    int any_fresh = 0, l, i, bad, stopped = 0;
+    const int l0 = first_lane(fast);
+    sample_fast(sims, fast, k, G);
     for (l = 0; l < NL; ++l) {
         const int live = (fast >> l) & 1;
-        const op_plant_run *p = &sims[live ? l : l0].plant; /* an empty lane: lane l0's numbers, never read */
+        const op_plant_run *p = &sims[live ? l : l0].plant;
         op_lanes_load(lc, l, p);
-        for (i = 0; i < OP_NX; ++i) y[i][l] = p->y[i];
         fresh[l] = live ? op_plant_run_jac_fresh(p) : 0;
+        fresh_m[l] = fresh[l];
         any_fresh |= fresh[l];
+        if (!live)
+            for (i = 0; i < OP_NX; ++i) y[i][l] = y[i][l0];
     }
-    /* the plants at the tick (op_plant_run_eval) */
     op_lanes_deriv(&lc->c, (const double(*)[NL])y, f, any_fresh ? jac : 0, ok, out);
     for (l = 0; l < NL; ++l) {
         if (!((fast >> l) & 1) || ok[l] != 0.0) continue;
         { /* the scalar right-hand side where the lanes' does not reach */
             op_plant_run *p = &sims[l].plant;
-            op_plant_deriv(&p->pm, &p->env, p->y, p->T_req_Nm, p->f, &p->o, fresh[l] ? p->jac : 0);
-            soa_from_plant(l, p, f, out);
+            op_real yl[OP_NX], fl[OP_NX], jl[9];
+            for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
+            op_plant_deriv(&p->pm, &p->env, yl, p->T_req_Nm, fl, &p->o, fresh[l] ? jl : 0);
+            soa_from_plant(l, p, out);
+            for (i = 0; i < OP_NX; ++i) f[i][l] = fl[i];
             if (fresh[l])
-                for (i = 0; i < 9; ++i) jac[i][l] = p->jac[i];
+                for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
         }
     }
+    if (any_fresh) { /* the lanes that refresh their Jacobian take it; the others keep theirs */
+        const V fm = vne(ld(fresh_m), bc(0.0));
+        for (i = 0; i < 9; ++i) st(G->jac[i], sel(fm, ld(jac[i]), ld(G->jac[i])));
+    }
     { /* op_plant_run_evaluated's checks: a lane that fails one takes the scalar function for its status */
-        const V zero = bc(0.0);
+        const V zero = bc(0.0), wm = ld(G->wheel_max);
         V fin = vfinite(ld(out[LO_A]));
         for (i = 0; i < OP_NX; ++i) fin = vand(fin, vfinite(ld(y[i])));
         {
-            const V wm = LDG(wheel_max);
-            const V div = vor(vor(vgt(vabs(ld(y[OP_V])), LDG(v_max)), vgt(vabs(ld(y[OP_WF])), wm)),
+            const V div = vor(vor(vgt(vabs(ld(y[OP_V])), ld(G->v_max)), vgt(vabs(ld(y[OP_WF])), wm)),
                               vgt(vabs(ld(y[OP_WR])), wm));
             const V lift = vor(vlt(ld(out[LO_FZF]), zero), vlt(ld(out[LO_FZR]), zero));
             bad = (vbits(vandnot(fin, veq(zero, zero))) | vbits(div) | vbits(lift)) & fast;
         }
     }
     for (l = 0; l < NL; ++l) {
-        op_sim *s = &sims[l];
-        op_plant_run *p = &s->plant;
+        op_sim *s;
+        op_plant_run *p;
         if (!((fast >> l) & 1)) continue;
+        s = &sims[l];
+        p = &s->plant;
         if ((bad >> l) & 1) {
+            for (i = 0; i < OP_NX; ++i) p->y[i] = y[i][l];
             plant_out_from_soa(l, p, out);
             s->status = op_plant_run_evaluated(p, fresh[l]); /* not OP_OK: the run stops at this tick */
             sync_out(G, l, s); /* its metrics before this tick (the lanes below write every lane) */
@@ -230,180 +404,300 @@ OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
         if (fresh[l]) {
             p->jac_age = 0;
             p->env_jac = p->env;
-            for (i = 0; i < 9; ++i) p->jac[i] = jac[i][l];
         } else {
             ++p->jac_age;
         }
     }
-    fast &= ~stopped;
-    if (!fast) return stopped;
-    /* the reference and the controller's grade (op_ref_eval, op_grade_cache_update), run by run */
+    return stopped;
+}
+
+/* The reference and the controller's grade of the lanes in @p fast at tick k (op_ref_eval once per class,
+ * op_grade_cache_update run by run). */
+static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_vals *tv)
+{
+    const int l0 = first_lane(fast);
+    int l;
     for (l = 0; l < NL; ++l) {
-        const int live = (fast >> l) & 1;
-        op_sim *s = &sims[live ? l : l0];
-        if (live) {
-            const op_real dt = s->cfg->dt_s;
-            op_fcts_state *fs = (op_fcts_state *)op_loop_state(s->loop, OP_ROLE_CONTROLLER);
-            op_ref_eval(&s->prof->ref, &s->rs, (op_real)k * dt, (op_real)(k + 1) * dt, 0, k + 1 == s->cfg->n_steps,
-                        &xr[l], &vr[l], &ar[l]);
-            op_grade_cache_update(&fs->grade, s->plant.env.grade_rad);
-            gs[l] = fs->grade.sin_grade;
-            gc[l] = fs->grade.cos_grade;
+        const op_sim *s;
+        if (!(G->ref_members[l] & fast)) continue;
+        s = &sims[l]; /* a class's first lane (its run may have stopped: its profile and grid stay) */
+        op_ref_eval(&s->prof->ref, &G->cls_rs[l], (op_real)k * s->cfg->dt_s, (op_real)(k + 1) * s->cfg->dt_s, 0,
+                    k + 1 == s->cfg->n_steps, &tv->xr[l], &tv->vr[l], &tv->ar[l]);
+    }
+    for (l = 0; l < NL; ++l) {
+        const int live = (fast >> l) & 1, r = G->ref_cls[live ? l : l0];
+        op_grade_cache *gr;
+        tv->xr[l] = tv->xr[r];
+        tv->vr[l] = tv->vr[r];
+        tv->ar[l] = tv->ar[r];
+        if (!live) continue;
+        {
+            const op_stage *ctrl = sims[l].loop->stage[OP_ROLE_CONTROLLER];
+            void *cs = op_loop_state(sims[l].loop, OP_ROLE_CONTROLLER);
+            gr = ctrl == &op_fc_stage ? &((op_fc_state *)cs)->grade
+                 : ctrl == &op_pid_stage ? &((op_pid_state *)cs)->grade : &((op_fcts_state *)cs)->grade;
         }
+        op_grade_cache_update(gr, sims[l].plant.env.grade_rad);
+        tv->gs[l] = gr->sin_grade;
+        tv->gc[l] = gr->cos_grade;
     }
     for (l = 0; l < NL; ++l) {
         if ((fast >> l) & 1) continue;
-        xr[l] = xr[l0]; vr[l] = vr[l0]; ar[l] = ar[l0]; gs[l] = gs[l0]; gc[l] = gc[l0];
+        tv->gs[l] = tv->gs[l0];
+        tv->gc[l] = tv->gc[l0];
     }
-    any_pos = vbits(vne(LDG(pos), bc(0.0))) & fast;
+}
+
+/* op_pid_step's law on the lanes in @p ispid (the rest as they were): conditional integration, back-calculation
+ * towards zero, the cascade, the net force with a_c for a_ref, held within [lo, hi]. */
+OP_AVX2 static void pid_fast(loop_lanes *G, const lane_consts *c, V ispid, V hi, V lo, V Fxr_k, V Fa,
+                             const tick_vals *tv, V *Fcmd, V *sat, V *Aeff, V *Feff)
+{
+    const V zero = bc(0.0), tol = bc(OP_PID_LIMIT_TOL_NM), all = veq(zero, zero);
+    const V m = LDG(m), mr = vmul(m, LDG(r)), dt = LDG(dt), x = ld(G->y[OP_X]), v = ld(G->y[OP_V]);
+    const V Tap = ld(c->T_req), Tp = LDG(pid_T), Fc = LDG(pid_F), I0 = LDG(pid_I);
+    const V vt = vadd(ld(tv->vr), sel(vne(LDG(pos), zero), vmul(LDG(Kx), vsub(ld(tv->xr), x)), zero));
+    const V e = vsub(vt, v);
+    const V excess = vsub(vdiv(vsub(Tap, Tp), mr), vdiv(Fc, m));
+    const V hh = vor(vlt(Tap, vsub(Tp, tol)), vgt(Fc, zero)), hl = vor(vgt(Tap, vadd(Tp, tol)), vlt(Fc, zero));
+    const V hold = vor(vand(hh, vgt(e, zero)), vand(hl, vlt(e, zero)));
+    V I = sel(vandnot(hold, all), vadd(I0, vmul(vmul(dt, LDG(Ki)), e)), I0);
     {
-        const lane_consts *c = &lc->c;
-        const V zero = bc(0.0), one = bc(1.0);
-        const V x = ld(y[OP_X]), v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]);
-        const V T = ld(y[OP_T]), dT = ld(y[OP_DT]), T2 = ld(y[OP_T2]), dT2 = ld(y[OP_DT2]);
-        const V Xr = ld(xr), Vr = ld(vr), Ar = ld(ar), Gs = ld(gs), Gc = ld(gc);
-        const V Df = ld(c->Df), mus = ld(c->mus);
-        /* the truth the ideal sensor and estimator pass on (op_plant_run_truth, the front driven) */
-        const V Fxr_k = vadd(ld(out[LO_FXR]), vdiv(ld(out[LO_BR]), ld(c->r)));
-        const V Fa = ld(out[LO_FA]), Fzf_k = ld(out[LO_FZF]), mu_peak = vmul(Df, mus);
-        /* FCTS (op_fcts_step): the net force, the capacity, the law, the inverse dynamics */
-        const V m = LDG(m), g = LDG(g), r = LDG(r), mg = vmul(m, g);
-        const V ev_k = vsub(v, Vr);
-        const V Fz_static = vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))), vadd(LDG(lf), LDG(lr)));
-        const V dFz = sel(vne(LDG(fz_static), zero), Fz_static, Fzf_k);
-        const V F = vadd(vadd(vadd(neg(Fxr_k), Fa), vmul(mg, Gs)), vmul(m, Ar));
-        const V mu = sel(vand(vne(LDG(known), zero), vfinite(mu_peak)), vmul(LDG(mu_margin), mu_peak), LDG(mu_usable));
-        const V mu_fin = vfinite(mu);
-        const V Fz_c = sel(vgt(dFz, zero), dFz, zero);
-        const V hi = sel(mu_fin, vmul(mu, Fz_c), bc(INFINITY));
-        const V lo = sel(mu_fin, vsub(neg(vmul(mu, Fz_c)), zero), bc(-INFINITY));
-        const V above = vgt(F, hi), sat = vor(above, vlt(F, lo));
-        const V up = vsub(hi, F), down = vsub(F, lo);
-        const V mk = sel(vlt(up, down), up, down);
-        const V pos = vne(LDG(pos), zero);
-        const V t1 = vtanh(sel(pos, vdiv(vsub(x, Xr), LDG(e_scale)), vdiv(ev_k, LDG(e_scale))), fast);
-        const V Fspeed = vsub(F, vmul(mk, t1));
-        V Fcmd = Fspeed;
-        if (any_pos) {
-            const V t2 = vtanh(vdiv(ev_k, LDG(edot_scale)), any_pos);
-            const V rr = LDG(r_ratio);
-            const V Fpos = vsub(F, vmul(vdiv(mk, vadd(rr, one)), vadd(vmul(rr, t1), t2)));
-            Fcmd = sel(pos, Fpos, Fspeed);
-        }
-        Fcmd = sel(sat, sel(above, hi, lo), Fcmd);
-        {
-            const V a_cmd = vadd(Ar, vdiv(vsub(Fcmd, F), m));
-            const V u = vdiv(vmul(r, wf), LDG(vroll));
-            const V sg = vdiv(u, vsqrt(vadd(one, vmul(u, u))));
-            const V Treq = vadd(vadd(vdiv(vmul(LDG(J), a_cmd), r), vmul(r, Fcmd)),
-                                vmul(vmul(vmul(vmul(r, LDG(froll)), dFz), Gc), sg));
-            /* the torque limit (op_torque_limit): derated over the last tenth below omega_max */
-            const V wmax = LDG(w_max), aw = vabs(wf), band = vmul(bc(0.1), wmax);
-            const V der = vgt(aw, vsub(wmax, band));
-            V fr = vdiv(vsub(wmax, aw), band);
-            const V fwd = vgt(wf, zero);
-            fr = sel(vlt(fr, zero), zero, fr);
-            {
-                const V hiT = sel(vand(der, fwd), vmul(LDG(T_max), fr), LDG(T_max));
-                const V loT = sel(vandnot(fwd, der), vmul(LDG(T_min), fr), LDG(T_min));
-                const V Tout = sel(vgt(Treq, hiT), hiT, sel(vlt(Treq, loT), loT, Treq));
-                const V clipped = vne(Tout, Treq);
-                const V P = vmul(T, wf);
-                const V Preg = sel(vlt(P, zero), neg(P), zero);
-                const V limited = vor(vor(sat, clipped), vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf_k, zero), Fzf_k, zero))));
-                /* op_plant_run_hold: the brake power with the tick's brakes (none change), the request held */
-                const V Pb = vadd(vmul(ld(out[LO_BF]), wf), vmul(ld(out[LO_BR]), wr));
-                const V wn2 = ld(c->wn2), tz = ld(c->two_zw);
-                const V nanr = vne(Vr, Vr);
-                V ev = vsub(v, Vr), e = sel(vne(LDG(cfg_pos), zero), vsub(x, Xr), ev);
-                const V dt = LDG(dt), hdt = vmul(bc(0.5), dt);
-                ev = sel(nanr, zero, ev);
-                e = sel(nanr, zero, e);
-                st(f[OP_DT], vsub(vmul(wn2, vsub(Tout, T)), vmul(tz, dT)));
-                st(f[OP_DT2], vsub(vmul(wn2, vsub(zero, T2)), vmul(tz, dT2)));
-                st(tmp, Tout);
-                /* metrics_tick */
-                st(G->x_last, x);
-                st(G->E_brake, vadd(LDG(E_brake), vmul(hdt, vadd(LDG(P_left), Pb))));
-                st(G->P_left, Pb);
-                { /* record_friction: the road's lowest friction, a drop of it, the driven wheel's slip after it */
-                    const V road_mu = vmul(Df, mus);
-                    const V prev = LDG(road_mu_prev);
-                    const V drop = vand(vfinite(prev), vlt(road_mu, vmul(bc(0.8), prev)));
-                    const V sf = vabs(ld(out[LO_SF]));
-                    V dropped = sel(drop, one, LDG(dropped)), after = sel(drop, zero, LDG(slip_after));
-                    st(G->road_mu_min, sel(vlt(road_mu, LDG(road_mu_min)), road_mu, LDG(road_mu_min)));
-                    st(G->detected, sel(drop, zero, LDG(detected)));
-                    st(G->k_drop, sel(drop, bc((double)k), LDG(k_drop)));
-                    st(G->road_mu_prev, road_mu);
-                    after = sel(vand(vne(dropped, zero), vgt(sf, after)), sf, after);
-                    st(G->dropped, dropped);
-                    st(G->slip_after, after);
-                }
-                { /* record_driving: the furthest point and the roll back from it; the jerk */
-                    const V a = ld(out[LO_A]), ap = LDG(a_prev);
-                    const V far = sel(vgt(x, LDG(x_far)), x, LDG(x_far));
-                    const V back = vsub(far, x);
-                    st(G->x_far, far);
-                    st(G->rollback, sel(vgt(back, LDG(rollback)), back, LDG(rollback)));
-                    if (k > 1) {
-                        const V jm = vfinite(ap);
-                        const V j = vdiv(vsub(a, ap), dt);
-                        st(G->jerk2, sel(jm, vadd(LDG(jerk2), vmul(j, j)), LDG(jerk2)));
-                        st(G->n_jerk, sel(jm, vadd(LDG(n_jerk), one), LDG(n_jerk)));
-                    }
-                    st(G->a_prev, a);
-                }
-                { /* record_metrics: the integrals (trapezoids), the maxima, the finals */
-                    const V P2 = vadd(vmul(T, wf), vmul(T2, wr));
-                    const V cc[7] = {vabs(e), vadd(vabs(T), vabs(T2)), vabs(P2), sel(vgt(P2, zero), P2, zero),
-                                     sel(vlt(P2, zero), neg(P2), zero), P, Preg};
-                    const V rate = vadd(dT, dT2), e2 = vmul(e, e), dTs = vmul(rate, rate);
-                    const V amf = vabs(ld(out[LO_MUF])), amr = vabs(ld(out[LO_MUR]));
-                    const V aT = vabs(T), aT2 = vabs(T2);
-                    for (i = 0; i < 7; ++i) {
-                        st(G->integ[i], vadd(ld(G->integ[i]), vmul(hdt, vadd(ld(G->prev[i]), cc[i]))));
-                        st(G->prev[i], cc[i]);
-                    }
-                    st(G->e2, vadd(LDG(e2), vmul(hdt, vadd(LDG(prev_e2), e2))));
-                    st(G->dT2, vadd(LDG(dT2), vmul(hdt, vadd(LDG(prev_dT2), dTs))));
-                    st(G->prev_e2, e2);
-                    st(G->prev_dT2, dTs);
-                    MAXU(G->M[LM_ERR], cc[0]);
-                    MAXU(G->M[LM_SPEED_ERR], vabs(ev));
-                    MAXU(G->M[LM_MU_F], amf);
-                    MAXU(G->M[LM_MU_R], amr);
-                    MAXU(G->M[LM_CMU_F], amf); /* op_combined_mu on a straight road: |mu| */
-                    MAXU(G->M[LM_CMU_R], amr);
-                    MAXU(G->M[LM_TORQUE], aT);
-                    MAXU(G->M[LM_TORQUE], aT2);
-                    MAXU(G->M[LM_SLIP_F], vabs(ld(out[LO_SF])));
-                    MAXU(G->M[LM_SLIP_R], vabs(ld(out[LO_SR])));
-                    st(G->M[LM_FINAL_ERR], e);
-                    st(G->M[LM_FINAL_SPEED], v);
-                    { /* count_held (not the last tick): the driven tire past its peak slip or its usable friction */
-                        const V past = vgt(vabs(ld(out[LO_SF])), LDG(slip_peak));
-                        const V mr = LDG(margin_road);
-                        const V allowed = sel(vgt(mr, zero), vmul(vmul(mr, Df), mus), LDG(mu_usable_cfg));
-                        const V mu_above = vgt(amf, vmul(allowed, bc(1.0 + OP_MU_TOL)));
-                        st(G->n_above, vadd(LDG(n_above), sel(vor(mu_above, past), one, zero)));
-                        st(G->n_mu_above, vadd(LDG(n_mu_above), sel(mu_above, one, zero)));
-                        st(G->n_past_peak, vadd(LDG(n_past_peak), sel(past, one, zero)));
-                        st(G->n_sat, vadd(LDG(n_sat), sel(limited, one, zero)));
-                    }
-                }
-            }
-        }
+        const V I1 = vadd(I, vdiv(vmul(dt, excess), LDG(Tt)));
+        const V down = vand(vgt(I, zero), vlt(I1, I));
+        const V up = vandnot(down, vand(vlt(I, zero), vgt(I1, I)));
+        V In = sel(down, sel(vgt(I1, zero), I1, zero), I);
+        In = sel(up, sel(vlt(I1, zero), I1, zero), In);
+        I = sel(vor(hh, hl), In, I);
     }
+    {
+        const V a_c = vadd(vadd(ld(tv->ar), vmul(LDG(Kp), e)), I);
+        /* op_ctrl_net_force with a_c: F_ref's terms but the acceleration's */
+        const V Fp = vadd(vadd(vadd(neg(Fxr_k), Fa), vmul(vmul(m, LDG(g)), ld(tv->gs))), vmul(m, a_c));
+        const V F1 = sel(vgt(Fp, hi), hi, Fp);
+        const V F2 = sel(vlt(F1, lo), lo, F1);
+        st(G->pid_I, sel(ispid, I, I0));
+        st(G->pid_F, sel(ispid, vsub(Fp, F2), Fc));
+        *Fcmd = sel(ispid, F2, *Fcmd);
+        *sat = sel(ispid, vne(F2, Fp), *sat);
+        *Aeff = sel(ispid, a_c, *Aeff);
+        *Feff = sel(ispid, Fp, *Feff);
+    }
+}
+
+/* The stages of the paper's loop on every lane (op_loop_tick: the ideal sensor and estimator, the reference
+ * driver, FCTS (op_fcts_step) or FC (op_fc_step), the torque limit), then op_plant_run_hold's request and powertrain
+ * rates. */
+OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick_vals *tv)
+{
+    double (*const y)[NL] = G->y, (*const out)[NL] = tv->out;
+    const V zero = bc(0.0), one = bc(1.0);
+    const V v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]), T = ld(y[OP_T]);
+    const V Xr = ld(tv->xr), Vr = ld(tv->vr), Ar = ld(tv->ar), Gs = ld(tv->gs), Gc = ld(tv->gc);
+    const V mu_peak = vmul(ld(c->Df), ld(c->mus));
+    /* the truth the ideal sensor and estimator pass on (op_plant_run_truth, the front driven) */
+    const V Fxr_k = vadd(ld(out[LO_FXR]), vdiv(ld(out[LO_BR]), ld(c->r)));
+    const V Fzf_k = ld(out[LO_FZF]);
+    /* FCTS: the net force (op_ctrl_net_force), the capacity and its bounds (op_ctrl_bounds), the law */
+    const V m = LDG(m), r = LDG(r), mg = vmul(m, LDG(g));
+    const V ev_k = vsub(v, Vr);
+    const V Fz_static = vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))), vadd(LDG(lf), LDG(lr)));
+    const V dFz = sel(vne(LDG(fz_static), zero), Fz_static, Fzf_k);
+    const V F = vadd(vadd(vadd(neg(Fxr_k), ld(out[LO_FA])), vmul(mg, Gs)), vmul(m, Ar));
+    const V isfc = veq(LDG(law), bc(LAW_FC)), ispid = veq(LDG(law), bc(LAW_PID));
+    /* op_ctrl_capacity_mu; FC without its friction limit has no bound (NaN: op_ctrl_bounds's +-inf) */
+    const V mu = sel(vne(LDG(bounded), zero),
+                     sel(vand(vne(LDG(known), zero), vfinite(mu_peak)), vmul(LDG(mu_margin), mu_peak), LDG(mu_usable)),
+                     bc(NAN));
+    const V mu_fin = vfinite(mu), Fz_c = sel(vgt(dFz, zero), dFz, zero);
+    const V hi = sel(mu_fin, vmul(mu, Fz_c), bc(INFINITY));
+    const V lo = sel(mu_fin, vsub(neg(vmul(mu, Fz_c)), zero), bc(-INFINITY));
+    const V above = vgt(F, hi);
+    V sat = vor(above, vlt(F, lo));
+    const V up = vsub(hi, F), down = vsub(F, lo);
+    const V mk = sel(vlt(up, down), up, down);
+    const V pos = vne(LDG(pos), zero);
+    const V t1 = vtanh(sel(pos, vdiv(vsub(ld(y[OP_X]), Xr), LDG(e_scale)), vdiv(ev_k, LDG(e_scale))), fast);
+    const int any_pos = vbits(pos) & fast;
+    const V t2 = any_pos ? vtanh(vdiv(ev_k, LDG(edot_scale)), any_pos) : zero;
+    V Fcmd = vsub(F, vmul(mk, t1)); /* Eq. 29, stable sign */
+    V Aeff = Ar, Feff = F;          /* the acceleration and net force of the inverse dynamics */
+    if (any_pos) {                  /* Eq. 38 */
+        const V rr = LDG(r_ratio);
+        Fcmd = sel(pos, vsub(F, vmul(vdiv(mk, vadd(rr, one)), vadd(vmul(rr, t1), t2))), Fcmd);
+    }
+    Fcmd = sel(sat, sel(above, hi, lo), Fcmd);
+    if (vbits(isfc) & fast) { /* FC: Eqs 12 and 31 with fixed gains, held within the bound where it has one */
+        const V Fs = vsub(F, vmul(vmul(m, LDG(K)), t1));
+        V Ffc = Fs, sfc;
+        if (any_pos) Ffc = sel(pos, vsub(vsub(F, vmul(vmul(m, LDG(K1)), t1)), vmul(vmul(m, LDG(K2)), t2)), Fs);
+        sfc = vor(vgt(Ffc, hi), vlt(Ffc, lo));
+        Ffc = sel(sfc, sel(vgt(Ffc, hi), hi, lo), Ffc);
+        Fcmd = sel(isfc, Ffc, Fcmd);
+        sat = sel(isfc, sfc, sat);
+    }
+    if (vbits(ispid) & fast) /* the PID (op_pid_step): its acceleration a_c for a_ref, its net force all of F */
+        pid_fast(G, c, ispid, hi, lo, Fxr_k, ld(out[LO_FA]), tv, &Fcmd, &sat, &Aeff, &Feff);
+    {
+        /* the inverse dynamics (op_ctrl_apply, op_inverse_torque_c) */
+        const V a_cmd = vadd(Aeff, vdiv(vsub(Fcmd, Feff), m));
+        const V u = vdiv(vmul(r, wf), LDG(vroll));
+        const V sg = vdiv(u, vsqrt(vadd(one, vmul(u, u))));
+        const V Treq = vadd(vadd(vdiv(vmul(LDG(J), a_cmd), r), vmul(r, Fcmd)),
+                            vmul(vmul(vmul(vmul(r, LDG(froll)), dFz), Gc), sg));
+        /* the torque limit (op_torque_limit): derated over the last tenth below omega_max */
+        const V wmax = LDG(w_max), aw = vabs(wf), band = vmul(bc(0.1), wmax);
+        const V der = vgt(aw, vsub(wmax, band)), fwd = vgt(wf, zero);
+        const V fr0 = vdiv(vsub(wmax, aw), band), fr = sel(vlt(fr0, zero), zero, fr0);
+        const V hiT = sel(vand(der, fwd), vmul(LDG(T_max), fr), LDG(T_max));
+        const V loT = sel(vandnot(fwd, der), vmul(LDG(T_min), fr), LDG(T_min));
+        const V Tout = sel(vgt(Treq, hiT), hiT, sel(vlt(Treq, loT), loT, Treq));
+        const V P = vmul(T, wf);
+        /* what limited the command (op_loop_limited): the law, the actuator, the force past the road's peak */
+        const V lim = vor(vor(sat, vne(Tout, Treq)), vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf_k, zero), Fzf_k, zero))));
+        const V wn2 = ld(c->wn2), tz = ld(c->two_zw);
+        st(tv->T, Tout);
+        st(G->pid_T, sel(ispid, Treq, LDG(pid_T))); /* the request as the PID sent it */
+        st(tv->lim, sel(lim, one, zero));
+        st(tv->P, P);
+        st(tv->Preg, sel(vlt(P, zero), neg(P), zero));
+        /* op_plant_run_hold: the brake power with the tick's brakes (none change), the request held */
+        st(tv->Pb, vadd(vmul(ld(out[LO_BF]), wf), vmul(ld(out[LO_BR]), wr)));
+        st(G->f[OP_DT], vsub(vmul(wn2, vsub(Tout, T)), vmul(tz, ld(y[OP_DT]))));
+        st(G->f[OP_DT2], vsub(vmul(wn2, vsub(zero, ld(y[OP_T2]))), vmul(tz, ld(y[OP_DT2]))));
+    }
+}
+
+/* metrics_tick of every lane at tick k (not the first or the last): record_friction, record_driving,
+ * record_metrics, count_held. */
+OP_AVX2 static void metrics_fast(loop_lanes *G, const lane_consts *c, int32_t k, const tick_vals *tv)
+{
+    const double (*const y)[NL] = (const double(*)[NL])G->y, (*const out)[NL] = (const double(*)[NL])tv->out;
+    const V zero = bc(0.0), one = bc(1.0);
+    const V x = ld(y[OP_X]), v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]);
+    const V T = ld(y[OP_T]), T2 = ld(y[OP_T2]), Df = ld(c->Df), mus = ld(c->mus);
+    const V Vr = ld(tv->vr), nanr = vne(Vr, Vr), Pb = ld(tv->Pb);
+    const V ev = sel(nanr, zero, vsub(v, Vr));
+    const V e = sel(nanr, zero, sel(vne(LDG(cfg_pos), zero), vsub(x, ld(tv->xr)), vsub(v, Vr)));
+    const V dt = LDG(dt), hdt = vmul(bc(0.5), dt);
+    int i;
+    st(G->x_last, x);
+    st(G->E_brake, vadd(LDG(E_brake), vmul(hdt, vadd(LDG(P_left), Pb))));
+    st(G->P_left, Pb);
+    { /* record_friction: the road's lowest friction, a drop of it, the driven wheel's slip after it */
+        const V road_mu = vmul(Df, mus), prev = LDG(road_mu_prev);
+        const V drop = vand(vfinite(prev), vlt(road_mu, vmul(bc(0.8), prev)));
+        const V sf = vabs(ld(out[LO_SF]));
+        const V dropped = sel(drop, one, LDG(dropped));
+        V after = sel(drop, zero, LDG(slip_after));
+        st(G->road_mu_min, sel(vlt(road_mu, LDG(road_mu_min)), road_mu, LDG(road_mu_min)));
+        st(G->detected, sel(drop, zero, LDG(detected)));
+        st(G->k_drop, sel(drop, bc((double)k), LDG(k_drop)));
+        st(G->road_mu_prev, road_mu);
+        after = sel(vand(vne(dropped, zero), vgt(sf, after)), sf, after);
+        st(G->dropped, dropped);
+        st(G->slip_after, after);
+    }
+    { /* record_driving: the furthest point and the roll back from it; the jerk */
+        const V a = ld(out[LO_A]), ap = LDG(a_prev);
+        const V far = sel(vgt(x, LDG(x_far)), x, LDG(x_far));
+        const V back = vsub(far, x);
+        st(G->x_far, far);
+        st(G->rollback, sel(vgt(back, LDG(rollback)), back, LDG(rollback)));
+        if (k > 1) {
+            const V jm = vfinite(ap);
+            const V j = vdiv(vsub(a, ap), dt);
+            st(G->jerk2, sel(jm, vadd(LDG(jerk2), vmul(j, j)), LDG(jerk2)));
+            st(G->n_jerk, sel(jm, vadd(LDG(n_jerk), one), LDG(n_jerk)));
+        }
+        st(G->a_prev, a);
+    }
+    { /* record_metrics: the integrals (trapezoids), the maxima, the finals */
+        const V P2 = vadd(vmul(T, wf), vmul(T2, wr));
+        const V cc[7] = {vabs(e), vadd(vabs(T), vabs(T2)), vabs(P2), sel(vgt(P2, zero), P2, zero),
+                         sel(vlt(P2, zero), neg(P2), zero), ld(tv->P), ld(tv->Preg)};
+        const V rate = vadd(ld(y[OP_DT]), ld(y[OP_DT2])), e2 = vmul(e, e), dTs = vmul(rate, rate);
+        const V amf = vabs(ld(out[LO_MUF])), amr = vabs(ld(out[LO_MUR]));
+        for (i = 0; i < 7; ++i) {
+            st(G->integ[i], vadd(ld(G->integ[i]), vmul(hdt, vadd(ld(G->prev[i]), cc[i]))));
+            st(G->prev[i], cc[i]);
+        }
+        st(G->e2, vadd(LDG(e2), vmul(hdt, vadd(LDG(prev_e2), e2))));
+        st(G->dT2, vadd(LDG(dT2), vmul(hdt, vadd(LDG(prev_dT2), dTs))));
+        st(G->prev_e2, e2);
+        st(G->prev_dT2, dTs);
+        MAXU(G->M[LM_ERR], cc[0]);
+        MAXU(G->M[LM_SPEED_ERR], vabs(ev));
+        MAXU(G->M[LM_MU_F], amf);
+        MAXU(G->M[LM_MU_R], amr);
+        MAXU(G->M[LM_CMU_F], amf); /* op_combined_mu on a straight road: |mu| */
+        MAXU(G->M[LM_CMU_R], amr);
+        MAXU(G->M[LM_TORQUE], vabs(T));
+        MAXU(G->M[LM_TORQUE], vabs(T2));
+        MAXU(G->M[LM_SLIP_F], vabs(ld(out[LO_SF])));
+        MAXU(G->M[LM_SLIP_R], vabs(ld(out[LO_SR])));
+        st(G->M[LM_FINAL_ERR], e);
+        st(G->M[LM_FINAL_SPEED], v);
+    }
+    { /* count_held (not the last tick): the driven tire past its peak slip or its usable friction */
+        const V past = vgt(vabs(ld(out[LO_SF])), LDG(slip_peak));
+        const V mr = LDG(margin_road);
+        const V allowed = sel(vgt(mr, zero), vmul(vmul(mr, Df), mus), LDG(mu_usable_cfg));
+        const V mu_above = vgt(vabs(ld(out[LO_MUF])), vmul(allowed, bc(1.0 + OP_MU_TOL)));
+        st(G->n_above, vadd(LDG(n_above), sel(vor(mu_above, past), one, zero)));
+        st(G->n_mu_above, vadd(LDG(n_mu_above), sel(mu_above, one, zero)));
+        st(G->n_past_peak, vadd(LDG(n_past_peak), sel(past, one, zero)));
+        st(G->n_sat, vadd(LDG(n_sat), ld(tv->lim)));
+    }
+}
+
+/* One tick of the lanes in @p fast (bit l: lane l, each at tick k, not its first or last): op_sim_tick_env, then
+ * op_plant_run_eval and op_sim_tick_loop of the paper's loop (fast_ok) in lanes. Returns the lanes that stopped (their
+ * metrics out of the lanes, into their runs). */
+OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, lane_cache *lc)
+{
+    tick_vals tv;
+    const int stopped = eval_fast(sims, fast, k, G, lc, &tv);
+    int l;
+    fast &= ~stopped;
+    if (!fast) return stopped;
+    inputs_fast(sims, fast, k, G, &tv);
+    law_fast(G, &lc->c, fast, &tv);
+    metrics_fast(G, &lc->c, k, &tv);
     for (l = 0; l < NL; ++l) {
-        op_sim *s = &sims[l];
-        op_plant_run *p = &s->plant;
         if (!((fast >> l) & 1)) continue;
-        p->T_req_Nm = tmp[l];
-        for (i = 0; i < OP_NX; ++i) p->f[i] = f[i][l];
-        s->k_end = k;
+        sims[l].plant.T_req_Nm = tv.T[l];
+        sims[l].k_end = k;
     }
+    st(lc->c.T_req, ld(tv.T)); /* the request held over the step (the rest of the tick's constants as loaded) */
     return stopped;
+}
+
+/* op_plant_run_advance of the lanes in @p fast from the lanes' states (op_lanes_step, the tick's cache as
+ * tick_fast left it). */
+OP_AVX2 static void advance_fast(op_sim *sims, int fast, loop_lanes *G, const lane_cache *lc)
+{
+    lane_state ls[NL];
+    int l, l0 = 0;
+    while (!((fast >> l0) & 1)) ++l0;
+    for (l = 0; l < NL; ++l) {
+        const int live = (fast >> l) & 1;
+        op_plant_run *p = &sims[live ? l : l0].plant;
+        memset(&ls[l], 0, sizeof ls[l]);
+        ls[l].pr = p;
+        ls[l].done = !live; /* an empty lane: computed with lane l0's numbers, never read */
+        ls[l].h_base = p->dt_s / (op_real)p->substeps;
+        ls[l].total = ((int64_t)1 << OP_MAX_HALVINGS) * p->substeps;
+        ls[l].have_f = 1; /* f and J at the tick */
+        ls[l].jac_current = p->jac_age == 0;
+    }
+    op_lanes_step(ls, lc, G->y, (const double(*)[NL])G->f, (const double(*)[NL])G->jac, G->tol);
+    for (l = 0; l < NL; ++l) {
+        if (!((fast >> l) & 1)) continue;
+        sims[l].plant.last_steps = ls[l].taken;
+        ++sims[l].plant.k;
+        sims[l].acc.plant_steps += (op_real)ls[l].taken; /* op_sim_advance's */
+    }
 }
 #undef LDG
 #undef MAXU
@@ -452,9 +746,9 @@ void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, cons
             if (!all) fast = 0;
             for (l = 0; l < w; ++l)
                 if ((fast >> l) & 1) sync_in(&G, l, &gs[l]);
+            classes_in(&G, gs, fast);
             while (fast) {
-                int32_t k = 0, stopped, m = 0;
-                op_plant_run *group[OP_LANES];
+                int32_t k = 0, stopped;
                 for (l = 0; l < w; ++l) {
                     if (!((fast >> l) & 1)) continue;
                     k = gs[l].plant.k; /* the group's runs tick together: one k */
@@ -471,11 +765,7 @@ void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, cons
                     running[l] = 0;
                     --live;
                 }
-                for (l = 0; l < w; ++l)
-                    if ((fast >> l) & 1) group[m++] = &gs[l].plant;
-                if (m > 0) op_lanes_advance(group, m, simd, &lc);
-                for (l = 0; l < w; ++l)
-                    if ((fast >> l) & 1) gs[l].acc.plant_steps += (op_real)gs[l].plant.last_steps; /* op_sim_advance's */
+                if (fast) advance_fast(gs, fast, &G, &lc);
             }
         }
 #endif

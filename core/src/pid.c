@@ -20,10 +20,6 @@ void op_pid_reset(const op_pid_params *p, op_pid_state *s)
     s->F_cut_N = 0.0;
 }
 
-/* Torque tolerance of "a limit held the request": far above the rounding of the inverse dynamics
- * (1e-12 of a few thousand N m), far below any clip that matters [N m]. */
-#define PID_LIMIT_TOL_NM 1e-6
-
 void op_pid_step(const op_pid_params *p, op_pid_state *s, const op_ctrl_input *in, op_ctrl_output *out)
 {
     const op_ctrl_model *m = &p->model;
@@ -48,8 +44,8 @@ void op_pid_step(const op_pid_params *p, op_pid_state *s, const op_ctrl_input *i
     /* what held the last request, as an acceleration: the actuator's clip or a traction control's cut (the
      * torque applied against the PID's own request), and the friction limit's cut of its force */
     excess = (in->T_applied_Nm - s->T_prev_Nm) / mr - s->F_cut_N / m->m_kg;
-    held_hi = in->T_applied_Nm < s->T_prev_Nm - PID_LIMIT_TOL_NM || s->F_cut_N > 0.0;
-    held_lo = in->T_applied_Nm > s->T_prev_Nm + PID_LIMIT_TOL_NM || s->F_cut_N < 0.0;
+    held_hi = in->T_applied_Nm < s->T_prev_Nm - OP_PID_LIMIT_TOL_NM || s->F_cut_N > 0.0;
+    held_lo = in->T_applied_Nm > s->T_prev_Nm + OP_PID_LIMIT_TOL_NM || s->F_cut_N < 0.0;
     /* conditional integration: no error that pushes further into the limit that holds */
     if (!((held_hi && e > 0.0) || (held_lo && e < 0.0))) s->I_mps2 += in->dt_s * p->Ki_ps2 * e;
     if (held_hi || held_lo) {

@@ -345,6 +345,7 @@ def _source_files(fmi: int) -> list[tuple[Path, str]]:
     """(file, path inside sources/) of everything the FMU's binary is built from."""
     src = sources_dir()
     files = [(f, f"src/{f.name}") for f in sorted((src / "src").glob("*.c"))]
+    files += [(f, f"src/{f.name}") for f in sorted((src / "src").glob("*.h"))]  # the core's internal headers
     files += [(f, f"onepedal/{f.name}") for f in sorted((src / "include" / "onepedal").glob("*.h"))]
     files += [(src / "fmu" / n, n) for n in _FMU_FILES]
     files += [(h, h.name) for h in _fmi_headers(fmi)]

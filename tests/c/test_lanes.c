@@ -17,6 +17,8 @@ static const op_real a_s[] = {2, 2, 6, 6, 9, 9, 11, 11}, a_y[] = {0, 3, 3, 0, 0,
 static const op_real mu_s[] = {4, 4, 5, 5}, mu_y[] = {1, 0.3, 0.3, 1};
 static const op_real g_s[] = {7, 7, 8, 8}, g_y[] = {0, 0.10471975511965977, 0.10471975511965977, 0};
 static const op_real w_s[] = {0, 12}, w_y[] = {-3, 5};
+static const op_real gx_s[] = {60, 60, 75, 75}; /* the 6 deg grade over [60, 75) m: a signal by position */
+static const op_real mu2_s[] = {3, 3, 3.5, 3.5}; /* another ice patch, earlier */
 
 
 static op_profiles manoeuvre(void)
@@ -109,10 +111,12 @@ static void test_runs_in_lanes_are_the_scalar_runs(void)
            op_lanes_simd() ? "active" : "absent (scalar in every lane)");
 }
 
-/* The paper's loop in lanes (every run of a group ideal, reference, FCTS, torque limit): its stages and metrics in
- * lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute: the position
- * law, the static load, the known friction, the friction margin of the metrics, a torque the motor's speed derates,
- * a speed past the run's bound (a lane stops), a car rolling back, shorter runs (a lane leaves for its last tick while the others go on). */
+/* The paper's loop in lanes (every run of a group ideal, reference, FCTS or FC, torque limit): its stages and metrics
+ * in lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute: the position
+ * law, FC with and without its friction limit, the PID (its anti-windup at a limit, its cascade, its friction limit), the static load, the known friction, the friction margin of the
+ * metrics, a torque the motor's speed derates, a speed past the run's bound (a lane stops), a car rolling back, a
+ * hill by position, another road, another reference (the runs of the same profile share its evaluation, the others
+ * not), shorter runs (a lane leaves for its last tick while the others go on). */
 static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
 {
     static op_sim sims[N_RUNS];
@@ -154,6 +158,17 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
         CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK); /* the road's friction, known */
         cfg[i].mu_margin_road = 0.9;
     }
+    for (i = 13; i < N_RUNS; i += 3) { /* FC in lanes 13, 16 (position, its friction limit) and 18 (the known friction) */
+        CHECK(op_test_loop(&loops[i], &vp[i], "fc"));
+        if (i > 13) CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "friction_limit", 1.0) == OP_OK);
+    }
+    CHECK(op_loop_set(lp[16], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
+    cfg[16].mode = OP_MODE_POSITION;
+    CHECK(op_loop_set(lp[18], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK);
+    for (i = 10; i < N_RUNS; i += 7) CHECK(op_test_loop(&loops[i], &vp[i], "pid")); /* the PID in lanes 10 and 17 */
+    CHECK(op_loop_set(lp[17], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
+    CHECK(op_loop_set(lp[17], OP_ROLE_CONTROLLER, "friction_limit", 1.0) == OP_OK);
+    cfg[17].mode = OP_MODE_POSITION;
     cfg[5].jac_every = 1;
     cfg[6].tol_mps = 0.0;                                           /* fixed steps */
     cfg[7].substeps = 2;
@@ -164,8 +179,13 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
     x0[14 * OP_NX + OP_V] = 60.0;
     lp[14]->params[OP_ROLE_ACTUATOR].op_torque_limit.T_min_Nm = -20000.0;  /* braking hard from 60 m/s */
     cfg[15].v_max_mps = 17.0;                                       /* past it on the way: the run stops */
+    cfg[0].v_max_mps = 15.0;  /* the first lane of a group stops: the others' shared reference and environment go on */
+    cfg[8].v_max_mps = 17.0;
     vp[16].D_f = vp[16].D_r = 0.12;                                 /* ice: the step halves */
     x0[11 * OP_NX + OP_V] = -2.0;                                   /* rolling back at the start */
+    pr[4].grade_rad = op_test_signal(gx_s, g_y, 4, OP_BY_POSITION);  /* a hill where the car is, not when */
+    pr[5].mu_scale = op_test_signal(mu2_s, mu_y, 4, OP_BY_TIME);    /* its own road: no environment shared */
+    pr[6].ref.v0_mps = 10.0;                                        /* its own reference */
     for (g = 0; g < 6; ++g) {
         static const int sizes[6] = {1, 3, OP_LANES, OP_LANES + 1, 17, N_RUNS};
         n = sizes[g];
@@ -181,7 +201,9 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
                             lanes[i].metrics[j], scal.metrics[j]);
         }
     }
-    CHECK(lanes[15].status == OP_ERR_DIVERGED && lanes[15].k_end > 0 && lanes[15].k_end < N_TICKS); /* stopped on the way */
+    for (i = 0; i < N_RUNS; i += 8) /* stopped on the way, the first lane of each group of eight too */
+        CHECK(lanes[i == 16 ? 15 : i].status == OP_ERR_DIVERGED && lanes[i == 16 ? 15 : i].k_end > 0 &&
+              lanes[i == 16 ? 15 : i].k_end < N_TICKS);
     CHECK(lanes[16].metrics[OP_M_plant_steps] > (op_real)N_TICKS);
     CHECK(lanes[10].metrics[OP_M_time_saturated] > 0.0);
     CHECK(lanes[3].metrics[OP_M_time_saturated] > 0.0 || lanes[3].metrics[OP_M_time_above_mu_usable] >= 0.0);

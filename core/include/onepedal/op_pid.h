@@ -51,6 +51,10 @@ typedef struct {
     op_ctrl_capacity_state cap; /**< the friction limit's slip feedback memory */
 } op_pid_state;
 
+/** Torque tolerance of "a limit held the request": far above the rounding of the inverse dynamics (1e-12 of a few
+ *  thousand N m), far below any clip that matters [N m]. */
+#define OP_PID_LIMIT_TOL_NM 1e-6
+
 extern const op_stage op_pid_stage;
 
 void op_pid_reset(const op_pid_params *p, op_pid_state *s);
