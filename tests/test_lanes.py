@@ -46,3 +46,29 @@ def test_a_batch_in_lanes_is_the_scalar_batch_and_each_single_run(name):
 
 def test_the_cpu_is_named_and_the_lanes_are_eight():
     assert _core.LANES == 8 and isinstance(_core.lanes_simd(), bool)
+
+
+# The laws and options the loop in lanes takes (core/src/lanes_loop.c: FCTS, FC, the PID and pid-tc, their friction
+# bounds, the position laws, other ticks): a batch of nine is each single run, bit for bit.
+LOOP_CASES = [
+    ("paper-speed", "fc", {}),
+    ("paper-speed", "pid", {}),
+    ("paper-position", "fc", {"controller.friction_limit": "capacity"}),
+    ("paper-position", "pid", {"controller.friction_limit": "capacity"}),
+    ("paper-speed-wind", "fcts", {"controller.mu_source": "known"}),
+    ("friction-step", "fcts", {"controller.sample_time": 0.001, "sim.t_end": 20.0}),
+    ("cycle-udds", "pid", {"controller.sample_time": 0.02}),
+    ("wind-gusts", "fcts", {"controller.fz_source": "static"}),
+    ("friction-step", "pid-tc", {}),
+    ("paper-speed-highmu", "pid-tc", {"controller.friction_limit": "capacity"}),
+]
+
+
+@pytest.mark.parametrize("name,controller,over", LOOP_CASES)
+def test_the_loops_in_lanes_are_the_single_runs(name, controller, over):
+    b = onepedal.simulate_batch(name, {"vehicle.mass": MASSES}, controller=controller, overrides=over, workers=1)
+    for i in range(len(MASSES)):
+        r = onepedal.simulate(name, controller=controller, overrides={**over, "vehicle.mass": MASSES[i]}, trace=False)
+        assert b.status[i] == r.status
+        for k, v in r.metrics.items():
+            assert _same(b.metrics[k][i], v), (name, controller, i, k, b.metrics[k][i], v)

@@ -26,25 +26,6 @@ OP_AVX2 static inline V smooth_sign(V u, V *du)
     return vmul(u, q);
 }
 
-/* op_tire_slip_i */
-OP_AVX2 static inline V slip(V vrw, V v, V eps, V *ds_dvrw, V *ds_dv)
-{
-    const V a2 = vmul(vrw, vrw), b2 = vmul(v, v);
-    const V larger = vge(a2, b2);
-    const V den = vsqrt(vadd(sel(larger, a2, b2), vmul(eps, eps)));
-    const V inv = vdiv(bc(1.0), den);
-    const V s = vmul(vsub(vrw, v), inv);
-    if (ds_dvrw) {
-        const V t = vmul(vmul(vmul(s, vrw), inv), inv);
-        *ds_dvrw = vsub(inv, sel(larger, t, bc(0.0)));
-        {
-            const V t2 = vmul(vmul(vmul(s, v), inv), inv);
-            *ds_dv = vsub(neg(inv), sel(larger, bc(0.0), t2));
-        }
-    }
-    return s;
-}
-
 /* op_tire_mu_i with C = 1.5 (op_sin_c_atan's closed form); *ok clears a lane whose argument is beyond the closed
  * form's range (|B slip| > 1e150, or not a number): the scalar right-hand side takes it */
 OP_AVX2 static inline V mu15(V B, V D, V mus, V sl, V *dmu, V *ok)
@@ -78,8 +59,8 @@ OP_AVX2 void op_lanes_deriv(const lane_consts *c, const double y[OP_NX][NL], dou
     const V v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]);
     V ok = veq(one, one); /* all set */
     V dsf_dvrw = zero, dsf_dv = zero, dsr_dvrw = zero, dsr_dv = zero, dmuf = zero, dmur = zero;
-    const V sf = slip(vmul(r, wf), v, eps, jac ? &dsf_dvrw : 0, &dsf_dv);
-    const V sr = slip(vmul(r, wr), v, eps, jac ? &dsr_dvrw : 0, &dsr_dv);
+    const V sf = vslip(vmul(r, wf), v, eps, jac ? &dsf_dvrw : 0, &dsf_dv);
+    const V sr = vslip(vmul(r, wr), v, eps, jac ? &dsr_dvrw : 0, &dsr_dv);
     const V muf = mu15(ld(c->Bf), ld(c->Df), ld(c->mus), sf, jac ? &dmuf : 0, &ok);
     const V mur = mu15(ld(c->Br), ld(c->Dr), ld(c->mus), sr, jac ? &dmur : 0, &ok);
     const V va = vadd(v, ld(c->wind));
@@ -202,6 +183,10 @@ static void load_lane_const(lane_consts *c, int l, const op_plant_run *pr)
     c->mglr[l] = pm->mglr; c->mglf[l] = pm->mglf; c->mg[l] = pm->mg; c->kroll_f[l] = vp->r_w_m * vp->f_roll;
     c->inv_vroll[l] = pm->inv_vroll; c->inv_vbrake[l] = pm->inv_vbrake;
     c->drive_f[l] = pm->drive_f; c->drive_r[l] = pm->drive_r; c->wn2[l] = pm->wn2; c->two_zw[l] = pm->two_zw;
+    {
+        int i;
+        for (i = 0; i < 6; ++i) c->E0[i][l] = pm->pt_exact[0][i];
+    }
 }
 
 /* One lane's environment and held requests for the tick into lane l of c. */
@@ -254,7 +239,7 @@ OP_AVX2 static void inv3_lanes(const V a[9], V o[9])
 
 /* ros2_step of plant.c on every lane: from y, f, jac (each [OP_NX][NL] / [9][NL]) with the lane's h, E and tol, the
  * new state yn and the error norm err; a lane the vector right-hand side does not cover takes op_plant_deriv */
-OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[NL], const double *const E[NL],
+OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[NL], const double Ed[6][NL],
                                const double tol_[NL], const double y[OP_NX][NL], const double f[OP_NX][NL],
                                const double jac[9][NL], double yn[OP_NX][NL], double err_[NL])
 {
@@ -264,7 +249,7 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
     const V ft_f = vmul(ld(c->drive_f), ft);
     const V ft_r = vadd(vmul(ld(c->drive_r), ft), vmul(ld(y[OP_DT2]), inv_J));
     V wm[9], mi[9], k1[4], k2[4];
-    double Ed[6][NL], y1[OP_NX][NL], f2[OP_NX][NL], ok[NL];
+    double y1[OP_NX][NL], f2[OP_NX][NL], ok[NL];
     int i, l;
     for (i = 0; i < 9; ++i) wm[i] = vmul(neg(gh), ld(jac[i]));
     wm[0] = vadd(wm[0], bc(1.0));
@@ -280,8 +265,6 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
         k1[3] = vadd(vadd(vmul(mi[6], b0), vmul(mi[7], b1)), vmul(mi[8], b2));
         k1[0] = vadd(ld(f[OP_X]), vmul(gh, k1[1]));
     }
-    for (i = 0; i < 6; ++i)
-        for (l = 0; l < NL; ++l) Ed[i][l] = E[l][i];
     {
         const V E0 = ld(Ed[0]), E1 = ld(Ed[1]), E2 = ld(Ed[2]), E3 = ld(Ed[3]), E4 = ld(Ed[4]), E5 = ld(Ed[5]);
         const V Tq = ld(c->T_req), Tq2 = ld(c->T_req2);
@@ -345,33 +328,50 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                            const double jac0[9][NL], const double tol[NL])
 {
     const lane_consts *const c = &lc->c;
-    double f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], err[NL];
-    const double *E[NL];
+    double f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], err[NL], Ed[6][NL], acc[NL];
     const int64_t unit_per_base = (int64_t)1 << OP_MAX_HALVINGS;
     int l, i, active = 0;
-    memcpy(f, f0, sizeof f); /* the step's own f and J, as op_plant_step_w's (the runner's stay as they were) */
-    memcpy(jac, jac0, sizeof jac);
+    /* the step's own f and J, as op_plant_step_w's (the runner's stay as they were): the runner's until a lane needs
+     * its own (a second step in the tick, a refreshed Jacobian), copied then */
+    const double(*fy)[NL] = f0, (*jy)[NL] = jac0;
+    int own = 0;
+#define OWN()                                 \
+    do {                                      \
+        if (!own) {                           \
+            memcpy(f, f0, sizeof f);          \
+            memcpy(jac, jac0, sizeof jac);    \
+            fy = (const double(*)[NL])f;      \
+            jy = (const double(*)[NL])jac;    \
+            own = 1;                          \
+        }                                     \
+    } while (0)
     for (l = 0; l < NL; ++l) active += !ls[l].done;
     while (active > 0) {
+        int all0 = 1; /* every lane at the base step: the powertrain's table and step of the cache */
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
-            if (s->done) { h[l] = 0.0; E[l] = ls[0].pr->pm.pt_exact[0]; continue; }
+            if (s->done) { h[l] = 0.0; continue; }
             if (!s->have_f) {
                 /* a new step inside the tick: f and J at the lane's state */
                 op_real yl[OP_NX], fl[OP_NX], jl[9];
                 for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
                 op_plant_deriv(&s->pr->pm, &s->pr->env, yl, s->pr->T_req_Nm, fl, 0, jl);
+                OWN();
                 for (i = 0; i < OP_NX; ++i) f[i][l] = fl[i];
                 for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
                 s->have_f = 1;
             }
             h[l] = s->pr->pm.h_lvl[s->lvl];
-            E[l] = s->pr->pm.pt_exact[s->lvl];
+            all0 &= s->lvl == 0;
         }
-        ros2_lanes(c, ls, h, E, tol, (const double(*)[NL])y, (const double(*)[NL])f, (const double(*)[NL])jac, yn, err);
+        if (!all0)
+            for (l = 0; l < NL; ++l)
+                for (i = 0; i < 6; ++i) Ed[i][l] = ls[l].pr->pm.pt_exact[ls[l].done ? 0 : ls[l].lvl][i];
+        ros2_lanes(c, ls, h, all0 ? c->E0 : (const double(*)[NL])Ed, tol, (const double(*)[NL])y, fy, jy, yn, err);
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             int64_t hu;
+            acc[l] = 0.0;
             if (s->done) continue;
             hu = unit_per_base >> s->lvl;
             ++s->iter; /* the scalar loop's ++iter, every attempt */
@@ -381,6 +381,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                     op_real yl[OP_NX], dummy[OP_NX], jl[9];
                     for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
                     op_plant_deriv(&s->pr->pm, &s->pr->env, yl, s->pr->T_req_Nm, dummy, 0, jl);
+                    OWN();
                     for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
                     s->jac_current = 1;
                     continue;
@@ -388,7 +389,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                 ++s->lvl;
                 continue;
             }
-            for (i = 0; i < OP_NX; ++i) y[i][l] = yn[i][l];
+            acc[l] = 1.0; /* accepted: y = yn below */
             s->have_f = 0;
             s->tu += hu;
             ++s->taken;
@@ -398,8 +399,14 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                 --active;
             }
         }
+        {
+            const V am = vne(ld(acc), bc(0.0));
+            for (i = 0; i < OP_NX; ++i) st(y[i], sel(am, ld(yn[i]), ld(y[i])));
+        }
     }
 }
+
+#undef OWN
 
 /* op_lanes_step on the plants of ls (n of them, lanes 0 to n - 1): their states gathered into the lanes and back */
 OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)

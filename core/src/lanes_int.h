@@ -12,6 +12,7 @@ typedef struct {
     double Bf[NL], Df[NL], Br[NL], Dr[NL], mus[NL], wind[NL], ka[NL], h_a[NL], mhg[NL], mglr[NL], mglf[NL], mg[NL];
     double kroll_f[NL], inv_vroll[NL], inv_vbrake[NL], Tbf[NL], Tbr[NL], drive_f[NL], drive_r[NL], wn2[NL], two_zw[NL];
     double T_req[NL], T_req2[NL];
+    double E0[6][NL]; /* the powertrain's exact update over the base step (pt_exact[0]) */
 } lane_consts;
 
 /* op_plant_out's members deriv_lanes fills (a straight road: no lateral force) */

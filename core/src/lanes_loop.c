@@ -24,6 +24,7 @@ static void tick_generic(op_sim *sims, int32_t w, int32_t running[], int32_t *li
         evals[ne] = &sims[l].plant;
         who[ne++] = l;
     }
+    if (ne == 0) return;
     op_lanes_eval(evals, ne, simd, est, lc); /* the plants at the tick, side by side */
     for (e = 0; e < ne; ++e) {
         op_sim *s = &sims[who[e]];
@@ -59,6 +60,8 @@ typedef struct {
     double law[NL], K[NL], K1[NL], K2[NL], bounded[NL]; /* LAW_*; FC's gains; a friction bound (FC's, PID's limit) */
     double Kp[NL], Ki[NL], Tt[NL], Kx[NL];             /* the PID's gains */
     double pid_I[NL], pid_T[NL], pid_F[NL];            /* the PID's integral, last request, friction cut */
+    double tc_target[NL], tc_Kp[NL], tc_Ki[NL], tc_lead[NL], tc_tau[NL], tc_eps[NL]; /* pid-tc's traction control */
+    double tc_lim[NL], tc_eprev[NL], tc_sprev[NL], tc_rate[NL]; /* its limit, excess, |slip| and its rate */
     double T_max[NL], T_min[NL], w_max[NL];
     double dt[NL], cfg_pos[NL], margin_road[NL], mu_usable_cfg[NL], slip_peak[NL], v_max[NL], wheel_max[NL];
     double prev[7][NL], integ[7][NL], prev_e2[NL], prev_dT2[NL], e2[NL], dT2[NL];
@@ -78,13 +81,13 @@ typedef struct {
 } loop_lanes;
 
 /* The laws in lanes. */
-enum { LAW_FCTS = 0, LAW_FC = 1, LAW_PID = 2 };
+enum { LAW_FCTS = 0, LAW_FC = 1, LAW_PID = 2, LAW_PID_TC = 3 };
 
 /* The controller's capacity a lane covers: no slip feedback, a constant or known friction. */
 static int cap_ok(const op_ctrl_capacity *c) { return c->slip_feedback == 0 && (c->mu_source == 0 || c->mu_source == 1); }
 
 /* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing and
- * estimation, the reference on a straight road, FCTS, FC or the PID (their friction limits too) without slip
+ * estimation, the reference on a straight road, FCTS, FC, the PID or pid-tc (their friction limits too) without slip
  * feedback with a constant or known friction, the torque limit of a front-driven car), no pedal. */
 static int32_t fast_ok(const op_sim *s)
 {
@@ -100,8 +103,9 @@ static int32_t fast_ok(const op_sim *s)
     } else if (ctrl == &op_fc_stage) {
         const op_fc_params *fc = &L->params[OP_ROLE_CONTROLLER].op_fc;
         if (fc->friction_limit && !cap_ok(&fc->cap)) return 0;
-    } else if (ctrl == &op_pid_stage) {
-        const op_pid_params *pp = &L->params[OP_ROLE_CONTROLLER].op_pid;
+    } else if (ctrl == &op_pid_stage || ctrl == &op_pid_tc_stage) {
+        const op_pid_params *pp = ctrl == &op_pid_stage ? &L->params[OP_ROLE_CONTROLLER].op_pid
+                                                       : &L->params[OP_ROLE_CONTROLLER].op_pid_tc.pid;
         if (pp->friction_limit && !cap_ok(&pp->cap)) return 0;
     } else {
         return 0;
@@ -118,18 +122,23 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
 {
     const op_stage_params *cp = &s->loop->params[OP_ROLE_CONTROLLER];
     const op_stage *ctrl = s->loop->stage[OP_ROLE_CONTROLLER];
-    const int law = ctrl == &op_fc_stage ? LAW_FC : ctrl == &op_pid_stage ? LAW_PID : LAW_FCTS;
-    const int fc = law == LAW_FC, pid = law == LAW_PID;
-    const op_ctrl_model *md = fc ? &cp->op_fc.model : pid ? &cp->op_pid.model : &cp->op_fcts.model;
-    const op_ctrl_capacity *cap = fc ? &cp->op_fc.cap : pid ? &cp->op_pid.cap : &cp->op_fcts.cap;
-    const op_pid_state *ps = (const op_pid_state *)op_loop_state(s->loop, OP_ROLE_CONTROLLER);
+    const int law = ctrl == &op_fc_stage    ? LAW_FC
+                    : ctrl == &op_pid_stage ? LAW_PID
+                    : ctrl == &op_pid_tc_stage ? LAW_PID_TC : LAW_FCTS;
+    const int fc = law == LAW_FC, pid = law == LAW_PID || law == LAW_PID_TC, tc = law == LAW_PID_TC;
+    const op_pid_params *pp = tc ? &cp->op_pid_tc.pid : &cp->op_pid;
+    const op_ctrl_model *md = fc ? &cp->op_fc.model : pid ? &pp->model : &cp->op_fcts.model;
+    const op_ctrl_capacity *cap = fc ? &cp->op_fc.cap : pid ? &pp->cap : &cp->op_fcts.cap;
+    const void *cs = op_loop_state(s->loop, OP_ROLE_CONTROLLER);
+    const op_pid_state *ps = tc ? &((const op_pid_tc_state *)cs)->pid : (const op_pid_state *)cs;
+    const op_pid_tc_state *ts = (const op_pid_tc_state *)cs;
     const op_torque_limit_params *tp = &s->loop->params[OP_ROLE_ACTUATOR].op_torque_limit;
     const op_metrics_acc *a = &s->acc;
     int i;
     G->m[l] = md->m_kg; G->g[l] = md->g_mps2; G->r[l] = md->r_w_m; G->J[l] = md->J_w_kgm2;
     G->froll[l] = md->f_roll; G->vroll[l] = md->v_roll_eps_mps; G->lf[l] = md->lf_m;
     G->lr[l] = md->lr_m; G->hcg[l] = md->h_cg_m; G->fz_static[l] = md->fz_source == OP_FZ_STATIC;
-    G->pos[l] = (fc ? cp->op_fc.mode : pid ? cp->op_pid.mode : cp->op_fcts.mode) != OP_MODE_SPEED;
+    G->pos[l] = (fc ? cp->op_fc.mode : pid ? pp->mode : cp->op_fcts.mode) != OP_MODE_SPEED;
     G->e_scale[l] = fc ? cp->op_fc.e_scale : pid ? 1.0 : cp->op_fcts.e_scale;
     G->edot_scale[l] = fc ? cp->op_fc.edot_scale_mps : pid ? 1.0 : cp->op_fcts.edot_scale_mps;
     G->r_ratio[l] = fc || pid ? 1.0 : cp->op_fcts.r_ratio;
@@ -137,9 +146,20 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     G->law[l] = law;
     G->K[l] = fc ? cp->op_fc.K_mps2 : 0.0; G->K1[l] = fc ? cp->op_fc.K1_mps2 : 0.0;
     G->K2[l] = fc ? cp->op_fc.K2_mps2 : 0.0;
-    G->bounded[l] = fc ? cp->op_fc.friction_limit : pid ? cp->op_pid.friction_limit : 1;
-    G->Kp[l] = pid ? cp->op_pid.Kp_ps : 0.0; G->Ki[l] = pid ? cp->op_pid.Ki_ps2 : 0.0;
-    G->Tt[l] = pid ? cp->op_pid.Tt_s : 1.0; G->Kx[l] = pid ? cp->op_pid.Kx_ps : 0.0;
+    G->bounded[l] = fc ? cp->op_fc.friction_limit : pid ? pp->friction_limit : 1;
+    G->Kp[l] = pid ? pp->Kp_ps : 0.0; G->Ki[l] = pid ? pp->Ki_ps2 : 0.0;
+    G->Tt[l] = pid ? pp->Tt_s : 1.0; G->Kx[l] = pid ? pp->Kx_ps : 0.0;
+    if (tc) {
+        const op_pid_tc_params *tp2 = &cp->op_pid_tc;
+        G->tc_target[l] = tp2->slip_target; G->tc_Kp[l] = tp2->Kp_slip_Nm; G->tc_Ki[l] = tp2->Ki_slip_Nmps;
+        G->tc_lead[l] = tp2->lead_s; G->tc_tau[l] = tp2->tc_slip_rate_tau_s; G->tc_eps[l] = tp2->tc_v_slip_eps_mps;
+        G->tc_lim[l] = ts->T_lim_Nm; G->tc_eprev[l] = ts->excess_prev; G->tc_sprev[l] = ts->slip_prev;
+        G->tc_rate[l] = ts->slip_rate;
+    } else {
+        G->tc_target[l] = G->tc_Kp[l] = G->tc_Ki[l] = G->tc_lead[l] = 0.0;
+        G->tc_tau[l] = G->tc_eps[l] = 1.0;
+        G->tc_lim[l] = G->tc_eprev[l] = G->tc_sprev[l] = G->tc_rate[l] = 0.0;
+    }
     G->pid_I[l] = pid ? ps->I_mps2 : 0.0; G->pid_T[l] = pid ? ps->T_prev_Nm : 0.0; G->pid_F[l] = pid ? ps->F_cut_N : 0.0;
     G->T_max[l] = tp->T_max_Nm; G->T_min[l] = tp->T_min_Nm; G->w_max[l] = tp->omega_max_radps;
     G->dt[l] = s->cfg->dt_s; G->cfg_pos[l] = s->cfg->mode != OP_MODE_SPEED; G->margin_road[l] = s->cfg->mu_margin_road;
@@ -234,11 +254,19 @@ static void sync_out(const loop_lanes *G, int l, op_sim *s)
         s->cur.mu = c->mu;
     }
     s->rs = G->cls_rs[G->ref_cls[l]];
-    if (s->loop->stage[OP_ROLE_CONTROLLER] == &op_pid_stage) { /* the PID's memory */
-        op_pid_state *ps = (op_pid_state *)op_loop_state(s->loop, OP_ROLE_CONTROLLER);
+    if (G->law[l] == LAW_PID || G->law[l] == LAW_PID_TC) { /* the PID's memory, its traction control's */
+        void *cs = op_loop_state(s->loop, OP_ROLE_CONTROLLER);
+        op_pid_state *ps = G->law[l] == LAW_PID_TC ? &((op_pid_tc_state *)cs)->pid : (op_pid_state *)cs;
         ps->I_mps2 = G->pid_I[l];
         ps->T_prev_Nm = G->pid_T[l];
         ps->F_cut_N = G->pid_F[l];
+        if (G->law[l] == LAW_PID_TC) {
+            op_pid_tc_state *ts = (op_pid_tc_state *)cs;
+            ts->T_lim_Nm = G->tc_lim[l];
+            ts->excess_prev = G->tc_eprev[l];
+            ts->slip_prev = G->tc_sprev[l];
+            ts->slip_rate = G->tc_rate[l];
+        }
     }
     for (i = 0; i < 7; ++i) {
         a->prev[i] = G->prev[i][l];
@@ -434,8 +462,9 @@ static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_v
         {
             const op_stage *ctrl = sims[l].loop->stage[OP_ROLE_CONTROLLER];
             void *cs = op_loop_state(sims[l].loop, OP_ROLE_CONTROLLER);
-            gr = ctrl == &op_fc_stage ? &((op_fc_state *)cs)->grade
-                 : ctrl == &op_pid_stage ? &((op_pid_state *)cs)->grade : &((op_fcts_state *)cs)->grade;
+            gr = ctrl == &op_fc_stage       ? &((op_fc_state *)cs)->grade
+                 : ctrl == &op_pid_stage    ? &((op_pid_state *)cs)->grade
+                 : ctrl == &op_pid_tc_stage ? &((op_pid_tc_state *)cs)->pid.grade : &((op_fcts_state *)cs)->grade;
         }
         op_grade_cache_update(gr, sims[l].plant.env.grade_rad);
         tv->gs[l] = gr->sin_grade;
@@ -485,6 +514,32 @@ OP_AVX2 static void pid_fast(loop_lanes *G, const lane_consts *c, V ispid, V hi,
     }
 }
 
+/* pid-tc's traction control (its step after op_pid_step) on the lanes in @p istc: a PI on the slip beyond its target
+ * cuts the PID's request T; the others' T as it was. */
+OP_AVX2 static V tc_fast(loop_lanes *G, V istc, V T, V *sat)
+{
+    const V zero = bc(0.0), one = bc(1.0), dt = LDG(dt), tau = LDG(tc_tau);
+    const V sl = vslip(vmul(LDG(r), ld(G->y[OP_WF])), ld(G->y[OP_V]), LDG(tc_eps), 0, 0);
+    const V as = vabs(sl), sp = LDG(tc_sprev), r0 = LDG(tc_rate);
+    const V a = sel(vge(dt, tau), one, vdiv(dt, tau)); /* op_ctrl_rate_filter */
+    const V rate = sel(vfinite(sp), vadd(r0, vmul(a, vsub(vdiv(vsub(as, sp), dt), r0))), zero);
+    const V aT = vabs(T);
+    const V ahead = vadd(as, vmul(LDG(tc_lead), sel(vgt(rate, zero), rate, zero)));
+    const V excess = vsub(sel(vgt(vmul(T, sl), zero), ahead, zero), LDG(tc_target));
+    const V ep = sel(vgt(excess, zero), excess, zero);
+    V lim = vsub(vsub(LDG(tc_lim), vmul(vmul(LDG(tc_Ki), excess), dt)), vmul(LDG(tc_Kp), vsub(ep, LDG(tc_eprev))));
+    V cut;
+    lim = sel(vgt(lim, aT), aT, lim);
+    lim = sel(vlt(lim, zero), zero, lim);
+    cut = vand(istc, vlt(lim, aT));
+    st(G->tc_rate, sel(istc, rate, r0));
+    st(G->tc_sprev, sel(istc, as, sp));
+    st(G->tc_lim, sel(istc, lim, LDG(tc_lim)));
+    st(G->tc_eprev, sel(istc, ep, LDG(tc_eprev)));
+    *sat = vor(*sat, cut);
+    return sel(cut, sel(vgt(T, zero), lim, neg(lim)), T);
+}
+
 /* The stages of the paper's loop on every lane (op_loop_tick: the ideal sensor and estimator, the reference
  * driver, FCTS (op_fcts_step) or FC (op_fc_step), the torque limit), then op_plant_run_hold's request and powertrain
  * rates. */
@@ -504,7 +559,8 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V Fz_static = vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))), vadd(LDG(lf), LDG(lr)));
     const V dFz = sel(vne(LDG(fz_static), zero), Fz_static, Fzf_k);
     const V F = vadd(vadd(vadd(neg(Fxr_k), ld(out[LO_FA])), vmul(mg, Gs)), vmul(m, Ar));
-    const V isfc = veq(LDG(law), bc(LAW_FC)), ispid = veq(LDG(law), bc(LAW_PID));
+    const V isfc = veq(LDG(law), bc(LAW_FC));
+    const V ispid = vor(veq(LDG(law), bc(LAW_PID)), veq(LDG(law), bc(LAW_PID_TC)));
     /* op_ctrl_capacity_mu; FC without its friction limit has no bound (NaN: op_ctrl_bounds's +-inf) */
     const V mu = sel(vne(LDG(bounded), zero),
                      sel(vand(vne(LDG(known), zero), vfinite(mu_peak)), vmul(LDG(mu_margin), mu_peak), LDG(mu_usable)),
@@ -543,8 +599,10 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
         const V a_cmd = vadd(Aeff, vdiv(vsub(Fcmd, Feff), m));
         const V u = vdiv(vmul(r, wf), LDG(vroll));
         const V sg = vdiv(u, vsqrt(vadd(one, vmul(u, u))));
-        const V Treq = vadd(vadd(vdiv(vmul(LDG(J), a_cmd), r), vmul(r, Fcmd)),
+        const V Tpid = vadd(vadd(vdiv(vmul(LDG(J), a_cmd), r), vmul(r, Fcmd)),
                             vmul(vmul(vmul(vmul(r, LDG(froll)), dFz), Gc), sg));
+        const V istc = veq(LDG(law), bc(LAW_PID_TC));
+        const V Treq = vbits(istc) & fast ? tc_fast(G, istc, Tpid, &sat) : Tpid;
         /* the torque limit (op_torque_limit): derated over the last tenth below omega_max */
         const V wmax = LDG(w_max), aw = vabs(wf), band = vmul(bc(0.1), wmax);
         const V der = vgt(aw, vsub(wmax, band)), fwd = vgt(wf, zero);
@@ -557,7 +615,7 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
         const V lim = vor(vor(sat, vne(Tout, Treq)), vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf_k, zero), Fzf_k, zero))));
         const V wn2 = ld(c->wn2), tz = ld(c->two_zw);
         st(tv->T, Tout);
-        st(G->pid_T, sel(ispid, Treq, LDG(pid_T))); /* the request as the PID sent it */
+        st(G->pid_T, sel(ispid, Tpid, LDG(pid_T))); /* the request as the PID sent it */
         st(tv->lim, sel(lim, one, zero));
         st(tv->P, P);
         st(tv->Preg, sel(vlt(P, zero), neg(P), zero));

@@ -113,5 +113,25 @@ OP_AVX2 static inline V vandnot(V m, V x)
 OP_AVX2 static inline V vfinite(V x) { return vle(vabs(x), bc(1.7976931348623157e308)); }
 /* the lanes' bits of a mask, lane l at bit l */
 OP_AVX2 static inline int vbits(V m) { return _mm256_movemask_pd(m.a) | (_mm256_movemask_pd(m.b) << 4); }
+
+/* op_tire_slip_i */
+OP_AVX2 static inline V vslip(V vrw, V v, V eps, V *ds_dvrw, V *ds_dv)
+{
+    const V a2 = vmul(vrw, vrw), b2 = vmul(v, v);
+    const V larger = vge(a2, b2);
+    const V den = vsqrt(vadd(sel(larger, a2, b2), vmul(eps, eps)));
+    const V inv = vdiv(bc(1.0), den);
+    const V s = vmul(vsub(vrw, v), inv);
+    if (ds_dvrw) {
+        const V t = vmul(vmul(vmul(s, vrw), inv), inv);
+        *ds_dvrw = vsub(inv, sel(larger, t, bc(0.0)));
+        {
+            const V t2 = vmul(vmul(vmul(s, v), inv), inv);
+            *ds_dv = vsub(neg(inv), sel(larger, bc(0.0), t2));
+        }
+    }
+    return s;
+}
+
 #endif /* OP_HAVE_AVX2_KERNEL */
 #endif

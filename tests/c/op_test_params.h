@@ -102,11 +102,12 @@ static inline int op_test_loop(op_loop *L, const op_vehicle_params *vp, const ch
                            "v_roll_eps_mps", "g_mps2", "lf_m", "lr_m", "h_cg_m",
                            "mu_source", "mu_margin", "mu_conf_min", "mu_fallback", "slip_feedback", "slip_start", "release_slip", "slip_lead_s",
                            "slip_rate_tau_s", "slip_recovery_s", "B_model", "C_model", "v_slip_eps_mps", "friction_limit",
-                           "lateral", "Kp_ps", "Ki_ps2", "Tt_s", "Kx_ps"};
+                           "lateral", "Kp_ps", "Ki_ps2", "Tt_s", "Kx_ps", "slip_target", "Kp_slip_Nm",
+                           "Ki_slip_Nmps", "lead_s", "tc_slip_rate_tau_s", "tc_v_slip_eps_mps"};
     const double vals[] = {OP_MODE_SPEED, OP_FZ_IDEAL, 0.45, 2.0, 3.0, 1.0, 3.0, 1.0, 1.0, vp->m_kg, vp->r_w_m,
                            vp->J_w_kgm2, vp->f_roll, vp->v_roll_eps_mps, vp->g_mps2, vp->lf_m, vp->lr_m, vp->h_cg_m,
                            0.0, 0.9, 0.3, 0.1, 0.0, 0.6, 0.08, 0.067, 0.05, 1.0, vp->B_f, vp->C_f, vp->v_slip_eps_mps, 0.0,
-                           1.0, 10.0, 1.0, 0.5, 3.0};
+                           1.0, 10.0, 1.0, 0.5, 3.0, 0.04, 1e4, 1e5, 0.067, 0.05, vp->v_slip_eps_mps};
     const op_torque_limit_params tl = op_test_torque_limit();
     size_t i;
     int n_set = 0;

@@ -113,7 +113,8 @@ static void test_runs_in_lanes_are_the_scalar_runs(void)
 
 /* The paper's loop in lanes (every run of a group ideal, reference, FCTS or FC, torque limit): its stages and metrics
  * in lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute: the position
- * law, FC with and without its friction limit, the PID (its anti-windup at a limit, its cascade, its friction limit), the static load, the known friction, the friction margin of the
+ * law, FC with and without its friction limit, the PID (its anti-windup at a limit, its cascade, its friction limit),
+ * pid-tc on ice, the static load, the known friction, the friction margin of the
  * metrics, a torque the motor's speed derates, a speed past the run's bound (a lane stops), a car rolling back, a
  * hill by position, another road, another reference (the runs of the same profile share its evaluation, the others
  * not), shorter runs (a lane leaves for its last tick while the others go on). */
@@ -158,13 +159,14 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
         CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK); /* the road's friction, known */
         cfg[i].mu_margin_road = 0.9;
     }
-    for (i = 13; i < N_RUNS; i += 3) { /* FC in lanes 13, 16 (position, its friction limit) and 18 (the known friction) */
+    for (i = 13; i < N_RUNS; i += 5) { /* FC in lanes 13 and 18 (position, its friction limit, the known friction) */
         CHECK(op_test_loop(&loops[i], &vp[i], "fc"));
         if (i > 13) CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "friction_limit", 1.0) == OP_OK);
     }
-    CHECK(op_loop_set(lp[16], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
-    cfg[16].mode = OP_MODE_POSITION;
+    CHECK(op_loop_set(lp[18], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
+    cfg[18].mode = OP_MODE_POSITION;
     CHECK(op_loop_set(lp[18], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK);
+    CHECK(op_test_loop(&loops[16], &vp[16], "pid-tc")); /* on ice below: its traction control cuts the torque */
     for (i = 10; i < N_RUNS; i += 7) CHECK(op_test_loop(&loops[i], &vp[i], "pid")); /* the PID in lanes 10 and 17 */
     CHECK(op_loop_set(lp[17], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
     CHECK(op_loop_set(lp[17], OP_ROLE_CONTROLLER, "friction_limit", 1.0) == OP_OK);
@@ -205,6 +207,7 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
         CHECK(lanes[i == 16 ? 15 : i].status == OP_ERR_DIVERGED && lanes[i == 16 ? 15 : i].k_end > 0 &&
               lanes[i == 16 ? 15 : i].k_end < N_TICKS);
     CHECK(lanes[16].metrics[OP_M_plant_steps] > (op_real)N_TICKS);
+    CHECK(lanes[16].metrics[OP_M_time_saturated] > 0.0); /* the traction control cut the torque */
     CHECK(lanes[10].metrics[OP_M_time_saturated] > 0.0);
     CHECK(lanes[3].metrics[OP_M_time_saturated] > 0.0 || lanes[3].metrics[OP_M_time_above_mu_usable] >= 0.0);
     CHECK_EQ_INT(lanes[9].k_end, 700);

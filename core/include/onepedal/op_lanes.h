@@ -1,16 +1,22 @@
 /**
  * @file op_lanes.h
- * @brief Runs side by side: the plant of up to OP_LANES runs advanced over a tick together, in SIMD lanes.
+ * @brief Runs side by side: the plants (and the paper's loops) of up to OP_LANES runs advanced over a tick together,
+ *        in SIMD lanes.
  *
- * A batch advances its runs in groups of OP_LANES: each tick every run's loop (sensor, estimator, driver,
- * controller, actuator) and metrics are its own, and the plants' step over the tick (op_plant_run_advance: ROS2
- * with its step control, the stage-2 right-hand side, the Jacobian where a step needs it) goes through
- * op_plant_run_advance_lanes, one lane per run. Each lane does the scalar step's arithmetic in the scalar step's
- * order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects): the results are the scalar path's bit for
- * bit (tests/c/test_lanes.c compares them over random states, every built-in compares batch and single). A lane
- * the vector right-hand side does not cover (a curve, a Magic Formula shape C other than 1.5, an argument beyond
- * the closed form's range) takes the scalar right-hand side for that evaluation; each lane keeps its own step size
- * and finishes its tick on its own (a lane that has finished, or a run that has stopped, is masked).
+ * A batch advances its runs in groups of OP_LANES. Each tick the group's plants are evaluated and stepped side by
+ * side (op_plant_run_eval_lanes, op_plant_run_advance_lanes: ROS2 with its step control, the stage-2 right-hand side,
+ * the Jacobian where a step needs it), one lane per run; where every run of the group has the paper's loop (ideal
+ * sensing and estimation, the reference on a straight road, FCTS, FC, the PID or pid-tc without slip feedback, with
+ * a constant or known friction, the torque limit of a front-driven car, no pedal), the loop's stages and the metrics
+ * run in the lanes too from the run's second tick to its last but one, the plants' states kept in the lanes from tick
+ * to tick, and runs that share an environment or a reference profile (on the same time grid) share its evaluation;
+ * every other loop runs run by run (op_sim_tick_loop). Each lane does the scalar path's arithmetic in the scalar
+ * path's order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects; the laws' tanh from the C library,
+ * lane by lane): the results are the scalar path's bit for bit (tests/c/test_lanes.c compares them over random
+ * states and whole runs, every built-in compares batch and single). A lane the vector right-hand side does not
+ * cover (a curve, a Magic Formula shape C other than 1.5, an argument beyond the closed form's range) takes the
+ * scalar right-hand side for that evaluation; each lane keeps its own step size and finishes its tick on its own (a
+ * lane that has finished, or a run that has stopped, is masked).
  *
  * The vector kernel is AVX2 (two registers of 4 doubles per lane vector), chosen at run time from what the CPU
  * has (op_lanes_simd); without it, or on another architecture, each lane takes the scalar step (the same numbers).
