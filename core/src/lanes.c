@@ -289,7 +289,7 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
         { /* the scalar right-hand side where the lanes' does not reach */
             op_real yl[OP_NX], fl[OP_NX];
             for (i = 0; i < OP_NX; ++i) yl[i] = y1[i][l];
-            op_plant_deriv(&ls[l].pr->pm, &ls[l].pr->env, yl, ls[l].pr->T_req_Nm, fl, 0, 0);
+            op_plant_deriv(&ls[l].pr->pm, &ls[l].pr->env, yl, c->T_req[l], fl, 0, 0);
             for (i = 0; i < OP_NX; ++i) f2[i][l] = fl[i];
         }
     }
@@ -355,7 +355,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                 /* a new step inside the tick: f and J at the lane's state */
                 op_real yl[OP_NX], fl[OP_NX], jl[9];
                 for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
-                op_plant_deriv(&s->pr->pm, &s->pr->env, yl, s->pr->T_req_Nm, fl, 0, jl);
+                op_plant_deriv(&s->pr->pm, &s->pr->env, yl, c->T_req[l], fl, 0, jl);
                 OWN();
                 for (i = 0; i < OP_NX; ++i) f[i][l] = fl[i];
                 for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
@@ -380,7 +380,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                     /* a reused Jacobian may be what failed: refresh it at y, keep the step */
                     op_real yl[OP_NX], dummy[OP_NX], jl[9];
                     for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
-                    op_plant_deriv(&s->pr->pm, &s->pr->env, yl, s->pr->T_req_Nm, dummy, 0, jl);
+                    op_plant_deriv(&s->pr->pm, &s->pr->env, yl, c->T_req[l], dummy, 0, jl);
                     OWN();
                     for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
                     s->jac_current = 1;

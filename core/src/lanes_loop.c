@@ -72,10 +72,21 @@ typedef struct {
     /* the plants' states, their f and J at the tick, kept in the lanes from tick to tick (each run's op_plant_run
      * takes them back when it leaves the lanes) */
     double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], tol[NL];
+    /* the plants' bookkeeping (op_plant_run's, kept here from tick to tick): the request held, the Jacobian's age,
+     * the steps of the last tick, the steps so far (op_metrics_acc.plant_steps); the tick and the last one done */
+    double T_req[NL], plant_steps[NL], h_base[NL];
+    int32_t jac_age[NL], last_steps[NL], jac_every[NL], k, k_end;
+    int64_t total[NL];
     /* runs whose environment (or reference) is the same profile on the same time grid share one evaluation: a
      * class, named by its first lane r, whose cursors (integration state) the group keeps in cls_cur[r]
      * (cls_rs[r]); env_cls[l] (ref_cls[l]) is lane l's class, -1 where it samples its own (a signal by position) */
     int env_cls[NL], ref_cls[NL], env_members[NL], ref_members[NL];
+    /* a lane's environment changed at this tick (1: its constants reloaded, its Jacobian's test of the
+     * environment and its controller's grade redone; 0: all of them as the last tick left them); a class's
+     * values at the last tick (NaN before the first) */
+    int env_new[NL];
+    op_real cls_val[NL][4];
+    double gs[NL], gc[NL]; /* the controller's sin and cos of the grade (op_grade_cache), kept */
     op_env_cursors cls_cur[NL];
     op_ref_state cls_rs[NL];
 } loop_lanes;
@@ -183,6 +194,15 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     }
     for (i = 0; i < 9; ++i) G->jac[i][l] = s->plant.jac[i];
     G->tol[l] = s->plant.tol_mps;
+    G->T_req[l] = s->plant.T_req_Nm;
+    G->plant_steps[l] = a->plant_steps;
+    G->jac_age[l] = s->plant.jac_age;
+    G->last_steps[l] = s->plant.last_steps;
+    G->jac_every[l] = s->plant.jac_every;
+    G->h_base[l] = s->plant.dt_s / (op_real)s->plant.substeps;
+    G->total[l] = ((int64_t)1 << OP_MAX_HALVINGS) * s->plant.substeps;
+    G->k = s->plant.k; /* the group's runs tick together */
+    G->k_end = s->k_end;
 }
 
 /* The same signal: its knots and values (the same arrays, or equal ones). */
@@ -205,6 +225,7 @@ static void classes_in(loop_lanes *G, const op_sim *sims, int fast)
 {
     int l, j;
     for (l = 0; l < NL; ++l) G->env_members[l] = G->ref_members[l] = 0;
+    memset(G->cls_val, 0xff, sizeof G->cls_val); /* NaN: every class's first tick changes its environment */
     for (l = 0; l < NL; ++l) {
         const op_profiles *p;
         if (!((fast >> l) & 1)) continue;
@@ -285,6 +306,12 @@ static void sync_out(const loop_lanes *G, int l, op_sim *s)
         s->plant.f[i] = G->f[i][l];
     }
     for (i = 0; i < 9; ++i) s->plant.jac[i] = G->jac[i][l];
+    s->plant.T_req_Nm = G->T_req[l];
+    a->plant_steps = G->plant_steps[l];
+    s->plant.jac_age = G->jac_age[l];
+    s->plant.last_steps = G->last_steps[l];
+    s->plant.k = G->k;
+    s->k_end = G->k_end;
 }
 
 /* Lane l of the SoA outputs from a plant's outputs the scalar right-hand side evaluated. */
@@ -343,11 +370,14 @@ static int first_lane(int fast)
 static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
 {
     op_real val[NL][4];
-    int l;
+    int l, changed[NL];
     for (l = 0; l < NL; ++l) {
+        changed[l] = 0;
         if (((fast >> l) & 1) && G->env_cls[l] < 0) {
             sims[l].plant.y[OP_X] = G->y[OP_X][l]; /* the position a position signal is sampled at */
+            sims[l].plant.k = k;
             op_sim_tick_env(&sims[l]);
+            G->env_new[l] = 1;
         } else if (G->env_members[l] & fast) { /* a class's first lane (its own run may have stopped) */
             /* sample_env (sim.c) of a time grid: the signals at t = k dt (never the last tick here) */
             const op_profiles *p = sims[l].prof;
@@ -357,12 +387,16 @@ static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
             val[l][1] = op_signal_eval(&p->wind_mps, &c->wind, t, 0);
             val[l][2] = op_signal_eval(&p->aero_factor, &c->aero, t, 0);
             val[l][3] = op_signal_eval(&p->mu_scale, &c->mu, t, 0);
+            changed[l] = memcmp(val[l], G->cls_val[l], sizeof val[l]) != 0;
+            if (changed[l]) memcpy(G->cls_val[l], val[l], sizeof val[l]);
         }
     }
     for (l = 0; l < NL; ++l) {
         const int r = G->env_cls[l];
         if (!((fast >> l) & 1) || r < 0) continue;
-        op_plant_run_set_env(&sims[l].plant, val[r][0], val[r][1], val[r][2], val[r][3], 0.0);
+        /* the same values as at the last tick: the plant's environment holds them already */
+        G->env_new[l] = changed[r];
+        if (changed[r]) op_plant_run_set_env(&sims[l].plant, val[r][0], val[r][1], val[r][2], val[r][3], 0.0);
     }
 }
 
@@ -379,13 +413,17 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
     for (l = 0; l < NL; ++l) {
         const int live = (fast >> l) & 1;
         const op_plant_run *p = &sims[live ? l : l0].plant;
-        op_lanes_load(lc, l, p);
-        fresh[l] = live ? op_plant_run_jac_fresh(p) : 0;
+        /* the slot's constants: reloaded where the environment changed (the request held is the one tick_fast
+         * stored; brakes and the second motor's request do not change in the lanes) */
+        if ((live && G->env_new[l]) || lc->pr[l] != p) op_lanes_load(lc, l, p);
+        fresh[l] = live && (op_plant_jac_due(k, G->jac_every[l], G->jac_age[l], G->last_steps[l]) ||
+                            (G->env_new[l] && op_plant_run_env_moved(p)));
         fresh_m[l] = fresh[l];
         any_fresh |= fresh[l];
         if (!live)
             for (i = 0; i < OP_NX; ++i) y[i][l] = y[i][l0];
     }
+    st(lc->c.T_req, ld(G->T_req)); /* the request held: the lanes' (the plant's is written when a lane leaves) */
     op_lanes_deriv(&lc->c, (const double(*)[NL])y, f, any_fresh ? jac : 0, ok, out);
     for (l = 0; l < NL; ++l) {
         if (!((fast >> l) & 1) || ok[l] != 0.0) continue;
@@ -393,7 +431,7 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
             op_plant_run *p = &sims[l].plant;
             op_real yl[OP_NX], fl[OP_NX], jl[9];
             for (i = 0; i < OP_NX; ++i) yl[i] = y[i][l];
-            op_plant_deriv(&p->pm, &p->env, yl, p->T_req_Nm, fl, &p->o, fresh[l] ? jl : 0);
+            op_plant_deriv(&p->pm, &p->env, yl, lc->c.T_req[l], fl, &p->o, fresh[l] ? jl : 0);
             soa_from_plant(l, p, out);
             for (i = 0; i < OP_NX; ++i) f[i][l] = fl[i];
             if (fresh[l])
@@ -422,18 +460,17 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
         s = &sims[l];
         p = &s->plant;
         if ((bad >> l) & 1) {
-            for (i = 0; i < OP_NX; ++i) p->y[i] = y[i][l];
+            sync_out(G, l, s); /* its state and metrics before this tick (the lanes below write every lane) */
             plant_out_from_soa(l, p, out);
             s->status = op_plant_run_evaluated(p, fresh[l]); /* not OP_OK: the run stops at this tick */
-            sync_out(G, l, s); /* its metrics before this tick (the lanes below write every lane) */
             stopped |= 1 << l;
             continue;
         }
         if (fresh[l]) {
-            p->jac_age = 0;
+            G->jac_age[l] = 0;
             p->env_jac = p->env;
         } else {
-            ++p->jac_age;
+            ++G->jac_age[l];
         }
     }
     return stopped;
@@ -459,16 +496,18 @@ static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_v
         tv->vr[l] = tv->vr[r];
         tv->ar[l] = tv->ar[r];
         if (!live) continue;
-        {
+        if (G->env_new[l]) { /* the grade may have changed: the controller's cache */
             const op_stage *ctrl = sims[l].loop->stage[OP_ROLE_CONTROLLER];
             void *cs = op_loop_state(sims[l].loop, OP_ROLE_CONTROLLER);
             gr = ctrl == &op_fc_stage       ? &((op_fc_state *)cs)->grade
                  : ctrl == &op_pid_stage    ? &((op_pid_state *)cs)->grade
                  : ctrl == &op_pid_tc_stage ? &((op_pid_tc_state *)cs)->pid.grade : &((op_fcts_state *)cs)->grade;
+            op_grade_cache_update(gr, sims[l].plant.env.grade_rad);
+            G->gs[l] = gr->sin_grade;
+            G->gc[l] = gr->cos_grade;
         }
-        op_grade_cache_update(gr, sims[l].plant.env.grade_rad);
-        tv->gs[l] = gr->sin_grade;
-        tv->gc[l] = gr->cos_grade;
+        tv->gs[l] = G->gs[l];
+        tv->gc[l] = G->gc[l];
     }
     for (l = 0; l < NL; ++l) {
         if ((fast >> l) & 1) continue;
@@ -716,17 +755,13 @@ OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
 {
     tick_vals tv;
     const int stopped = eval_fast(sims, fast, k, G, lc, &tv);
-    int l;
     fast &= ~stopped;
     if (!fast) return stopped;
     inputs_fast(sims, fast, k, G, &tv);
     law_fast(G, &lc->c, fast, &tv);
     metrics_fast(G, &lc->c, k, &tv);
-    for (l = 0; l < NL; ++l) {
-        if (!((fast >> l) & 1)) continue;
-        sims[l].plant.T_req_Nm = tv.T[l];
-        sims[l].k_end = k;
-    }
+    G->k_end = k;
+    st(G->T_req, ld(tv.T));
     st(lc->c.T_req, ld(tv.T)); /* the request held over the step (the rest of the tick's constants as loaded) */
     return stopped;
 }
@@ -736,26 +771,26 @@ OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
 OP_AVX2 static void advance_fast(op_sim *sims, int fast, loop_lanes *G, const lane_cache *lc)
 {
     lane_state ls[NL];
-    int l, l0 = 0;
-    while (!((fast >> l0) & 1)) ++l0;
+    const int l0 = first_lane(fast);
+    int l;
     for (l = 0; l < NL; ++l) {
         const int live = (fast >> l) & 1;
-        op_plant_run *p = &sims[live ? l : l0].plant;
+        const int q = live ? l : l0; /* an empty lane: computed with lane l0's numbers, never read */
         memset(&ls[l], 0, sizeof ls[l]);
-        ls[l].pr = p;
-        ls[l].done = !live; /* an empty lane: computed with lane l0's numbers, never read */
-        ls[l].h_base = p->dt_s / (op_real)p->substeps;
-        ls[l].total = ((int64_t)1 << OP_MAX_HALVINGS) * p->substeps;
+        ls[l].pr = &sims[q].plant;
+        ls[l].done = !live;
+        ls[l].h_base = G->h_base[q];
+        ls[l].total = G->total[q];
         ls[l].have_f = 1; /* f and J at the tick */
-        ls[l].jac_current = p->jac_age == 0;
+        ls[l].jac_current = G->jac_age[q] == 0;
     }
     op_lanes_step(ls, lc, G->y, (const double(*)[NL])G->f, (const double(*)[NL])G->jac, G->tol);
     for (l = 0; l < NL; ++l) {
         if (!((fast >> l) & 1)) continue;
-        sims[l].plant.last_steps = ls[l].taken;
-        ++sims[l].plant.k;
-        sims[l].acc.plant_steps += (op_real)ls[l].taken; /* op_sim_advance's */
+        G->last_steps[l] = ls[l].taken;
+        G->plant_steps[l] += (op_real)ls[l].taken; /* op_sim_advance's */
     }
+    ++G->k;
 }
 #undef LDG
 #undef MAXU
@@ -809,7 +844,7 @@ void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, cons
                 int32_t k = 0, stopped;
                 for (l = 0; l < w; ++l) {
                     if (!((fast >> l) & 1)) continue;
-                    k = gs[l].plant.k; /* the group's runs tick together: one k */
+                    k = G.k; /* the group's runs tick together: one k */
                     if (k == gs[l].cfg->n_steps) { /* its last tick: out of the lanes */
                         sync_out(&G, l, &gs[l]);
                         fast &= ~(1 << l);

@@ -262,11 +262,15 @@ void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps,
 
 int32_t op_plant_run_jac_fresh(const op_plant_run *pr)
 {
-    const op_env *env = &pr->env, *ej = &pr->env_jac;
     /* ROS2 is a W-method: reuse the Jacobian of a recent tick unless the
      * environment changed or the last tick needed step control */
-    return pr->k == 0 || pr->jac_every <= 1 || pr->jac_age + 1 >= pr->jac_every || pr->last_steps != 1 ||
-           env->grade_rad != ej->grade_rad || env->mu_scale != ej->mu_scale ||
+    return op_plant_jac_due(pr->k, pr->jac_every, pr->jac_age, pr->last_steps) || op_plant_run_env_moved(pr);
+}
+
+int32_t op_plant_run_env_moved(const op_plant_run *pr)
+{
+    const op_env *env = &pr->env, *ej = &pr->env_jac;
+    return env->grade_rad != ej->grade_rad || env->mu_scale != ej->mu_scale ||
            env->aero_factor != ej->aero_factor || env->v_wind_mps != ej->v_wind_mps ||
            env->T_brake_f_Nm != ej->T_brake_f_Nm || env->T_brake_r_Nm != ej->T_brake_r_Nm ||
            env->kappa_1pm != ej->kappa_1pm;

@@ -256,6 +256,14 @@ void op_plant_run_set_env(op_plant_run *pr, op_real grade_rad, op_real wind_mps,
                           op_real mu_scale, op_real kappa_1pm);
 /** 1 where the tick evaluates the Jacobian afresh (the W-method reuses a recent one otherwise). */
 int32_t op_plant_run_jac_fresh(const op_plant_run *pr);
+/** op_plant_run_jac_fresh without its test of the environment (op_plant_run_env_moved): what it gives where the
+ *  environment is the one the last tick held (that tick's test left env_jac equal to it, or refreshed). */
+static inline int32_t op_plant_jac_due(int32_t k, int32_t jac_every, int32_t jac_age, int32_t last_steps)
+{
+    return k == 0 || jac_every <= 1 || jac_age + 1 >= jac_every || last_steps != 1;
+}
+/** 1 where the environment differs from the one the Jacobian was evaluated in (op_plant_run_jac_fresh's test). */
+int32_t op_plant_run_env_moved(const op_plant_run *pr);
 /** The bookkeeping and checks of op_plant_run_eval after its right-hand side (f, o and, where @p fresh, jac set). */
 op_status op_plant_run_evaluated(op_plant_run *pr, int32_t fresh);
 /** Evaluate the plant at the tick (the Jacobian when due) and check the state:
