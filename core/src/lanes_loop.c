@@ -590,13 +590,18 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V Xr = ld(tv->xr), Vr = ld(tv->vr), Ar = ld(tv->ar), Gs = ld(tv->gs), Gc = ld(tv->gc);
     const V mu_peak = vmul(ld(c->Df), ld(c->mus));
     /* the truth the ideal sensor and estimator pass on (op_plant_run_truth, the front driven) */
-    const V Fxr_k = vadd(ld(out[LO_FXR]), vdiv(ld(out[LO_BR]), ld(c->r)));
+    /* (a division skipped where it is exact without: B_r / r of a brake torque +-0 is B_r, x / 1 is x) */
+    const V Br = ld(out[LO_BR]);
+    const V Fxr_k = vadd(ld(out[LO_FXR]), vbits(vne(Br, zero)) & fast ? vdiv(Br, ld(c->r)) : Br);
     const V Fzf_k = ld(out[LO_FZF]);
     /* FCTS: the net force (op_ctrl_net_force), the capacity and its bounds (op_ctrl_bounds), the law */
     const V m = LDG(m), r = LDG(r), mg = vmul(m, LDG(g));
     const V ev_k = vsub(v, Vr);
-    const V Fz_static = vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))), vadd(LDG(lf), LDG(lr)));
-    const V dFz = sel(vne(LDG(fz_static), zero), Fz_static, Fzf_k);
+    const V is_static = vne(LDG(fz_static), zero);
+    const V dFz = vbits(is_static) & fast
+                      ? sel(is_static, vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))), vadd(LDG(lf), LDG(lr))),
+                            Fzf_k)
+                      : Fzf_k;
     const V F = vadd(vadd(vadd(neg(Fxr_k), ld(out[LO_FA])), vmul(mg, Gs)), vmul(m, Ar));
     const V isfc = veq(LDG(law), bc(LAW_FC));
     const V ispid = vor(veq(LDG(law), bc(LAW_PID)), veq(LDG(law), bc(LAW_PID_TC)));
@@ -612,9 +617,11 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V up = vsub(hi, F), down = vsub(F, lo);
     const V mk = sel(vlt(up, down), up, down);
     const V pos = vne(LDG(pos), zero);
-    const V t1 = vtanh(sel(pos, vdiv(vsub(ld(y[OP_X]), Xr), LDG(e_scale)), vdiv(ev_k, LDG(e_scale))), fast);
+    const V es = LDG(e_scale), e1 = sel(pos, vsub(ld(y[OP_X]), Xr), ev_k);
+    const V t1 = vtanh(vbits(vne(es, one)) & fast ? vdiv(e1, es) : e1, fast);
     const int any_pos = vbits(pos) & fast;
-    const V t2 = any_pos ? vtanh(vdiv(ev_k, LDG(edot_scale)), any_pos) : zero;
+    const V eds = LDG(edot_scale);
+    const V t2 = any_pos ? vtanh(vbits(vne(eds, one)) & any_pos ? vdiv(ev_k, eds) : ev_k, any_pos) : zero;
     V Fcmd = vsub(F, vmul(mk, t1)); /* Eq. 29, stable sign */
     V Aeff = Ar, Feff = F;          /* the acceleration and net force of the inverse dynamics */
     if (any_pos) {                  /* Eq. 38 */
@@ -645,7 +652,8 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
         /* the torque limit (op_torque_limit): derated over the last tenth below omega_max */
         const V wmax = LDG(w_max), aw = vabs(wf), band = vmul(bc(0.1), wmax);
         const V der = vgt(aw, vsub(wmax, band)), fwd = vgt(wf, zero);
-        const V fr0 = vdiv(vsub(wmax, aw), band), fr = sel(vlt(fr0, zero), zero, fr0);
+        const V fr0 = vbits(der) & fast ? vdiv(vsub(wmax, aw), band) : zero; /* read only where derated */
+        const V fr = sel(vlt(fr0, zero), zero, fr0);
         const V hiT = sel(vand(der, fwd), vmul(LDG(T_max), fr), LDG(T_max));
         const V loT = sel(vandnot(fwd, der), vmul(LDG(T_min), fr), LDG(T_min));
         const V Tout = sel(vgt(Treq, hiT), hiT, sel(vlt(Treq, loT), loT, Treq));

@@ -155,6 +155,9 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
         cfg[i].mode = OP_MODE_POSITION;
     }
     for (i = 2; i < N_RUNS; i += 4) CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "fz_source", OP_FZ_STATIC) == OP_OK);
+    CHECK(op_loop_set(lp[2], OP_ROLE_CONTROLLER, "e_scale", 2.0) == OP_OK); /* the error's scales inside tanh */
+    CHECK(op_loop_set(lp[7], OP_ROLE_CONTROLLER, "e_scale", 0.5) == OP_OK);
+    CHECK(op_loop_set(lp[7], OP_ROLE_CONTROLLER, "edot_scale_mps", 0.25) == OP_OK);
     for (i = 3; i < N_RUNS; i += 5) {
         CHECK(op_loop_set(lp[i], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK); /* the road's friction, known */
         cfg[i].mu_margin_road = 0.9;
