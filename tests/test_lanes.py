@@ -49,7 +49,7 @@ def test_the_cpu_is_named_and_the_lanes_are_eight():
 
 
 # The laws and options the loop in lanes takes (core/src/lanes_loop.c: FCTS, FC, the PID and pid-tc, their friction
-# bounds, the position laws, other ticks): a batch of nine is each single run, bit for bit.
+# bounds, the friction estimator, the position laws, other ticks): a batch of nine is each single run, bit for bit.
 LOOP_CASES = [
     ("paper-speed", "fc", {}),
     ("paper-speed", "pid", {}),
@@ -61,6 +61,8 @@ LOOP_CASES = [
     ("wind-gusts", "fcts", {"controller.fz_source": "static"}),
     ("friction-step", "pid-tc", {}),
     ("paper-speed-highmu", "pid-tc", {"controller.friction_limit": "capacity"}),
+    ("ice-step-drive", "fc", {"controller.friction_limit": "capacity"}),  # the friction estimator's capacity
+    ("ice-to-dry", "pid", {"controller.friction_limit": "capacity", "controller.mu_confidence_min": 0.9}),
 ]
 
 

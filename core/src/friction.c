@@ -137,10 +137,16 @@ void op_friction_update(const op_friction_params *p, op_friction_state *s, op_re
 
 void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out)
 {
-    op_friction_sample ax[2];
 #define COPY(name, unit, desc) out->name = in->name;
     OP_VEHICLE_SIGNALS(COPY)
 #undef COPY
+    op_friction_estimate(p, s, in, &out->mu_hat, &out->mu_conf);
+}
+
+void op_friction_estimate(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_real *mu_hat,
+                          op_real *mu_conf)
+{
+    op_friction_sample ax[2];
     ax[OP_FRICTION_F].omega_radps = in->omega_f_radps;
     ax[OP_FRICTION_F].T_hub_Nm = in->T_hub_Nm;
     ax[OP_FRICTION_F].Fz_N = in->Fz_f_N;
@@ -149,7 +155,7 @@ void op_friction_step(const op_friction_params *p, op_friction_state *s, const o
     ax[OP_FRICTION_R].T_hub_Nm = in->T_hub_r_Nm;
     ax[OP_FRICTION_R].Fz_N = in->Fz_r_N;
     ax[OP_FRICTION_R].Fy_N = isfinite(in->Fy_r_N) ? in->Fy_r_N : 0.0;
-    op_friction_update(p, s, in->t_s, in->v_mps, ax, cos(in->grade_rad), &out->mu_hat, &out->mu_conf);
+    op_friction_update(p, s, in->t_s, in->v_mps, ax, cos(in->grade_rad), mu_hat, mu_conf);
 }
 
 static int32_t check_(const void *pv, const char **why)

@@ -11,6 +11,7 @@
 #include "lanes_int.h"
 #include "onepedal/op_loop.h"
 #include "onepedal/op_pid.h"
+#include "onepedal/op_friction.h"
 
 /* One tick of the live runs of a group, each run's loop on its own (any stage set); the plants in lanes. */
 static void tick_generic(op_sim *sims, int32_t w, int32_t running[], int32_t *live, int32_t simd, lane_cache *lc)
@@ -68,6 +69,9 @@ typedef struct {
     double n_sat[NL], n_above[NL], n_past_peak[NL], n_jerk[NL], n_mu_above[NL];
     double road_mu_min[NL], road_mu_prev[NL], slip_after[NL], x_last[NL], x_far[NL], rollback[NL];
     double a_prev[NL], jerk2[NL], E_brake[NL], P_left[NL], dropped[NL], detected[NL], k_drop[NL];
+    double k_detect[NL], estimating[NL], mu_err_max[NL];
+    /* the friction estimator (1: the lane's; its estimate for the capacity: mu_source estimated) */
+    double est[NL], estimated[NL], conf_min[NL], fallback[NL];
     double M[LM_N][NL];
     /* the plants' states, their f and J at the tick, kept in the lanes from tick to tick (each run's op_plant_run
      * takes them back when it leaves the lanes) */
@@ -94,11 +98,15 @@ typedef struct {
 /* The laws in lanes. */
 enum { LAW_FCTS = 0, LAW_FC = 1, LAW_PID = 2, LAW_PID_TC = 3 };
 
-/* The controller's capacity a lane covers: no slip feedback, a constant or known friction. */
-static int cap_ok(const op_ctrl_capacity *c) { return c->slip_feedback == 0 && (c->mu_source == 0 || c->mu_source == 1); }
+/* The controller's capacity a lane covers: no slip feedback, a constant or known friction, or the estimate of the
+ * friction estimator (est). */
+static int cap_ok(const op_ctrl_capacity *c, int est)
+{
+    return c->slip_feedback == 0 && (c->mu_source == 0 || c->mu_source == 1 || (c->mu_source == 2 && est));
+}
 
-/* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing and
- * estimation, the reference on a straight road, FCTS, FC, the PID or pid-tc (their friction limits too) without slip
+/* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing, the ideal or
+ * the friction estimator (run by run), the reference on a straight road, FCTS, FC, the PID or pid-tc (their friction limits too) without slip
  * feedback with a constant or known friction, the torque limit of a front-driven car), no pedal. */
 static int32_t fast_ok(const op_sim *s)
 {
@@ -106,18 +114,21 @@ static int32_t fast_ok(const op_sim *s)
     const op_plant_run *p = &s->plant;
     const op_stage *ctrl = L->stage[OP_ROLE_CONTROLLER];
     const op_real h_base = p->dt_s / (op_real)p->substeps;
-    if (L->stage[OP_ROLE_SENSOR] != &op_ideal_sensor_stage || L->stage[OP_ROLE_ESTIMATOR] != &op_ideal_estimator_stage ||
+    const int est = L->stage[OP_ROLE_ESTIMATOR] == &op_friction_stage;
+    if (L->stage[OP_ROLE_SENSOR] != &op_ideal_sensor_stage ||
+        (L->stage[OP_ROLE_ESTIMATOR] != &op_ideal_estimator_stage && !est) ||
         L->stage[OP_ROLE_DRIVER] != &op_reference_driver_stage || L->stage[OP_ROLE_ACTUATOR] != &op_torque_limit_stage)
         return 0;
+    if (est && L->params[OP_ROLE_ESTIMATOR].op_friction.layout != OP_LAYOUT_FWD) return 0;
     if (ctrl == &op_fcts_stage) {
-        if (!cap_ok(&L->params[OP_ROLE_CONTROLLER].op_fcts.cap)) return 0;
+        if (!cap_ok(&L->params[OP_ROLE_CONTROLLER].op_fcts.cap, est)) return 0;
     } else if (ctrl == &op_fc_stage) {
         const op_fc_params *fc = &L->params[OP_ROLE_CONTROLLER].op_fc;
-        if (fc->friction_limit && !cap_ok(&fc->cap)) return 0;
+        if (fc->friction_limit && !cap_ok(&fc->cap, est)) return 0;
     } else if (ctrl == &op_pid_stage || ctrl == &op_pid_tc_stage) {
         const op_pid_params *pp = ctrl == &op_pid_stage ? &L->params[OP_ROLE_CONTROLLER].op_pid
                                                        : &L->params[OP_ROLE_CONTROLLER].op_pid_tc.pid;
-        if (pp->friction_limit && !cap_ok(&pp->cap)) return 0;
+        if (pp->friction_limit && !cap_ok(&pp->cap, est)) return 0;
     } else {
         return 0;
     }
@@ -154,6 +165,8 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     G->edot_scale[l] = fc ? cp->op_fc.edot_scale_mps : pid ? 1.0 : cp->op_fcts.edot_scale_mps;
     G->r_ratio[l] = fc || pid ? 1.0 : cp->op_fcts.r_ratio;
     G->mu_usable[l] = cap->mu_usable; G->known[l] = cap->mu_source == 1; G->mu_margin[l] = cap->mu_margin;
+    G->est[l] = s->loop->stage[OP_ROLE_ESTIMATOR] == &op_friction_stage; G->estimated[l] = cap->mu_source == 2;
+    G->conf_min[l] = cap->mu_conf_min; G->fallback[l] = cap->mu_fallback;
     G->law[l] = law;
     G->K[l] = fc ? cp->op_fc.K_mps2 : 0.0; G->K1[l] = fc ? cp->op_fc.K1_mps2 : 0.0;
     G->K2[l] = fc ? cp->op_fc.K2_mps2 : 0.0;
@@ -187,6 +200,7 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     G->x_last[l] = a->x_last; G->x_far[l] = a->x_far; G->rollback[l] = a->rollback; G->a_prev[l] = a->a_prev;
     G->jerk2[l] = a->jerk2; G->E_brake[l] = a->E_brake; G->P_left[l] = a->P_brake_left;
     G->dropped[l] = a->dropped; G->detected[l] = a->detected; G->k_drop[l] = a->k_drop;
+    G->k_detect[l] = a->k_detect; G->estimating[l] = a->estimating; G->mu_err_max[l] = a->mu_err_max;
     for (i = 0; i < LM_N; ++i) G->M[i][l] = a->M[k_lm[i]];
     for (i = 0; i < OP_NX; ++i) {
         G->y[i][l] = s->plant.y[i];
@@ -300,6 +314,7 @@ static void sync_out(const loop_lanes *G, int l, op_sim *s)
     a->x_last = G->x_last[l]; a->x_far = G->x_far[l]; a->rollback = G->rollback[l]; a->a_prev = G->a_prev[l];
     a->jerk2 = G->jerk2[l]; a->E_brake = G->E_brake[l]; a->P_brake_left = G->P_left[l];
     a->dropped = (int32_t)G->dropped[l]; a->detected = (int32_t)G->detected[l]; a->k_drop = (int32_t)G->k_drop[l];
+    a->k_detect = (int32_t)G->k_detect[l]; a->estimating = (int32_t)G->estimating[l]; a->mu_err_max = G->mu_err_max[l];
     for (i = 0; i < LM_N; ++i) a->M[k_lm[i]] = G->M[i][l];
     for (i = 0; i < OP_NX; ++i) {
         s->plant.y[i] = G->y[i][l];
@@ -353,6 +368,7 @@ typedef struct {
     double out[LO_N][NL];                     /* the plants' outputs at the tick */
     double xr[NL], vr[NL], ar[NL];            /* the reference (op_ref_eval) */
     double gs[NL], gc[NL];                    /* the controller's sin and cos of the grade (op_grade_cache) */
+    double mu_hat[NL], mu_conf[NL];           /* the friction estimator's (NaN without one) */
     double T[NL], lim[NL], P[NL], Preg[NL], Pb[NL]; /* the torque held, limited (1: yes), the hub's and regen
                                                        power, the brake power (op_plant_run_hold) */
 } tick_vals;
@@ -476,6 +492,35 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
     return stopped;
 }
 
+/* The friction estimator of the lanes in @p fast that have one (op_friction_estimate, run by run) from the truth the
+ * ideal sensor passes on (op_plant_run_truth, the front driven, a straight road); NaN in the others. */
+static void estimate_fast(op_sim *sims, int fast, int32_t k, const loop_lanes *G, tick_vals *tv)
+{
+    int l;
+    for (l = 0; l < NL; ++l) {
+        tv->mu_hat[l] = tv->mu_conf[l] = NAN;
+        if (((fast >> l) & 1) && G->est[l] != 0.0) {
+            op_meas m;
+            const op_loop *L = sims[l].loop;
+            memset(&m, 0, sizeof m);
+            m.t_s = (op_real)k * sims[l].cfg->dt_s;
+            m.v_mps = G->y[OP_V][l];
+            m.grade_rad = sims[l].plant.env.grade_rad;
+            m.omega_f_radps = G->y[OP_WF][l];
+            m.T_hub_Nm = G->y[OP_T][l] - tv->out[LO_BF][l];
+            m.Fz_f_N = tv->out[LO_FZF][l];
+            m.Fy_f_N = 0.0;
+            m.omega_r_radps = G->y[OP_WR][l];
+            m.T_hub_r_Nm = 0.0 - tv->out[LO_BR][l];
+            m.Fz_r_N = tv->out[LO_FZR][l];
+            m.Fy_r_N = 0.0;
+            op_friction_estimate(&L->params[OP_ROLE_ESTIMATOR].op_friction,
+                                 (op_friction_state *)op_loop_state(sims[l].loop, OP_ROLE_ESTIMATOR), &m,
+                                 &tv->mu_hat[l], &tv->mu_conf[l]);
+        }
+    }
+}
+
 /* The reference and the controller's grade of the lanes in @p fast at tick k (op_ref_eval once per class,
  * op_grade_cache_update run by run). */
 static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_vals *tv)
@@ -514,6 +559,28 @@ static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_v
         tv->gs[l] = tv->gs[l0];
         tv->gc[l] = tv->gc[l0];
     }
+}
+
+/* op_ctrl_capacity_mu without slip feedback on every lane: mu_usable, the known friction, or the estimate blended
+ * towards mu_fallback while its confidence is low (a straight road: no lateral term). */
+OP_AVX2 static V capacity_fast(loop_lanes *G, int fast, V mu_peak, const tick_vals *tv)
+{
+    const V zero = bc(0.0), one = bc(1.0);
+    V mu = sel(vand(vne(LDG(known), zero), vfinite(mu_peak)), vmul(LDG(mu_margin), mu_peak), LDG(mu_usable));
+    const V mh = ld(tv->mu_hat), mc = ld(tv->mu_conf);
+    const V est = vand(vne(LDG(estimated), zero), vfinite(mh));
+    if (vbits(est) & fast) {
+        const V cmin = LDG(conf_min);
+        const V blend = vand(vand(vgt(cmin, zero), vfinite(mc)), vlt(mc, cmin));
+        V m = mh;
+        if (vbits(vand(est, blend)) & fast) {
+            const V w = sel(vgt(mc, zero), vdiv(mc, cmin), zero);
+            const V fb = LDG(fallback), safe = sel(vlt(fb, m), fb, m);
+            m = sel(blend, vadd(vmul(w, m), vmul(vsub(one, w), safe)), m);
+        }
+        mu = sel(est, vmul(LDG(mu_margin), m), mu);
+    }
+    return mu;
 }
 
 /* op_pid_step's law on the lanes in @p ispid (the rest as they were): conditional integration, back-calculation
@@ -606,9 +673,7 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V isfc = veq(LDG(law), bc(LAW_FC));
     const V ispid = vor(veq(LDG(law), bc(LAW_PID)), veq(LDG(law), bc(LAW_PID_TC)));
     /* op_ctrl_capacity_mu; FC without its friction limit has no bound (NaN: op_ctrl_bounds's +-inf) */
-    const V mu = sel(vne(LDG(bounded), zero),
-                     sel(vand(vne(LDG(known), zero), vfinite(mu_peak)), vmul(LDG(mu_margin), mu_peak), LDG(mu_usable)),
-                     bc(NAN));
+    const V mu = sel(vne(LDG(bounded), zero), capacity_fast(G, fast, mu_peak, tv), bc(NAN));
     const V mu_fin = vfinite(mu), Fz_c = sel(vgt(dFz, zero), dFz, zero);
     const V hi = sel(mu_fin, vmul(mu, Fz_c), bc(INFINITY));
     const V lo = sel(mu_fin, vsub(neg(vmul(mu, Fz_c)), zero), bc(-INFINITY));
@@ -702,6 +767,15 @@ OP_AVX2 static void metrics_fast(loop_lanes *G, const lane_consts *c, int32_t k,
         after = sel(vand(vne(dropped, zero), vgt(sf, after)), sf, after);
         st(G->dropped, dropped);
         st(G->slip_after, after);
+        { /* the estimate: how long it took to find the drop, its largest error */
+            const V mh = ld(tv->mu_hat), fin = vfinite(mh), err = vabs(vsub(mh, road_mu));
+            const V det = vand(vand(vne(dropped, zero), veq(LDG(detected), zero)),
+                               vand(fin, vle(err, vmul(bc(0.2), road_mu))));
+            st(G->detected, sel(det, one, LDG(detected)));
+            st(G->k_detect, sel(det, bc((double)k), LDG(k_detect)));
+            st(G->estimating, sel(fin, one, LDG(estimating)));
+            st(G->mu_err_max, sel(vand(fin, vgt(err, LDG(mu_err_max))), err, LDG(mu_err_max)));
+        }
     }
     { /* record_driving: the furthest point and the roll back from it; the jerk */
         const V a = ld(out[LO_A]), ap = LDG(a_prev);
@@ -765,6 +839,7 @@ OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
     const int stopped = eval_fast(sims, fast, k, G, lc, &tv);
     fast &= ~stopped;
     if (!fast) return stopped;
+    estimate_fast(sims, fast, k, G, &tv);
     inputs_fast(sims, fast, k, G, &tv);
     law_fast(G, &lc->c, fast, &tv);
     metrics_fast(G, &lc->c, k, &tv);

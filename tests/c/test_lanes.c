@@ -19,6 +19,7 @@ static const op_real g_s[] = {7, 7, 8, 8}, g_y[] = {0, 0.10471975511965977, 0.10
 static const op_real w_s[] = {0, 12}, w_y[] = {-3, 5};
 static const op_real gx_s[] = {60, 60, 75, 75}; /* the 6 deg grade over [60, 75) m: a signal by position */
 static const op_real mu2_s[] = {3, 3, 3.5, 3.5}; /* another ice patch, earlier */
+static const op_real mu3_s[] = {4, 4, 12, 12};   /* a long one: the estimator finds it */
 
 
 static op_profiles manoeuvre(void)
@@ -111,10 +112,33 @@ static void test_runs_in_lanes_are_the_scalar_runs(void)
            op_lanes_simd() ? "active" : "absent (scalar in every lane)");
 }
 
+/* The friction estimator in loop L: its table's defaults, the vehicle's model (op_friction.h). */
+static int friction_estimator(op_loop *L, const op_vehicle_params *vp)
+{
+    const op_stage *st;
+    int i;
+    if (op_loop_set_stage(L, OP_ROLE_ESTIMATOR, "friction") != OP_OK) return 0;
+    st = L->stage[OP_ROLE_ESTIMATOR];
+    for (i = 0; i < st->n_fields; ++i) {
+        const op_field *f = &st->fields[i];
+        op_real v = f->def;
+        if (strcmp(f->name, "r_w_m") == 0) v = vp->r_w_m;
+        if (strcmp(f->name, "J_w_kgm2") == 0) v = vp->J_w_kgm2;
+        if (strcmp(f->name, "f_roll") == 0) v = vp->f_roll;
+        if (strcmp(f->name, "v_roll_eps_mps") == 0) v = vp->v_roll_eps_mps;
+        if (strcmp(f->name, "v_slip_eps_mps") == 0) v = vp->v_slip_eps_mps;
+        if (strcmp(f->name, "B_model") == 0) v = vp->B_f;
+        if (strcmp(f->name, "C_model") == 0) v = vp->C_f;
+        if (strcmp(f->name, "layout") == 0) v = 0.0;
+        if (isnan(v) || op_loop_set(L, OP_ROLE_ESTIMATOR, f->name, v) != OP_OK) return 0;
+    }
+    return op_loop_check(L) == OP_OK;
+}
+
 /* The paper's loop in lanes (every run of a group ideal, reference, FCTS or FC, torque limit): its stages and metrics
  * in lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute: the position
  * law, FC with and without its friction limit, the PID (its anti-windup at a limit, its cascade, its friction limit),
- * pid-tc on ice, the static load, the known friction, the friction margin of the
+ * pid-tc on ice, the friction estimator (its estimate FCTS's capacity), the static load, the known friction, the friction margin of the
  * metrics, a torque the motor's speed derates, a speed past the run's bound (a lane stops), a car rolling back, a
  * hill by position, another road, another reference (the runs of the same profile share its evaluation, the others
  * not), shorter runs (a lane leaves for its last tick while the others go on). */
@@ -170,6 +194,11 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
     cfg[18].mode = OP_MODE_POSITION;
     CHECK(op_loop_set(lp[18], OP_ROLE_CONTROLLER, "mu_source", 1.0) == OP_OK);
     CHECK(op_test_loop(&loops[16], &vp[16], "pid-tc")); /* on ice below: its traction control cuts the torque */
+    CHECK(friction_estimator(lp[5], &vp[5]));  /* the friction estimator, its estimate the capacity's */
+    CHECK(op_loop_set(lp[5], OP_ROLE_CONTROLLER, "mu_source", 2.0) == OP_OK);
+    CHECK(op_loop_set(lp[5], OP_ROLE_CONTROLLER, "mu_conf_min", 0.95) == OP_OK); /* blended while it is unsure */
+    CHECK(friction_estimator(lp[13], &vp[13])); /* and beside FC, for the metrics only, on a long ice patch */
+    pr[13].mu_scale = op_test_signal(mu3_s, mu_y, 4, OP_BY_TIME);
     for (i = 10; i < N_RUNS; i += 7) CHECK(op_test_loop(&loops[i], &vp[i], "pid")); /* the PID in lanes 10 and 17 */
     CHECK(op_loop_set(lp[17], OP_ROLE_CONTROLLER, "mode", OP_MODE_POSITION) == OP_OK);
     CHECK(op_loop_set(lp[17], OP_ROLE_CONTROLLER, "friction_limit", 1.0) == OP_OK);
@@ -215,6 +244,8 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
     CHECK(lanes[3].metrics[OP_M_time_saturated] > 0.0 || lanes[3].metrics[OP_M_time_above_mu_usable] >= 0.0);
     CHECK_EQ_INT(lanes[9].k_end, 700);
     CHECK_EQ_INT(lanes[12].k_end, 1);
+    CHECK(lanes[5].metrics[OP_M_mu_hat_max_abs_error] > 0.0 && lanes[5].metrics[OP_M_friction_drop_detect_time] > 0.0);
+    CHECK(lanes[13].metrics[OP_M_mu_hat_max_abs_error] > 0.0); /* it estimated */
     CHECK(lanes[11].metrics[OP_M_rollback] > 0.0);
 }
 

@@ -118,6 +118,11 @@ extern const op_stage op_friction_stage;
 
 void op_friction_reset(const op_friction_params *p, op_friction_state *s);
 void op_friction_step(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_knowledge *out);
+/** op_friction_step's estimate alone (mu_hat, mu_conf), from the measurements it reads: t_s, v_mps, grade_rad and
+ *  each axle's omega, T_hub, F_z and F_y (omega_f_radps, T_hub_Nm, Fz_f_N, Fy_f_N, omega_r_radps, T_hub_r_Nm,
+ *  Fz_r_N, Fy_r_N). */
+void op_friction_estimate(const op_friction_params *p, op_friction_state *s, const op_meas *in, op_real *mu_hat,
+                          op_real *mu_conf);
 
 /** One tick of the fit from the channels it reads (for estimators that compute v and the loads themselves).
  *  @param ax the 'f' axle's sample and the 'r' axle's (read only with a motor on each axle)
