@@ -1,5 +1,6 @@
 """Runs side by side (core/include/onepedal/op_lanes.h): a batch advances its runs in groups of lanes, the plant's
-right-hand side and step in SIMD lanes where the CPU has AVX2; every number is the scalar path's, bit for bit.
+right-hand side and step in SIMD lanes where the CPU has AVX2, the paper's loops and the metrics too; every number is
+the scalar path's, bit for bit.
 
 Every built-in as a batch of runs that differ (nine masses: a group of eight and a group of one), with the vector
 kernel and with the scalar step in every lane, and each run against ``simulate``; the C test (tests/c/test_lanes.c)

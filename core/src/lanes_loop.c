@@ -106,8 +106,9 @@ static int cap_ok(const op_ctrl_capacity *c, int est)
 }
 
 /* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing, the ideal or
- * the friction estimator (run by run), the reference on a straight road, FCTS, FC, the PID or pid-tc (their friction limits too) without slip
- * feedback with a constant or known friction, the torque limit of a front-driven car), no pedal. */
+ * the friction estimator (run by run), the reference on a straight road, FCTS, FC, the PID or pid-tc (their
+ * friction limits too) without slip feedback with a constant, known or estimated friction, the torque limit of a
+ * front-driven car), no pedal. */
 static int32_t fast_ok(const op_sim *s)
 {
     const op_loop *L = s->loop;
@@ -184,7 +185,8 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
         G->tc_tau[l] = G->tc_eps[l] = 1.0;
         G->tc_lim[l] = G->tc_eprev[l] = G->tc_sprev[l] = G->tc_rate[l] = 0.0;
     }
-    G->pid_I[l] = pid ? ps->I_mps2 : 0.0; G->pid_T[l] = pid ? ps->T_prev_Nm : 0.0; G->pid_F[l] = pid ? ps->F_cut_N : 0.0;
+    G->pid_I[l] = pid ? ps->I_mps2 : 0.0; G->pid_T[l] = pid ? ps->T_prev_Nm : 0.0;
+    G->pid_F[l] = pid ? ps->F_cut_N : 0.0;
     G->T_max[l] = tp->T_max_Nm; G->T_min[l] = tp->T_min_Nm; G->w_max[l] = tp->omega_max_radps;
     G->dt[l] = s->cfg->dt_s; G->cfg_pos[l] = s->cfg->mode != OP_MODE_SPEED; G->margin_road[l] = s->cfg->mu_margin_road;
     G->mu_usable_cfg[l] = s->cfg->mu_usable; G->slip_peak[l] = a->slip_peak;
@@ -267,7 +269,8 @@ static void classes_in(loop_lanes *G, const op_sim *sims, int fast)
                 continue;
             }
             if (same_real(sims[j].cfg->dt_s, sims[l].cfg->dt_s) && sims[j].cfg->n_steps == sims[l].cfg->n_steps &&
-                q->ref.kind == p->ref.kind && sig_same(&q->ref.sig, &p->ref.sig) && same_real(q->ref.x0_m, p->ref.x0_m) &&
+                q->ref.kind == p->ref.kind && sig_same(&q->ref.sig, &p->ref.sig) &&
+                same_real(q->ref.x0_m, p->ref.x0_m) &&
                 same_real(q->ref.v0_mps, p->ref.v0_mps))
                 G->ref_cls[l] = j;
         }
@@ -665,10 +668,10 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V m = LDG(m), r = LDG(r), mg = vmul(m, LDG(g));
     const V ev_k = vsub(v, Vr);
     const V is_static = vne(LDG(fz_static), zero);
-    const V dFz = vbits(is_static) & fast
-                      ? sel(is_static, vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))), vadd(LDG(lf), LDG(lr))),
-                            Fzf_k)
-                      : Fzf_k;
+    const V dFz = vbits(is_static) & fast ? sel(is_static, vdiv(vmul(mg, vsub(vmul(LDG(lr), Gc), vmul(LDG(hcg), Gs))),
+                                                                  vadd(LDG(lf), LDG(lr))),
+                                                Fzf_k)
+                                          : Fzf_k;
     const V F = vadd(vadd(vadd(neg(Fxr_k), ld(out[LO_FA])), vmul(mg, Gs)), vmul(m, Ar));
     const V isfc = veq(LDG(law), bc(LAW_FC));
     const V ispid = vor(veq(LDG(law), bc(LAW_PID)), veq(LDG(law), bc(LAW_PID_TC)));
@@ -724,7 +727,8 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
         const V Tout = sel(vgt(Treq, hiT), hiT, sel(vlt(Treq, loT), loT, Treq));
         const V P = vmul(T, wf);
         /* what limited the command (op_loop_limited): the law, the actuator, the force past the road's peak */
-        const V lim = vor(vor(sat, vne(Tout, Treq)), vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf_k, zero), Fzf_k, zero))));
+        const V past = vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf_k, zero), Fzf_k, zero)));
+        const V lim = vor(vor(sat, vne(Tout, Treq)), past);
         const V wn2 = ld(c->wn2), tz = ld(c->two_zw);
         st(tv->T, Tout);
         st(G->pid_T, sel(ispid, Tpid, LDG(pid_T))); /* the request as the PID sent it */

@@ -135,13 +135,14 @@ static int friction_estimator(op_loop *L, const op_vehicle_params *vp)
     return op_loop_check(L) == OP_OK;
 }
 
-/* The paper's loop in lanes (every run of a group ideal, reference, FCTS or FC, torque limit): its stages and metrics
- * in lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute: the position
- * law, FC with and without its friction limit, the PID (its anti-windup at a limit, its cascade, its friction limit),
- * pid-tc on ice, the friction estimator (its estimate FCTS's capacity), the static load, the known friction, the friction margin of the
- * metrics, a torque the motor's speed derates, a speed past the run's bound (a lane stops), a car rolling back, a
- * hill by position, another road, another reference (the runs of the same profile share its evaluation, the others
- * not), shorter runs (a lane leaves for its last tick while the others go on). */
+/* The paper's loop in lanes (every run of a group with a loop the lanes take, lanes_loop.c's fast_ok): its stages
+ * and metrics in lanes from tick 1, bit for bit the scalar runs, over runs that differ in what the lanes compute:
+ * the position law, FC with and without its friction limit, the PID (its anti-windup at a limit, its cascade, its
+ * friction limit), pid-tc on ice, the friction estimator (its estimate FCTS's capacity), the static load, the known
+ * friction, the friction margin of the metrics, a torque the motor's speed derates, a speed past the run's bound (a
+ * lane stops), a car rolling back, a hill by position, another road, another reference (the runs of the same
+ * profile share its evaluation, the others not), shorter runs (a lane leaves for its last tick while the others go
+ * on), error scales other than 1. */
 static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
 {
     static op_sim sims[N_RUNS];

@@ -6,12 +6,13 @@
  * A batch advances its runs in groups of OP_LANES. Each tick the group's plants are evaluated and stepped side by
  * side (op_plant_run_eval_lanes, op_plant_run_advance_lanes: ROS2 with its step control, the stage-2 right-hand side,
  * the Jacobian where a step needs it), one lane per run; where every run of the group has the paper's loop (ideal
- * sensing and estimation, the reference on a straight road, FCTS, FC, the PID or pid-tc without slip feedback, with
- * a constant or known friction, the torque limit of a front-driven car, no pedal), the loop's stages and the metrics
- * run in the lanes too from the run's second tick to its last but one, the plants' states kept in the lanes from tick
- * to tick, and runs that share an environment or a reference profile (on the same time grid) share its evaluation;
- * every other loop runs run by run (op_sim_tick_loop). Each lane does the scalar path's arithmetic in the scalar
- * path's order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects; the laws' tanh from the C library,
+ * sensing, the ideal or the friction estimator, the reference on a straight road, FCTS, FC, the PID or pid-tc without
+ * slip feedback, with a constant, known or estimated friction, the torque limit of a front-driven car, no pedal;
+ * core/src/lanes_loop.c, fast_ok), the loop's stages and the metrics run in the lanes too from the run's second tick
+ * to its last but one, the plants' states kept in the lanes from tick to tick, and runs that share an environment or
+ * a reference profile (on the same time grid) share its evaluation; every other loop runs run by run
+ * (op_sim_tick_loop). Each lane does the scalar path's arithmetic in the scalar path's order, IEEE operations only
+ * (+, -, *, /, sqrt, comparisons, selects; the laws' tanh from the C library and the friction estimator's own code,
  * lane by lane): the results are the scalar path's bit for bit (tests/c/test_lanes.c compares them over random
  * states and whole runs, every built-in compares batch and single). A lane the vector right-hand side does not
  * cover (a curve, a Magic Formula shape C other than 1.5, an argument beyond the closed form's range) takes the
@@ -56,7 +57,8 @@ void op_plant_run_advance_lanes(op_plant_run *const pr[], int32_t n, int32_t sim
  *        one op_sim_run gives for that run.
  * @param sims caller-owned scratch of n op_sim (each run's state)
  * @param simd as op_plant_run_advance_lanes
- * @note O(n) caller memory; each run's loop, config, profiles and x0 as op_sim_run takes them.
+ * @note O(n) caller memory; each run's loop, config, profiles and x0 as op_sim_run takes them. A group's lanes
+ *       live on the stack (about 25 KiB with the step's temporaries): a desktop thread's stack, not an ECU task's.
  */
 void op_sim_run_lanes(int32_t n, op_sim *sims, const op_vehicle_params *vp, const op_powertrain_params *pt,
                       op_loop *const loop[], const op_sim_config *cfg, const op_profiles *prof, const op_real *x0,
