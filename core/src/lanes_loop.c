@@ -12,6 +12,8 @@
 #include "onepedal/op_loop.h"
 #include "onepedal/op_pid.h"
 #include "onepedal/op_friction.h"
+#include "onepedal/op_observer.h"
+#include "onepedal/op_sensors.h"
 
 /* One tick of the live runs of a group, each run's loop on its own (any stage set); the plants in lanes. */
 static void tick_generic(op_sim *sims, int32_t w, int32_t running[], int32_t *live, int32_t simd, lane_cache *lc)
@@ -70,8 +72,10 @@ typedef struct {
     double road_mu_min[NL], road_mu_prev[NL], slip_after[NL], x_last[NL], x_far[NL], rollback[NL];
     double a_prev[NL], jerk2[NL], E_brake[NL], P_left[NL], dropped[NL], detected[NL], k_drop[NL];
     double k_detect[NL], estimating[NL], mu_err_max[NL];
-    /* the friction estimator (1: the lane's; its estimate for the capacity: mu_source estimated) */
-    double est[NL], estimated[NL], conf_min[NL], fallback[NL];
+    /* a sensor or an estimator other than the ideal ones (1: run run by run on the lane's truth); the capacity
+     * from the estimate (mu_source estimated), its blend and the curve's share in it (controller.lateral) */
+    double sensed[NL], estimated[NL], conf_min[NL], fallback[NL], lateral[NL];
+    double v_err_max[NL], x_err_max[NL]; /* the estimates' largest errors (op_metrics_acc) */
     double M[LM_N][NL];
     /* the plants' states, their f and J at the tick, kept in the lanes from tick to tick (each run's op_plant_run
      * takes them back when it leaves the lanes) */
@@ -105,8 +109,8 @@ static int cap_ok(const op_ctrl_capacity *c, int est)
     return c->slip_feedback == 0 && (c->mu_source == 0 || c->mu_source == 1 || (c->mu_source == 2 && est));
 }
 
-/* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing, the ideal or
- * the friction estimator (run by run), the reference on a straight road, FCTS, FC, the PID or pid-tc (their
+/* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing or the vehicle
+ * sensors, the ideal estimator, the friction estimator or the observer; run by run where not ideal), the reference on a straight road, FCTS, FC, the PID or pid-tc (their
  * friction limits too) without slip feedback with a constant, known or estimated friction, the torque limit of a
  * front-driven car), no pedal. */
 static int32_t fast_ok(const op_sim *s)
@@ -115,12 +119,12 @@ static int32_t fast_ok(const op_sim *s)
     const op_plant_run *p = &s->plant;
     const op_stage *ctrl = L->stage[OP_ROLE_CONTROLLER];
     const op_real h_base = p->dt_s / (op_real)p->substeps;
-    const int est = L->stage[OP_ROLE_ESTIMATOR] == &op_friction_stage;
-    if (L->stage[OP_ROLE_SENSOR] != &op_ideal_sensor_stage ||
-        (L->stage[OP_ROLE_ESTIMATOR] != &op_ideal_estimator_stage && !est) ||
-        L->stage[OP_ROLE_DRIVER] != &op_reference_driver_stage || L->stage[OP_ROLE_ACTUATOR] != &op_torque_limit_stage)
+    const op_stage *est_st = L->stage[OP_ROLE_ESTIMATOR];
+    const int est = est_st == &op_friction_stage || est_st == &op_observer_stage; /* a friction estimate */
+    if ((L->stage[OP_ROLE_SENSOR] != &op_ideal_sensor_stage && L->stage[OP_ROLE_SENSOR] != &op_sensors_stage) ||
+        (est_st != &op_ideal_estimator_stage && !est) || L->stage[OP_ROLE_DRIVER] != &op_reference_driver_stage ||
+        L->stage[OP_ROLE_ACTUATOR] != &op_torque_limit_stage)
         return 0;
-    if (est && L->params[OP_ROLE_ESTIMATOR].op_friction.layout != OP_LAYOUT_FWD) return 0;
     if (ctrl == &op_fcts_stage) {
         if (!cap_ok(&L->params[OP_ROLE_CONTROLLER].op_fcts.cap, est)) return 0;
     } else if (ctrl == &op_fc_stage) {
@@ -166,8 +170,11 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     G->edot_scale[l] = fc ? cp->op_fc.edot_scale_mps : pid ? 1.0 : cp->op_fcts.edot_scale_mps;
     G->r_ratio[l] = fc || pid ? 1.0 : cp->op_fcts.r_ratio;
     G->mu_usable[l] = cap->mu_usable; G->known[l] = cap->mu_source == 1; G->mu_margin[l] = cap->mu_margin;
-    G->est[l] = s->loop->stage[OP_ROLE_ESTIMATOR] == &op_friction_stage; G->estimated[l] = cap->mu_source == 2;
-    G->conf_min[l] = cap->mu_conf_min; G->fallback[l] = cap->mu_fallback;
+    G->sensed[l] = s->loop->stage[OP_ROLE_SENSOR] != &op_ideal_sensor_stage ||
+                   s->loop->stage[OP_ROLE_ESTIMATOR] != &op_ideal_estimator_stage;
+    G->estimated[l] = cap->mu_source == 2; G->conf_min[l] = cap->mu_conf_min; G->fallback[l] = cap->mu_fallback;
+    G->lateral[l] = md->lateral;
+    G->v_err_max[l] = a->v_err_max; G->x_err_max[l] = a->x_err_max;
     G->law[l] = law;
     G->K[l] = fc ? cp->op_fc.K_mps2 : 0.0; G->K1[l] = fc ? cp->op_fc.K1_mps2 : 0.0;
     G->K2[l] = fc ? cp->op_fc.K2_mps2 : 0.0;
@@ -318,6 +325,7 @@ static void sync_out(const loop_lanes *G, int l, op_sim *s)
     a->jerk2 = G->jerk2[l]; a->E_brake = G->E_brake[l]; a->P_brake_left = G->P_left[l];
     a->dropped = (int32_t)G->dropped[l]; a->detected = (int32_t)G->detected[l]; a->k_drop = (int32_t)G->k_drop[l];
     a->k_detect = (int32_t)G->k_detect[l]; a->estimating = (int32_t)G->estimating[l]; a->mu_err_max = G->mu_err_max[l];
+    a->v_err_max = G->v_err_max[l]; a->x_err_max = G->x_err_max[l];
     for (i = 0; i < LM_N; ++i) a->M[k_lm[i]] = G->M[i][l];
     for (i = 0; i < OP_NX; ++i) {
         s->plant.y[i] = G->y[i][l];
@@ -371,7 +379,10 @@ typedef struct {
     double out[LO_N][NL];                     /* the plants' outputs at the tick */
     double xr[NL], vr[NL], ar[NL];            /* the reference (op_ref_eval) */
     double gs[NL], gc[NL];                    /* the controller's sin and cos of the grade (op_grade_cache) */
-    double mu_hat[NL], mu_conf[NL];           /* the friction estimator's (NaN without one) */
+    double mu_hat[NL], mu_conf[NL];           /* the friction estimate (NaN without one) */
+    /* what the controller knows (op_knowledge): position, speed, the driven wheel's speed, aero force, the free
+     * axle's force, the driven axle's load and lateral force, the road's peak friction, the grade */
+    double kx[NL], kv[NL], kwf[NL], kFa[NL], kFxr[NL], kFzf[NL], kFyf[NL], kmu_peak[NL], kgrade[NL];
     double T[NL], lim[NL], P[NL], Preg[NL], Pb[NL]; /* the torque held, limited (1: yes), the hub's and regen
                                                        power, the brake power (op_plant_run_hold) */
 } tick_vals;
@@ -495,32 +506,50 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
     return stopped;
 }
 
-/* The friction estimator of the lanes in @p fast that have one (op_friction_estimate, run by run) from the truth the
- * ideal sensor passes on (op_plant_run_truth, the front driven, a straight road); NaN in the others. */
-static void estimate_fast(op_sim *sims, int fast, int32_t k, const loop_lanes *G, tick_vals *tv)
+/* What the controllers know at tick k (op_loop_tick's sensor and estimator): the truth the ideal sensor and
+ * estimator pass on, in lanes (op_plant_run_truth, the front driven, a straight road); a lane with another sensor or
+ * estimator runs them run by run on its truth and takes their knowledge. */
+OP_AVX2 static void know_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, const lane_consts *c, tick_vals *tv)
 {
+    const V zero = bc(0.0), Br = ld(tv->out[LO_BR]);
     int l;
+    /* (a division skipped where it is exact without: B_r / r of a brake torque +-0 is B_r) */
+    st(tv->kFxr, vadd(ld(tv->out[LO_FXR]), vbits(vne(Br, zero)) & fast ? vdiv(Br, ld(c->r)) : Br));
+    st(tv->kx, ld(G->y[OP_X]));
+    st(tv->kv, ld(G->y[OP_V]));
+    st(tv->kwf, ld(G->y[OP_WF]));
+    st(tv->kFa, ld(tv->out[LO_FA]));
+    st(tv->kFzf, ld(tv->out[LO_FZF]));
+    st(tv->kFyf, zero);
+    st(tv->kmu_peak, vmul(ld(c->Df), ld(c->mus)));
+    st(tv->mu_hat, bc(NAN));
+    st(tv->mu_conf, bc(NAN));
     for (l = 0; l < NL; ++l) {
-        tv->mu_hat[l] = tv->mu_conf[l] = NAN;
-        if (((fast >> l) & 1) && G->est[l] != 0.0) {
-            op_meas m;
-            const op_loop *L = sims[l].loop;
-            memset(&m, 0, sizeof m);
-            m.t_s = (op_real)k * sims[l].cfg->dt_s;
-            m.v_mps = G->y[OP_V][l];
-            m.grade_rad = sims[l].plant.env.grade_rad;
-            m.omega_f_radps = G->y[OP_WF][l];
-            m.T_hub_Nm = G->y[OP_T][l] - tv->out[LO_BF][l];
-            m.Fz_f_N = tv->out[LO_FZF][l];
-            m.Fy_f_N = 0.0;
-            m.omega_r_radps = G->y[OP_WR][l];
-            m.T_hub_r_Nm = 0.0 - tv->out[LO_BR][l];
-            m.Fz_r_N = tv->out[LO_FZR][l];
-            m.Fy_r_N = 0.0;
-            op_friction_estimate(&L->params[OP_ROLE_ESTIMATOR].op_friction,
-                                 (op_friction_state *)op_loop_state(sims[l].loop, OP_ROLE_ESTIMATOR), &m,
-                                 &tv->mu_hat[l], &tv->mu_conf[l]);
+        op_sim *s;
+        op_plant_run *p;
+        const op_loop *L;
+        op_truth tr;
+        op_meas me;
+        op_knowledge kn;
+        int i;
+        if (!((fast >> l) & 1)) {
+            tv->kgrade[l] = 0.0;
+            continue;
         }
+        s = &sims[l];
+        p = &s->plant;
+        tv->kgrade[l] = p->env.grade_rad;
+        if (G->sensed[l] == 0.0) continue;
+        L = s->loop;
+        for (i = 0; i < OP_NX; ++i) p->y[i] = G->y[i][l]; /* the plant as the scalar tick has it */
+        plant_out_from_soa(l, p, tv->out);
+        op_plant_run_truth(p, (op_real)k * s->cfg->dt_s, &tr);
+        L->stage[OP_ROLE_SENSOR]->sensor(&L->params[OP_ROLE_SENSOR], op_loop_state(s->loop, OP_ROLE_SENSOR), &tr, &me);
+        L->stage[OP_ROLE_ESTIMATOR]->estimator(&L->params[OP_ROLE_ESTIMATOR],
+                                               op_loop_state(s->loop, OP_ROLE_ESTIMATOR), &me, &kn);
+        tv->kx[l] = kn.x_m; tv->kv[l] = kn.v_mps; tv->kwf[l] = kn.omega_f_radps; tv->kFa[l] = kn.Fa_N;
+        tv->kFxr[l] = kn.Fx_r_N; tv->kFzf[l] = kn.Fz_f_N; tv->kFyf[l] = kn.Fy_f_N; tv->kmu_peak[l] = kn.mu_peak;
+        tv->kgrade[l] = kn.grade_rad; tv->mu_hat[l] = kn.mu_hat; tv->mu_conf[l] = kn.mu_conf;
     }
 }
 
@@ -544,13 +573,13 @@ static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_v
         tv->vr[l] = tv->vr[r];
         tv->ar[l] = tv->ar[r];
         if (!live) continue;
-        if (G->env_new[l]) { /* the grade may have changed: the controller's cache */
+        if (G->env_new[l] || G->sensed[l] != 0.0) { /* the grade it knows may have changed: the controller's cache */
             const op_stage *ctrl = sims[l].loop->stage[OP_ROLE_CONTROLLER];
             void *cs = op_loop_state(sims[l].loop, OP_ROLE_CONTROLLER);
             gr = ctrl == &op_fc_stage       ? &((op_fc_state *)cs)->grade
                  : ctrl == &op_pid_stage    ? &((op_pid_state *)cs)->grade
                  : ctrl == &op_pid_tc_stage ? &((op_pid_tc_state *)cs)->pid.grade : &((op_fcts_state *)cs)->grade;
-            op_grade_cache_update(gr, sims[l].plant.env.grade_rad);
+            op_grade_cache_update(gr, tv->kgrade[l]);
             G->gs[l] = gr->sin_grade;
             G->gc[l] = gr->cos_grade;
         }
@@ -565,7 +594,7 @@ static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_v
 }
 
 /* op_ctrl_capacity_mu without slip feedback on every lane: mu_usable, the known friction, or the estimate blended
- * towards mu_fallback while its confidence is low (a straight road: no lateral term). */
+ * towards mu_fallback while its confidence is low. */
 OP_AVX2 static V capacity_fast(loop_lanes *G, int fast, V mu_peak, const tick_vals *tv)
 {
     const V zero = bc(0.0), one = bc(1.0);
@@ -578,7 +607,14 @@ OP_AVX2 static V capacity_fast(loop_lanes *G, int fast, V mu_peak, const tick_va
         V m = mh;
         if (vbits(vand(est, blend)) & fast) {
             const V w = sel(vgt(mc, zero), vdiv(mc, cmin), zero);
-            const V fb = LDG(fallback), safe = sel(vlt(fb, m), fb, m);
+            const V Fy = ld(tv->kFyf), Fz = ld(tv->kFzf);
+            const V curve = vand(vand(vne(LDG(lateral), zero), vfinite(Fy)), vand(vne(Fy, zero), vgt(Fz, zero)));
+            V fb = LDG(fallback), safe;
+            if (vbits(vand(curve, vand(est, blend))) & fast) { /* in a curve: the fallback beyond its use */
+                const V uy = vdiv(vdiv(Fy, Fz), LDG(mu_margin));
+                fb = sel(curve, vsqrt(vadd(vmul(fb, fb), vmul(uy, uy))), fb);
+            }
+            safe = sel(vlt(fb, m), fb, m);
             m = sel(blend, vadd(vmul(w, m), vmul(vsub(one, w), safe)), m);
         }
         mu = sel(est, vmul(LDG(mu_margin), m), mu);
@@ -592,7 +628,7 @@ OP_AVX2 static void pid_fast(loop_lanes *G, const lane_consts *c, V ispid, V hi,
                              const tick_vals *tv, V *Fcmd, V *sat, V *Aeff, V *Feff)
 {
     const V zero = bc(0.0), tol = bc(OP_PID_LIMIT_TOL_NM), all = veq(zero, zero);
-    const V m = LDG(m), mr = vmul(m, LDG(r)), dt = LDG(dt), x = ld(G->y[OP_X]), v = ld(G->y[OP_V]);
+    const V m = LDG(m), mr = vmul(m, LDG(r)), dt = LDG(dt), x = ld(tv->kx), v = ld(tv->kv);
     const V Tap = ld(c->T_req), Tp = LDG(pid_T), Fc = LDG(pid_F), I0 = LDG(pid_I);
     const V vt = vadd(ld(tv->vr), sel(vne(LDG(pos), zero), vmul(LDG(Kx), vsub(ld(tv->xr), x)), zero));
     const V e = vsub(vt, v);
@@ -625,10 +661,10 @@ OP_AVX2 static void pid_fast(loop_lanes *G, const lane_consts *c, V ispid, V hi,
 
 /* pid-tc's traction control (its step after op_pid_step) on the lanes in @p istc: a PI on the slip beyond its target
  * cuts the PID's request T; the others' T as it was. */
-OP_AVX2 static V tc_fast(loop_lanes *G, V istc, V T, V *sat)
+OP_AVX2 static V tc_fast(loop_lanes *G, const tick_vals *tv, V istc, V T, V *sat)
 {
     const V zero = bc(0.0), one = bc(1.0), dt = LDG(dt), tau = LDG(tc_tau);
-    const V sl = vslip(vmul(LDG(r), ld(G->y[OP_WF])), ld(G->y[OP_V]), LDG(tc_eps), 0, 0);
+    const V sl = vslip(vmul(LDG(r), ld(tv->kwf)), ld(tv->kv), LDG(tc_eps), 0, 0);
     const V as = vabs(sl), sp = LDG(tc_sprev), r0 = LDG(tc_rate);
     const V a = sel(vge(dt, tau), one, vdiv(dt, tau)); /* op_ctrl_rate_filter */
     const V rate = sel(vfinite(sp), vadd(r0, vmul(a, vsub(vdiv(vsub(as, sp), dt), r0))), zero);
@@ -656,14 +692,11 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
 {
     double (*const y)[NL] = G->y, (*const out)[NL] = tv->out;
     const V zero = bc(0.0), one = bc(1.0);
-    const V v = ld(y[OP_V]), wf = ld(y[OP_WF]), wr = ld(y[OP_WR]), T = ld(y[OP_T]);
+    const V wf = ld(y[OP_WF]), wr = ld(y[OP_WR]), T = ld(y[OP_T]); /* the truth: the actuator's, the power's */
     const V Xr = ld(tv->xr), Vr = ld(tv->vr), Ar = ld(tv->ar), Gs = ld(tv->gs), Gc = ld(tv->gc);
-    const V mu_peak = vmul(ld(c->Df), ld(c->mus));
-    /* the truth the ideal sensor and estimator pass on (op_plant_run_truth, the front driven) */
-    /* (a division skipped where it is exact without: B_r / r of a brake torque +-0 is B_r, x / 1 is x) */
-    const V Br = ld(out[LO_BR]);
-    const V Fxr_k = vadd(ld(out[LO_FXR]), vbits(vne(Br, zero)) & fast ? vdiv(Br, ld(c->r)) : Br);
-    const V Fzf_k = ld(out[LO_FZF]);
+    const V mu_peak = vmul(ld(c->Df), ld(c->mus)), Fzf = ld(out[LO_FZF]);
+    /* what the controller knows (know_fast) */
+    const V v = ld(tv->kv), Fxr_k = ld(tv->kFxr), Fzf_k = ld(tv->kFzf), kwf = ld(tv->kwf);
     /* FCTS: the net force (op_ctrl_net_force), the capacity and its bounds (op_ctrl_bounds), the law */
     const V m = LDG(m), r = LDG(r), mg = vmul(m, LDG(g));
     const V ev_k = vsub(v, Vr);
@@ -672,11 +705,11 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
                                                                   vadd(LDG(lf), LDG(lr))),
                                                 Fzf_k)
                                           : Fzf_k;
-    const V F = vadd(vadd(vadd(neg(Fxr_k), ld(out[LO_FA])), vmul(mg, Gs)), vmul(m, Ar));
+    const V F = vadd(vadd(vadd(neg(Fxr_k), ld(tv->kFa)), vmul(mg, Gs)), vmul(m, Ar));
     const V isfc = veq(LDG(law), bc(LAW_FC));
     const V ispid = vor(veq(LDG(law), bc(LAW_PID)), veq(LDG(law), bc(LAW_PID_TC)));
     /* op_ctrl_capacity_mu; FC without its friction limit has no bound (NaN: op_ctrl_bounds's +-inf) */
-    const V mu = sel(vne(LDG(bounded), zero), capacity_fast(G, fast, mu_peak, tv), bc(NAN));
+    const V mu = sel(vne(LDG(bounded), zero), capacity_fast(G, fast, ld(tv->kmu_peak), tv), bc(NAN));
     const V mu_fin = vfinite(mu), Fz_c = sel(vgt(dFz, zero), dFz, zero);
     const V hi = sel(mu_fin, vmul(mu, Fz_c), bc(INFINITY));
     const V lo = sel(mu_fin, vsub(neg(vmul(mu, Fz_c)), zero), bc(-INFINITY));
@@ -685,7 +718,7 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V up = vsub(hi, F), down = vsub(F, lo);
     const V mk = sel(vlt(up, down), up, down);
     const V pos = vne(LDG(pos), zero);
-    const V es = LDG(e_scale), e1 = sel(pos, vsub(ld(y[OP_X]), Xr), ev_k);
+    const V es = LDG(e_scale), e1 = sel(pos, vsub(ld(tv->kx), Xr), ev_k);
     const V t1 = vtanh(vbits(vne(es, one)) & fast ? vdiv(e1, es) : e1, fast);
     const int any_pos = vbits(pos) & fast;
     const V eds = LDG(edot_scale);
@@ -707,16 +740,16 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
         sat = sel(isfc, sfc, sat);
     }
     if (vbits(ispid) & fast) /* the PID (op_pid_step): its acceleration a_c for a_ref, its net force all of F */
-        pid_fast(G, c, ispid, hi, lo, Fxr_k, ld(out[LO_FA]), tv, &Fcmd, &sat, &Aeff, &Feff);
+        pid_fast(G, c, ispid, hi, lo, Fxr_k, ld(tv->kFa), tv, &Fcmd, &sat, &Aeff, &Feff);
     {
         /* the inverse dynamics (op_ctrl_apply, op_inverse_torque_c) */
         const V a_cmd = vadd(Aeff, vdiv(vsub(Fcmd, Feff), m));
-        const V u = vdiv(vmul(r, wf), LDG(vroll));
+        const V u = vdiv(vmul(r, kwf), LDG(vroll));
         const V sg = vdiv(u, vsqrt(vadd(one, vmul(u, u))));
         const V Tpid = vadd(vadd(vdiv(vmul(LDG(J), a_cmd), r), vmul(r, Fcmd)),
                             vmul(vmul(vmul(vmul(r, LDG(froll)), dFz), Gc), sg));
         const V istc = veq(LDG(law), bc(LAW_PID_TC));
-        const V Treq = vbits(istc) & fast ? tc_fast(G, istc, Tpid, &sat) : Tpid;
+        const V Treq = vbits(istc) & fast ? tc_fast(G, tv, istc, Tpid, &sat) : Tpid;
         /* the torque limit (op_torque_limit): derated over the last tenth below omega_max */
         const V wmax = LDG(w_max), aw = vabs(wf), band = vmul(bc(0.1), wmax);
         const V der = vgt(aw, vsub(wmax, band)), fwd = vgt(wf, zero);
@@ -727,7 +760,7 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
         const V Tout = sel(vgt(Treq, hiT), hiT, sel(vlt(Treq, loT), loT, Treq));
         const V P = vmul(T, wf);
         /* what limited the command (op_loop_limited): the law, the actuator, the force past the road's peak */
-        const V past = vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf_k, zero), Fzf_k, zero)));
+        const V past = vgt(vabs(Fcmd), vmul(mu_peak, sel(vgt(Fzf, zero), Fzf, zero)));
         const V lim = vor(vor(sat, vne(Tout, Treq)), past);
         const V wn2 = ld(c->wn2), tz = ld(c->two_zw);
         st(tv->T, Tout);
@@ -771,6 +804,11 @@ OP_AVX2 static void metrics_fast(loop_lanes *G, const lane_consts *c, int32_t k,
         after = sel(vand(vne(dropped, zero), vgt(sf, after)), sf, after);
         st(G->dropped, dropped);
         st(G->slip_after, after);
+        { /* the estimates of speed and position: their largest errors */
+            const V ve = vabs(vsub(ld(tv->kv), v)), xe = vabs(vsub(ld(tv->kx), x));
+            st(G->v_err_max, sel(vgt(ve, LDG(v_err_max)), ve, LDG(v_err_max)));
+            st(G->x_err_max, sel(vgt(xe, LDG(x_err_max)), xe, LDG(x_err_max)));
+        }
         { /* the estimate: how long it took to find the drop, its largest error */
             const V mh = ld(tv->mu_hat), fin = vfinite(mh), err = vabs(vsub(mh, road_mu));
             const V det = vand(vand(vne(dropped, zero), veq(LDG(detected), zero)),
@@ -843,7 +881,7 @@ OP_AVX2 static int tick_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
     const int stopped = eval_fast(sims, fast, k, G, lc, &tv);
     fast &= ~stopped;
     if (!fast) return stopped;
-    estimate_fast(sims, fast, k, G, &tv);
+    know_fast(sims, fast, k, G, &lc->c, &tv);
     inputs_fast(sims, fast, k, G, &tv);
     law_fast(G, &lc->c, fast, &tv);
     metrics_fast(G, &lc->c, k, &tv);
