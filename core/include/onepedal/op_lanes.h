@@ -6,18 +6,19 @@
  * A batch advances its runs in groups of OP_LANES. Each tick the group's plants are evaluated and stepped side by
  * side (op_plant_run_eval_lanes, op_plant_run_advance_lanes: ROS2 with its step control, the stage-2 right-hand side,
  * the Jacobian where a step needs it), one lane per run; where every run of the group has the paper's loop (ideal
- * sensing, the ideal or the friction estimator, the reference on a straight road, FCTS, FC, the PID or pid-tc without
- * slip feedback, with a constant, known or estimated friction, the torque limit of a front-driven car, no pedal;
- * core/src/lanes_loop.c, fast_ok), the loop's stages and the metrics run in the lanes too from the run's second tick
- * to its last but one, the plants' states kept in the lanes from tick to tick, and runs that share an environment or
- * a reference profile (on the same time grid) share its evaluation; every other loop runs run by run
- * (op_sim_tick_loop). Each lane does the scalar path's arithmetic in the scalar path's order, IEEE operations only
- * (+, -, *, /, sqrt, comparisons, selects; the laws' tanh from the C library and the friction estimator's own code,
- * lane by lane): the results are the scalar path's bit for bit (tests/c/test_lanes.c compares them over random
- * states and whole runs, every built-in compares batch and single). A lane the vector right-hand side does not
- * cover (a curve, a Magic Formula shape C other than 1.5, an argument beyond the closed form's range) takes the
- * scalar right-hand side for that evaluation; each lane keeps its own step size and finishes its tick on its own (a
- * lane that has finished, or a run that has stopped, is masked).
+ * sensing or the vehicle sensors, the ideal estimator, the friction estimator or the observer, the reference on a
+ * straight road, FCTS, FC, the PID or pid-tc without slip feedback, with a constant, known or estimated friction,
+ * the torque limit of a front-driven car, no pedal; core/src/lanes_loop.c, fast_ok), the loop's stages and the
+ * metrics run in the lanes too from the run's second tick to its last but one, the plants' states kept in the lanes
+ * from tick to tick, and runs that share an environment or a reference profile (on the same time grid) share its
+ * evaluation; every other loop runs run by run (op_sim_tick_loop). Each lane does the scalar path's arithmetic in
+ * the scalar path's order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects; the laws' tanh from the C
+ * library, the sensors and estimators other than the ideal ones their own code, lane by lane): the results are the
+ * scalar path's bit for bit (tests/c/test_lanes.c compares them over random states and whole runs, every built-in
+ * compares batch and single). A lane the vector right-hand side does not cover (a curve, a Magic Formula shape C
+ * other than 1.5, an argument beyond the closed form's range) takes the scalar right-hand side for that evaluation;
+ * each lane keeps its own step size and finishes its tick on its own (a lane that has finished, or a run that has
+ * stopped, is masked).
  *
  * The vector kernel is AVX2 (two registers of 4 doubles per lane vector), chosen at run time from what the CPU
  * has (op_lanes_simd); without it, or on another architecture, each lane takes the scalar step (the same numbers).
