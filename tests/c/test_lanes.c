@@ -20,6 +20,7 @@ static const op_real w_s[] = {0, 12}, w_y[] = {-3, 5};
 static const op_real gx_s[] = {60, 60, 75, 75}; /* the 6 deg grade over [60, 75) m: a signal by position */
 static const op_real mu2_s[] = {3, 3, 3.5, 3.5}; /* another ice patch, earlier */
 static const op_real mu3_s[] = {4, 4, 12, 12};   /* a long one: the estimator finds it */
+static const op_real mu4_s[] = {5, 5}, mu4_y[] = {1, 0.75}; /* a wet road from 5 s: a drop by a quarter */
 
 
 static op_profiles manoeuvre(void)
@@ -141,8 +142,8 @@ static int friction_estimator(op_loop *L, const op_vehicle_params *vp)
  * friction limit), pid-tc on ice, the friction estimator (its estimate FCTS's capacity), the static load, the known
  * friction, the friction margin of the metrics, a torque the motor's speed derates, a speed past the run's bound (a
  * lane stops), a car rolling back, a hill by position, another road, another reference (the runs of the same
- * profile share its evaluation, the others not), shorter runs (a lane leaves for its last tick while the others go
- * on), error scales other than 1. */
+ * profile share its evaluation, the others not), a wet road (a drop by a quarter), shorter runs (a lane leaves for
+ * its last tick while the others go on), error scales other than 1. */
 static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
 {
     static op_sim sims[N_RUNS];
@@ -221,6 +222,7 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
     pr[4].grade_rad = op_test_signal(gx_s, g_y, 4, OP_BY_POSITION);  /* a hill where the car is, not when */
     pr[5].mu_scale = op_test_signal(mu2_s, mu_y, 4, OP_BY_TIME);    /* its own road: no environment shared */
     pr[6].ref.v0_mps = 10.0;                                        /* its own reference */
+    pr[6].mu_scale = op_test_signal(mu4_s, mu4_y, 2, OP_BY_TIME);
     for (g = 0; g < 6; ++g) {
         static const int sizes[6] = {1, 3, OP_LANES, OP_LANES + 1, 17, N_RUNS};
         n = sizes[g];
@@ -247,6 +249,7 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
     CHECK_EQ_INT(lanes[12].k_end, 1);
     CHECK(lanes[5].metrics[OP_M_mu_hat_max_abs_error] > 0.0 && lanes[5].metrics[OP_M_friction_drop_detect_time] > 0.0);
     CHECK(lanes[13].metrics[OP_M_mu_hat_max_abs_error] > 0.0); /* it estimated */
+    CHECK(lanes[6].metrics[OP_M_peak_slip_after_drop] > 0.0); /* a drop below 0.8 of the friction before */
     CHECK(lanes[11].metrics[OP_M_rollback] > 0.0);
 }
 
