@@ -1,8 +1,9 @@
 /* Runs side by side (op_lanes.h): a batch's runs in groups of OP_LANES. Each tick the group's plants are evaluated
- * and stepped in lanes (lanes.c); the loops and the metrics of the stage set of the paper's studies (ideal sensing
- * and estimation, the reference driver, FCTS, the torque limit: fast_ok) run in lanes too, every other loop run by
- * run (op_sim_tick_loop). The lanes do the scalar path's arithmetic in its order, IEEE operations only, and tanh
- * lane by lane from the C library: the numbers are the scalar path's bit for bit. */
+ * and stepped in lanes (lanes.c); where every run of a group has a loop of the stage set of the paper's studies
+ * (fast_ok), its stages and metrics run in lanes too, the sensors and estimators other than the ideal ones run by
+ * run on each lane's truth; every other loop runs run by run (op_sim_tick_loop). The lanes do the scalar path's
+ * arithmetic in its order, IEEE operations only, and the laws' tanh lane by lane from the C library: the numbers are
+ * the scalar path's bit for bit. */
 #include "onepedal/op_lanes.h"
 
 #include <math.h>
@@ -110,9 +111,9 @@ static int cap_ok(const op_ctrl_capacity *c, int est)
 }
 
 /* The stage set whose loop runs in lanes, on a plant the lanes cover: the paper's loop (ideal sensing or the vehicle
- * sensors, the ideal estimator, the friction estimator or the observer; run by run where not ideal), the reference on a straight road, FCTS, FC, the PID or pid-tc (their
- * friction limits too) without slip feedback with a constant, known or estimated friction, the torque limit of a
- * front-driven car), no pedal. */
+ * sensors, the ideal estimator, the friction estimator or the observer, run by run where not ideal; the reference on
+ * a straight road; FCTS, FC, the PID or pid-tc, their friction limits too, without slip feedback, with a constant,
+ * known or estimated friction; the torque limit of a front-driven car), no pedal. */
 static int32_t fast_ok(const op_sim *s)
 {
     const op_loop *L = s->loop;
@@ -685,9 +686,9 @@ OP_AVX2 static V tc_fast(loop_lanes *G, const tick_vals *tv, V istc, V T, V *sat
     return sel(cut, sel(vgt(T, zero), lim, neg(lim)), T);
 }
 
-/* The stages of the paper's loop on every lane (op_loop_tick: the ideal sensor and estimator, the reference
- * driver, FCTS (op_fcts_step) or FC (op_fc_step), the torque limit), then op_plant_run_hold's request and powertrain
- * rates. */
+/* The controller and actuator of the paper's loop on every lane (op_loop_tick after know_fast: the reference driver,
+ * FCTS (op_fcts_step), FC (op_fc_step), the PID and pid-tc (pid_fast, tc_fast), the torque limit), then
+ * op_plant_run_hold's request and powertrain rates. */
 OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick_vals *tv)
 {
     double (*const y)[NL] = G->y, (*const out)[NL] = tv->out;
