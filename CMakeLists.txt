@@ -18,7 +18,7 @@ add_subdirectory(core)
 # src/onepedal/fmu.py (_FMU_FILES); here the tests build these with their formats checked.
 set(OP_FMU_DIR ${CMAKE_CURRENT_SOURCE_DIR}/core/fmu)
 set(OP_FMU_SOURCES ${OP_FMU_DIR}/op_fmu_fail.c ${OP_FMU_DIR}/op_fmu_vars.c ${OP_FMU_DIR}/op_fmu_load.c ${OP_FMU_DIR}/op_fmu_params.c
-  ${OP_FMU_DIR}/op_fmu.c ${OP_FMU_DIR}/op_fmu_closed_loop.c ${OP_FMU_DIR}/op_fmu_plant.c
+  ${OP_FMU_DIR}/op_fmu_lifecycle.c ${OP_FMU_DIR}/op_fmu_closed_loop.c ${OP_FMU_DIR}/op_fmu_plant.c
   ${OP_FMU_DIR}/op_fmu_controller.c ${OP_FMU_DIR}/op_fmu_instance.c)
 
 if(ONEPEDAL_TESTS)

@@ -85,7 +85,7 @@ def test_fmu_carries_sources_and_build_description(fmu_dir, fmi):
     with zipfile.ZipFile(fmu_dir / f"paper-speed_closed-loop_{fmi}.fmu") as zf:
         names = set(zf.namelist())
     assert "sources/buildDescription.xml" in names
-    assert {"sources/src/sim.c", "sources/op_fmu.c", "sources/fmi2.c", "sources/fmi3.c",
+    assert {"sources/src/sim.c", "sources/op_fmu_lifecycle.c", "sources/fmi2.c", "sources/fmi3.c",
             "sources/onepedal/op_sim.h", "resources/onepedal.txt"} <= names
     assert {f"sources/{n}" for n in F._FMU_FILES} <= names
     # the FMI headers are the standard's, as FMPy ships them (byte for byte)
@@ -97,7 +97,7 @@ def test_fmu_carries_sources_and_build_description(fmu_dir, fmi):
     assert any(n.startswith(f"binaries/{plat}/") for n in names)
     md = fmpy.read_model_description(str(fmu_dir / f"paper-speed_closed-loop_{fmi}.fmu"))
     files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    assert "src/sim.c" in files and "op_fmu.c" in files
+    assert "src/sim.c" in files and "op_fmu_lifecycle.c" in files
 
 
 def test_every_file_of_the_fmu_layer_is_built():

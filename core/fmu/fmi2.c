@@ -1,5 +1,5 @@
 /* FMI 2.0 co-simulation interface of onepedal's FMUs: the FMI 2 signatures and types over the instance
- * lifecycle both versions share (op_fmu_instance.c); the model is op_fmu.c and the files it names.
+ * lifecycle both versions share (op_fmu_instance.c); the model is op_fmu_lifecycle.c and the files it names.
  * The FMI headers come from the FMI standard's release (as FMPy ships them, docs/fmu.md). */
 #include <stdlib.h>
 #include <string.h>

@@ -5,7 +5,7 @@
  *        `onepedal run`, with its scenario read from the FMU's resources.
  *
  * The FMI wrappers (fmi2.c, fmi3.c, over the lifecycle of op_fmu_instance.h) only
- * translate calls; every number comes from the model (op_fmu.c and the files
+ * translate calls; every number comes from the model (op_fmu_lifecycle.c and the files
  * op_fmu_internal.h names) and from the core. The variable tables below
  * (op_fmu_vars.c) are the one source of the inputs and outputs: the Python exporter
  * reads them (through the binding) to write modelDescription.xml, so the two

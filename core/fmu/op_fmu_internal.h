@@ -5,8 +5,8 @@
  *        kinds (closed loop, plant, controller), one row of functions each.
  *
  * The model is split by concern: the variable tables (op_fmu_vars.c), the resource file's reader
- * (op_fmu_load.c), the parameters (op_fmu_params.c), the lifecycle every kind shares (op_fmu.c) and
- * one file per kind (op_fmu_closed_loop.c, op_fmu_plant.c, op_fmu_controller.c). op_fmu.c checks
+ * (op_fmu_load.c), the parameters (op_fmu_params.c), the lifecycle every kind shares (op_fmu_lifecycle.c) and
+ * one file per kind (op_fmu_closed_loop.c, op_fmu_plant.c, op_fmu_controller.c). op_fmu_lifecycle.c checks
  * what is common to every kind and calls the kind's row for the rest, so no function branches on
  * the kind.
  *

@@ -60,7 +60,7 @@ _RESOURCE = "onepedal.txt"
 #: The FMU layer's files (core/fmu/, docs/architecture.md): the model, which needs no FMI header (the fuzz
 #: harness builds it alone), then the instance lifecycle and the FMI 2 and FMI 3 wrappers over it.
 _FMU_MODEL_FILES = ("op_fmu.h", "op_fmu_internal.h", "op_fmu_fail.c", "op_fmu_vars.c", "op_fmu_load.c", "op_fmu_params.c",
-                    "op_fmu.c", "op_fmu_closed_loop.c", "op_fmu_plant.c", "op_fmu_controller.c")
+                    "op_fmu_lifecycle.c", "op_fmu_closed_loop.c", "op_fmu_plant.c", "op_fmu_controller.c")
 _FMU_FILES = _FMU_MODEL_FILES + ("op_fmu_instance.h", "op_fmu_instance.c", "fmi2.c", "fmi3.c")
 
 
@@ -114,10 +114,10 @@ def sources_dir() -> Path:
     """The C sources an FMU carries: the installed package's copy (``onepedal/_csrc``), else the checkout's."""
     here = Path(__file__).resolve().parent
     installed = here / "_csrc"
-    if (installed / "fmu" / "op_fmu.c").is_file():
+    if (installed / "fmu" / "op_fmu_lifecycle.c").is_file():
         return installed
     root = here.parents[1] / "core"  # a source checkout: src/onepedal -> core
-    if (root / "fmu" / "op_fmu.c").is_file():
+    if (root / "fmu" / "op_fmu_lifecycle.c").is_file():
         return root
     raise FmuError("the FMU sources are missing from this installation (reinstall onepedal)")
 

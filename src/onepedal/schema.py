@@ -711,7 +711,7 @@ CROSS_KEY_RULES = (
 
 
 def rule_holds(kind: int, a: float, b: float, c: float) -> bool:
-    """Whether one of :data:`CROSS_KEY_RULES` holds for the values a, b (op_fmu.c evaluates the same)."""
+    """Whether one of :data:`CROSS_KEY_RULES` holds for the values a, b (op_fmu_params.c evaluates the same)."""
     if kind == 0:
         return a + b <= c
     if kind == 1:
