@@ -5,6 +5,7 @@
 
 #include <math.h>
 
+#include "onepedal/op_tanh.h"
 #include "onepedal/op_tire.h"
 
 static op_real sgn(op_real a) { return (a > 0.0) - (a < 0.0); }
@@ -23,7 +24,7 @@ op_real op_fcts_speed_force(op_real F_N, op_real Fmax_N, op_real e, op_real *gai
         const op_real mK = Fmax_N - aF;
         if (gain_N) *gain_N = mK;
         if (sat) *sat = 0;
-        return F_N - mK * tanh(e);
+        return F_N - mK * op_tanh(e);
     }
 }
 
@@ -41,7 +42,7 @@ op_real op_fcts_position_force(op_real F_N, op_real Fmax_N, op_real r, op_real e
         const op_real mK2 = (Fmax_N - aF) / (r + 1.0);
         if (gain_N) *gain_N = mK2;
         if (sat) *sat = 0;
-        return F_N - mK2 * (r * tanh(e) + tanh(edot));
+        return F_N - mK2 * (r * op_tanh(e) + op_tanh(edot));
     }
 }
 
@@ -58,7 +59,7 @@ op_real op_fcts_speed_force_lh(op_real F_N, op_real lo_N, op_real hi_N, op_real 
         const op_real mK = up < down ? up : down;
         if (gain_N) *gain_N = mK;
         if (sat) *sat = 0;
-        return F_N - mK * tanh(e);
+        return F_N - mK * op_tanh(e);
     }
 }
 
@@ -75,7 +76,7 @@ op_real op_fcts_position_force_lh(op_real F_N, op_real lo_N, op_real hi_N, op_re
         const op_real mK2 = (up < down ? up : down) / (r + 1.0); /* Eq. 36 with the nearer side's room */
         if (gain_N) *gain_N = mK2;
         if (sat) *sat = 0;
-        return F_N - mK2 * (r * tanh(e) + tanh(edot));
+        return F_N - mK2 * (r * op_tanh(e) + op_tanh(edot));
     }
 }
 
@@ -326,12 +327,12 @@ void op_ctrl_limit(const op_ctrl_model *m, int32_t friction_limit, const op_ctrl
 
 op_real op_fc_speed_force(op_real F_N, op_real mK_N, op_real e)
 {
-    return F_N - mK_N * tanh(e); /* Eq. 12 / 17 */
+    return F_N - mK_N * op_tanh(e); /* Eq. 12 / 17 */
 }
 
 op_real op_fc_position_force(op_real F_N, op_real mK1_N, op_real mK2_N, op_real e, op_real edot)
 {
-    return F_N - mK1_N * tanh(e) - mK2_N * tanh(edot); /* Eq. 31 / 34 */
+    return F_N - mK1_N * op_tanh(e) - mK2_N * op_tanh(edot); /* Eq. 31 / 34 */
 }
 
 op_real op_inverse_torque(const op_ctrl_model *m, op_real Fxf_cmd_N, op_real Fz_f_N,

@@ -10,10 +10,45 @@
 int32_t op_lanes_simd(void)
 {
 #if OP_HAVE_AVX2_KERNEL
-    return __builtin_cpu_supports("avx2") ? 1 : 0;
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 1 : 0;
 #else
     return 0;
 #endif
+}
+
+#if OP_HAVE_AVX2_KERNEL
+OP_AVX2 static void tanh_lanes(int32_t n, const op_real *x, op_real *out, int32_t expm1)
+{
+    int32_t i, l;
+    for (i = 0; i < n; i += NL) {
+        double a[NL];
+        V r;
+        for (l = 0; l < NL; ++l) a[l] = i + l < n ? x[i + l] : 2.0;
+        r = ld(a);
+        if (expm1) {
+            r.a = expm1_tanh4(r.a);
+            r.b = expm1_tanh4(r.b);
+        } else {
+            r = vtanh_lanes(r); /* the laws' */
+        }
+        st(a, r);
+        for (l = 0; l < NL && i + l < n; ++l) out[i + l] = a[l];
+    }
+}
+#endif
+
+void op_lanes_tanh(int32_t n, const op_real *x, op_real *out, int32_t simd, int32_t expm1)
+{
+    int32_t i;
+#if OP_HAVE_AVX2_KERNEL
+    if (simd && op_lanes_simd()) {
+        tanh_lanes(n, x, out, expm1);
+        return;
+    }
+#else
+    (void)simd;
+#endif
+    for (i = 0; i < n; ++i) out[i] = expm1 ? op_tanh_expm1(x[i]) : op_tanh(x[i]);
 }
 
 #if OP_HAVE_AVX2_KERNEL

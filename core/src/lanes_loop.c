@@ -2,8 +2,8 @@
  * and stepped in lanes (lanes.c); where every run of a group has a loop of the stage set of the paper's studies
  * (fast_ok), its stages and metrics run in lanes too, the sensors and estimators other than the ideal ones run by
  * run on each lane's truth; every other loop runs run by run (op_sim_tick_loop). The lanes do the scalar path's
- * arithmetic in its order, IEEE operations only, and the laws' tanh lane by lane from the C library: the numbers are
- * the scalar path's bit for bit. */
+ * arithmetic in its order, IEEE operations only (the laws' tanh op_tanh's operations in lanes): the numbers are the
+ * scalar path's bit for bit. */
 #include "onepedal/op_lanes.h"
 
 #include <math.h>
@@ -362,16 +362,6 @@ static void plant_out_from_soa(int l, op_plant_run *p, double out[LO_N][NL])
     o->Fy_f_N = o->Fy_r_N = 0.0;
 }
 
-/* tanh lane by lane (the C library's, as the scalar law calls it) */
-OP_AVX2 static V vtanh(V x, int lanes)
-{
-    double a[NL];
-    int l;
-    st(a, x);
-    for (l = 0; l < NL; ++l) a[l] = (lanes >> l) & 1 ? tanh(a[l]) : 0.0;
-    return ld(a);
-}
-
 #define LDG(name) ld(G->name)
 #define MAXU(acc, x) st(acc, sel(vgt(x, ld(acc)), x, ld(acc))) /* if (x > acc) acc = x */
 
@@ -720,10 +710,10 @@ OP_AVX2 static void law_fast(loop_lanes *G, const lane_consts *c, int fast, tick
     const V mk = sel(vlt(up, down), up, down);
     const V pos = vne(LDG(pos), zero);
     const V es = LDG(e_scale), e1 = sel(pos, vsub(ld(tv->kx), Xr), ev_k);
-    const V t1 = vtanh(vbits(vne(es, one)) & fast ? vdiv(e1, es) : e1, fast);
+    const V t1 = vtanh_lanes(vbits(vne(es, one)) & fast ? vdiv(e1, es) : e1);
     const int any_pos = vbits(pos) & fast;
     const V eds = LDG(edot_scale);
-    const V t2 = any_pos ? vtanh(vbits(vne(eds, one)) & any_pos ? vdiv(ev_k, eds) : ev_k, any_pos) : zero;
+    const V t2 = any_pos ? vtanh_lanes(vbits(vne(eds, one)) & any_pos ? vdiv(ev_k, eds) : ev_k) : zero;
     V Fcmd = vsub(F, vmul(mk, t1)); /* Eq. 29, stable sign */
     V Aeff = Ar, Feff = F;          /* the acceleration and net force of the inverse dynamics */
     if (any_pos) {                  /* Eq. 38 */

@@ -4,6 +4,7 @@
 #define ONEPEDAL_LANES_V_H
 
 #include "onepedal/op_lanes.h"
+#include "onepedal/op_tanh.h"
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(OP_NO_SIMD)
 #define OP_HAVE_AVX2_KERNEL 1
@@ -13,7 +14,7 @@
 #endif
 
 #if OP_HAVE_AVX2_KERNEL
-#define OP_AVX2 __attribute__((target("avx2")))
+#define OP_AVX2 __attribute__((target("avx2,fma"))) /* FMA for op_tanh's fused multiply-adds only */
 /* A lane vector: OP_LANES = 8 doubles as two AVX2 registers. The sqrt and division chains of the right-hand side
  * are latency-bound: two independent registers keep the divider busy while the other waits (measured on a Zen
  * VM: a dependent 4-lane right-hand side 73 ns, two interleaved 44 ns each). */
@@ -131,6 +132,95 @@ OP_AVX2 static inline V vslip(V vrw, V v, V eps, V *ds_dvrw, V *ds_dv)
         }
     }
     return s;
+}
+
+/* ---- op_tanh (core/src/tanh.c) on 4 lanes: the same operations, each branch computed and selected ---- */
+
+#define OP_T4(x) _mm256_set1_pd(x)
+/* y with k (as a double, an integer) added to its exponent */
+OP_AVX2 static inline __m256d add_exponent4(__m256d y, __m256d k)
+{
+    const __m256i k64 = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(k));
+    return _mm256_castsi256_pd(_mm256_add_epi64(_mm256_castpd_si256(y), _mm256_slli_epi64(k64, 52)));
+}
+
+/* op_tanh_expm1 (tanh.c) on every lane (its range: k is never 1) */
+OP_AVX2 static inline __m256d expm1_tanh4(__m256d u)
+{
+    const __m256d one = OP_T4(1.0), au = _mm256_andnot_pd(OP_T4(-0.0), u);
+    const __m256d neg = _mm256_cmp_pd(u, _mm256_setzero_pd(), _CMP_LT_OQ);
+    const __m256d red = _mm256_cmp_pd(au, OP_T4(0x1.62e43p-2), _CMP_GE_OQ);
+    const __m256d near = _mm256_cmp_pd(au, OP_T4(0x1.0a2b2p+0), _CMP_LT_OQ);
+    const __m256d kf = _mm256_cvtepi32_pd(_mm256_cvttpd_epi32(
+        _mm256_add_pd(_mm256_mul_pd(OP_T4(0x1.71547652b82fep+0), u), _mm256_blendv_pd(OP_T4(0.5), OP_T4(-0.5), neg))));
+    const __m256d k = _mm256_blendv_pd(_mm256_setzero_pd(),
+                                       _mm256_blendv_pd(kf, _mm256_blendv_pd(one, OP_T4(-1.0), neg), near), red);
+    const __m256d hi = _mm256_fnmadd_pd(k, OP_T4(0x1.62e42fee00000p-1), u); /* fma(-t, ln2_hi, u) */
+    const __m256d lo = _mm256_mul_pd(k, OP_T4(0x1.a39ef35793c76p-33));
+    const __m256d x = _mm256_sub_pd(hi, lo), c = _mm256_sub_pd(_mm256_sub_pd(hi, x), lo);
+    const __m256d hfx = _mm256_mul_pd(OP_T4(0.5), x), hxs = _mm256_mul_pd(x, hfx);
+    const __m256d R1 = _mm256_fmadd_pd(hxs, OP_T4(-0x1.11111111110f4p-5), one), h2 = _mm256_mul_pd(hxs, hxs);
+    const __m256d R2 = _mm256_fmadd_pd(hxs, OP_T4(-0x1.4ce199eaadbb7p-14), OP_T4(0x1.a01a019fe5585p-10));
+    const __m256d h4 = _mm256_mul_pd(h2, h2);
+    const __m256d R3 = _mm256_fmadd_pd(hxs, OP_T4(-0x1.afdb76e09c32dp-23), OP_T4(0x1.0cfca86e65239p-18));
+    const __m256d r1 = _mm256_fmadd_pd(h4, R3, _mm256_fmadd_pd(h2, R2, R1));
+    const __m256d t = _mm256_fnmadd_pd(r1, hfx, OP_T4(3.0));
+    const __m256d e = _mm256_mul_pd(hxs, _mm256_div_pd(_mm256_sub_pd(r1, t), _mm256_fnmadd_pd(x, t, OP_T4(6.0))));
+    const __m256d r0 = _mm256_sub_pd(x, _mm256_fmsub_pd(x, e, hxs));
+    const __m256d e2 = _mm256_sub_pd(_mm256_fmsub_pd(x, _mm256_sub_pd(e, c), c), hxs);
+    const __m256d xe = _mm256_sub_pd(x, e2), ex = _mm256_sub_pd(e2, x);
+    const __m256d rm1 = _mm256_fmadd_pd(OP_T4(0.5), xe, OP_T4(-0.5));
+    const __m256d ra = _mm256_sub_pd(add_exponent4(_mm256_sub_pd(one, ex), k), one);
+    /* 1 - 2^-k (k < 20) and 2^-k (k >= 20) by their bits (the lanes where k is outside take garbage, unread) */
+    const __m256i k64 = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(k));
+    const __m256i tb = _mm256_slli_epi64(_mm256_sub_epi64(_mm256_set1_epi64x(0x3ff00000),
+                                                          _mm256_srlv_epi64(_mm256_set1_epi64x(0x200000), k64)), 32);
+    const __m256i tc = _mm256_slli_epi64(_mm256_sub_epi64(_mm256_set1_epi64x(0x3ff), k64), 52);
+    const __m256d rb = add_exponent4(_mm256_sub_pd(_mm256_castsi256_pd(tb), ex), k);
+    const __m256d rc = add_exponent4(_mm256_add_pd(_mm256_sub_pd(x, _mm256_add_pd(e2, _mm256_castsi256_pd(tc))), one),
+                                     k);
+    __m256d r = _mm256_blendv_pd(rc, rb, _mm256_cmp_pd(k, OP_T4(20.0), _CMP_LT_OQ));
+    r = _mm256_blendv_pd(r, ra, _mm256_or_pd(_mm256_cmp_pd(k, OP_T4(-2.0), _CMP_LE_OQ),
+                                             _mm256_cmp_pd(k, OP_T4(56.0), _CMP_GT_OQ)));
+    r = _mm256_blendv_pd(r, rm1, _mm256_cmp_pd(k, OP_T4(-1.0), _CMP_EQ_OQ));
+    return _mm256_blendv_pd(r, r0, _mm256_cmp_pd(k, _mm256_setzero_pd(), _CMP_EQ_OQ));
+}
+
+/* op_tanh on 4 finite lanes (a lane that is not finite is the caller's: op_tanh there) */
+OP_AVX2 static inline __m256d tanh4(__m256d x)
+{
+    const __m256d one = OP_T4(1.0), two = OP_T4(2.0), ax = _mm256_andnot_pd(OP_T4(-0.0), x);
+    const __m256d big = _mm256_cmp_pd(ax, OP_T4(22.0), _CMP_GE_OQ);
+    const __m256d ge1 = _mm256_cmp_pd(ax, one, _CMP_GE_OQ);
+    /* expm1's argument (1 where the result is another branch's: any value in its range) */
+    const __m256d u = _mm256_blendv_pd(_mm256_blendv_pd(_mm256_mul_pd(OP_T4(-2.0), ax), _mm256_add_pd(ax, ax), ge1),
+                                       one, _mm256_or_pd(big, _mm256_cmp_pd(ax, OP_T4(0x1p-55), _CMP_LT_OQ)));
+    const __m256d t = expm1_tanh4(u), t2 = _mm256_add_pd(t, two);
+    __m256d z = _mm256_blendv_pd(_mm256_div_pd(_mm256_xor_pd(OP_T4(-0.0), t), t2),
+                                 _mm256_sub_pd(one, _mm256_div_pd(two, t2)), ge1);
+    z = _mm256_blendv_pd(z, one, big);
+    z = _mm256_xor_pd(z, _mm256_and_pd(OP_T4(-0.0), x)); /* the sign of x */
+    return _mm256_blendv_pd(z, _mm256_mul_pd(x, _mm256_add_pd(one, x)), _mm256_cmp_pd(ax, OP_T4(0x1p-55), _CMP_LT_OQ));
+}
+#undef OP_T4
+
+/* op_tanh on every lane (a lane that is not a number takes op_tanh itself: its NaN's bits) */
+OP_AVX2 static inline V vtanh_lanes(V x)
+{
+    V r;
+    const int nan = vbits(vne(x, x));
+    r.a = tanh4(x.a);
+    r.b = tanh4(x.b);
+    if (nan) {
+        double xa[NL], ra[NL];
+        int l;
+        st(xa, x);
+        st(ra, r);
+        for (l = 0; l < NL; ++l)
+            if ((nan >> l) & 1) ra[l] = op_tanh(xa[l]);
+        r = ld(ra);
+    }
+    return r;
 }
 
 #endif /* OP_HAVE_AVX2_KERNEL */

@@ -37,6 +37,7 @@ op_add_c_test(test_signal onepedal_core)
 op_add_c_test(test_bound onepedal_core)
 op_add_c_test(test_sim onepedal_core)
 op_add_c_test(test_lanes onepedal_core)
+op_add_c_test(test_tanh onepedal_core)
 # the ECU part alone: proves control.c builds and links without the plant
 op_add_c_test(test_control onepedal_ctrl)
 

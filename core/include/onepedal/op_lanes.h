@@ -12,18 +12,18 @@
  * metrics run in the lanes too from the run's second tick to its last but one, the plants' states kept in the lanes
  * from tick to tick, and runs that share an environment or a reference profile (on the same time grid) share its
  * evaluation; every other loop runs run by run (op_sim_tick_loop). Each lane does the scalar path's arithmetic in
- * the scalar path's order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects; the laws' tanh from the C
- * library, the sensors and estimators other than the ideal ones their own code, lane by lane): the results are the
+ * the scalar path's order, IEEE operations only (+, -, *, /, sqrt, comparisons, selects; the laws' tanh op_tanh's
+ * operations with its fused multiply-adds, op_tanh.h; the sensors and estimators other than the ideal ones their own code, lane by lane): the results are the
  * scalar path's bit for bit (tests/c/test_lanes.c compares them over random states and whole runs, every built-in
  * compares batch and single). A lane the vector right-hand side does not cover (a curve, a Magic Formula shape C
  * other than 1.5, an argument beyond the closed form's range) takes the scalar right-hand side for that evaluation;
  * each lane keeps its own step size and finishes its tick on its own (a lane that has finished, or a run that has
  * stopped, is masked).
  *
- * The vector kernel is AVX2 (two registers of 4 doubles per lane vector), chosen at run time from what the CPU
+ * The vector kernel is AVX2 with FMA (two registers of 4 doubles per lane vector), chosen at run time from what the CPU
  * has (op_lanes_simd); without it, or on another architecture, each lane takes the scalar step (the same numbers).
- * @note The core's flags keep floating-point contraction off (-ffp-contract=off): an FMA would round differently
- * in the lanes and in the scalar path.
+ * @note The core's flags keep floating-point contraction off (-ffp-contract=off): an FMA the compiler chose would
+ * round differently in the lanes and in the scalar path (op_tanh's are written out in both).
  */
 #ifndef ONEPEDAL_OP_LANES_H
 #define ONEPEDAL_OP_LANES_H
@@ -38,8 +38,18 @@ extern "C" {
  * divisions are latency-bound: a second independent register fills the divider's wait). */
 #define OP_LANES 8
 
-/** 1 where the vector kernel runs on this CPU (AVX2), 0 where each lane takes the scalar step. */
+/** 1 where the vector kernel runs on this CPU (AVX2 and FMA), 0 where each lane takes the scalar step. */
 int32_t op_lanes_simd(void);
+
+/**
+ * @brief op_tanh of n values as the lanes' laws evaluate it, four lanes at a time (the same numbers as op_tanh, bit for bit).
+ * @param n how many
+ * @param x the arguments [-]
+ * @param out tanh of each [-] (may be x)
+ * @param simd as op_plant_run_advance_lanes
+ * @param expm1 1: op_tanh_expm1 in its range instead (for its tests)
+ */
+void op_lanes_tanh(int32_t n, const op_real *x, op_real *out, int32_t simd, int32_t expm1);
 
 /** op_plant_run_eval of n <= OP_LANES plants at once (their statuses into @p st), as the scalar calls give them. */
 void op_plant_run_eval_lanes(op_plant_run *const pr[], int32_t n, int32_t simd, op_status st[]);
