@@ -273,10 +273,10 @@ OP_AVX2 static void inv3_lanes(const V a[9], V o[9])
 }
 
 /* ros2_step of plant.c on every lane: from y, f, jac (each [OP_NX][NL] / [9][NL]) with the lane's h, E and tol, the
- * new state yn and the error norm err; a lane the vector right-hand side does not cover takes op_plant_deriv */
+ * new state yn and the error norm's tests (gt: err > 1, lt: err < 1/4; 1 or 0); a lane the vector right-hand side does not cover takes op_plant_deriv */
 OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[NL], const double Ed[6][NL],
                                const double tol_[NL], const double y[OP_NX][NL], const double f[OP_NX][NL],
-                               const double jac[9][NL], double yn[OP_NX][NL], double err_[NL])
+                               const double jac[9][NL], double yn[OP_NX][NL], double gt_[NL], double lt_[NL])
 {
     const V h = ld(h_), gh = vmul(bc(1.0 + 0.70710678118654752440), h);
     const V inv_J = ld(c->inv_J);
@@ -342,18 +342,35 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
         st(yn[i], vadd(ld(y[i]), vmul(h, vadd(vmul(bc(1.5), k1[i]),
                                                                                        vmul(bc(0.5), k2[i])))));
     {
-        const V r = ld(c->r), tol = ld(tol_), one = bc(1.0), hh = vmul(bc(0.5), h);
+        /* the error norm's tests, err > 1 (reject) and err < 1/4 (grow), without its divisions where that is exact:
+         * for finite a >= 0 and normal d > 0, fl(a / d) > 1 exactly where a > d and fl(a / d) < 1/4 exactly where
+         * a < d / 4 (d / 4 exact), and the max of three numbers (none NaN) passes a test where one (every one) does;
+         * a lane with a number not finite or a d that small takes the divisions (ros2_step's err itself) */
+        const V r = ld(c->r), tol = ld(tol_), one = bc(1.0), hh = vmul(bc(0.5), h), zero = bc(0.0);
         const V vn = ld(yn[OP_V]);
         const V ev = vmul(hh, vadd(k1[1], k2[1]));
-        const V e0 = vdiv(vabs(ev), vmul(tol, vadd(one, vabs(vn))));
-        const V e1 = vdiv(vabs(vsub(vmul(vmul(hh, r), vadd(k1[2], k2[2])), ev)),
-                                   vmul(tol, vadd(one, vabs(vsub(vmul(r, ld(yn[OP_WF])), vn)))));
-        const V e2 = vdiv(vabs(vsub(vmul(vmul(hh, r), vadd(k1[3], k2[3])), ev)),
-                                   vmul(tol, vadd(one, vabs(vsub(vmul(r, ld(yn[OP_WR])), vn)))));
-        V err = sel(vgt(e0, e1), e0, e1);
-        err = sel(vgt(err, e2), err, e2);
-        err = sel(vgt(tol, bc(0.0)), err, bc(0.0)); /* tol <= 0: fixed steps */
-        st(err_, err);
+        const V a0 = vabs(ev), d0 = vmul(tol, vadd(one, vabs(vn)));
+        const V a1 = vabs(vsub(vmul(vmul(hh, r), vadd(k1[2], k2[2])), ev));
+        const V d1 = vmul(tol, vadd(one, vabs(vsub(vmul(r, ld(yn[OP_WF])), vn))));
+        const V a2 = vabs(vsub(vmul(vmul(hh, r), vadd(k1[3], k2[3])), ev));
+        const V d2 = vmul(tol, vadd(one, vabs(vsub(vmul(r, ld(yn[OP_WR])), vn))));
+        const V fixed = vle(tol, zero); /* tol <= 0: fixed steps, err = 0 */
+        const V tiny_d = bc(0x1p-1000);
+        const V exact = vand(vand(vand(vfinite(a0), vfinite(a1)), vand(vfinite(a2), vfinite(d0))),
+                             vand(vand(vfinite(d1), vfinite(d2)),
+                                  vand(vge(d0, tiny_d), vand(vge(d1, tiny_d), vge(d2, tiny_d)))));
+        const V q = bc(0.25);
+        V gt = vor(vor(vgt(a0, d0), vgt(a1, d1)), vgt(a2, d2));
+        V lt = vand(vand(vlt(a0, vmul(q, d0)), vlt(a1, vmul(q, d1))), vlt(a2, vmul(q, d2)));
+        if (vbits(vandnot(vor(exact, fixed), veq(zero, zero)))) {
+            const V e0 = vdiv(a0, d0), e1 = vdiv(a1, d1), e2 = vdiv(a2, d2);
+            V err = sel(vgt(e0, e1), e0, e1);
+            err = sel(vgt(err, e2), err, e2);
+            gt = sel(exact, gt, vgt(err, one));
+            lt = sel(exact, lt, vlt(err, q));
+        }
+        st(gt_, sel(fixed, zero, sel(gt, one, zero)));
+        st(lt_, sel(fixed, one, sel(lt, one, zero)));
     }
 }
 
@@ -363,7 +380,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                            const double jac0[9][NL], const double tol[NL])
 {
     const lane_consts *const c = &lc->c;
-    double f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], err[NL], Ed[6][NL], acc[NL];
+    double f[OP_NX][NL], jac[9][NL], yn[OP_NX][NL], h[NL], gt[NL], lt[NL], Ed[6][NL], acc[NL];
     const int64_t unit_per_base = (int64_t)1 << OP_MAX_HALVINGS;
     int l, i, active = 0;
     /* the step's own f and J, as op_plant_step_w's (the runner's stay as they were): the runner's until a lane needs
@@ -402,7 +419,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
         if (!all0)
             for (l = 0; l < NL; ++l)
                 for (i = 0; i < 6; ++i) Ed[i][l] = ls[l].pr->pm.pt_exact[ls[l].done ? 0 : ls[l].lvl][i];
-        ros2_lanes(c, ls, h, all0 ? c->E0 : (const double(*)[NL])Ed, tol, (const double(*)[NL])y, fy, jy, yn, err);
+        ros2_lanes(c, ls, h, all0 ? c->E0 : (const double(*)[NL])Ed, tol, (const double(*)[NL])y, fy, jy, yn, gt, lt);
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             int64_t hu;
@@ -410,7 +427,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
             if (s->done) continue;
             hu = unit_per_base >> s->lvl;
             ++s->iter; /* the scalar loop's ++iter, every attempt */
-            if (err[l] > 1.0 && s->lvl < OP_MAX_HALVINGS && s->iter - 1 < OP_MAX_STEP_ITER) {
+            if (gt[l] != 0.0 && s->lvl < OP_MAX_HALVINGS && s->iter - 1 < OP_MAX_STEP_ITER) {
                 if (!s->jac_current) {
                     /* a reused Jacobian may be what failed: refresh it at y, keep the step */
                     op_real yl[OP_NX], dummy[OP_NX], jl[9];
@@ -428,7 +445,7 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
             s->have_f = 0;
             s->tu += hu;
             ++s->taken;
-            if (err[l] < 0.25 && s->lvl > 0 && (s->tu % (2 * hu)) == 0) --s->lvl;
+            if (lt[l] != 0.0 && s->lvl > 0 && (s->tu % (2 * hu)) == 0) --s->lvl;
             if (s->tu >= s->total) {
                 s->done = 1;
                 --active;
