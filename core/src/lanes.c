@@ -228,7 +228,7 @@ static void load_lane_const(lane_consts *c, int l, const op_plant_run *pr)
 static void load_lane_env(lane_consts *c, int l, const op_plant_run *pr)
 {
     const op_env *env = &pr->env;
-    c->sth[l] = env->sin_grade; c->cth[l] = env->cos_grade; c->mus[l] = env->mu_scale;
+    c->sth[l] = env->sin_grade; c->cth[l] = env->cos_grade; c->mus[l] = env->mu_scale; c->grade[l] = env->grade_rad;
     c->wind[l] = env->v_wind_mps; c->ka[l] = pr->pm.ka * env->aero_factor;
     c->Tbf[l] = env->T_brake_f_Nm; c->Tbr[l] = env->T_brake_r_Nm; c->T_req[l] = pr->T_req_Nm;
     c->T_req2[l] = env->T_req2_Nm;
@@ -320,7 +320,7 @@ OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const doubl
     }
     op_lanes_deriv(c, (const double(*)[NL])y1, f2, 0, ok, 0);
     for (l = 0; l < NL; ++l) {
-        if (ls[l].done || (ok[l] != 0.0 && ls[l].pr->env.kappa_1pm == 0.0)) continue;
+        if (ls[l].done || (ok[l] != 0.0 && ls[l].straight)) continue;
         { /* the scalar right-hand side where the lanes' does not reach */
             op_real yl[OP_NX], fl[OP_NX];
             for (i = 0; i < OP_NX; ++i) yl[i] = y1[i][l];
@@ -400,9 +400,12 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
     for (l = 0; l < NL; ++l) active += !ls[l].done;
     while (active > 0) {
         int all0 = 1; /* every lane at the base step: the powertrain's table and step of the cache */
+        int live = 0, last = 1; /* the lanes not done; every one's step is its tick's last at the base step */
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             if (s->done) { h[l] = 0.0; continue; }
+            live |= 1 << l;
+            last &= s->tu + unit_per_base >= s->total;
             if (!s->have_f) {
                 /* a new step inside the tick: f and J at the lane's state */
                 op_real yl[OP_NX], fl[OP_NX], jl[9];
@@ -413,13 +416,31 @@ OP_AVX2 void op_lanes_step(lane_state *ls, const lane_cache *lc, double y[OP_NX]
                 for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
                 s->have_f = 1;
             }
-            h[l] = s->pr->pm.h_lvl[s->lvl];
+            h[l] = s->lvl == 0 ? s->h0 : s->pr->pm.h_lvl[s->lvl];
             all0 &= s->lvl == 0;
         }
         if (!all0)
             for (l = 0; l < NL; ++l)
                 for (i = 0; i < 6; ++i) Ed[i][l] = ls[l].pr->pm.pt_exact[ls[l].done ? 0 : ls[l].lvl][i];
         ros2_lanes(c, ls, h, all0 ? c->E0 : (const double(*)[NL])Ed, tol, (const double(*)[NL])y, fy, jy, yn, gt, lt);
+        if (all0 && last && !(vbits(vne(ld(gt), bc(0.0))) & live)) {
+            /* the common tick: every lane accepts its one base step and is done (the loop below's numbers) */
+            V am;
+            for (l = 0; l < NL; ++l) {
+                lane_state *s = &ls[l];
+                acc[l] = 0.0;
+                if (s->done) continue;
+                acc[l] = 1.0;
+                ++s->iter;
+                s->have_f = 0;
+                s->tu += unit_per_base;
+                ++s->taken;
+                s->done = 1;
+            }
+            am = vne(ld(acc), bc(0.0));
+            for (i = 0; i < OP_NX; ++i) st(y[i], sel(am, ld(yn[i]), ld(y[i])));
+            break;
+        }
         for (l = 0; l < NL; ++l) {
             lane_state *s = &ls[l];
             int64_t hu;
@@ -478,6 +499,7 @@ OP_AVX2 static void step_lanes(lane_state *ls, int n, lane_cache *lc)
     for (l = n; l < NL; ++l) {
         memset(&ls[l], 0, sizeof ls[l]); /* an empty lane: computed with lane 0's numbers, never read */
         ls[l].pr = ls[0].pr;
+        ls[l].h0 = ls[0].h0;
         ls[l].done = 1;
     }
     op_lanes_step(ls, lc, y, (const double(*)[NL])f, (const double(*)[NL])jac, tol);
@@ -567,7 +589,8 @@ void op_lanes_advance(op_plant_run *const pr[], int32_t n, int32_t simd, lane_ca
             }
             memset(&ls[m], 0, sizeof ls[m]);
             ls[m].pr = p;
-            ls[m].h_base = h_base;
+            ls[m].h0 = p->pm.h_lvl[0];
+            ls[m].straight = p->env.kappa_1pm == 0.0;
             ls[m].total = ((int64_t)1 << OP_MAX_HALVINGS) * p->substeps;
             ls[m].have_f = 1; /* the runner's f and J at the tick */
             ls[m].jac_current = p->jac_age == 0;

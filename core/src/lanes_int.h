@@ -11,6 +11,7 @@ typedef struct {
     double m[NL], r[NL], inv_J[NL], inv_L[NL], c_lt[NL], sth[NL], cth[NL], veps[NL];
     double Bf[NL], Df[NL], Br[NL], Dr[NL], mus[NL], wind[NL], ka[NL], h_a[NL], mhg[NL], mglr[NL], mglf[NL], mg[NL];
     double kroll_f[NL], inv_vroll[NL], inv_vbrake[NL], Tbf[NL], Tbr[NL], drive_f[NL], drive_r[NL], wn2[NL], two_zw[NL];
+    double grade[NL]; /* the grade itself [rad] (what the ideal estimator passes on) */
     double T_req[NL], T_req2[NL];
     double E0[6][NL]; /* the powertrain's exact update over the base step (pt_exact[0]) */
 } lane_consts;
@@ -28,9 +29,10 @@ typedef struct {
 /* What a lane of the group carries through the tick. */
 typedef struct {
     op_plant_run *pr;
-    op_real h_base;
+    op_real h0;         /* the base step (pm.h_lvl[0]) */
     int64_t total, tu;
     int32_t lvl, iter, taken, have_f, jac_current, done;
+    int32_t straight;   /* a straight road (kappa 0): the lanes' right-hand side covers it */
 } lane_state;
 
 /** Lane l of the cache for the tick: the plant's constants where the slot held another plant, its environment and

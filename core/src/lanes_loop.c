@@ -82,8 +82,9 @@ typedef struct {
      * takes them back when it leaves the lanes) */
     double y[OP_NX][NL], f[OP_NX][NL], jac[9][NL], tol[NL];
     /* the plants' bookkeeping (op_plant_run's, kept here from tick to tick): the request held, the Jacobian's age,
-     * the steps of the last tick, the steps so far (op_metrics_acc.plant_steps); the tick and the last one done */
-    double T_req[NL], plant_steps[NL], h_base[NL];
+     * the steps of the last tick, the steps so far (op_metrics_acc.plant_steps), the base step; the tick and the last
+     * one done */
+    double T_req[NL], plant_steps[NL], h0[NL];
     int32_t jac_age[NL], last_steps[NL], jac_every[NL], k, k_end;
     int64_t total[NL];
     /* runs whose environment (or reference) is the same profile on the same time grid share one evaluation: a
@@ -93,7 +94,7 @@ typedef struct {
     /* a lane's environment changed at this tick (1: its constants reloaded, its Jacobian's test of the
      * environment and its controller's grade redone; 0: all of them as the last tick left them); a class's
      * values at the last tick (NaN before the first) */
-    int env_new[NL];
+    int env_new[NL], grade_new[NL]; /* grade_new: its grade changed (or may have: a signal by position) */
     op_real cls_val[NL][4];
     double gs[NL], gc[NL]; /* the controller's sin and cos of the grade (op_grade_cache), kept */
     op_env_cursors cls_cur[NL];
@@ -223,7 +224,7 @@ static void sync_in(loop_lanes *G, int l, const op_sim *s)
     G->jac_age[l] = s->plant.jac_age;
     G->last_steps[l] = s->plant.last_steps;
     G->jac_every[l] = s->plant.jac_every;
-    G->h_base[l] = s->plant.dt_s / (op_real)s->plant.substeps;
+    G->h0[l] = s->plant.pm.h_lvl[0];
     G->total[l] = ((int64_t)1 << OP_MAX_HALVINGS) * s->plant.substeps;
     G->k = s->plant.k; /* the group's runs tick together */
     G->k_end = s->k_end;
@@ -391,14 +392,14 @@ static int first_lane(int fast)
 static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
 {
     op_real val[NL][4];
-    int l, changed[NL];
+    int l, changed[NL], gchanged[NL];
     for (l = 0; l < NL; ++l) {
-        changed[l] = 0;
+        changed[l] = gchanged[l] = 0;
         if (((fast >> l) & 1) && G->env_cls[l] < 0) {
             sims[l].plant.y[OP_X] = G->y[OP_X][l]; /* the position a position signal is sampled at */
             sims[l].plant.k = k;
             op_sim_tick_env(&sims[l]);
-            G->env_new[l] = 1;
+            G->env_new[l] = G->grade_new[l] = 1;
         } else if (G->env_members[l] & fast) { /* a class's first lane (its own run may have stopped) */
             /* sample_env (sim.c) of a time grid: the signals at t = k dt (never the last tick here) */
             const op_profiles *p = sims[l].prof;
@@ -409,6 +410,7 @@ static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
             val[l][2] = op_signal_eval(&p->aero_factor, &c->aero, t, 0);
             val[l][3] = op_signal_eval(&p->mu_scale, &c->mu, t, 0);
             changed[l] = memcmp(val[l], G->cls_val[l], sizeof val[l]) != 0;
+            gchanged[l] = memcmp(val[l], G->cls_val[l], sizeof val[l][0]) != 0;
             if (changed[l]) memcpy(G->cls_val[l], val[l], sizeof val[l]);
         }
     }
@@ -417,6 +419,7 @@ static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
         if (!((fast >> l) & 1) || r < 0) continue;
         /* the same values as at the last tick: the plant's environment holds them already */
         G->env_new[l] = changed[r];
+        G->grade_new[l] = gchanged[r];
         if (changed[r]) op_plant_run_set_env(&sims[l].plant, val[r][0], val[r][1], val[r][2], val[r][3], 0.0);
     }
 }
@@ -426,9 +429,10 @@ static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
 OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, lane_cache *lc, tick_vals *tv)
 {
     double (*const y)[NL] = G->y, (*const f)[NL] = G->f, (*const out)[NL] = tv->out;
-    double jac[9][NL], ok[NL], fresh_m[NL];
+    double jac_t[9][NL], ok[NL], fresh_m[NL];
+    double (*jac)[NL] = jac_t; /* the Jacobians the tick evaluates: into the lanes' own where every lane takes one */
     int32_t fresh[NL];
-    int any_fresh = 0, l, i, bad, stopped = 0;
+    int any_fresh = 0, fresh_bits = 0, l, i, bad, stopped = 0;
     const int l0 = first_lane(fast);
     sample_fast(sims, fast, k, G);
     for (l = 0; l < NL; ++l) {
@@ -441,10 +445,12 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
                             (G->env_new[l] && op_plant_run_env_moved(p)));
         fresh_m[l] = fresh[l];
         any_fresh |= fresh[l];
+        fresh_bits |= fresh[l] << l;
         if (!live)
             for (i = 0; i < OP_NX; ++i) y[i][l] = y[i][l0];
     }
     st(lc->c.T_req, ld(G->T_req)); /* the request held: the lanes' (the plant's is written when a lane leaves) */
+    if (fresh_bits == fast) jac = G->jac; /* the masked lanes' Jacobians are never read */
     op_lanes_deriv(&lc->c, (const double(*)[NL])y, f, any_fresh ? jac : 0, ok, out);
     for (l = 0; l < NL; ++l) {
         if (!((fast >> l) & 1) || ok[l] != 0.0) continue;
@@ -459,7 +465,7 @@ OP_AVX2 static int eval_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, l
                 for (i = 0; i < 9; ++i) jac[i][l] = jl[i];
         }
     }
-    if (any_fresh) { /* the lanes that refresh their Jacobian take it; the others keep theirs */
+    if (any_fresh && jac != G->jac) { /* the lanes that refresh their Jacobian take it; the others keep theirs */
         const V fm = vne(ld(fresh_m), bc(0.0));
         for (i = 0; i < 9; ++i) st(G->jac[i], sel(fm, ld(jac[i]), ld(G->jac[i])));
     }
@@ -515,6 +521,8 @@ OP_AVX2 static void know_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, 
     st(tv->kmu_peak, vmul(ld(c->Df), ld(c->mus)));
     st(tv->mu_hat, bc(NAN));
     st(tv->mu_conf, bc(NAN));
+    st(tv->kgrade, ld(c->grade)); /* the ideal estimator's: the road's (the masked lanes' never read) */
+    if (!(vbits(vne(LDG(sensed), zero)) & fast)) return;
     for (l = 0; l < NL; ++l) {
         op_sim *s;
         op_plant_run *p;
@@ -523,14 +531,9 @@ OP_AVX2 static void know_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, 
         op_meas me;
         op_knowledge kn;
         int i;
-        if (!((fast >> l) & 1)) {
-            tv->kgrade[l] = 0.0;
-            continue;
-        }
+        if (!((fast >> l) & 1) || G->sensed[l] == 0.0) continue;
         s = &sims[l];
         p = &s->plant;
-        tv->kgrade[l] = p->env.grade_rad;
-        if (G->sensed[l] == 0.0) continue;
         L = s->loop;
         for (i = 0; i < OP_NX; ++i) p->y[i] = G->y[i][l]; /* the plant as the scalar tick has it */
         plant_out_from_soa(l, p, tv->out);
@@ -564,7 +567,7 @@ static void inputs_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G, tick_v
         tv->vr[l] = tv->vr[r];
         tv->ar[l] = tv->ar[r];
         if (!live) continue;
-        if (G->env_new[l] || G->sensed[l] != 0.0) { /* the grade it knows may have changed: the controller's cache */
+        if (G->grade_new[l] || G->sensed[l] != 0.0) { /* the grade it knows may have changed: the controller's cache */
             const op_stage *ctrl = sims[l].loop->stage[OP_ROLE_CONTROLLER];
             void *cs = op_loop_state(sims[l].loop, OP_ROLE_CONTROLLER);
             gr = ctrl == &op_fc_stage       ? &((op_fc_state *)cs)->grade
@@ -895,7 +898,8 @@ OP_AVX2 static void advance_fast(op_sim *sims, int fast, loop_lanes *G, const la
         memset(&ls[l], 0, sizeof ls[l]);
         ls[l].pr = &sims[q].plant;
         ls[l].done = !live;
-        ls[l].h_base = G->h_base[q];
+        ls[l].h0 = G->h0[q];
+        ls[l].straight = 1; /* fast_ok: no curvature */
         ls[l].total = G->total[q];
         ls[l].have_f = 1; /* f and J at the tick */
         ls[l].jac_current = G->jac_age[q] == 0;
