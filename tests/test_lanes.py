@@ -75,3 +75,16 @@ def test_the_loops_in_lanes_are_the_single_runs(name, controller, over):
         assert b.status[i] == r.status
         for k, v in r.metrics.items():
             assert _same(b.metrics[k][i], v), (name, controller, i, k, b.metrics[k][i], v)
+
+
+def test_runs_that_share_the_road_with_their_own_grade_offset_are_the_single_runs():
+    # the benchmark's batch shape: one road's signals, each run its own grade offset and start speed (a lane adds its
+    # own offset to the signals its group evaluates once)
+    off = [-3.0, -1.5, 0.0, 0.7, 2.2, 3.0, -0.4, 1.1, 2.9]
+    v0 = [5.0, 7.5, 10.0, 12.5, 15.0, 6.0, 9.0, 11.0, 14.0]
+    b = onepedal.simulate_batch("paper-speed", {"road.grade_offset": off, "initial.v0": v0}, workers=1)
+    for i in range(len(off)):
+        r = onepedal.simulate("paper-speed", overrides={"road.grade_offset": off[i], "initial.v0": v0[i]}, trace=False)
+        assert b.status[i] == r.status
+        for k, v in r.metrics.items():
+            assert _same(b.metrics[k][i], v), (i, k, b.metrics[k][i], v)

@@ -95,7 +95,7 @@ typedef struct {
      * environment and its controller's grade redone; 0: all of them as the last tick left them); a class's
      * values at the last tick (NaN before the first) */
     int env_new[NL], grade_new[NL]; /* grade_new: its grade changed (or may have: a signal by position) */
-    op_real cls_val[NL][4];
+    op_real cls_val[NL][4], lane_val[NL][4]; /* a class's signals (no offset), a lane's environment (with its own) */
     double gs[NL], gc[NL]; /* the controller's sin and cos of the grade (op_grade_cache), kept */
     op_env_cursors cls_cur[NL];
     op_ref_state cls_rs[NL];
@@ -251,6 +251,7 @@ static void classes_in(loop_lanes *G, const op_sim *sims, int fast)
     int l, j;
     for (l = 0; l < NL; ++l) G->env_members[l] = G->ref_members[l] = 0;
     memset(G->cls_val, 0xff, sizeof G->cls_val); /* NaN: every class's first tick changes its environment */
+    memset(G->lane_val, 0xff, sizeof G->lane_val);
     for (l = 0; l < NL; ++l) {
         const op_profiles *p;
         if (!((fast >> l) & 1)) continue;
@@ -265,7 +266,7 @@ static void classes_in(loop_lanes *G, const op_sim *sims, int fast)
                 }
                 if (same_real(sims[j].cfg->dt_s, sims[l].cfg->dt_s) && sig_same(&q->grade_rad, &p->grade_rad) &&
                     sig_same(&q->wind_mps, &p->wind_mps) && sig_same(&q->aero_factor, &p->aero_factor) &&
-                    sig_same(&q->mu_scale, &p->mu_scale) && same_real(q->grade_offset_rad, p->grade_offset_rad))
+                    sig_same(&q->mu_scale, &p->mu_scale)) /* each lane adds its own grade offset */
                     G->env_cls[l] = j;
             }
             if (G->env_cls[l] == l) G->cls_cur[l] = sims[l].cur;
@@ -392,9 +393,9 @@ static int first_lane(int fast)
 static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
 {
     op_real val[NL][4];
-    int l, changed[NL], gchanged[NL];
+    int l, changed[NL];
     for (l = 0; l < NL; ++l) {
-        changed[l] = gchanged[l] = 0;
+        changed[l] = 0;
         if (((fast >> l) & 1) && G->env_cls[l] < 0) {
             sims[l].plant.y[OP_X] = G->y[OP_X][l]; /* the position a position signal is sampled at */
             sims[l].plant.k = k;
@@ -405,22 +406,28 @@ static void sample_fast(op_sim *sims, int fast, int32_t k, loop_lanes *G)
             const op_profiles *p = sims[l].prof;
             op_env_cursors *c = &G->cls_cur[l];
             const op_real t = (op_real)k * sims[l].cfg->dt_s; /* its first lane's run may have stopped */
-            val[l][0] = op_signal_eval(&p->grade_rad, &c->grade, t, 0) + p->grade_offset_rad;
+            val[l][0] = op_signal_eval(&p->grade_rad, &c->grade, t, 0);
             val[l][1] = op_signal_eval(&p->wind_mps, &c->wind, t, 0);
             val[l][2] = op_signal_eval(&p->aero_factor, &c->aero, t, 0);
             val[l][3] = op_signal_eval(&p->mu_scale, &c->mu, t, 0);
             changed[l] = memcmp(val[l], G->cls_val[l], sizeof val[l]) != 0;
-            gchanged[l] = memcmp(val[l], G->cls_val[l], sizeof val[l][0]) != 0;
             if (changed[l]) memcpy(G->cls_val[l], val[l], sizeof val[l]);
         }
     }
     for (l = 0; l < NL; ++l) {
         const int r = G->env_cls[l];
+        op_real *lv = G->lane_val[l];
+        op_real g;
         if (!((fast >> l) & 1) || r < 0) continue;
-        /* the same values as at the last tick: the plant's environment holds them already */
-        G->env_new[l] = changed[r];
-        G->grade_new[l] = gchanged[r];
-        if (changed[r]) op_plant_run_set_env(&sims[l].plant, val[r][0], val[r][1], val[r][2], val[r][3], 0.0);
+        G->env_new[l] = G->grade_new[l] = 0;
+        if (!changed[r]) continue; /* the same signals and offset: the plant's environment holds them already */
+        g = val[r][0] + sims[l].prof->grade_offset_rad; /* sample_env's grade */
+        G->grade_new[l] = memcmp(&g, &lv[0], sizeof g) != 0;
+        G->env_new[l] = G->grade_new[l] || memcmp(&val[r][1], &lv[1], 3 * sizeof g) != 0;
+        if (!G->env_new[l]) continue;
+        lv[0] = g;
+        memcpy(&lv[1], &val[r][1], 3 * sizeof g);
+        op_plant_run_set_env(&sims[l].plant, lv[0], lv[1], lv[2], lv[3], 0.0);
     }
 }
 

@@ -222,6 +222,9 @@ static void test_the_paper_loop_in_lanes_is_the_scalar_loop(void)
     pr[4].grade_rad = op_test_signal(gx_s, g_y, 4, OP_BY_POSITION);  /* a hill where the car is, not when */
     pr[5].mu_scale = op_test_signal(mu2_s, mu_y, 4, OP_BY_TIME);    /* its own road: no environment shared */
     pr[6].ref.v0_mps = 10.0;                                        /* its own reference */
+    pr[2].grade_offset_rad = 0.02; /* the same road signals as their group's, each lane its own grade offset */
+    pr[3].grade_offset_rad = -0.015;
+    pr[18].grade_offset_rad = 0.01;
     pr[6].mu_scale = op_test_signal(mu4_s, mu4_y, 2, OP_BY_TIME);
     for (g = 0; g < 6; ++g) {
         static const int sizes[6] = {1, 3, OP_LANES, OP_LANES + 1, 17, N_RUNS};
