@@ -32,9 +32,19 @@ static op_real from_high(uint32_t h)
     return y;
 }
 
+/* Where the C library dispatches by CPU (glibc's ifunc on x86-64), op_tanh comes in two builds, one with the FMA
+ * instruction for fma() and one calling the C library's: the same numbers (fma is exact either way), the first
+ * without eight calls per tanh. */
+#if defined(__GNUC__) && defined(__x86_64__) && defined(__GLIBC__) && !defined(OP_NO_SIMD) && \
+    !defined(__SANITIZE_ADDRESS__)
+#define OP_TANH_CLONES __attribute__((target_clones("fma", "default")))
+#else
+#define OP_TANH_CLONES
+#endif
+
 /* expm1(u) on tanh's arguments, -2 < u <= -2^-54 and 2 <= u < 44: s_expm1.c's branches for them (its k, the
  * multiple of ln2 taken off, is 0, -1, -2 or -3 below 0 and 2 to 63 above: never 1) */
-op_real op_tanh_expm1(op_real u)
+static inline op_real expm1_tanh(op_real u)
 {
     const op_real au = fabs(u);
     op_real x = u, c = 0.0, hfx, hxs, r1, t, e;
@@ -66,7 +76,9 @@ op_real op_tanh_expm1(op_real u)
     return add_exponent((x - (e + from_high((uint32_t)(0x3ff - k) << 20))) + 1.0, k);   /* 2^-k */
 }
 
-op_real op_tanh(op_real x)
+op_real op_tanh_expm1(op_real u) { return expm1_tanh(u); }
+
+OP_TANH_CLONES op_real op_tanh(op_real x)
 {
     const op_real ax = fabs(x);
     op_real z;
@@ -75,10 +87,10 @@ op_real op_tanh(op_real x)
     if (ax >= 22.0) {
         z = 1.0;
     } else if (ax >= 1.0) {
-        const op_real t = op_tanh_expm1(ax + ax);
+        const op_real t = expm1_tanh(ax + ax);
         z = 1.0 - 2.0 / (t + 2.0);
     } else {
-        const op_real t = op_tanh_expm1(-2.0 * ax);
+        const op_real t = expm1_tanh(-2.0 * ax);
         z = -t / (t + 2.0);
     }
     return signbit(x) ? -z : z;
