@@ -1,7 +1,7 @@
 /* What the lanes' right-hand side costs against what this CPU's divider allows: the reciprocal throughput of the
- * 4-lane division and square root (independent operations), the time of op_lanes_deriv on eight lanes (without
- * and with its Jacobian), and the number of divisions and square roots it issues (counted in its disassembly by
- * benchmarks/README.md's recipe). Internal headers: build it from the repository root as
+ * 4-lane division and square root (independent operations) and the time of op_lanes_deriv on eight lanes (without
+ * and with its Jacobian); benchmarks/README.md counts the divisions and square roots one call takes (core/src/lanes.c,
+ * lanes_v.h) and sets the two against each other. Internal headers: build it from the repository root as
  *
  *   gcc -O3 -ffp-contract=off -fno-math-errno -Icore/include -Icore/src benchmarks/bench_lanes_bound.c \
  *       core/src/*.c -lm -o /tmp/bench_lanes_bound && /tmp/bench_lanes_bound
