@@ -35,8 +35,9 @@ static op_real from_high(uint32_t h)
 /* Where the C library dispatches by CPU (glibc's ifunc on x86-64), op_tanh comes in two builds, one with the FMA
  * instruction for fma() and one calling the C library's: the same numbers (fma is exact either way), the first
  * without eight calls per tanh. */
-#if defined(__GNUC__) && defined(__x86_64__) && defined(__GLIBC__) && !defined(OP_NO_SIMD) && \
-    !defined(__SANITIZE_ADDRESS__)
+/* (gcc only: clang before 18 names the dispatcher op_tanh.ifunc and leaves op_tanh undefined for other files) */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__GLIBC__) && \
+    !defined(OP_NO_SIMD) && !defined(__SANITIZE_ADDRESS__) && !defined(OP_TANH_NO_CLONES)
 #define OP_TANH_CLONES __attribute__((target_clones("fma", "default")))
 #else
 #define OP_TANH_CLONES

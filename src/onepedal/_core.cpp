@@ -19,6 +19,7 @@ extern "C" {
 #include "onepedal/op_bound.h"
 #include "onepedal/op_sim.h"
 #include "onepedal/op_lanes.h"
+#include "onepedal/op_tanh.h"
 #include "op_fmu.h"
 }
 
@@ -763,6 +764,8 @@ NB_MODULE(_core, m) {
         const op_pedal_map_params p = pedal_params(d);
         return op_pedal_regen_fade(&p, T, vw);
     }, nb::arg("params"), nb::arg("T_Nm"), nb::arg("v_wheel_mps"), "A regen demand faded with the rotor's speed.");
+    m.def("tanh", [](double x) { return op_tanh(x); }, nb::arg("x"),
+          "The laws' tanh (op_tanh.h): the C stages' number on every platform.");
     m.def("tire_peak_slip", [](double B, double C) {
         op_tire_params p{B, C, 1.0};
         return op_tire_peak_slip(&p);

@@ -27,6 +27,8 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Protocol, runtime_checkable
 
+from ._core import tanh as _tanh  # the C laws' tanh (op_tanh.h): their numbers on every platform
+
 __all__ = ["PythonController", "PyFC"]
 
 
@@ -103,7 +105,7 @@ class PyFC:
         ev = k["v_mps"] - k["v_ref_mps"]
         F = -k["Fx_r_N"] + k["Fa_N"] + m * g * self._sin + m * k["a_ref_mps2"]  # Eq. 17
         gain = m * p["K_mps2"]
-        Fxf = F - gain * math.tanh(ev / p["e_scale"])  # Eq. 12
+        Fxf = F - gain * _tanh(ev / p["e_scale"])  # Eq. 12
         a = k["a_ref_mps2"] + (Fxf - F) / m
         u = r * k["omega_f_radps"] / p["v_roll_eps_mps"]
         s = u / math.sqrt(1.0 + u * u)

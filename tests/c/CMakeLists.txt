@@ -38,6 +38,10 @@ op_add_c_test(test_bound onepedal_core)
 op_add_c_test(test_sim onepedal_core)
 op_add_c_test(test_lanes onepedal_core)
 op_add_c_test(test_tanh onepedal_core)
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  # it builds core/src/tanh.c once more itself: with the core's flags (no contraction the source does not write)
+  target_compile_options(test_tanh PRIVATE -ffp-contract=off -fno-math-errno)
+endif()
 # the ECU part alone: proves control.c builds and links without the plant
 op_add_c_test(test_control onepedal_ctrl)
 

@@ -1,7 +1,7 @@
-/* The laws' tanh (op_tanh.h): bit for bit the C library's where that is glibc on an x86-64 CPU with FMA (the build
- * op_tanh follows), bit for bit the same in the SIMD lanes (op_lanes_tanh) everywhere, within 2.5 ulp of the exact
- * tanh (long double), odd, monotone and bounded; over every branch of tanh and of the expm1 under it, their
- * boundaries, and the numbers that are not finite. */
+/* The laws' tanh (op_tanh.h): bit for bit the C library's where that is glibc on an x86-64 CPU with FMA and AVX2 (the
+ * build op_tanh follows), bit for bit the same in the SIMD lanes (op_lanes_tanh) and without the CPU dispatch
+ * everywhere, within 2.5 ulp of the exact tanh (long double), odd, monotone and bounded; over every branch of tanh
+ * and of the expm1 under it, their boundaries, and the numbers that are not finite. */
 #include "onepedal/op_lanes.h"
 #include "onepedal/op_tanh.h"
 
@@ -11,6 +11,15 @@
 #include <string.h>
 
 #include "op_test.h"
+
+/* op_tanh built once more here without the CPU dispatch (the build that calls the C library's fma() for each
+ * fused multiply-add, what every platform but glibc x86-64 runs): its numbers must be op_tanh's */
+#define OP_TANH_NO_CLONES
+#define op_tanh op_tanh_plain
+#define op_tanh_expm1 op_tanh_expm1_plain
+#include "../../core/src/tanh.c"
+#undef op_tanh
+#undef op_tanh_expm1
 
 #define N_RANDOM 400000 /* per region */
 
@@ -30,11 +39,12 @@ static double uniform01(void) /* xorshift64*: [0, 1) */
     return (double)((rng_state * 0x2545f4914f6cdd1dull) >> 11) * 0x1p-53;
 }
 
-/* the C library's tanh is the reference op_tanh follows: glibc's on an x86-64 CPU with FMA */
+/* the C library's tanh is the reference op_tanh follows: glibc's on an x86-64 CPU with FMA and AVX2 (where glibc
+ * takes its FMA build of expm1) */
 static int libm_is_reference(void)
 {
 #if defined(__GLIBC__) && defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-    return __builtin_cpu_supports("fma");
+    return __builtin_cpu_supports("fma") && __builtin_cpu_supports("avx2");
 #else
     return 0;
 #endif
@@ -52,7 +62,7 @@ static double ulps(double got, long double exact)
 static void check_batch(const char *what, const double *x, int n)
 {
     static double t_lane[N_RANDOM], t_sc[N_RANDOM];
-    long lib_diff = 0, lane_diff = 0, odd_bad = 0, bound_bad = 0;
+    long lib_diff = 0, lane_diff = 0, plain_diff = 0, odd_bad = 0, bound_bad = 0;
     double worst_ulp = 0.0;
     int i, first_lib = -1, first_lane = -1;
     const int ref = libm_is_reference();
@@ -64,6 +74,7 @@ static void check_batch(const char *what, const double *x, int n)
             ++lane_diff;
             if (first_lane < 0) first_lane = i;
         }
+        if (bits_of(t) != bits_of(op_tanh_plain(x[i]))) ++plain_diff;
         if (ref && bits_of(t) != bits_of(tanh(x[i])) && !(isnan(t) && isnan(tanh(x[i])))) {
             ++lib_diff;
             if (first_lib < 0) first_lib = i;
@@ -81,6 +92,7 @@ static void check_batch(const char *what, const double *x, int n)
            lib_diff, ref ? "" : " (not compared: not glibc x86-64 FMA)", worst_ulp);
     CHECK_MSG(lane_diff == 0, first_lane >= 0 ? x[first_lane] : 0.0, first_lane >= 0 ? t_lane[first_lane] : 0.0);
     CHECK_MSG(lib_diff == 0, first_lib >= 0 ? x[first_lib] : 0.0, first_lib >= 0 ? t_sc[first_lib] : 0.0);
+    CHECK(plain_diff == 0);
     CHECK(odd_bad == 0);
     CHECK(bound_bad == 0);
     CHECK_LE(worst_ulp, 2.5, 0.0); /* glibc lists 2 ulp for its tanh on x86-64; fdlibm measures about 2.1 */
@@ -109,13 +121,14 @@ static void check_expm1(const char *what, double lo, double hi)
     op_lanes_tanh(n, u, e_lane, 1, 1);
     for (i = 0; i < n; ++i) {
         const double e = op_tanh_expm1(u[i]);
-        if (bits_of(e) != bits_of(e_lane[i])) ++lane_diff;
+        if (bits_of(e) != bits_of(e_lane[i]) || bits_of(e) != bits_of(op_tanh_expm1_plain(u[i]))) ++lane_diff;
         if (ref && bits_of(e) != bits_of(expm1(u[i]))) {
             ++lib_diff;
             if (first < 0) first = i;
         }
     }
-    printf("  expm1 %-28s %7d args: lanes differ %ld, C library differs %ld\n", what, n, lane_diff, lib_diff);
+    printf("  expm1 %-28s %7d args: lanes or the plain build differ %ld, C library differs %ld\n", what, n,
+           lane_diff, lib_diff);
     CHECK(lane_diff == 0);
     CHECK_MSG(lib_diff == 0, first >= 0 ? u[first] : 0.0, first >= 0 ? op_tanh_expm1(u[first]) : 0.0);
 }
