@@ -273,7 +273,8 @@ OP_AVX2 static void inv3_lanes(const V a[9], V o[9])
 }
 
 /* ros2_step of plant.c on every lane: from y, f, jac (each [OP_NX][NL] / [9][NL]) with the lane's h, E and tol, the
- * new state yn and the error norm's tests (gt: err > 1, lt: err < 1/4; 1 or 0); a lane the vector right-hand side does not cover takes op_plant_deriv */
+ * new state yn and the error norm's tests (gt: err > 1, lt: err < 1/4; 1 or 0); a lane the vector right-hand side
+ * does not cover takes op_plant_deriv */
 OP_AVX2 static void ros2_lanes(const lane_consts *c, lane_state *ls, const double h_[NL], const double Ed[6][NL],
                                const double tol_[NL], const double y[OP_NX][NL], const double f[OP_NX][NL],
                                const double jac[9][NL], double yn[OP_NX][NL], double gt_[NL], double lt_[NL])

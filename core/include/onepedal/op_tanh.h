@@ -4,9 +4,9 @@
  *
  * op_tanh is fdlibm's tanh on fdlibm's expm1 with the fused multiply-adds where glibc's x86-64 FMA build of expm1
  * has them (glibc 2.36, __expm1_fma, the build glibc takes where the CPU has FMA and AVX2): there it returns the C
- * library's tanh bit for bit (tests/c/test_tanh.c compares them over every branch), and the SIMD lanes (op_lanes.h) evaluate the same
- * operations, so a batch and a single run agree bit for bit on every platform. Accuracy is fdlibm's: within 2.5 ulp of
- * the exact tanh (measured worst about 2.1 ulp against long double).
+ * library's tanh bit for bit (tests/c/test_tanh.c compares them over every branch), and the SIMD lanes
+ * (op_lanes.h) evaluate the same operations, so a batch and a single run agree bit for bit on every platform.
+ * Accuracy is fdlibm's: within 2.5 ulp of the exact tanh (measured worst about 2.1 ulp against long double).
  */
 #ifndef ONEPEDAL_OP_TANH_H
 #define ONEPEDAL_OP_TANH_H
